@@ -1,0 +1,34 @@
+# rspose — the two commands: `make all` and `make test`.
+# The local virtualenv (.venv) is created on first use from pyproject.toml.
+SHELL := /bin/bash
+PYTHON_BOOT ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+export PYTHONHASHSEED := 0
+export NUMBA_CACHE_DIR := $(CURDIR)/build/numba_cache
+
+.PHONY: all test test-quick venv clean help
+
+help:  ## list the targets
+	@grep -hE '^[a-zA-Z0-9_-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | sort
+
+venv: $(STAMP)  ## create .venv and install rspose with its dependencies
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON_BOOT) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[dev]'
+	@touch $(STAMP)
+
+test: $(STAMP)  ## run the whole test suite (every capability, for real)
+	$(PY) -m pytest -n 2 --dist loadgroup -q tests
+
+test-quick: $(STAMP)  ## the quick subset (no tests marked heavy)
+	$(PY) -m pytest -n 2 -q -m "not heavy" tests
+
+clean:  ## remove build outputs (keeps .venv)
+	rm -rf build
+
+# Each capability keeps its targets in its own file.
+include $(wildcard mk/*.mk)
