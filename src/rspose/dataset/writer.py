@@ -1,0 +1,83 @@
+"""Write an ``rspose-dataset/1`` folder (the inverse of :mod:`.reader`).
+
+Quaternions are scalar-first ``(qw, qx, qy, qz)``. Numbers are written with
+fixed formats so that the same inputs always give the same bytes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import yaml
+
+from ..camera import RollingShutterCamera
+from ..geometry import rotmat_to_quat
+from .reader import FORMAT, FRAMES_COLUMNS, INS_COLUMNS, YAML_NAME
+
+
+def dataset_yaml(name: str, camera: RollingShutterCamera, cam_from_ins: tuple[np.ndarray, np.ndarray],
+                 license: str | None = None, frames_file: str = "frames.csv", ins_file: str = "ins.csv",
+                 images_dir: str = "images") -> str:
+    """Text of ``dataset.yaml``; ``cam_from_ins`` is ``(R (3,3), t (3,))``."""
+    R, t = cam_from_ins
+    q = rotmat_to_quat(np.asarray(R, dtype=float))
+    d = camera.to_dict()
+    meta = {
+        "format": FORMAT,
+        "name": name,
+        "camera": {
+            "model": d["camera"]["model"],
+            "width": d["camera"]["width"],
+            "height": d["camera"]["height"],
+            "params": [float(f"{p:.12g}") for p in d["camera"]["params"]],
+        },
+        "rolling_shutter": {
+            "readout_time_s": float(f"{camera.readout_time_s:.12g}"),
+            "direction": camera.direction,
+        },
+        "ins": {
+            "file": ins_file,
+            "cam_from_ins": {
+                "qw": float(f"{q[0]:.15f}"), "qx": float(f"{q[1]:.15f}"),
+                "qy": float(f"{q[2]:.15f}"), "qz": float(f"{q[3]:.15f}"),
+                "tx": float(f"{t[0]:.9f}"), "ty": float(f"{t[1]:.9f}"), "tz": float(f"{t[2]:.9f}"),
+            },
+        },
+        "frames": {"file": frames_file},
+        "images_dir": images_dir,
+    }
+    if license:
+        meta["license"] = license
+    return yaml.safe_dump(meta, sort_keys=False, default_flow_style=None, width=100)
+
+
+def frames_csv(frame_ids: Sequence[int], images: Sequence[str], t_first_row_s: Sequence[float]) -> str:
+    lines = [",".join(FRAMES_COLUMNS)]
+    for f, im, t in zip(frame_ids, images, t_first_row_s):
+        lines.append(f"{int(f)},{im},{float(t):.9f}")
+    return "\n".join(lines) + "\n"
+
+
+def ins_csv(times: np.ndarray, positions: np.ndarray, quats: np.ndarray) -> str:
+    """Rows ``t_s,tx,ty,tz,qw,qx,qy,qz``; quaternions are renormalised and written scalar-first."""
+    q = np.asarray(quats, dtype=float)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    lines = [",".join(INS_COLUMNS)]
+    for t, p, qq in zip(times, positions, q):
+        lines.append(f"{t:.6f},{p[0]:.9f},{p[1]:.9f},{p[2]:.9f},{qq[0]:.12f},{qq[1]:.12f},{qq[2]:.12f},{qq[3]:.12f}")
+    return "\n".join(lines) + "\n"
+
+
+def write_metadata(folder: Path | str, name: str, camera: RollingShutterCamera,
+                   cam_from_ins: tuple[np.ndarray, np.ndarray], frame_ids: Sequence[int],
+                   images: Sequence[str], t_first_row_s: Sequence[float], ins_times: np.ndarray,
+                   ins_positions: np.ndarray, ins_quats: np.ndarray, license: str | None = None) -> Path:
+    """Write ``dataset.yaml``, ``frames.csv`` and ``ins.csv`` (images are written by the caller)."""
+    folder = Path(folder)
+    (folder / "images").mkdir(parents=True, exist_ok=True)
+    (folder / YAML_NAME).write_text(dataset_yaml(name, camera, cam_from_ins, license))
+    (folder / "frames.csv").write_text(frames_csv(frame_ids, images, t_first_row_s))
+    (folder / "ins.csv").write_text(ins_csv(ins_times, ins_positions, ins_quats))
+    return folder
