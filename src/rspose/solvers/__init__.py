@@ -7,6 +7,6 @@ the linear system, then the same polynomial step).
 ``rs5p_batch``: many minimal problems at once (parallel over samples).
 """
 
-from .rs import RSSolverInputError, rs5p, rs5p_batch, rs_mpoint
+from .rs import RSSolverInputError, degenerate_points, rs5p, rs5p_batch, rs_mpoint
 
-__all__ = ["RSSolverInputError", "rs5p", "rs5p_batch", "rs_mpoint"]
+__all__ = ["RSSolverInputError", "degenerate_points", "rs5p", "rs5p_batch", "rs_mpoint"]

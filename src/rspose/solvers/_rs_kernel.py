@@ -61,7 +61,7 @@ _CHARTS[1] = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 _CHARTS[2] = np.array([[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def build_rows(x, X, s, A):
     """Fill ``A`` (2m x 15) with the two equations of each of the m points."""
     m = x.shape[0]
@@ -88,7 +88,7 @@ def build_rows(x, X, s, A):
         A[r + 1, 14] = -w * si
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _householder_qr(M, Qfull):
     """In-place Householder QR of M (r x c, r > c); Qfull (r x r) receives Q. M becomes R (upper)."""
     r, c = M.shape
@@ -132,7 +132,7 @@ def _householder_qr(M, Qfull):
                 Qfull[i, j] -= f * vvec[j]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _pmul(a, na, b, nb, out):
     """out[0..na+nb] = a * b (degrees na, nb)."""
     for i in range(na + nb + 1):
@@ -143,7 +143,7 @@ def _pmul(a, na, b, nb, out):
             out[i + j] += ai * b[j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _lin_sub(cx2, cxy, cy2, cx, cy, c1, al, be, ga, deg_in, outX, outY, outC):
     """Reduce cx2 x^2 + cxy xy + cy2 y^2 + cx x + cy y + c1 (coefficients polynomials in z of
     degree <= deg_in, length-9 arrays) with x^2 = L0, xy = L1, y^2 = L2, L_k = al_k x + be_k y + ga_k."""
@@ -170,7 +170,7 @@ def _lin_sub(cx2, cxy, cy2, cx, cy, c1, al, be, ga, deg_in, outX, outY, outC):
             outC[i] += tmp[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _quadric_residual(Cp, x, y, z, F, J):
     """F = Cp @ m(c) and its Jacobian J (3x3) at c = (x, y, z)."""
     for i in range(3):
@@ -182,12 +182,12 @@ def _quadric_residual(Cp, x, y, z, F, J):
         J[i, 2] = c[3] * x + c[5] * y + 2.0 * c[7] * z + c[8]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _det3(a00, a01, a02, a10, a11, a12, a20, a21, a22):
     return a00 * (a11 * a22 - a12 * a21) - a01 * (a10 * a22 - a12 * a20) + a02 * (a10 * a21 - a11 * a20)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _solve3(J, F, d):
     """d = J^{-1} F by Cramer's rule; returns False if singular."""
     det = _det3(J[0, 0], J[0, 1], J[0, 2], J[1, 0], J[1, 1], J[1, 2], J[2, 0], J[2, 1], J[2, 2])
@@ -199,7 +199,7 @@ def _solve3(J, F, d):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _solve_chart(A9, R0, Rs, ts, vs, cond_out):
     """Solve in one chart; world points are pre-rotated by R0 (R = R' R0). Returns #solutions or -1."""
     # Rotate the R-block: coefficient of R'_jk for world point R0 X is sum over the same rows.
@@ -447,7 +447,7 @@ def _solve_chart(A9, R0, Rs, ts, vs, cond_out):
     return nsol
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve_a9(A9, Rs, ts, vs):
     """All real solutions (R, t, v) of the 9x15 system ``A9 y = 0`` with R a rotation; returns the count."""
     cond = np.zeros(1)
@@ -466,7 +466,40 @@ def solve_a9(A9, Rs, ts, vs):
     return max(n, 0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def degenerate_sample(x, X, rel_tol):
+    """True if the world points are collinear/coincident or two correspondences repeat."""
+    m = X.shape[0]
+    scale = 0.0
+    for i in range(1, m):
+        for k in range(3):
+            scale = max(scale, abs(X[i, k] - X[0, k]))
+    if scale == 0.0:
+        return True
+    for i in range(m):
+        for j in range(i + 1, m):
+            dX = abs(X[i, 0] - X[j, 0]) + abs(X[i, 1] - X[j, 1]) + abs(X[i, 2] - X[j, 2])
+            dx = abs(x[i, 0] - x[j, 0]) + abs(x[i, 1] - x[j, 1])
+            if dX <= rel_tol * scale or dx <= 1e-12:
+                return True
+    # Collinear: every (X_j - X_0) x (X_k - X_0) vanishes.
+    best = 0.0
+    for j in range(1, m):
+        a0 = X[j, 0] - X[0, 0]
+        a1 = X[j, 1] - X[0, 1]
+        a2 = X[j, 2] - X[0, 2]
+        for k in range(j + 1, m):
+            b0 = X[k, 0] - X[0, 0]
+            b1 = X[k, 1] - X[0, 1]
+            b2 = X[k, 2] - X[0, 2]
+            c0 = a1 * b2 - a2 * b1
+            c1 = a2 * b0 - a0 * b2
+            c2 = a0 * b1 - a1 * b0
+            best = max(best, abs(c0) + abs(c1) + abs(c2))
+    return best <= rel_tol * scale * scale
+
+
+@njit(cache=True, error_model="numpy")
 def solve_minimal(x, X, s, Rs, ts, vs):
     """Five points: nine of their ten equations (the last is dropped, as in the paper)."""
     A = np.empty((10, 15))
@@ -474,7 +507,7 @@ def solve_minimal(x, X, s, Rs, ts, vs):
     return solve_a9(A[:9], Rs, ts, vs)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def solve_nonminimal(x, X, s, Rs, ts, vs):
     """m >= 5 points: the nine dominant right singular directions of the 2m x 15 system."""
     m = x.shape[0]
@@ -488,7 +521,7 @@ def solve_nonminimal(x, X, s, Rs, ts, vs):
     return solve_a9(A9, Rs, ts, vs)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def solve_minimal_batch(x, X, s, Rs, ts, vs, counts):
     """Batched minimal solves: x (n,5,2), X (n,5,3), s (n,5) -> Rs (n,8,3,3), ts/vs (n,8,3), counts (n,)."""
     n = x.shape[0]

@@ -17,7 +17,7 @@ from numba import njit
 MAX_DEGREE = 8
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def polyval(p, n, x):
     """Horner evaluation of ``sum_i p[i] x^i`` for ``i <= n``."""
     acc = p[n]
@@ -26,7 +26,7 @@ def polyval(p, n, x):
     return acc
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def polyval_deriv(p, n, x):
     """Value and first derivative of the degree-``n`` polynomial at ``x``."""
     f = p[n]
@@ -37,7 +37,7 @@ def polyval_deriv(p, n, x):
     return f, df
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _bracketed_root(p, n, a, b, fa, fb, rtol):
     """Root of a polynomial monotonic on [a, b] with ``fa * fb <= 0`` (safeguarded Newton).
 
@@ -73,7 +73,7 @@ def _bracketed_root(p, n, a, b, fa, fb, rtol):
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def real_roots(p, n, out):
     """Write the real roots of ``p`` (degree ``n`` <= 8, ``p[n] != 0``) into ``out``; return their count.
 

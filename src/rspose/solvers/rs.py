@@ -7,7 +7,8 @@ equations it was built from, ``x_i ~ R X_i + t - s_i v`` with ``w = 0``.
 
 Malformed input (wrong shapes, non-finite values, too few points, all times
 zero) raises :class:`RSSolverInputError`; geometrically degenerate input
-(collinear or repeated points, equal times) gives an empty list.
+(collinear or repeated points, equal times: see :func:`degenerate_points`)
+gives an empty list.
 """
 
 from __future__ import annotations
@@ -25,9 +26,9 @@ class RSSolverInputError(ValueError):
 
 
 def _check(x, X, s, m_min: int, m_exact: int | None = None):
-    x = np.ascontiguousarray(np.asarray(x, dtype=float))
-    X = np.ascontiguousarray(np.asarray(X, dtype=float))
-    s = np.ascontiguousarray(np.asarray(s, dtype=float).reshape(-1))
+    x = np.ascontiguousarray(x, dtype=float)
+    X = np.ascontiguousarray(X, dtype=float)
+    s = np.ascontiguousarray(s, dtype=float).reshape(-1)
     if x.ndim != 2 or x.shape[1] != 2:
         raise RSSolverInputError(f"x must have shape (m, 2), got {x.shape}")
     if X.ndim != 2 or X.shape[1] != 3:
@@ -39,9 +40,9 @@ def _check(x, X, s, m_min: int, m_exact: int | None = None):
         raise RSSolverInputError(f"need at least {m_min} correspondences, got {m}")
     if m_exact is not None and m != m_exact:
         raise RSSolverInputError(f"the minimal solver takes exactly {m_exact} correspondences, got {m}")
-    if not (np.isfinite(x).all() and np.isfinite(X).all() and np.isfinite(s).all()):
+    if not (np.isfinite(x.sum()) and np.isfinite(X.sum()) and np.isfinite(s.sum())):
         raise RSSolverInputError("non-finite value (NaN or inf) in x, X or s")
-    if not np.any(s):
+    if not s.any():
         raise RSSolverInputError(
             "all observation times are zero (global shutter or readout time 0): the velocity is "
             "unobservable; use a global-shutter PnP solver"
@@ -49,8 +50,24 @@ def _check(x, X, s, m_min: int, m_exact: int | None = None):
     return x, X, s
 
 
+def degenerate_points(x: np.ndarray, X: np.ndarray, rel_tol: float = 1e-9) -> str | None:
+    """Why the correspondences cannot determine a pose, or None.
+
+    Collinear (or coincident) world points, or two correspondences sharing a
+    world point or an image point, make the minimal problem degenerate. (For
+    large sets only collinearity is checked: repeats there do no harm.)
+    """
+    if len(X) <= 12:
+        return "collinear, coincident or repeated points" if K.degenerate_sample(x, X, rel_tol) else None
+    Xc = X - X.mean(axis=0)
+    sv = np.linalg.svd(Xc, compute_uv=False)
+    if sv[1] <= rel_tol * max(float(sv[0]), 1e-300):
+        return "world points are collinear or coincident"
+    return None
+
+
 def _to_poses(Rs, ts, vs, n) -> list[RSPose]:
-    return [RSPose(Rs[i].copy(), ts[i].copy(), vs[i].copy(), np.zeros(3)) for i in range(n)]
+    return [RSPose(Rs[i], ts[i], vs[i], np.zeros(3)) for i in range(n)]
 
 
 def rs5p(x, X, s) -> list[RSPose]:
@@ -60,6 +77,8 @@ def rs5p(x, X, s) -> list[RSPose]:
     in the paper), so every solution satisfies those nine exactly.
     """
     x, X, s = _check(x, X, s, 5, 5)
+    if degenerate_points(x, X):
+        return []
     Rs = np.empty((MAX_SOLUTIONS, 3, 3))
     ts = np.empty((MAX_SOLUTIONS, 3))
     vs = np.empty((MAX_SOLUTIONS, 3))
@@ -70,6 +89,8 @@ def rs5p(x, X, s) -> list[RSPose]:
 def rs_mpoint(x, X, s) -> list[RSPose]:
     """m >= 5 correspondences: solutions from the six smallest singular vectors of the 2m x 15 system."""
     x, X, s = _check(x, X, s, 5)
+    if degenerate_points(x, X):
+        return []
     Rs = np.empty((MAX_SOLUTIONS, 3, 3))
     ts = np.empty((MAX_SOLUTIONS, 3))
     vs = np.empty((MAX_SOLUTIONS, 3))

@@ -1,0 +1,107 @@
+#!/usr/bin/env python
+"""Benchmark of the rolling-shutter solver, RANSAC and refinement.
+
+Prints, for the same N random noise-free minimal instances (random rotations,
+both shutter axes, speeds 0-30 m/s, depths 5-60 m): microseconds per solve
+(single Python call, the bare numba kernel, and amortised in the parallel
+batched path), the mean number of real solutions and the failure rate (truth
+not among the solutions to 1e-6); then one RANSAC + refinement on 2,000
+matches with 50 % inliers (0.5 px noise), in milliseconds (median of repeats).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from rspose.geometry import so3_exp
+from rspose.model import RSPose
+from rspose.ransac import ransac_rs
+from rspose.refine import refine_rs
+from rspose.simulate import make_correspondences, paper_camera, random_pose
+from rspose.solvers import rs5p, rs5p_batch
+from rspose.solvers import _rs_kernel as K
+
+DIRECTIONS = ["top_to_bottom", "left_to_right"]
+
+
+def make_instances(n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    x = np.empty((n, 5, 2))
+    X = np.empty((n, 5, 3))
+    s = np.empty((n, 5))
+    gts = []
+    for i in range(n):
+        cam = paper_camera(DIRECTIONS[i % 2])
+        gt = random_pose(rng, speed_mps=(0.0, 30.0))
+        c = make_correspondences(rng, cam, gt, 5, depth=(5.0, 60.0))
+        x[i], X[i], s[i] = c.x, c.X, c.s
+        gts.append(gt)
+    return x, X, s, gts
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=10000, help="number of minimal instances (default 10000)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeats", type=int, default=20, help="RANSAC+refinement repeats (default 20)")
+    args = ap.parse_args()
+
+    x, X, s, gts = make_instances(args.n, args.seed)
+    # Warm up (numba compilation / cache load).
+    rs5p(x[0], X[0], s[0])
+    rs5p_batch(x[:8], X[:8], s[:8])
+
+    t0 = time.perf_counter()
+    sols = [rs5p(x[i], X[i], s[i]) for i in range(args.n)]
+    single_us = (time.perf_counter() - t0) / args.n * 1e6
+
+    Rs = np.empty((8, 3, 3)); ts = np.empty((8, 3)); vs = np.empty((8, 3))
+    t0 = time.perf_counter()
+    for i in range(args.n):
+        K.solve_minimal(x[i], X[i], s[i], Rs, ts, vs)
+    kernel_us = (time.perf_counter() - t0) / args.n * 1e6
+
+    t0 = time.perf_counter()
+    bR, bt, bv, counts = rs5p_batch(x, X, s)
+    batch_us = (time.perf_counter() - t0) / args.n * 1e6
+
+    fails = 0
+    for i, gt in enumerate(gts):
+        errs = [max(np.abs(bR[i, j] - gt.R).max(), np.abs(bt[i, j] - gt.t).max() / max(1, np.abs(gt.t).max()),
+                    np.abs(bv[i, j] - gt.v).max() / max(1, np.abs(gt.v).max())) for j in range(counts[i])]
+        fails += not errs or min(errs) > 1e-6
+    n_single = np.array([len(p) for p in sols])
+    assert np.array_equal(n_single, counts), "batched and single paths disagree"
+
+    print(f"instances                      {args.n}")
+    print(f"single call (Python API)       {single_us:8.1f} us/solve   (target <= 100)")
+    print(f"single call (numba kernel)     {kernel_us:8.1f} us/solve")
+    print(f"batched, amortised (2 threads) {batch_us:8.1f} us/solve   (target <= 15)")
+    print(f"mean number of real solutions  {counts.mean():8.3f}")
+    print(f"failure rate (truth > 1e-6)    {100.0 * fails / args.n:8.3f} %    (target <= 0.1 %)")
+
+    rng = np.random.default_rng(args.seed + 1)
+    cam = paper_camera("top_to_bottom")
+    times, r_times, f_times, errs = [], [], [], []
+    for rep in range(args.repeats + 1):
+        gt = RSPose(so3_exp(rng.uniform(-0.01, 0.01, 3)), rng.uniform(0, 1, 3), [6.9, 0.0, 0.0])
+        c = make_correspondences(rng, cam, gt, 2000, depth=(10.0, 30.0), noise_px=0.5, outlier_ratio=0.5)
+        t0 = time.perf_counter()
+        rr = ransac_rs(c.x, c.X, c.s, threshold_px=2.0, focal_px=cam.focal_px, seed=rep)
+        t1 = time.perf_counter()
+        ref = refine_rs(rr.pose, c.x[rr.inliers], c.X[rr.inliers], c.s[rr.inliers], focal_px=cam.focal_px)
+        t2 = time.perf_counter()
+        if rep == 0:
+            continue  # warm-up
+        times.append(t2 - t0); r_times.append(t1 - t0); f_times.append(t2 - t1)
+        errs.append(np.mean(rr.inliers == c.is_inlier))
+    print(f"RANSAC + refinement, 2000 matches, 50 % inliers: {1e3 * np.median(times):.1f} ms median "
+          f"(RANSAC {1e3 * np.median(r_times):.1f} ms, refinement {1e3 * np.median(f_times):.1f} ms; "
+          f"target <= 30); inlier classification accuracy {100 * np.mean(errs):.2f} %")
+
+
+if __name__ == "__main__":
+    main()
