@@ -47,7 +47,12 @@ class RansacResult:
 
 @njit(cache=True, error_model="numpy")
 def _score(x, X, s, R, t, v, thr2, best_count):
-    """Inlier count and MSAC cost of one model; stops early when ``best_count`` is out of reach."""
+    """Inlier count and MSAC cost of one model; -1 when it cannot beat ``best_count``.
+
+    Stops early when ``best_count`` is out of reach, or when, after k >= 50
+    points, the count is more than ``4 sqrt(e) + 4`` below the ``e = best_count
+    k / n`` inliers the best model has at that rate (a tail probability far
+    below 1e-4 for a model as good as the best; the points must be in random order)."""
     n = x.shape[0]
     count = 0
     cost = 0.0
@@ -66,6 +71,13 @@ def _score(x, X, s, R, t, v, thr2, best_count):
         cost += thr2
         if count + (n - 1 - i) < best_count:
             return -1, np.inf
+        # Early rejection (points are scored in random order): after k >= 50 points,
+        # a model whose inlier count lies far below the best model's rate cannot win.
+        k = i + 1
+        if best_count > 0 and k >= 50 and (k & 15) == 0:
+            expect = best_count * k / n
+            if count < expect - 4.0 * np.sqrt(expect) - 4.0:
+                return -1, np.inf
     return count, cost
 
 
@@ -320,7 +332,9 @@ def ransac_rs(
     empty = np.zeros(n, dtype=bool)
     if finite.sum() < SAMPLE_SIZE or not np.any(s[finite] != s[finite][0]):
         return RansacResult(None, empty, 0, time.perf_counter() - t0)
+    # Score in random order (required by the early rejection in _score).
     idx = np.flatnonzero(finite)
+    idx = idx[np.random.default_rng(seed).permutation(len(idx))]
     if degenerate_points(x[idx], X[idx]):
         return RansacResult(None, empty, 0, time.perf_counter() - t0)
     R = np.eye(3)
