@@ -1,0 +1,176 @@
+"""Stage 2 — the 3D map, from the even (map) frames only.
+
+1. Image pairs from the GPS/INS poses (:mod:`rspose.pipeline.pairs`).
+2. SIFT matching per pair (ratio test, mutual check), geometric verification:
+   an OpenCV USAC fundamental matrix on undistorted points (loose threshold),
+   then the epipolar constraint of the GPS/INS poses of each match's own two
+   scanlines (:mod:`rspose.pipeline.verification`).
+3. Tracks (connected components), triangulated with, per observation, the
+   GPS/INS ``cam_from_world`` of the scanline at which that raw keypoint was
+   exposed (``RollingShutterCamera.time_of_pixel``). With
+   ``map.triangulation.pose: image`` every observation of an image uses one
+   pose instead (the diagnosis variant), at ``image_pose_s`` after the first
+   row. Points with a reprojection error > ``max_reproj_px`` (1 px, paper) in
+   any observation are discarded.
+
+Output ``<out_dir>/``: ``map.npz`` (``frame_ids``, ``xyz`` point3D_in_world
+(P,3), ``error_px`` (P,), and per observation ``obs_point``, ``obs_frame``,
+``obs_kp``, ``obs_desc`` (uint8 SIFT)), ``pairs.csv``, ``colmap/`` (a COLMAP
+model; image poses at the middle scanline), ``summary.json``.
+
+Quaternions: none stored; the COLMAP export passes rotation matrices.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from rspose.pipeline import context
+from rspose.pipeline.cache import input_key
+from rspose.pipeline.colmap_export import write_colmap_model
+from rspose.pipeline.config import stage_config
+from rspose.pipeline.executor import SerialExecutor
+from rspose.pipeline.matching import match_descriptors
+from rspose.pipeline.pairs import select_pairs
+from rspose.pipeline.runtime import log, run_cached
+from rspose.pipeline.tracks import build_tracks
+from rspose.pipeline.triangulation import triangulate_filtered
+from rspose.pipeline.verification import fundamental_inliers, known_pose_inliers
+
+from .features import load_features
+
+STAGE = "map"
+SCHEMA = 1
+
+
+def _match_pair(item) -> dict:
+    root, features_dir, fa, fb, mcfg, seed = item
+    ds = context.dataset(root)
+    cam = ds.camera
+    ka, da = load_features(features_dir, fa)
+    kb, db = load_features(features_dir, fb)
+    m = mcfg.get("matching", {})
+    ia, ib, _ = match_descriptors(da, db, ratio=float(m.get("ratio", 0.8)), mutual=bool(m.get("mutual", True)))
+    out = {"n_raw": len(ia)}
+    xa, xb = ka[ia, :2].astype(float), kb[ib, :2].astype(float)
+    na, nb = cam.undistort(xa), cam.undistort(xb)
+    v = mcfg.get("verification", {})
+    keep = np.ones(len(ia), bool)
+    f_px = float(v.get("fundamental_px", 4.0))
+    if f_px > 0:
+        keep &= fundamental_inliers(na, nb, cam.focal_px, f_px, seed=seed + fa * 7919 + fb)
+    out["n_fundamental"] = int(keep.sum())
+    k_px = float(v.get("known_pose_px", 2.0))
+    if k_px > 0 and keep.any():
+        sel = np.nonzero(keep)[0]
+        Ra, ta = ds.gt_scanline_poses(fa, cam.time_of_pixel(xa[sel]))
+        Rb, tb = ds.gt_scanline_poses(fb, cam.time_of_pixel(xb[sel]))
+        ok = known_pose_inliers(na[sel], nb[sel], Ra, ta, Rb, tb, cam.focal_px, k_px)
+        keep[sel[~ok]] = False
+    out["n_verified"] = int(keep.sum())
+    if keep.sum() < int(v.get("min_inliers", 15)):
+        keep[:] = False
+    out["matches"] = np.c_[ia[keep], ib[keep]].astype(np.int64)
+    return out
+
+
+def _observation_poses(ds, fid: int, s: np.ndarray, tcfg: dict) -> tuple[np.ndarray, np.ndarray]:
+    mode = tcfg.get("pose", "scanline")
+    if mode == "scanline":
+        return ds.gt_scanline_poses(fid, s)
+    if mode == "image":
+        s0 = float(tcfg.get("image_pose_s", 0.0))
+        R, t = ds.gt_scanline_poses(fid, np.array([s0]))
+        return np.repeat(R, len(s), axis=0), np.repeat(t, len(s), axis=0)
+    raise ValueError(f"map.triangulation.pose must be 'scanline' or 'image', got {mode!r}")
+
+
+def load_map(map_dir: Path) -> dict:
+    with np.load(Path(map_dir) / "map.npz") as z:
+        return {k: z[k] for k in z.files}
+
+
+def main(cfg: dict, dataset: str | Path, features_dir: str | Path, out_dir: str | Path,
+         overwrite: bool = False, executor=None) -> Path:
+    """Build the map of ``dataset`` from ``features_dir`` into ``out_dir`` (cached); returns ``out_dir``."""
+    ds = context.dataset(dataset)
+    features_dir = Path(features_dir)
+    scfg = stage_config(cfg, STAGE)
+    mcfg = scfg[STAGE]
+    ex = executor or SerialExecutor()
+    inputs = {"dataset": ds.hash(), "features": input_key(features_dir, "features")}
+
+    def body(tmp: Path) -> dict:
+        cam = ds.camera
+        feats = pd.read_csv(features_dir / "features.csv")
+        ok_ids = set(feats.frame_id[feats.status == "ok"].astype(int))
+        fids = [int(f) for f in ds.map_frame_ids if int(f) in ok_ids]
+        if len(fids) < 2:
+            raise RuntimeError(f"map needs >= 2 map frames with features, have {len(fids)}")
+        mid = 0.5 * cam.readout_time_s
+        R_mid, t_mid = zip(*(tuple(a[0] for a in ds.gt_scanline_poses(f, np.array([mid]))) for f in fids))
+        R_mid, t_mid = np.array(R_mid), np.array(t_mid)
+        centres = -np.einsum("nji,nj->ni", R_mid, t_mid)
+        view = R_mid[:, 2, :]  # optical axis in world
+        p = mcfg.get("pairs", {})
+        pairs = select_pairs(centres, view, int(p.get("max_pairs_per_frame", 4)),
+                             float(p.get("max_distance_m", 30.0)), float(p.get("max_view_angle_deg", 60.0)))
+        seed = int(scfg["seed"])
+        items = [(str(ds.root), str(features_dir), fids[a], fids[b], mcfg, seed) for a, b in pairs]
+        pair_matches, rows = {}, []
+        for (a, b), res in zip(pairs, ex.map(_match_pair, items, desc="map pairs")):
+            if res.ok:
+                pair_matches[(a, b)] = res.value["matches"]
+                rows.append((fids[a], fids[b], "ok", res.value["n_raw"], res.value["n_fundamental"],
+                             res.value["n_verified"], len(res.value["matches"])))
+            else:
+                rows.append((fids[a], fids[b], f"error: {res.error}", 0, 0, 0, 0))
+        pd.DataFrame(rows, columns=["frame_a", "frame_b", "status", "n_matches", "n_fundamental",
+                                    "n_verified", "n_kept"]).to_csv(tmp / "pairs.csv", index=False)
+        tcfg = mcfg.get("triangulation", {})
+        track, img, kp = build_tracks(pair_matches, int(tcfg.get("min_track_length", 2)))
+        log(f"[map] {len(pairs)} pairs, {int(track.max()) + 1 if len(track) else 0} tracks, {len(track)} observations")
+        xy = np.zeros((len(track), 2))
+        desc = np.zeros((len(track), 128), np.uint8)
+        R = np.zeros((len(track), 3, 3))
+        t = np.zeros((len(track), 3))
+        kps = {}
+        for i, fid in enumerate(fids):
+            sel = np.nonzero(img == i)[0]
+            k, d = load_features(features_dir, fid)
+            kps[fid] = k
+            if len(sel) == 0:
+                continue
+            xy[sel] = k[kp[sel], :2]
+            desc[sel] = d[kp[sel]]
+            R[sel], t[sel] = _observation_poses(ds, fid, cam.time_of_pixel(xy[sel]), tcfg)
+        xn = cam.undistort(xy) if len(xy) else np.zeros((0, 2))
+        tri = triangulate_filtered(track, xn, xy, R, t, cam, float(tcfg.get("max_reproj_px", 1.0)),
+                                   float(tcfg.get("min_angle_deg", 1.0)), int(tcfg.get("min_track_length", 2)))
+        keep = tri.obs_keep
+        obs_frame = np.asarray(fids)[img[keep]] if len(img) else np.zeros(0, int)
+        np.savez(tmp / "map.npz", frame_ids=np.asarray(fids), xyz=tri.xyz, error_px=tri.error_px,
+                 obs_point=tri.obs_point[keep], obs_frame=obs_frame, obs_kp=kp[keep], obs_desc=desc[keep])
+        images = [{"image_id": i + 1, "name": str(ds.frames.image[ds.frames.frame_id == f].iloc[0]),
+                   "keypoints": kps[f][:, :2], "R": R_mid[i], "t": t_mid[i]} for i, f in enumerate(fids)]
+        write_colmap_model(tmp / "colmap", cam.camera, images, tri.xyz, tri.obs_point[keep],
+                           img[keep] + 1, kp[keep], tri.error_px)
+        used = np.unique(obs_frame)
+        return {"n_map_frames": len(fids), "n_cameras": int(len(used)), "n_points3D": int(len(tri.xyz)),
+                "n_observations": int(keep.sum()), "n_pairs": len(pairs),
+                "n_tracks_triangulated": int(tri.n_tracks_in),
+                "mean_track_length": float(keep.sum() / max(len(tri.xyz), 1)),
+                "mean_reproj_px": float(np.mean(tri.error_px)) if len(tri.xyz) else float("nan"),
+                "triangulation_pose": tcfg.get("pose", "scanline")}
+
+    return run_cached(STAGE, SCHEMA, Path(out_dir), scfg, inputs, body, overwrite)
+
+
+if __name__ == "__main__":
+    from pipeline._common import run_cli
+
+    run_cli(STAGE, "Map from the even frames: pairs from GPS/INS, verified SIFT matches, "
+                   "per-scanline triangulation, COLMAP export.")

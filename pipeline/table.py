@@ -1,0 +1,78 @@
+"""Table I over several datasets (paper Table I): ``reports/table_I.csv`` and ``reports/table_I.pdf``.
+
+Runs (or reuses, if cached) the whole pipeline on each dataset, then
+concatenates their ``reports/<name>/table_I.csv`` rows, in the order given.
+Columns: ``dataset,method,n_cameras,n_points3D,length_m,n_queries,
+n_localized,median_dtheta_rad,median_dt_m,median_speed_err_kmh``.
+
+No quaternions here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+import pandas as pd
+
+from rspose.pipeline.config import load_config
+from rspose.pipeline.executor import make_executor
+
+
+def main(cfg: dict, datasets: list[str | Path], out_dir: str | Path = "reports", build_root: str | Path = "build",
+         executor=None) -> Path:
+    """Write ``<out_dir>/table_I.csv`` and ``.pdf`` for ``datasets``; returns the CSV path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .run import run_pipeline
+
+    out_dir = Path(out_dir)
+    frames = []
+    for d in datasets:
+        dirs = run_pipeline(cfg, d, build_root=build_root, reports_root=out_dir, executor=executor)
+        frames.append(pd.read_csv(dirs["report"] / "table_I.csv"))
+    table = pd.concat(frames, ignore_index=True)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv = out_dir / "table_I.csv"
+    tmp = csv.with_suffix(".csv.part")
+    table.to_csv(tmp, index=False, float_format="%.10g")
+    os.replace(tmp, csv)
+    fig, ax = plt.subplots(figsize=(11.7, 0.6 + 0.3 * len(table)))
+    ax.axis("off")
+    shown = table.copy()
+    for c in ("length_m", "median_dtheta_rad", "median_dt_m", "median_speed_err_kmh"):
+        shown[c] = shown[c].map(lambda x: f"{x:.5g}")
+    t = ax.table(cellText=shown.values, colLabels=[c.replace("_", " ") for c in shown.columns], loc="center")
+    t.auto_set_font_size(False)
+    t.set_fontsize(7)
+    fig.savefig(out_dir / "table_I.pdf.part", format="pdf", bbox_inches="tight")
+    plt.close(fig)
+    os.replace(out_dir / "table_I.pdf.part", out_dir / "table_I.pdf")
+    print(table.to_string(index=False))
+    return csv
+
+
+def cli(argv: list[str] | None = None) -> Path:
+    p = argparse.ArgumentParser(prog="python -m pipeline.table", description=__doc__.splitlines()[0],
+                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--datasets", nargs="+", required=True, help="rspose-dataset/1 folders")
+    p.add_argument("--config", default=None)
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    p.add_argument("--build", default="build")
+    p.add_argument("--reports", default="reports")
+    p.add_argument("--workers", type=int, default=int(os.environ.get("WORKERS", 2) or 2))
+    p.add_argument("--scheduler", default=os.environ.get("SCHEDULER") or None)
+    a = p.parse_args(argv)
+    ex = make_executor(a.workers, a.scheduler)
+    try:
+        return main(load_config(a.config, a.overrides), a.datasets, a.reports, a.build, ex)
+    finally:
+        ex.close()
+
+
+if __name__ == "__main__":
+    cli()

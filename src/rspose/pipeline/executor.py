@@ -1,0 +1,153 @@
+"""One interface for per-frame work: serial, a local process pool, or a Dask cluster.
+
+Contract
+--------
+``executor.map(fn, items, desc)`` applies the picklable module-level function
+``fn`` to every item and returns a list of :class:`Outcome` in the order of
+``items``. An exception raised by ``fn`` on one item is caught where it
+happens and returned as ``Outcome(ok=False, error="<Type>: <message>")``; the
+other items still run. A progress bar (tqdm) counts finished items.
+
+* :class:`SerialExecutor`: in this process (``workers <= 1``).
+* :class:`ProcessExecutor`: ``concurrent.futures.ProcessPoolExecutor``.
+* :class:`DaskExecutor`: ``dask.distributed.Client`` connected to a scheduler
+  address (``tcp://host:port``) or to an existing client/cluster object. The
+  workers must see the same file system paths as this process.
+
+``fn`` must be deterministic given its item (seed inside the item), so that
+every executor returns the same results.
+"""
+
+from __future__ import annotations
+
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+from tqdm import tqdm
+
+
+@dataclass
+class Outcome:
+    ok: bool
+    value: Any = None
+    error: str = ""
+
+
+def _safe_call(fn: Callable, item: Any) -> Outcome:
+    try:
+        return Outcome(True, fn(item))
+    except Exception as e:  # one frame's failure must not stop the others
+        tb = traceback.format_exc(limit=3).strip().splitlines()
+        where = tb[-3].strip() if len(tb) >= 3 else ""
+        return Outcome(False, None, f"{type(e).__name__}: {e} [{where}]")
+
+
+def _progress(total: int, desc: str, quiet: bool):
+    return tqdm(total=total, desc=desc, unit="frame", disable=quiet, leave=False, dynamic_ncols=True)
+
+
+class SerialExecutor:
+    name = "serial"
+
+    def __init__(self, quiet: bool = False):
+        self.quiet = quiet
+
+    def map(self, fn: Callable, items: Sequence, desc: str = "") -> list[Outcome]:
+        out = []
+        with _progress(len(items), desc, self.quiet) as bar:
+            for it in items:
+                out.append(_safe_call(fn, it))
+                bar.update()
+        return out
+
+    def close(self) -> None:
+        pass
+
+
+class ProcessExecutor:
+    name = "processes"
+
+    def __init__(self, workers: int = 2, quiet: bool = False):
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.workers = workers
+        self.quiet = quiet
+        self._pool: ProcessPoolExecutor | None = None
+
+    def _get_pool(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(max_workers=self.workers)
+        return self._pool
+
+    def map(self, fn: Callable, items: Sequence, desc: str = "") -> list[Outcome]:
+        if not items:
+            return []
+        pool = self._get_pool()
+        futures = {pool.submit(_safe_call, fn, it): i for i, it in enumerate(items)}
+        out: list[Outcome | None] = [None] * len(items)
+        with _progress(len(items), desc, self.quiet) as bar:
+            for fut in as_completed(futures):
+                i = futures[fut]
+                try:
+                    out[i] = fut.result()
+                except Exception as e:  # the worker process died
+                    out[i] = Outcome(False, None, f"worker failed: {type(e).__name__}: {e}")
+                bar.update()
+        return out  # type: ignore[return-value]
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+
+
+class DaskExecutor:
+    name = "dask"
+
+    def __init__(self, scheduler: Any, quiet: bool = False):
+        from dask.distributed import Client
+
+        self.quiet = quiet
+        self._own = False
+        if isinstance(scheduler, Client):
+            self.client = scheduler
+        elif isinstance(scheduler, str):
+            self.client = Client(scheduler, set_as_default=False)
+            self._own = True
+        else:  # a cluster object (LocalCluster, ...)
+            self.client = Client(scheduler, set_as_default=False)
+            self._own = True
+
+    def map(self, fn: Callable, items: Sequence, desc: str = "") -> list[Outcome]:
+        from dask.distributed import as_completed as dask_as_completed
+
+        if not items:
+            return []
+        futures = [self.client.submit(_safe_call, fn, it, pure=False) for it in items]
+        index = {f.key: i for i, f in enumerate(futures)}
+        out: list[Outcome | None] = [None] * len(items)
+        with _progress(len(items), desc, self.quiet) as bar:
+            for fut in dask_as_completed(futures):
+                i = index[fut.key]
+                try:
+                    out[i] = fut.result()
+                except Exception as e:
+                    out[i] = Outcome(False, None, f"dask task failed: {type(e).__name__}: {e}")
+                fut.release()
+                bar.update()
+        return out  # type: ignore[return-value]
+
+    def close(self) -> None:
+        if self._own:
+            self.client.close()
+
+
+def make_executor(workers: int = 2, scheduler: Any = None, quiet: bool = False):
+    """Dask if ``scheduler`` is given (address, Client or cluster), else processes, else serial."""
+    if scheduler:
+        return DaskExecutor(scheduler, quiet=quiet)
+    if workers <= 1:
+        return SerialExecutor(quiet=quiet)
+    return ProcessExecutor(workers, quiet=quiet)

@@ -1,0 +1,79 @@
+"""Running one cached stage: cache check, atomic output, time and peak memory.
+
+Contract
+--------
+:func:`run_cached` computes the stage key from (stage, schema, config,
+inputs). If ``out_dir`` already holds a valid output with that key and
+``overwrite`` is false, it prints ``[stage] cached`` and returns. Otherwise it
+calls ``body(tmp_dir)`` which writes the stage's files into ``tmp_dir`` and
+may return a JSON-able summary (stored as ``summary.json``); the directory is
+then published atomically (see :mod:`.cache`). It always prints the stage's
+wall time and the peak resident memory of this process and of its finished
+child processes.
+
+No quaternions here.
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from .cache import _normalise, is_valid, read_manifest, stage_key, stage_output
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def peak_rss_mib() -> tuple[float, float]:
+    """(this process, largest finished child) peak resident set size in MiB (Linux: ru_maxrss in KiB)."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
+    return own, children
+
+
+def run_cached(
+    stage: str,
+    schema: int,
+    out_dir: Path,
+    config: Any,
+    inputs: dict[str, str],
+    body: Callable[[Path], dict | None],
+    overwrite: bool = False,
+) -> Path:
+    out_dir = Path(out_dir)
+    key = stage_key(stage, schema, config, inputs)
+    if not overwrite and is_valid(out_dir, key):
+        log(f"[{stage}] cached: {out_dir}")
+        return out_dir
+    old = read_manifest(out_dir)
+    if overwrite:
+        reason = "forced"
+    elif old is None:
+        reason = "no complete output"
+    elif old.get("key") != key:
+        reason = "config or inputs changed"
+    else:
+        reason = "output files changed"
+    log(f"[{stage}] running ({reason}) -> {out_dir}")
+    t0 = time.perf_counter()
+    record = {"schema": schema, "config": config, "inputs": inputs}
+    with stage_output(out_dir, stage, key, record) as tmp:
+        summary = body(tmp)
+        if summary is not None:
+            with open(tmp / "summary.json", "w") as f:
+                json.dump(_normalise(summary), f, indent=1, sort_keys=True, allow_nan=True)
+    dt = time.perf_counter() - t0
+    own, children = peak_rss_mib()
+    log(f"[{stage}] done in {dt:.1f} s; peak memory {own:.0f} MiB (this process), {children:.0f} MiB (largest worker)")
+    return out_dir
+
+
+def read_summary(out_dir: Path) -> dict:
+    p = Path(out_dir) / "summary.json"
+    return json.loads(p.read_text()) if p.exists() else {}

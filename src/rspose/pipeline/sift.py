@@ -1,0 +1,58 @@
+"""SIFT keypoints and descriptors with pycolmap (CPU, one thread per call).
+
+Contract
+--------
+:func:`extract_sift` takes a grey uint8 image (H, W) and the ``features``
+config section and returns ``(keypoints (n,4) float32 [x, y, scale,
+orientation], descriptors (n,128) uint8)``. Keypoint coordinates are raw
+(distorted) pixels in COLMAP's convention: the top-left image corner is
+(0, 0), the centre of the first pixel (0.5, 0.5) — the convention of
+:meth:`rspose.camera.RollingShutterCamera.time_of_pixel`. Descriptors are
+COLMAP's L1-root normalised SIFT quantised to uint8.
+
+No quaternions here.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pycolmap
+
+_EXTRACTORS: dict[str, object] = {}
+
+# Config keys forwarded to pycolmap.SiftExtractionOptions.
+SIFT_KEYS = ("max_num_features", "first_octave", "num_octaves", "octave_resolution",
+             "peak_threshold", "edge_threshold", "max_num_orientations", "upright")
+
+
+def _extractor(cfg: dict):
+    tag = json.dumps(cfg, sort_keys=True)
+    ex = _EXTRACTORS.get(tag)
+    if ex is None:
+        opts = pycolmap.FeatureExtractionOptions()
+        opts.num_threads = 1
+        opts.max_image_size = int(cfg.get("max_image_size", 4096))
+        for k in SIFT_KEYS:
+            if k in cfg:
+                setattr(opts.sift, k, type(getattr(opts.sift, k))(cfg[k]))
+        ex = pycolmap.FeatureExtractor.create(opts, device=pycolmap.Device.cpu)
+        _EXTRACTORS[tag] = ex
+    return ex
+
+
+def extract_sift(image: np.ndarray, cfg: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    cfg = cfg or {}
+    img = np.ascontiguousarray(image)
+    if img.ndim != 2 or img.dtype != np.uint8:
+        raise ValueError(f"extract_sift needs a grey uint8 image (H, W), got {img.dtype} {img.shape}")
+    longest = max(img.shape)
+    if longest > int(cfg.get("max_image_size", 4096)):
+        raise ValueError(f"image side {longest} px exceeds features.max_image_size; raise it (keypoints must stay at full resolution)")
+    kp, desc = _extractor(cfg).extract_from_uint8_array(img)
+    K = np.asarray(pycolmap.keypoints_to_matrix(kp), dtype=np.float32).reshape(-1, 4)
+    D = np.asarray(desc.data, dtype=np.uint8).reshape(-1, 128)
+    if len(K) != len(D):
+        raise RuntimeError(f"pycolmap returned {len(K)} keypoints but {len(D)} descriptors")
+    return K, D
