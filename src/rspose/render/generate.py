@@ -1,0 +1,425 @@
+"""Render a whole ``rspose-dataset/1`` sequence from a preset (quaternions scalar-first).
+
+Pipeline: preset -> city (:mod:`.city`) -> car drive (:mod:`.trajectory`) ->
+true motion with the motion effects -> true camera and ``cam_from_ins`` ->
+every frame ray cast at 4 Hz (:mod:`.raster`), exposed (:mod:`.sensor`) and
+written as PNG -> ``ins.csv`` at 100 Hz from the true trajectory (plus INS
+noise / clock offset) -> ``dataset.yaml`` with the *declared* calibration.
+The true values go to ``truth_out`` only (never inside the dataset folder).
+
+Seeds: every random stream is ``SeedSequence([seed, stream, ...])`` so the
+same seed gives the same bytes, whatever the number of workers.
+
+Resume: images are written atomically; ``<out>.render-state.json`` next to
+the folder records a hash of the configuration. A rerun with the same
+configuration keeps the finished images and renders the rest.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing as mp
+import os
+import shutil
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from copy import deepcopy
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import yaml
+
+from ..camera import RollingShutterCamera
+from ..dataset.writer import write_metadata
+from ..geometry import compose_rigid, invert_rigid, rotmat_to_quat, so3_exp
+from .city import CityParams, build_city
+from .effects import declared_direction, parse_effects
+from .raster import render_frame
+from .rig import cam_from_ins, make_camera
+from .sensor import SensorParams, expose
+from .trajectory import Drive, DriveParams
+
+PRESET_DIR = Path(__file__).resolve().parents[3] / "configs" / "presets"
+STREAM = {"city": 1, "drive": 2, "effects": 3, "noise": 4, "extra_noise": 5, "ins_noise": 6}
+EFFECT_MARGIN_S = 0.010
+EFFECT_TAPER_S = 0.060
+INS_NOISE_TAU_S = 2.0
+INS_ROT_PER_M = 0.01  # orientation sigma (rad) per metre of position sigma
+
+
+class PresetError(ValueError):
+    pass
+
+
+def _rng(seed: int, *stream: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([int(seed), *map(int, stream)]))
+
+
+def _fill(cls, d: dict[str, Any] | None, what: str):
+    d = dict(d or {})
+    names = {f.name for f in fields(cls)}
+    bad = sorted(set(d) - names)
+    if bad:
+        raise PresetError(f"{what}: unknown keys {bad}; allowed: {sorted(names)}")
+    return cls(**d)
+
+
+@dataclass
+class CameraSpec:
+    width: int = 1944
+    height: int = 2592
+    hfov_deg: float = 55.0
+    k1: float = -0.02
+    readout_time_s: float = 0.072
+    direction: str = "top_to_bottom"
+
+
+@dataclass
+class RigSpec:
+    yaw_deg: float = 0.0
+    pitch_deg: float = 4.0
+    roll_deg: float = 0.0
+    position_in_ins: list = field(default_factory=lambda: [0.35, 0.0, 0.45])
+
+
+@dataclass
+class RenderSpec:
+    edge_aa: int = 2
+    workers: int = 2
+    blur_samples: int = 6
+
+
+@dataclass
+class Preset:
+    name: str
+    seed: int = 0
+    frames: int = 40
+    frame_rate_hz: float = 4.0
+    first_frame_s: float = 1.0
+    ins_rate_hz: float = 100.0
+    license: str = ("synthetic, rendered by rspose (scripts/make_dataset.py); textures from scikit-image's "
+                    "bundled sample photographs (BSD-3 / public-domain sources, see skimage/data/README.txt)")
+    camera: CameraSpec = field(default_factory=CameraSpec)
+    rig: RigSpec = field(default_factory=RigSpec)
+    city: CityParams = field(default_factory=CityParams)
+    drive: DriveParams = field(default_factory=DriveParams)
+    sensor: SensorParams = field(default_factory=SensorParams)
+    render: RenderSpec = field(default_factory=RenderSpec)
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> "Preset":
+        d = deepcopy(d)
+        sub = {"camera": CameraSpec, "rig": RigSpec, "city": CityParams, "drive": DriveParams,
+               "sensor": SensorParams, "render": RenderSpec}
+        kw = {}
+        for k, cls in sub.items():
+            kw[k] = _fill(cls, d.pop(k, None), k)
+        top = {f.name for f in fields(Preset)} - set(sub)
+        bad = sorted(set(d) - top)
+        if bad:
+            raise PresetError(f"unknown preset keys {bad}")
+        if "name" not in d:
+            raise PresetError("preset needs a name")
+        return Preset(**d, **kw)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def load_preset(name_or_path: str | Path) -> Preset:
+    """A preset by name (``configs/presets/<name>.yaml``) or path."""
+    p = Path(name_or_path)
+    if not p.suffix:
+        p = PRESET_DIR / f"{name_or_path}.yaml"
+    if not p.is_file():
+        avail = sorted(x.stem for x in PRESET_DIR.glob("*.yaml"))
+        raise PresetError(f"preset {name_or_path!r} not found (available: {', '.join(avail)})")
+    return Preset.from_dict(yaml.safe_load(p.read_text()))
+
+
+# ------------------------------------------------------------------ the world
+def _bump_window(tau: np.ndarray, half: float) -> np.ndarray:
+    """1 on |tau| <= half, cosine taper to 0 over EFFECT_TAPER_S, C1-smooth."""
+    a = np.abs(tau)
+    b = np.where(a <= half, 1.0, 0.0)
+    m = (a > half) & (a < half + EFFECT_TAPER_S)
+    b[m] = 0.5 * (1 + np.cos(np.pi * (a[m] - half) / EFFECT_TAPER_S))
+    return b
+
+
+class World:
+    """True and declared quantities of one rendering (see module docstring)."""
+
+    def __init__(self, preset: Preset, seed: int, effects: dict[str, float | str]):
+        self.preset = preset
+        self.seed = seed
+        self.effects = effects
+        P = preset
+        self.scene = build_city(int(_rng(seed, STREAM["city"]).integers(2**31)), P.city)
+        n = P.frames
+        need = P.first_frame_s + (n - 1) / P.frame_rate_hz + P.camera.readout_time_s + 1.0
+        dp = deepcopy(P.drive)
+        dp.duration_s = need
+        drive_seed = int(_rng(seed, STREAM["drive"]).integers(2**31))
+        for _ in range(8):
+            self.drive = Drive(self.scene.xs, self.scene.ys, dp, drive_seed)
+            if self.drive.duration >= need:
+                break
+            dp.length_m *= 1.25
+        else:
+            raise PresetError(f"could not plan a drive of {need:.1f} s")
+        self.t_end = need
+        self.frame_ids = np.arange(n)
+        self.t_first_row = P.first_frame_s + self.frame_ids / P.frame_rate_hz
+
+        # cameras
+        c = P.camera
+        eff = effects
+        readout_true = c.readout_time_s * (1 + float(eff.get("readout_time_error", 0.0)))
+        k1_true = c.k1 + float(eff.get("lens_distortion", 0.0))
+        self.camera_true = make_camera(c.width, c.height, c.hfov_deg, k1_true, readout_true, c.direction)
+        f_true = float(self.camera_true.camera.params[0])
+        f_decl = f_true * (1 + float(eff.get("focal_error", 0.0)))
+        self.camera_declared = RollingShutterCamera.create(
+            "SIMPLE_RADIAL", c.width, c.height, [f_decl, c.width / 2, c.height / 2, c.k1],
+            c.readout_time_s, declared_direction(c.direction, eff.get("rs_direction")))
+        # rig
+        r = P.rig
+        self.cam_from_ins_true = cam_from_ins(r.yaw_deg, r.pitch_deg, r.roll_deg, r.position_in_ins)
+        erng = _rng(seed, STREAM["effects"])
+        lever_dir = _unit(erng.normal(size=3))
+        bore_axis = _unit(erng.normal(size=3))
+        self.shake_axes = np.array([_unit(v) for v in erng.normal(size=(n, 3))])
+        R, t = self.cam_from_ins_true
+        t_decl = t + float(eff.get("lever_arm", 0.0)) * lever_dir
+        R_decl = so3_exp(float(eff.get("boresight", 0.0)) * bore_axis) @ R
+        self.cam_from_ins_declared = (R_decl, t_decl)
+        self.ins_from_cam_true = invert_rigid(*self.cam_from_ins_true)
+        self.exposure_s = float(eff.get("motion_blur", 0.0))
+
+    # true motion ----------------------------------------------------------
+    def world_from_ins_true(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Drive plus the motion effects (angular_velocity, acceleration)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        R, p = self.drive.world_from_ins(t)
+        w_mag = float(self.effects.get("angular_velocity", 0.0))
+        a_mag = float(self.effects.get("acceleration", 0.0))
+        if w_mag or a_mag:
+            T = self.camera_true.readout_time_s
+            half = 0.5 * T + EFFECT_MARGIN_S
+            mids = self.t_first_row + 0.5 * T
+            k = np.clip(np.rint((t - mids[0]) * self.preset.frame_rate_hz).astype(int), 0, len(mids) - 1)
+            tau = t - mids[k]
+            b = _bump_window(tau, half)
+            if w_mag:
+                phi = (w_mag * tau * b)[:, None] * self.shake_axes[k]
+                R = R @ so3_exp(phi)
+            if a_mag:
+                dx = a_mag * 0.5 * tau**2 * b
+                p = p + R[:, :, 0] * dx[:, None]
+        return R, p
+
+    def world_from_cam_true(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        R, p = self.world_from_ins_true(t)
+        Ric, tic = self.ins_from_cam_true
+        return compose_rigid(R, p, Ric[None], tic[None])
+
+    def cam_from_world_true(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return invert_rigid(*self.world_from_cam_true(t))
+
+    # declared INS ---------------------------------------------------------
+    def ins_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """INS rows as written: times (with clock offset), positions, quaternions (with noise)."""
+        dt = 1.0 / self.preset.ins_rate_hz
+        t = np.round(np.arange(0.0, self.t_end + 0.5 * dt, dt), 9)
+        R, p = self.world_from_ins_true(t)
+        sig = float(self.effects.get("ins_noise", 0.0))
+        if sig > 0:
+            rng = _rng(self.seed, STREAM["ins_noise"])
+            rho = np.exp(-dt / INS_NOISE_TAU_S)
+            e = np.empty((len(t), 6))
+            e[0] = rng.normal(size=6)
+            innov = rng.normal(size=(len(t), 6)) * np.sqrt(1 - rho**2)
+            for i in range(1, len(t)):
+                e[i] = rho * e[i - 1] + innov[i]
+            p = p + sig * e[:, :3]
+            R = R @ so3_exp(sig * INS_ROT_PER_M * e[:, 3:])
+        t_written = t + float(self.effects.get("ins_time_offset", 0.0))
+        return t_written, p, rotmat_to_quat(R)
+
+    # truth ----------------------------------------------------------------
+    def truth(self) -> dict[str, Any]:
+        cam = self.camera_true
+        N = cam.n_scanlines
+        s = cam.scanline_times()
+        F = len(self.frame_ids)
+        Rs = np.empty((F, N, 3, 3))
+        ts = np.empty((F, N, 3))
+        for i, t0 in enumerate(self.t_first_row):
+            Rs[i], ts[i] = self.cam_from_world_true(t0 + s)
+        dt = 1.0 / self.preset.ins_rate_hz
+        t_ins = np.round(np.arange(0.0, self.t_end + 0.5 * dt, dt), 9)
+        R, p = self.world_from_ins_true(t_ins)
+        meta = {
+            "format": "rspose-truth/1",
+            "preset": self.preset.name,
+            "seed": self.seed,
+            "effects": self.effects,
+            "camera_true": cam.to_dict(),
+            "camera_declared": self.camera_declared.to_dict(),
+            "cam_from_ins_true": _rigid_dict(self.cam_from_ins_true),
+            "cam_from_ins_declared": _rigid_dict(self.cam_from_ins_declared),
+            "exposure_s": self.exposure_s,
+            "ins_noise": {"position_sigma_m": float(self.effects.get("ins_noise", 0.0)),
+                           "orientation_sigma_rad": float(self.effects.get("ins_noise", 0.0)) * INS_ROT_PER_M,
+                           "correlation_time_s": INS_NOISE_TAU_S},
+            "ins_time_offset_s": float(self.effects.get("ins_time_offset", 0.0)),
+            "scanline_times": "scanline j (0-based, along the TRUE readout direction) is exposed at "
+                              "t_first_row_s + readout_true * (j + 0.5) / n_scanlines",
+            "quaternions": "scalar-first (qw, qx, qy, qz)",
+        }
+        return {
+            "meta_json": np.array(json.dumps(meta, sort_keys=True)),
+            "frame_ids": self.frame_ids,
+            "t_first_row_s": self.t_first_row,
+            "scanline_s": s,
+            "cam_from_world_R": Rs,
+            "cam_from_world_t": ts,
+            "ins_true_t_s": t_ins,
+            "ins_true_position": p,
+            "ins_true_quat": rotmat_to_quat(R),
+        }
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _rigid_dict(Rt) -> dict[str, list[float]]:
+    R, t = Rt
+    return {"q_wxyz": [float(x) for x in rotmat_to_quat(R)], "t": [float(x) for x in t]}
+
+
+def load_truth(path: str | Path) -> dict[str, Any]:
+    """Read a ``--truth-out`` file: arrays plus ``meta`` (dict)."""
+    with np.load(path, allow_pickle=False) as z:
+        out = {k: z[k] for k in z.files}
+    out["meta"] = json.loads(str(out.pop("meta_json")))
+    return out
+
+
+# ------------------------------------------------------------------ rendering
+_WORLD: World | None = None
+
+
+def render_image(world: World, k: int) -> np.ndarray:
+    """Grey uint8 image of frame index ``k``."""
+    P = world.preset
+    t0 = float(world.t_first_row[k])
+    fb = render_frame(world.scene, world.camera_true, lambda s: world.world_from_cam_true(t0 + s),
+                      edge_aa=P.render.edge_aa, exposure_s=world.exposure_s, blur_samples=P.render.blur_samples)
+    extra = float(world.effects.get("image_noise", 0.0))
+    return expose(fb.value, P.sensor, _rng(world.seed, STREAM["noise"], k), extra,
+                  _rng(world.seed, STREAM["extra_noise"], k))
+
+
+def _render_to_file(k: int, path: str) -> tuple[int, float]:
+    t = time.perf_counter()
+    img = render_image(_WORLD, k)
+    tmp = path + ".tmp.png"
+    cv2.imwrite(tmp, img, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    os.replace(tmp, path)
+    return k, time.perf_counter() - t
+
+
+def config_hash(preset: Preset, seed: int, effects: dict) -> str:
+    blob = json.dumps({"preset": preset.to_dict(), "seed": seed, "effects": effects, "v": 1}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def image_name(frame_id: int) -> str:
+    return f"{frame_id:06d}.png"
+
+
+def generate(preset: Preset, out: str | Path, seed: int | None = None, effects: dict | None = None,
+             truth_out: str | Path | None = None, workers: int | None = None, force: bool = False,
+             progress: bool = True, log=print) -> Path:
+    """Render the dataset folder ``out`` (see module docstring). Returns ``out``."""
+    global _WORLD
+    from tqdm import tqdm
+
+    out = Path(out).resolve()
+    effects = dict(effects or {})
+    seed = preset.seed if seed is None else int(seed)
+    if truth_out is not None:
+        tp = Path(truth_out).resolve()
+        if tp == out or out in tp.parents:
+            raise ValueError(f"--truth-out {tp} must be outside the dataset folder {out}")
+    state_file = out.parent / f"{out.name}.render-state.json"
+    key = config_hash(preset, seed, effects)
+    resume = False
+    if out.exists() and any(out.iterdir()):
+        state = json.loads(state_file.read_text()) if state_file.is_file() else {}
+        if state.get("config") == key:
+            resume = True
+        elif force or state:
+            shutil.rmtree(out)
+        else:
+            raise FileExistsError(f"{out} exists and was not made by this configuration; use --force to overwrite")
+    (out / "images").mkdir(parents=True, exist_ok=True)
+    state_file.write_text(json.dumps({"config": key, "complete": False}))
+
+    t_setup = time.perf_counter()
+    world = World(preset, seed, effects)
+    _WORLD = world
+    names = [image_name(int(f)) for f in world.frame_ids]
+    todo = [k for k, n in enumerate(names) if not (resume and (out / "images" / n).is_file())]
+    log(f"[make_dataset] {preset.name}: {len(names)} frames {world.camera_true.width}x{world.camera_true.height}, "
+        f"route {world.drive.sig[-1]:.0f} m planned, {len(world.scene.prims)} primitives, setup "
+        f"{time.perf_counter() - t_setup:.1f} s; {len(names) - len(todo)} frames already done")
+    for f in out.glob("images/*.tmp.png"):
+        f.unlink()
+    nw = max(1, int(workers if workers is not None else preset.render.workers))
+    times: list[float] = []
+    if todo:
+        _warm_up(world)
+        bar = tqdm(total=len(todo), desc=f"render {preset.name}", unit="frame", disable=not progress)
+        if nw == 1:
+            for k in todo:
+                _, dt = _render_to_file(k, str(out / "images" / names[k]))
+                times.append(dt)
+                bar.write(f"frame {k:4d}: {dt:.2f} s")
+                bar.update()
+        else:
+            with ProcessPoolExecutor(nw, mp_context=mp.get_context("fork")) as ex:
+                futs = [ex.submit(_render_to_file, k, str(out / "images" / names[k])) for k in todo]
+                for fu in as_completed(futs):
+                    k, dt = fu.result()
+                    times.append(dt)
+                    bar.write(f"frame {k:4d}: {dt:.2f} s")
+                    bar.update()
+        bar.close()
+        log(f"[make_dataset] per-frame render time: mean {np.mean(times):.2f} s, max {np.max(times):.2f} s "
+            f"({nw} worker{'s' if nw > 1 else ''})")
+
+    t_ins, p_ins, q_ins = world.ins_rows()
+    write_metadata(out, preset.name, world.camera_declared, world.cam_from_ins_declared, world.frame_ids, names,
+                   world.t_first_row, t_ins, p_ins, q_ins, license=preset.license)
+    if truth_out is not None:
+        Path(truth_out).parent.mkdir(parents=True, exist_ok=True)
+        with open(truth_out, "wb") as fh:
+            np.savez_compressed(fh, **world.truth())
+    state_file.write_text(json.dumps({"config": key, "complete": True}))
+    _WORLD = None
+    return out
+
+
+def _warm_up(world: World) -> None:
+    """Compile the kernels in this process (before forking workers)."""
+    cam = RollingShutterCamera.create("SIMPLE_RADIAL", 8, 8, [8.0, 4.0, 4.0, 0.0], 0.01)
+    t0 = float(world.t_first_row[0])
+    render_frame(world.scene, cam, lambda s: world.world_from_cam_true(t0 + s))
