@@ -1,0 +1,121 @@
+"""Synthetic study (issue 3): the accuracy limit against Monte Carlo, and `make synthetic-quick` end to end."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rspose.geometry import so3_log
+from rspose.metrics import rspose_errors
+from rspose.model import RSPose
+from rspose.geometry import so3_exp
+from rspose.refine import refine_rs
+from rspose.simulate import make_correspondences, paper_camera
+from rspose.study import METHODS
+from rspose.study.config import load_config
+from rspose.study.crb import bound_errors, crb_covariance, fisher_information, perturb
+from rspose.study.protocol import sweep_points
+
+ROOT = Path(__file__).resolve().parents[1]
+FOCAL = 1000.0
+
+
+def _noise_only_problem(seed=3, n=300, speed=6.9, w=0.8):
+    """Exact RS correspondences (times of the true pixels) of a paper-like pose."""
+    rng = np.random.default_rng(seed)
+    cam = paper_camera("top_to_bottom")
+    u = rng.standard_normal(3)
+    gt = RSPose(so3_exp(rng.uniform(-0.01, 0.01, 3)), rng.uniform(0, 1, 3), [speed, 0, 0], w * u / np.linalg.norm(u))
+    c = make_correspondences(rng, cam, gt, n, depth=(10, 30))
+    return rng, cam, gt, c
+
+
+def test_crb_matches_refinement_covariance_and_medians():
+    """200 noise-only trials: the refinement's parameter errors are N(0, CRB) within sampling error."""
+    sigma = 0.5
+    rng, cam, gt, c = _noise_only_problem()
+    cov = crb_covariance(gt, c.x, c.X, c.s, FOCAL, sigma)
+    L = np.linalg.cholesky(cov)
+    scan_s = cam.scanline_times()
+    n_trials = 200
+    z, errs = np.empty((n_trials, 12)), np.empty((n_trials, 2))
+    for k in range(n_trials):
+        x = cam.undistort(c.xy + rng.normal(scale=sigma, size=c.xy.shape))  # noise on the pixels only
+        ref = refine_rs(gt, x, c.X, c.s, focal_px=FOCAL)
+        assert ref.success
+        p = ref.pose
+        dp = np.r_[so3_log(p.R @ gt.R.T), p.t - gt.t, p.v - gt.v, p.w - gt.w]
+        z[k] = np.linalg.solve(L, dp)
+        errs[k] = rspose_errors(p, gt, scan_s)
+    # Whitened errors: E|z|^2 = 12, sd of the mean sqrt(24 / 200) = 0.35.
+    m2 = float(np.mean(np.sum(z**2, axis=1)))
+    assert abs(m2 - 12.0) < 4 * np.sqrt(24 / n_trials), m2
+    # Whitened covariance ~ I: eigenvalues inside the Marchenko-Pastur edges (0.57, 1.55) with margin.
+    ev = np.linalg.eigvalsh(z.T @ z / n_trials)
+    assert ev.min() > 0.4 and ev.max() < 1.8, ev
+    # Error medians (Eq. 10/11) of the refinement vs the bound's expected medians.
+    b = bound_errors(np.random.default_rng(1), gt, cov, scan_s, n_draws=2000)
+    ratio = np.median(errs, axis=0) / np.median(b, axis=0)
+    assert np.all((ratio > 0.75) & (ratio < 1.33)), ratio
+    # Sane magnitudes for 0.5 px, 300 points at 20 m: ~1e-4 rad and a few mm.
+    assert 1e-5 < np.median(b[:, 0]) < 1e-3 and 1e-4 < np.median(b[:, 1]) < 5e-2, np.median(b, axis=0)
+
+
+def test_crb_scaling_and_zero_noise():
+    _, cam, gt, c = _noise_only_problem(n=100)
+    c1 = crb_covariance(gt, c.x, c.X, c.s, FOCAL, 1.0)
+    c2 = crb_covariance(gt, c.x, c.X, c.s, FOCAL, 2.0)
+    np.testing.assert_allclose(c2, 4 * c1, rtol=1e-9)  # CRB ~ sigma^2
+    assert not np.any(crb_covariance(gt, c.x, c.X, c.s, FOCAL, 0.0))
+    assert np.all(bound_errors(np.random.default_rng(0), gt, np.zeros((12, 12)), cam.scanline_times()) == 0)
+    with pytest.raises(ValueError):
+        fisher_information(gt, c.x, c.X, c.s, FOCAL, 0.0)
+    p = perturb(gt, np.r_[1e-3, 0, 0, np.zeros(9)])
+    np.testing.assert_allclose(so3_log(p.R @ gt.R.T), [1e-3, 0, 0], atol=1e-12)
+
+
+def test_synthetic_quick_outputs(tmp_path):
+    """`make synthetic-quick` (the script with --quick): outputs exist, are well formed, 0 px noise is exact."""
+    out = tmp_path / "synthetic"
+    env = {**os.environ, "NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR", str(ROOT / "build" / "numba_cache"))}
+    proc = subprocess.run([sys.executable, "scripts/synthetic_study.py", "--quick", "--workers", "2", "--no-progress",
+                           "--out", str(out)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "total time" in proc.stdout and "Time per trial per method" in proc.stdout
+    for fig in ("fig3", "fig4", "fig5"):
+        assert (out / f"{fig}.pdf").read_bytes()[:4] == b"%PDF"
+        assert (out / f"{fig}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    cfg = load_config(ROOT / "configs" / "synthetic.yaml", quick=True)
+    n_points = len(sweep_points(cfg))
+
+    trials = pd.read_csv(out / "trials.csv")
+    for col in ("figure", "setting", "sweep_value", "method", "seed", "rot_err_rad", "trans_err_m", "n_inliers",
+                "runtime_s"):
+        assert col in trials.columns
+    per_method = trials[trials["method"].isin(METHODS)].groupby("method").size()
+    assert set(per_method.index) == set(METHODS) and (per_method == n_points * cfg["trials"]).all()
+    assert (trials["runtime_s"] >= 0).all() and trials["seed"].nunique() == n_points * cfg["trials"]
+
+    summary = pd.read_csv(out / "summary.csv")
+    assert len(summary) == n_points * len(METHODS)
+    assert {"median_rot_err_rad", "median_trans_err_m", "median_inliers", "bound_rot_rad", "bound_trans_m"} <= set(
+        summary.columns)
+    noisy = summary["sweep_param"].ne("noise_px") | (summary["sweep_value"] > 0)
+    assert (summary.loc[noisy, ["bound_rot_rad", "bound_trans_m"]] > 0).all().all()
+    assert (summary.loc[~noisy, ["bound_rot_rad", "bound_trans_m"]] == 0).all().all()
+    # The noise-free limit (Fig. 4 at 0 px, w = 0): the RS methods are exact.
+    exact = summary[~noisy & summary["method"].isin(["rs", "rs_refined"])]
+    assert len(exact) == 2 * len(cfg["protocol"]["settings"])
+    assert (exact[["median_rot_err_rad", "median_trans_err_m"]] < 1e-8).all().all(), exact
+    # ... and with noise they are not (the test could not pass on constant zeros).
+    half_px = summary[(summary["figure"] == "fig4") & (summary["sweep_value"] == 0.5) & (summary["method"] == "rs")]
+    assert (half_px["median_rot_err_rad"] > 1e-6).all()
+
+    claims = pd.read_csv(out / "claims.csv")
+    assert list(claims.columns) == ["claim", "status", "evidence"]
+    assert len(claims) == 4 * len(cfg["protocol"]["settings"])
+    assert set(claims["status"]) <= {"PASS", "FAIL", "N/A"} and claims["evidence"].str.len().min() > 10
