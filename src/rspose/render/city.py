@@ -18,7 +18,7 @@ import numpy as np
 
 from . import layout as L
 from .scene import Scene, material
-from .textures import FACADE_PHOTOS, GROUND_PHOTOS, SIGN_PHOTOS, TextureBank, default_bank
+from .textures import FACADE_PHOTOS, SIGN_PHOTOS, TextureBank, default_bank
 
 
 @dataclass
@@ -74,7 +74,22 @@ def _surface_material(rng, bank: TextureBank, names, bright, contrast, scale) ->
     )
 
 
+_CACHE: dict[tuple, Scene] = {}
+
+
 def build_city(seed: int, params: CityParams | None = None, bank: TextureBank | None = None) -> Scene:
+    """The city for ``seed`` (memoised per process when the default texture bank is used)."""
+    key = (int(seed), tuple(sorted(vars(params or CityParams()).items())))
+    if bank is None and key in _CACHE:
+        return _CACHE[key]
+    scene = _build_city(seed, params, bank)
+    if bank is None:
+        _CACHE.clear()
+        _CACHE[key] = scene
+    return scene
+
+
+def _build_city(seed: int, params: CityParams | None, bank: TextureBank | None) -> Scene:
     p = params or CityParams()
     bank = bank or default_bank()
     rng = np.random.default_rng(seed)

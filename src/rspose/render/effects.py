@@ -1,7 +1,8 @@
 """The effects catalogue: unmodelled effects the renderer can inject, each off unless asked.
 
 ``--effect NAME=MAGNITUDE`` (repeatable). The dataset folder only ever declares
-the *nominal* values; the true ones go to ``--truth-out``. Three groups:
+the *nominal* values (those of the preset, as a real calibration would); the
+effects change the *true* values, which go to ``--truth-out`` only. Groups:
 
 Motion (true motion of the car, recorded by the INS, so the ground truth has
 it; they violate the constant-velocity model of the paper):
@@ -22,9 +23,10 @@ Calibration (declared value differs from the true one):
 * ``focal_error`` relative: declared focal length = true * (1 + M).
 * ``lever_arm`` m: declared ``cam_from_ins`` translation = true + M u (u a seeded random unit vector).
 * ``boresight`` rad: declared ``cam_from_ins`` rotation = exp(M [a]) * true (a seeded random unit axis).
-* ``rs_direction``: declared readout direction wrong: 1 = the opposite direction
-  (top_to_bottom <-> bottom_to_top), 2 = the other axis (top_to_bottom ->
-  left_to_right); a direction name sets the declared direction directly.
+* ``rs_direction``: the declared readout direction is wrong: the sensor truly
+  reads 1 = the opposite way (top_to_bottom <-> bottom_to_top), 2 = along the
+  other axis (top_to_bottom -> left_to_right); a direction name sets the true
+  direction directly.
 
 Ground-truth and sensor errors:
 
@@ -110,9 +112,10 @@ def parse_effects(items: list[str] | None) -> dict[str, float | str]:
     return out
 
 
-def declared_direction(true_direction: str, effect: float | str | None) -> str:
+def true_direction(declared: str, effect: float | str | None) -> str:
+    """The sensor's true readout direction when the declared one is ``declared``."""
     if effect is None or effect == 0.0:
-        return true_direction
+        return declared
     if isinstance(effect, str):
         return effect
-    return OPPOSITE[true_direction] if effect == 1.0 else OTHER_AXIS[true_direction]
+    return OPPOSITE[declared] if effect == 1.0 else OTHER_AXIS[declared]

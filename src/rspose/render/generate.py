@@ -37,7 +37,7 @@ from ..camera import RollingShutterCamera
 from ..dataset.writer import write_metadata
 from ..geometry import compose_rigid, invert_rigid, rotmat_to_quat, so3_exp
 from .city import CityParams, build_city
-from .effects import declared_direction, parse_effects
+from .effects import parse_effects, true_direction
 from .raster import render_frame
 from .rig import cam_from_ins, make_camera
 from .sensor import SensorParams, expose
@@ -176,28 +176,30 @@ class World:
         self.frame_ids = np.arange(n)
         self.t_first_row = P.first_frame_s + self.frame_ids / P.frame_rate_hz
 
-        # cameras
+        # cameras: the dataset declares the nominal (preset) calibration; the effects move the truth
         c = P.camera
         eff = effects
-        readout_true = c.readout_time_s * (1 + float(eff.get("readout_time_error", 0.0)))
+        self.camera_declared = make_camera(c.width, c.height, c.hfov_deg, c.k1, c.readout_time_s, c.direction)
+        f_nom = float(self.camera_declared.camera.params[0])
+        f_true = f_nom / (1 + float(eff.get("focal_error", 0.0)))  # declared = true * (1 + M)
         k1_true = c.k1 + float(eff.get("lens_distortion", 0.0))
-        self.camera_true = make_camera(c.width, c.height, c.hfov_deg, k1_true, readout_true, c.direction)
-        f_true = float(self.camera_true.camera.params[0])
-        f_decl = f_true * (1 + float(eff.get("focal_error", 0.0)))
-        self.camera_declared = RollingShutterCamera.create(
-            "SIMPLE_RADIAL", c.width, c.height, [f_decl, c.width / 2, c.height / 2, c.k1],
-            c.readout_time_s, declared_direction(c.direction, eff.get("rs_direction")))
-        # rig
+        readout_true = c.readout_time_s * (1 + float(eff.get("readout_time_error", 0.0)))
+        dir_true = true_direction(c.direction, eff.get("rs_direction"))
+        self.camera_true = RollingShutterCamera.create(
+            "SIMPLE_RADIAL", c.width, c.height, [f_true, c.width / 2, c.height / 2, k1_true], readout_true, dir_true)
+        # rig: declared = nominal; true = nominal corrected by the (unknown) errors
         r = P.rig
-        self.cam_from_ins_true = cam_from_ins(r.yaw_deg, r.pitch_deg, r.roll_deg, r.position_in_ins)
+        self.cam_from_ins_declared = cam_from_ins(r.yaw_deg, r.pitch_deg, r.roll_deg, r.position_in_ins)
         erng = _rng(seed, STREAM["effects"])
         lever_dir = _unit(erng.normal(size=3))
         bore_axis = _unit(erng.normal(size=3))
         self.shake_axes = np.array([_unit(v) for v in erng.normal(size=(n, 3))])
-        R, t = self.cam_from_ins_true
-        t_decl = t + float(eff.get("lever_arm", 0.0)) * lever_dir
-        R_decl = so3_exp(float(eff.get("boresight", 0.0)) * bore_axis) @ R
-        self.cam_from_ins_declared = (R_decl, t_decl)
+        self.lever_dir, self.bore_axis = lever_dir, bore_axis
+        R, t = self.cam_from_ins_declared
+        # declared t = true t + M u ; declared R = exp(M [a]) true R
+        t_true = t - float(eff.get("lever_arm", 0.0)) * lever_dir
+        R_true = so3_exp(-float(eff.get("boresight", 0.0)) * bore_axis) @ R
+        self.cam_from_ins_true = (R_true, t_true)
         self.ins_from_cam_true = invert_rigid(*self.cam_from_ins_true)
         self.exposure_s = float(eff.get("motion_blur", 0.0))
 
@@ -278,6 +280,8 @@ class World:
                            "orientation_sigma_rad": float(self.effects.get("ins_noise", 0.0)) * INS_ROT_PER_M,
                            "correlation_time_s": INS_NOISE_TAU_S},
             "ins_time_offset_s": float(self.effects.get("ins_time_offset", 0.0)),
+            "lever_arm_direction": [float(x) for x in self.lever_dir],
+            "boresight_axis": [float(x) for x in self.bore_axis],
             "scanline_times": "scanline j (0-based, along the TRUE readout direction) is exposed at "
                               "t_first_row_s + readout_true * (j + 0.5) / n_scanlines",
             "quaternions": "scalar-first (qw, qx, qy, qz)",
@@ -327,13 +331,14 @@ def render_image(world: World, k: int) -> np.ndarray:
                   _rng(world.seed, STREAM["extra_noise"], k))
 
 
-def _render_to_file(k: int, path: str) -> tuple[int, float]:
-    t = time.perf_counter()
+def _render_to_file(k: int, path: str) -> tuple[int, float, float]:
+    """Render frame index ``k`` to ``path`` atomically; returns (k, wall s, CPU s of this process)."""
+    t, c = time.perf_counter(), time.process_time()
     img = render_image(_WORLD, k)
     tmp = path + ".tmp.png"
     cv2.imwrite(tmp, img, [cv2.IMWRITE_PNG_COMPRESSION, 3])
     os.replace(tmp, path)
-    return k, time.perf_counter() - t
+    return k, time.perf_counter() - t, time.process_time() - c
 
 
 def config_hash(preset: Preset, seed: int, effects: dict) -> str:
@@ -385,26 +390,29 @@ def generate(preset: Preset, out: str | Path, seed: int | None = None, effects: 
         f.unlink()
     nw = max(1, int(workers if workers is not None else preset.render.workers))
     times: list[float] = []
+    cpu: list[float] = []
     if todo:
         _warm_up(world)
         bar = tqdm(total=len(todo), desc=f"render {preset.name}", unit="frame", disable=not progress)
         if nw == 1:
             for k in todo:
-                _, dt = _render_to_file(k, str(out / "images" / names[k]))
+                _, dt, dc = _render_to_file(k, str(out / "images" / names[k]))
                 times.append(dt)
-                bar.write(f"frame {k:4d}: {dt:.2f} s")
+                cpu.append(dc)
+                bar.write(f"frame {k:4d}: {dt:.2f} s ({dc:.2f} s CPU)")
                 bar.update()
         else:
             with ProcessPoolExecutor(nw, mp_context=mp.get_context("fork")) as ex:
                 futs = [ex.submit(_render_to_file, k, str(out / "images" / names[k])) for k in todo]
                 for fu in as_completed(futs):
-                    k, dt = fu.result()
+                    k, dt, dc = fu.result()
                     times.append(dt)
-                    bar.write(f"frame {k:4d}: {dt:.2f} s")
+                    cpu.append(dc)
+                    bar.write(f"frame {k:4d}: {dt:.2f} s ({dc:.2f} s CPU)")
                     bar.update()
         bar.close()
-        log(f"[make_dataset] per-frame render time: mean {np.mean(times):.2f} s, max {np.max(times):.2f} s "
-            f"({nw} worker{'s' if nw > 1 else ''})")
+        log(f"[make_dataset] per-frame render time: mean {np.mean(times):.2f} s wall, {np.mean(cpu):.2f} s CPU, "
+            f"max {np.max(times):.2f} s wall ({nw} worker{'s' if nw > 1 else ''})")
 
     t_ins, p_ins, q_ins = world.ins_rows()
     write_metadata(out, preset.name, world.camera_declared, world.cam_from_ins_declared, world.frame_ids, names,
