@@ -29,14 +29,14 @@ map:
     min_track_length: 2
 
 match:                     # query (odd) frames against the map; no GT, no temporal neighbours
-  ratio: 0.8
+  ratio: 0.7
   mutual: false
 
 localize:
   methods: [rs, rs_refined, gs_refined]
   min_matches: 20          # paper: fewer than 20 matches -> status too_few_matches
   localizer:               # passed to rspose.localize.localize_frame (its defaults otherwise)
-    threshold_px: 3.0
+    threshold_px: 2.0      # RANSAC inlier threshold, raw pixels
 
 evaluate:
   n_scanlines: 0           # scanlines averaged in Eq. 10/11; 0 = every scanline

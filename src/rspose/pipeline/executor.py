@@ -129,7 +129,7 @@ class DaskExecutor:
         index = {f.key: i for i, f in enumerate(futures)}
         out: list[Outcome | None] = [None] * len(items)
         with _progress(len(items), desc, self.quiet) as bar:
-            for fut in dask_as_completed(futures):
+            for fut in dask_as_completed(futures, loop=self.client.loop):
                 i = index[fut.key]
                 try:
                     out[i] = fut.result()

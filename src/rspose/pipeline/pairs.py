@@ -38,5 +38,5 @@ def select_pairs(
         cand = np.nonzero(ok[i])[0]
         cand = cand[np.argsort(D[i, cand], kind="stable")][:max_pairs_per_frame]
         for j in cand:
-            pairs.add((min(i, j), max(i, j)))
+            pairs.add((int(min(i, j)), int(max(i, j))))
     return sorted(pairs)

@@ -11,8 +11,9 @@ pose — and its undistorted normalised coordinates ``xn_i``.
   (DLT from the summed normal equations) then Gauss-Newton on the normalised
   reprojection error.
 * :func:`triangulate_filtered` also measures the reprojection error in raw
-  pixels (through the camera's distortion), drops observations above
-  ``max_reproj_px`` or behind the camera, re-triangulates once, and keeps a
+  pixels (through the camera's distortion); for every track with an
+  observation above ``max_reproj_px`` or behind the camera it drops the
+  worst observation and re-triangulates (``max_rounds`` times); it keeps a
   point only if *every* remaining observation is within ``max_reproj_px``,
   it has >= ``min_track_length`` observations and a triangulation angle >=
   ``min_angle_deg``.
@@ -105,23 +106,38 @@ def _angles_deg(track, X, R, t, n_tracks):
 def triangulate_filtered(
     track, xn, xy_raw, R, t, camera,
     max_reproj_px: float = 1.0, min_angle_deg: float = 1.0, min_track_length: int = 2,
+    max_rounds: int = 3,
 ) -> Triangulated:
     track = np.asarray(track, dtype=np.int64)
     N = len(track)
     T = int(track.max()) + 1 if N else 0
     if T == 0:
         return Triangulated(np.zeros((0, 3)), np.zeros(0), np.zeros(0, bool), np.zeros(0, int), 0)
+    keep = np.ones(N, bool)
     X = triangulate(track, xn, R, t, T)
-    err, depth = reprojection_px(camera, X[track], R, t, xy_raw)
-    keep = np.isfinite(err) & (err <= max_reproj_px) & (depth > 0)
-    # Second pass with the consistent observations only.
-    cnt = np.bincount(track[keep], minlength=T)
-    keep &= cnt[track] >= min_track_length
-    if keep.any():
+    # Drop the worst observation of every inconsistent track and re-triangulate, a few rounds.
+    for _ in range(max_rounds):
+        err, depth = reprojection_px(camera, X[track], R, t, xy_raw)
+        bad = keep & ~(np.isfinite(err) & (err <= max_reproj_px) & (depth > 0))
+        bad_tracks = np.unique(track[bad])
+        if len(bad_tracks) == 0:
+            break
+        score = np.where(np.isfinite(err) & (depth > 0), err, np.inf)
+        score = np.where(keep, score, -np.inf)  # dropped observations are never the worst
+        order = np.lexsort((score, track))
+        last = np.r_[track[order][1:] != track[order][:-1], True]
+        worst = order[last]  # worst observation of each track
+        worst = worst[np.isin(track[worst], bad_tracks)]
+        keep[worst] = False
+        cnt = np.bincount(track[keep], minlength=T)
+        keep &= cnt[track] >= min_track_length
+        if not keep.any():
+            break
         sub = np.nonzero(keep)[0]
+        redo = np.zeros(T, bool)
+        redo[bad_tracks] = True
         X2 = triangulate(track[sub], xn[sub], R[sub], t[sub], T)
-        has = np.bincount(track[sub], minlength=T) > 0
-        X = np.where(has[:, None], X2, X)
+        X = np.where(redo[:, None], X2, X)
     err, depth = reprojection_px(camera, X[track], R, t, xy_raw)
     ok_obs = keep & np.isfinite(err) & (depth > 0)
     bad_obs = keep & ~(ok_obs & (err <= max_reproj_px))
