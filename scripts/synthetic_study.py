@@ -64,6 +64,21 @@ def print_ratio_table(summary: pd.DataFrame) -> None:
             print(f"    {st:20s} {cells}")
 
 
+def diagnose(cfg: dict, out: Path, n: int) -> int:
+    """Known-w bound at Fig. 3 6 m/s and Fig. 4 1 px; inlier re-selection at Fig. 5 0.55-3.3 rad/s."""
+    from rspose.study.diagnostics import known_w_bound, reselect_refinement
+
+    t0 = time.perf_counter()
+    d = pd.concat([known_w_bound(cfg, "fig3", [6.0], n), known_w_bound(cfg, "fig4", [1.0], n),
+                   reselect_refinement(cfg, [0.55, 1.1, 2.2, 3.3], n)], ignore_index=True)
+    out.mkdir(parents=True, exist_ok=True)
+    d.to_csv(out / "diagnostics.csv", index=False, float_format="%.6g")
+    with pd.option_context("display.width", 200, "display.max_columns", 20):
+        print(d.drop(columns=["diagnostic"]).to_string(index=False))
+    print(f"diagnostics ({n} trials per point) in {time.perf_counter() - t0:.1f} s -> {out / 'diagnostics.csv'}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default="configs/synthetic.yaml")
@@ -75,12 +90,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--allow-partial", action="store_true",
                     help="report from the chunks that exist without running the missing ones")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--diagnose", type=int, default=0, metavar="N",
+                    help="only run the diagnostics (rspose.study.diagnostics) on N trials per point "
+                         "-> <out>/diagnostics.csv")
     args = ap.parse_args(argv)
 
     cfg = load_config(args.config, quick=args.quick)
     if args.trials is not None:
         cfg["trials"] = int(args.trials)
     out = Path(args.out or ("build/synthetic_quick" if args.quick else "reports/synthetic"))
+    if args.diagnose:
+        return diagnose(cfg, out, args.diagnose)
     work = Path(args.work) if args.work else out / "_work"
     out.mkdir(parents=True, exist_ok=True)
     n_points = len(sweep_points(cfg))

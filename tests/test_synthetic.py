@@ -119,3 +119,16 @@ def test_synthetic_quick_outputs(tmp_path):
     assert list(claims.columns) == ["claim", "status", "evidence"]
     assert len(claims) == 4 * len(cfg["protocol"]["settings"])
     assert set(claims["status"]) <= {"PASS", "FAIL", "N/A"} and claims["evidence"].str.len().min() > 10
+
+
+def test_diagnostics_known_w_bound_and_reselection():
+    """w known lowers the limit; re-selecting inliers under the full model removes the Fig. 5 refinement bias."""
+    from rspose.study.diagnostics import known_w_bound, reselect_refinement
+
+    cfg = load_config(ROOT / "configs" / "synthetic.yaml")
+    kb = known_w_bound(cfg, "fig3", [6.0], 3, draws=20)
+    assert len(kb) == 4 and (kb["bound9_rot_rad"] < kb["bound12_rot_rad"]).all()
+    rs = reselect_refinement(cfg, [1.1], 2, settings=["horizontal_sideways"])
+    assert len(rs) == 1
+    r = rs.iloc[0]
+    assert r["reselect_rot_rad"] < 0.3 * r["paper_rot_rad"] and r["reselect_inliers"] > r["ransac_inliers"]

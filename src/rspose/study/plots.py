@@ -61,11 +61,12 @@ def plot_figure(summary: pd.DataFrame, figure: str, out_stem: Path) -> list[Path
                 x, y = dm["sweep_value"].to_numpy(float), dm[col].to_numpy(float)
                 c, mk = STYLE[m]
                 fin = np.isfinite(y)
-                yy = np.where(y < lo, lo, y)
-                ax.plot(x[fin], yy[fin], color=c, marker=mk, ms=4, lw=1.3, label=METHOD_LABELS[m])
+                on = fin & (y >= lo)
+                ax.plot(x[on], y[on], color=c, marker=mk, ms=4, lw=1.3, label=METHOD_LABELS[m])
                 below = fin & (y < lo)
                 if below.any():
-                    ax.plot(x[below], np.full(below.sum(), lo), ls="none", marker="v", ms=7, mfc="none", mec=c)
+                    ax.plot(x[below], np.full(below.sum(), lo), ls="none", marker="v", ms=8, mfc="none", mec=c, mew=1.3,
+                            clip_on=False)
             db = ds[ds["method"] == METHODS[0]].sort_values("sweep_value")
             xb, yb = db["sweep_value"].to_numpy(float), db[bcol].to_numpy(float)
             ok = np.isfinite(yb) & (yb > 0)

@@ -115,8 +115,28 @@ def run_chunks(cfg: dict[str, Any], work_dir: Path, workers: int = 2, progress: 
             "wall_s": time.perf_counter() - t0}
 
 
+def complete_rounds(chunks: list[Chunk]) -> list[Chunk]:
+    """The chunks of the leading blocks that exist for every sweep point (a partial run's usable part)."""
+    by_start: dict[int, list[Chunk]] = {}
+    for c in chunks:
+        by_start.setdefault(c.start, []).append(c)
+    out = []
+    for start in sorted(by_start):
+        if not all(c.path.exists() for c in by_start[start]):
+            break
+        out.extend(by_start[start])
+    return out
+
+
 def collect_trials(chunks: list[Chunk], allow_partial: bool = False) -> pd.DataFrame:
-    """Concatenate the chunk files (only the trials of the plan); missing chunks raise unless ``allow_partial``."""
+    """Concatenate the chunk files (only the trials of the plan).
+
+    Missing chunks raise, unless ``allow_partial``: then only the leading blocks
+    complete for every sweep point are used (:func:`complete_rounds`), so every
+    point has the same number of trials.
+    """
+    if allow_partial:
+        chunks = complete_rounds(chunks)
     frames, missing = [], []
     for c in chunks:
         if not c.path.exists():
