@@ -33,13 +33,17 @@ class CityParams:
     height_max: float = 32.0
     tree_prob: float = 0.6  # probability a street side has trees
     pole_spacing: float = 22.0
+    ground_contrast: float = 0.7  # contrast of the asphalt photograph
+    facade_scale: tuple = (45.0, 160.0)  # texels per metre of the main facade photograph
+    facade_mix: tuple = (0.3, 0.6)  # weight of the second photograph
+    facade_contrast: tuple = (0.9, 1.3)
 
 
 def _photo_ids(bank: TextureBank, names) -> list[int]:
     return [bank.index(f"photo:{n}") for n in names]
 
 
-def _facade_material(rng, bank: TextureBank, height: float) -> np.ndarray:
+def _facade_material(rng, bank: TextureBank, height: float, p: "CityParams") -> np.ndarray:
     photos = _photo_ids(bank, FACADE_PHOTOS)
     noises = bank.ids_with_prefix("noise:")
     a = int(rng.choice(photos))
@@ -51,12 +55,12 @@ def _facade_material(rng, bank: TextureBank, height: float) -> np.ndarray:
     windows = rng.random() < 0.85
     return material(
         L.K_FACADE,
-        tex_a=a, scale_a=rng.uniform(45, 160), off_au=rng.uniform(0, 50), off_av=rng.uniform(0, 50),
+        tex_a=a, scale_a=rng.uniform(p.facade_scale[0], p.facade_scale[1]), off_au=rng.uniform(0, 50), off_av=rng.uniform(0, 50),
         swap_a=float(rng.random() < 0.3),
         tex_b=b, scale_b=rng.uniform(8, 30), off_bu=rng.uniform(0, 50), off_bv=rng.uniform(0, 50),
-        mix_b=rng.uniform(0.15, 0.45),
+        mix_b=rng.uniform(p.facade_mix[0], p.facade_mix[1]),
         noise_tex=int(rng.choice(noises)), noise_scale=rng.uniform(25, 90), noise_amp=rng.uniform(0.15, 0.4),
-        bright=rng.uniform(0.38, 0.68), contrast=rng.uniform(0.55, 0.95),
+        bright=rng.uniform(0.38, 0.68), contrast=rng.uniform(p.facade_contrast[0], p.facade_contrast[1]),
         win_sx=sx if windows else 0.0, win_sy=floor_h, win_w=win_w, win_h=win_h,
         win_z0=rng.uniform(0.8, 1.6) + (floor_h if rng.random() < 0.5 else 0.0),
         win_tex=int(rng.choice(photos)), win_scale=rng.uniform(60, 200), win_bright=rng.uniform(0.25, 0.6),
@@ -135,7 +139,7 @@ def _build_city(seed: int, params: CityParams | None, bank: TextureBank | None) 
                     depth = rng.uniform(10, 18)
                     setback = rng.uniform(0, 4) if rng.random() < 0.6 else 0.0
                     h = rng.uniform(p.height_min, p.height_max)
-                    m = _facade_material(rng, bank, h)
+                    m = _facade_material(rng, bank, h, p)
                     if side == 0:  # south edge, facade faces -y
                         g = [pos, pos + w, by0 + setback, by0 + setback + depth, 0.0, h]
                     elif side == 1:  # north edge, faces +y
@@ -216,4 +220,9 @@ def _build_city(seed: int, params: CityParams | None, bank: TextureBank | None) 
     g[L.G_NOISE_AMP] = 0.25
     g[L.G_DASH], g[L.G_GAP], g[L.G_LINE_HALF], g[L.G_ZEBRA] = 3.0, 3.0, 0.08, 3.0
     g[L.G_ASPH_BRIGHT], g[L.G_WALK_BRIGHT] = 0.42, 0.6
+    g[L.G_ASPH_CONTRAST], g[L.G_WALK_CONTRAST] = p.ground_contrast, 0.9
+    g[L.G_ROT] = rng.uniform(0.3, 1.2)
+    g[L.G_TEX2] = bank.index("photo:moon.png")
+    g[L.G_TEX2_SCALE] = rng.uniform(9.0, 14.0)
+    g[L.G_TEX2_MIX] = 0.35
     return Scene(np.array(prims), np.array(ptype), np.array(pmat), np.array(mats), g, xs, ys, bank)

@@ -19,10 +19,12 @@ def sift(img: np.ndarray, max_features: int = 40000) -> tuple[np.ndarray, np.nda
         opts.num_threads = 1
         opts.max_image_size = 100000
         opts.sift.max_num_features = max_features
-        ex = pycolmap.Sift(opts, device=pycolmap.Device.cpu)
+        ex = pycolmap.FeatureExtractor.create(opts, device=pycolmap.Device.cpu)
         _SIFT[max_features] = ex
-    kp, desc = ex.extract(np.ascontiguousarray(img, dtype=np.uint8))
-    return np.asarray(kp, dtype=np.float32), np.asarray(desc, dtype=np.float32)
+    kp, desc = ex.extract_from_uint8_array(np.ascontiguousarray(img, dtype=np.uint8))
+    K = np.asarray(pycolmap.keypoints_to_matrix(kp), dtype=np.float32).reshape(-1, 4)
+    D = np.asarray(desc.data, dtype=np.float32).reshape(-1, 128)
+    return K, D
 
 
 def mutual_ratio_matches(d1: np.ndarray, d2: np.ndarray, ratio: float = 0.8) -> np.ndarray:

@@ -369,12 +369,13 @@ def generate(preset: Preset, out: str | Path, seed: int | None = None, effects: 
     resume = False
     if out.exists() and any(out.iterdir()):
         state = json.loads(state_file.read_text()) if state_file.is_file() else {}
-        if state.get("config") == key:
+        if state.get("config") == key and not force:
             resume = True
-        elif force or state:
+        elif force:
             shutil.rmtree(out)
         else:
-            raise FileExistsError(f"{out} exists and was not made by this configuration; use --force to overwrite")
+            raise FileExistsError(f"{out} exists and was not made by this configuration (preset, seed, effects); "
+                                  "use --force to overwrite")
     (out / "images").mkdir(parents=True, exist_ok=True)
     state_file.write_text(json.dumps({"config": key, "complete": False}))
 

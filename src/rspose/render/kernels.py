@@ -23,7 +23,7 @@ from numba import njit
 
 from .layout import (
     BOX, BRIGHT, CHECK_NU, CHECK_NV, CHECK_SIZE, CHECK_U0, CHECK_V0, CONTRAST, CYLINDER, FRAME_W,
-    G_ASPH_BRIGHT, G_ASPH_SCALE, G_ASPH_TEX, G_DASH, G_ENABLED, G_GAP, G_LINE_HALF, G_NOISE_AMP,
+    G_ASPH_BRIGHT, G_ASPH_CONTRAST, G_ASPH_SCALE, G_ROT, G_TEX2, G_TEX2_MIX, G_TEX2_SCALE, G_WALK_CONTRAST, G_ASPH_TEX, G_DASH, G_ENABLED, G_GAP, G_LINE_HALF, G_NOISE_AMP,
     G_NOISE_SCALE, G_NOISE_TEX, G_ROAD_HALF, G_WALK, G_WALK_BRIGHT, G_WALK_SCALE, G_WALK_TEX, G_ZEBRA,
     GROUND, K_CHECKER, K_FACADE, K_FOLIAGE, K_SIGN, KIND, MIX_B, NOISE_AMP, NOISE_SCALE, NOISE_TEX,
     OFF_AU, OFF_AV, OFF_BU, OFF_BV, SCALE_A, SCALE_B, SKY, SPHERE, SWAP_A, T_FAR, TEX_A, TEX_B,
@@ -193,14 +193,21 @@ def _shade_ground(x, y, fp, g, xs, ys, data, info, nlev):
     road = _interval_cov(dmin, -1e9, rh, fp)
     curb = _interval_cov(dmin, rh, rh + 0.25, fp)
     na = tex_sample(data, info, nlev, int(g[G_NOISE_TEX]), x * g[G_NOISE_SCALE], y * g[G_NOISE_SCALE], fp * g[G_NOISE_SCALE])
+    cr = math.cos(g[G_ROT])
+    sr = math.sin(g[G_ROT])
+    ru = cr * x - sr * y
+    rv = sr * x + cr * y
+    # a second photograph at an incommensurate scale breaks the repetition of the first
+    t2 = tex_sample(data, info, nlev, int(g[G_TEX2]), rv * g[G_TEX2_SCALE], ru * g[G_TEX2_SCALE], fp * g[G_TEX2_SCALE])
+    mod = 1.0 - g[G_TEX2_MIX] + 2.0 * g[G_TEX2_MIX] * t2
     asph = 0.0
     walk = 0.0
     if road > 0.0:
-        asph = tex_sample(data, info, nlev, int(g[G_ASPH_TEX]), x * g[G_ASPH_SCALE], y * g[G_ASPH_SCALE], fp * g[G_ASPH_SCALE])
-        asph = g[G_ASPH_BRIGHT] * (0.55 + 0.6 * asph) + g[G_NOISE_AMP] * (na - 0.5)
+        asph = tex_sample(data, info, nlev, int(g[G_ASPH_TEX]), ru * g[G_ASPH_SCALE], rv * g[G_ASPH_SCALE], fp * g[G_ASPH_SCALE])
+        asph = g[G_ASPH_BRIGHT] * (1.0 + g[G_ASPH_CONTRAST] * (asph - 0.5)) * mod + g[G_NOISE_AMP] * (na - 0.5)
     if road < 1.0:
         walk = tex_sample(data, info, nlev, int(g[G_WALK_TEX]), y * g[G_WALK_SCALE], x * g[G_WALK_SCALE], fp * g[G_WALK_SCALE])
-        walk = g[G_WALK_BRIGHT] * (0.6 + 0.5 * walk) + g[G_NOISE_AMP] * (na - 0.5)
+        walk = g[G_WALK_BRIGHT] * (1.0 + g[G_WALK_CONTRAST] * (walk - 0.5)) * mod + g[G_NOISE_AMP] * (na - 0.5)
     # markings: dashed centre lines outside intersections, zebra crossings next to them
     lh = g[G_LINE_HALF]
     mark = 0.0

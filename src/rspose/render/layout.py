@@ -29,7 +29,9 @@ N_MAT = 32
 G_ENABLED, G_ROAD_HALF, G_WALK, G_ASPH_TEX, G_ASPH_SCALE, G_WALK_TEX, G_WALK_SCALE = range(7)
 G_NOISE_TEX, G_NOISE_SCALE, G_NOISE_AMP, G_DASH, G_GAP, G_LINE_HALF, G_ZEBRA = range(7, 14)
 G_ASPH_BRIGHT, G_WALK_BRIGHT = 14, 15
-N_GROUND = 16
+G_ASPH_CONTRAST, G_WALK_CONTRAST, G_ROT = 16, 17, 18  # texture contrast; texture-coordinate rotation (rad)
+G_TEX2, G_TEX2_SCALE, G_TEX2_MIX = 19, 20, 21  # second photo modulating asphalt and sidewalk
+N_GROUND = 22
 
 SKY = -2
 GROUND = -1
