@@ -1,0 +1,11 @@
+# Sim-to-real diagnosis (make diagnose). See src/rspose/diagnosis/diagnose.py for the method.
+nominal_noise_px: 0.5          # keypoint noise of the twin (a property of the detector on clean images)
+image_noise_px_per_grey: 0.05  # keypoint noise added per grey level of sensor noise (detector constant)
+motion_window_s: 0.1           # the twin's constant-velocity motion: INS rates over +-window around mid-readout
+loss_scale_px: 1.0             # Cauchy scale of the consistency fit
+n_twin_seeds: 3                # twin runs of the nominal world (noise floor = their spread)
+z_threshold: 3.0               # a stage has a gap when distance / floor >= this
+min_explained: 0.5             # an effect must explain >= this share of the gap to be the verdict
+ambiguity_margin: 0.15         # effects within this share of the best are candidates for 'ambiguous'
+ambiguity_correlation: 0.7
+seed: 0

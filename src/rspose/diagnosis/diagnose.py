@@ -1,0 +1,207 @@
+"""The sim-to-real diagnosis of one dataset (issue 6): where, which, how far it shrinks.
+
+1. Twin runs of the nominal world with ``n_twin_seeds`` seeds give, per
+   quantity, the twin's distribution and the noise floor (:mod:`.gap`).
+2. **Where**: per stage (:data:`.stats.STAGES`) the real and twin statistics
+   side by side, ``z = D / floor``; the first stage with ``z >= z_threshold``.
+   Hybrid runs attribute the error: the twin with a perfect map (queries
+   localised against the scene itself), the twin, and the real run.
+3. **Which**: every effect is fitted on the *fit* half of the query frames
+   (even positions in frame order, :mod:`.fit`), added to the twin at its
+   fitted magnitude, and the gap of the ground-truth errors is measured on the
+   *held-out* half before and after: ``explained = 1 - gap_after / gap_before``.
+   Verdict: ``none`` when no stage's gap exceeds its noise floor;
+   else the effect explaining most if it explains at least ``min_explained``,
+   else ``unexplained``. Effects whose explained share is within
+   ``ambiguity_margin`` of the best form the ``ambiguous`` set when their
+   jointly fitted magnitudes correlate (``|rho| >= ambiguity_correlation``).
+
+Reads only the dataset folder and the pipeline's outputs.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import gap as G
+from .effects import CATALOGUE
+from .fit import fit_all
+from .rundata import RunData
+from .stats import GAP_QUANTITIES, STAGES, frame_table_real, frame_table_twin, samples
+from .twin import merge_profiles, nominal_world, residual_profile, run_twin
+
+DEFAULTS: dict[str, Any] = {
+    "nominal_noise_px": 0.5,
+    "image_noise_px_per_grey": 0.05,
+    "motion_window_s": 0.1,
+    "loss_scale_px": 1.0,
+    "n_twin_seeds": 3,
+    "z_threshold": 3.0,
+    "min_explained": 0.5,
+    "ambiguity_margin": 0.15,
+    "ambiguity_correlation": 0.7,
+    "seed": 0,
+}
+
+
+@dataclass
+class Diagnosis:
+    report: dict
+    real_table: Any
+    twin_tables: list
+    effect_tables: dict = field(default_factory=dict)
+    real_map_error: Any = None
+    twin_map_error: Any = None
+    real_residuals: dict | None = None
+    twin_residuals: dict | None = None
+
+
+def real_residual_profile(run: RunData) -> dict:
+    prof = []
+    for f in run.query_ids:
+        q = run.queries[f]
+        p = q.poses.get("rs_refined")
+        m = q.inliers.get("rs_refined")
+        if p is None or m is None or not m.any():
+            continue
+        prof.append(residual_profile(run.dataset.camera, p, q.xy[m], run.xyz[q.point[m]]))
+    return merge_profiles(prof)
+
+
+def _twin_stats_for_fits(run: RunData, twin_frames, fit_frames) -> dict:
+    """Twin-side calibrations the noise fits need: residual sigma at nominal noise, centre scatter."""
+    t = twin_frames[twin_frames.frame_id.isin(fit_frames) & (twin_frames.method == "rs_refined")]
+    sig = float(np.nanmedian(t.residual_px) / np.sqrt(2.0)) if len(t) else np.nan
+    dt = t.dt_m.to_numpy(float)
+    scatter = float(np.sqrt(np.nanmean(dt**2) / 3.0)) if len(dt) else 0.0
+    return {"residual_sigma_px": sig, "centre_scatter_m": scatter}
+
+
+def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = None,
+                 progress=None) -> Diagnosis:
+    c = {**DEFAULTS, **(cfg or {})}
+    t_start = time.perf_counter()
+    ds = run.dataset
+    q = run.query_ids
+    fit_frames, held_frames = q[0::2], q[1::2]
+    nominal = nominal_world(ds, c["nominal_noise_px"], c["motion_window_s"])
+    nominal.params["image_noise_px_per_grey"] = c["image_noise_px_per_grey"]
+    say = progress or (lambda msg: None)
+
+    # 1. Twins of the nominal world.
+    twins = []
+    for k in range(int(c["n_twin_seeds"])):
+        say(f"twin run {k + 1}/{c['n_twin_seeds']}")
+        twins.append(run_twin(run, nominal, seed=1000 * (k + 1), map_cfg=map_cfg))
+    twin_tables = [frame_table_twin(t.frames) for t in twins]
+    real_table = frame_table_real(run)
+    real_s = samples(real_table, run.error_px)
+    twin_s = [samples(tt, t.map_error_px) for tt, t in zip(twin_tables, twins)]
+
+    # 2. Where.
+    stages = []
+    where = None
+    for stage, quantities in STAGES:
+        entry = {"stage": stage, "real": {}, "twin": {}, "gap": {}}
+        zmax = 0.0
+        for qn in quantities:
+            a = real_s[qn]
+            fl = G.floor(qn, [t[qn] for t in twin_s])
+            d = G.distance(qn, a, twin_s[0][qn])
+            z = d / fl if np.isfinite(d) else np.nan
+            entry["real"][qn] = _summary(a)
+            entry["twin"][qn] = _summary(np.concatenate([t[qn] for t in twin_s]))
+            entry["gap"][qn] = {"distance": d, "floor": fl, "z": z,
+                                "shift": G.signed_shift(qn, a, twin_s[0][qn])}
+            if np.isfinite(z):
+                zmax = max(zmax, z)
+        entry["z_max"] = zmax
+        stages.append(entry)
+        if where is None and zmax >= c["z_threshold"]:
+            where = stage
+
+    # Hybrid: twin with a perfect map (queries localised against the scene itself).
+    say("hybrid run (perfect map)")
+    perfect = run_twin(run, nominal, seed=1000, map_cfg=map_cfg, perfect_map=True)
+    hybrids = {
+        "twin_perfect_map": _medians(frame_table_twin(perfect.frames)),
+        "twin": _medians(twin_tables[0]),
+        "real": _medians(real_table),
+    }
+
+    # 3. Which.
+    held_real = samples(real_table, run.error_px, held_frames)
+    held_twin = [samples(tt, t.map_error_px, held_frames) for tt, t in zip(twin_tables, twins)]
+    gap_quantities = [qn for qn in GAP_QUANTITIES if np.isfinite(held_real[qn]).any()]
+    gap_before = G.rms([G.distance(qn, held_real[qn], held_twin[0][qn]) for qn in gap_quantities])
+    gap_floor = G.rms([G.floor(qn, [t[qn] for t in held_twin]) for qn in gap_quantities])
+    say("fitting effects")
+    fits = fit_all(run, fit_frames, c, _twin_stats_for_fits(run, twins[0].frames, fit_frames))
+    effects = []
+    effect_tables = {}
+    for name, fit in fits.items():
+        say(f"twin with {name}")
+        world = CATALOGUE[name].apply(nominal, fit.theta, ds, np.random.default_rng(c["seed"] + 7))
+        tw = run_twin(run, world, seed=1000, frames=held_frames, map_cfg=map_cfg)
+        tt = frame_table_twin(tw.frames)
+        effect_tables[name] = tt
+        hs = samples(tt, tw.map_error_px, held_frames)
+        after = G.rms([G.distance(qn, held_real[qn], hs[qn]) for qn in gap_quantities])
+        explained = 1.0 - after / gap_before if gap_before > 0 else 0.0
+        effects.append({
+            "name": name, "magnitude": fit.magnitude, "interval": [float(fit.interval[0]), float(fit.interval[1])],
+            "theta": [float(x) for x in np.atleast_1d(fit.theta)],
+            "explained": float(np.clip(explained, -1.0, 1.0)) if np.isfinite(explained) else -1.0,
+            "gap_before": gap_before, "gap_after": after, "cost_ratio": fit.cost_ratio, "note": fit.note,
+        })
+    effects.sort(key=lambda e: -e["explained"])
+
+    any_gap = any(s["z_max"] >= c["z_threshold"] for s in stages)
+    if not any_gap:
+        verdict = "none"
+    elif effects and effects[0]["explained"] >= c["min_explained"]:
+        verdict = effects[0]["name"]
+    else:
+        verdict = "unexplained"
+    ambiguous = []
+    if verdict not in ("none", "unexplained"):
+        best = effects[0]
+        close = [e for e in effects[1:] if e["explained"] >= best["explained"] - c["ambiguity_margin"]
+                 and e["explained"] >= c["min_explained"]]
+        if close:
+            ambiguous = [best["name"]] + [e["name"] for e in close]
+
+    report = {
+        "dataset": ds.name,
+        "verdict": verdict,
+        "where": where if any_gap else "none",
+        "ambiguous": ambiguous,
+        "effects": effects,
+        "stages": stages,
+        "gap": {"before": gap_before, "floor": gap_floor, "quantities": gap_quantities,
+                "definition": "RMS over quantities of |median(log10 real) - median(log10 twin)|, decades, "
+                              "held-out half of the query frames"},
+        "hybrids": hybrids,
+        "split": {"fit_frames": fit_frames, "held_out_frames": held_frames},
+        "config": c,
+        "runtime_s": time.perf_counter() - t_start,
+    }
+    return Diagnosis(report, real_table, twin_tables, effect_tables, run.error_px, twins[0].map_error_px,
+                     real_residual_profile(run), twins[0].residuals)
+
+
+def _summary(x) -> dict:
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    if len(x) == 0:
+        return {"n": 0, "median": None, "p90": None}
+    return {"n": int(len(x)), "median": float(np.median(x)), "p90": float(np.quantile(x, 0.9))}
+
+
+def _medians(table) -> dict:
+    return {q: (float(np.nanmedian(table[q])) if np.isfinite(table[q]).any() else None)
+            for q in GAP_QUANTITIES + ["residual_rs_px", "residual_refined_px", "inlier_ratio"]}

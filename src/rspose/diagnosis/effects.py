@@ -1,0 +1,238 @@
+"""Forward models of the effects catalogue, added to a twin :class:`~.twin.World`.
+
+The definitions follow the renderer's (:mod:`rspose.render.effects`); the
+reported motion (the GPS/INS) stays as the dataset gives it and the *true*
+motion or camera is changed:
+
+* ``readout_time_error`` e: true readout = declared (1 + e).
+* ``lens_distortion`` k: true radial k1 = declared k1 + k.
+* ``focal_error`` e: declared focal = true (1 + e), so true = declared / (1 + e).
+* ``lever_arm`` d (3,) m: declared cam_from_ins translation = true + d, so
+  ``true_cam_from_world = (I, -d) * reported``.
+* ``boresight`` a (3,) rad: declared cam_from_ins rotation = expm([a]) true:
+  ``true = (E^T, t_d - E^T t_d) * reported`` with ``E = expm([a])``,
+  ``t_d`` the declared cam_from_ins translation.
+* ``ins_time_offset`` m s: the INS writes the pose of time t at t + m, so the
+  true motion at time t is the reported one at t + m.
+* ``ins_noise`` sigma m: the reported poses carry a Gauss-Markov error
+  (correlation time 2 s, sigma on each position axis, sigma/100 rad on each
+  orientation axis); the true motion is the reported one minus that error.
+* ``angular_velocity`` M rad/s: each frame turns at an extra constant rate M
+  about a random axis during its readout (recorded by the INS in the real
+  data, absent from the twin's constant-velocity motion).
+* ``acceleration`` M m/s^2: an extra acceleration M along the body x axis
+  during the readout.
+* ``image_noise`` g grey levels: keypoint noise ``sqrt(sigma0^2 + (k g)^2)``
+  px with ``k = image_noise_px_per_grey`` (a detector constant).
+* ``motion_blur`` tau s: extra keypoint noise along the image motion, std
+  ``|flow| tau / sqrt(12)`` (a box blur of that length).
+* ``rs_direction`` 1 | 2: declared direction is the opposite (1) or the other
+  axis (2) of the true one.
+
+Each effect has a parameter vector (``n_params``), its scalar magnitude as
+the renderer states it, and a realistic range (used by the validation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..camera import RollingShutterCamera
+from ..geometry import so3_exp
+from ..render.effects import OPPOSITE, OTHER_AXIS
+from .twin import World
+
+GM_CORRELATION_S = 2.0
+
+
+@dataclass(frozen=True)
+class EffectModel:
+    name: str
+    n_params: int
+    realistic_range: tuple[float, float]   # magnitude range used by the validation
+    apply: Callable[[World, np.ndarray, "object", np.random.Generator], World]
+    kind: str                              # "geometric" | "per_frame" | "noise" | "discrete"
+
+    def magnitude(self, theta: np.ndarray) -> float:
+        theta = np.atleast_1d(np.asarray(theta, dtype=float))
+        return float(np.linalg.norm(theta)) if self.n_params > 1 else float(theta[0])
+
+
+def camera_with(cam: RollingShutterCamera, *, focal_scale: float = 1.0, k1_add: float = 0.0,
+                readout_scale: float = 1.0, direction: str | None = None) -> RollingShutterCamera:
+    """A copy of ``cam`` with scaled focal length, added radial k1, scaled readout or another direction."""
+    model = cam.model
+    p = [float(v) for v in cam.camera.params]
+    if model == "SIMPLE_PINHOLE":
+        f, cx, cy, extra = p[0], p[1], p[2], []
+        fx = fy = f
+    elif model == "PINHOLE":
+        fx, fy, cx, cy, extra = p[0], p[1], p[2], p[3], []
+    elif model in ("SIMPLE_RADIAL", "RADIAL"):
+        fx = fy = p[0]
+        cx, cy, extra = p[1], p[2], p[3:]
+    else:  # OPENCV, FULL_OPENCV
+        fx, fy, cx, cy, extra = p[0], p[1], p[2], p[3], p[4:]
+    fx, fy = fx * focal_scale, fy * focal_scale
+    if model in ("SIMPLE_PINHOLE", "SIMPLE_RADIAL", "RADIAL") and fx == fy and k1_add == 0.0:
+        new_model = model
+        params = [fx, cx, cy] + list(extra)
+    else:
+        k = [0.0, 0.0, 0.0, 0.0]
+        if model in ("SIMPLE_RADIAL",):
+            k[0] = extra[0]
+        elif model == "RADIAL":
+            k[0], k[1] = extra[0], extra[1]
+        elif model in ("OPENCV", "FULL_OPENCV"):
+            k = list(extra[:4])
+        k[0] += k1_add
+        if model == "FULL_OPENCV":
+            new_model = model
+            params = [fx, fy, cx, cy, k[0], k[1], k[2], k[3]] + list(extra[4:])
+        else:
+            new_model = "OPENCV"
+            params = [fx, fy, cx, cy, k[0], k[1], k[2], k[3]]
+    return RollingShutterCamera.create(new_model, cam.width, cam.height, params,
+                                       cam.readout_time_s * readout_scale, direction or cam.direction)
+
+
+def _left_all(world: World, left_of_frame: Callable[[int], tuple[np.ndarray, np.ndarray]]) -> dict:
+    out = {}
+    for f, m in world.true_motion.items():
+        Rl, tl = left_of_frame(f)
+        if m.left is not None:
+            R0, t0 = m.left
+            Rl, tl = Rl @ R0, Rl @ t0 + tl
+        out[f] = m.shifted(left=(Rl, tl))
+    return out
+
+
+def _readout(world, th, ds, rng):
+    return world.with_changes(true_camera=camera_with(world.true_camera, readout_scale=1.0 + float(th[0])))
+
+
+def _distortion(world, th, ds, rng):
+    return world.with_changes(true_camera=camera_with(world.true_camera, k1_add=float(th[0])))
+
+
+def _focal(world, th, ds, rng):
+    return world.with_changes(true_camera=camera_with(world.true_camera, focal_scale=1.0 / (1.0 + float(th[0]))))
+
+
+def _lever(world, th, ds, rng):
+    d = np.asarray(th, dtype=float)
+    return world.with_changes(true_motion=_left_all(world, lambda f: (np.eye(3), -d)))
+
+
+def _boresight(world, th, ds, rng):
+    E = so3_exp(np.asarray(th, dtype=float))
+    t_d = ds.cam_from_ins[1]
+    return world.with_changes(true_motion=_left_all(world, lambda f: (E.T, t_d - E.T @ t_d)))
+
+
+def _time_offset(world, th, ds, rng):
+    m = float(th[0])
+    return world.with_changes(true_motion={f: mo.shifted(time_shift=mo.time_shift + m)
+                                           for f, mo in world.true_motion.items()})
+
+
+def gauss_markov(times: np.ndarray, sigma: float, rng: np.random.Generator, dims: int = 3,
+                 tau: float = GM_CORRELATION_S) -> np.ndarray:
+    """First-order Gauss-Markov samples at sorted ``times`` with stationary std ``sigma``."""
+    out = np.zeros((len(times), dims))
+    if len(times) == 0 or sigma == 0:
+        return out
+    out[0] = rng.normal(scale=sigma, size=dims)
+    for i in range(1, len(times)):
+        phi = np.exp(-(times[i] - times[i - 1]) / tau)
+        out[i] = phi * out[i - 1] + np.sqrt(1 - phi**2) * rng.normal(scale=sigma, size=dims)
+    return out
+
+
+def _ins_noise(world, th, ds, rng):
+    sigma = abs(float(th[0]))
+    frames = sorted(world.true_motion)
+    times = np.array([ds.t_first_row(f) for f in frames])
+    order = np.argsort(times)
+    e_p = np.zeros((len(frames), 3))
+    e_r = np.zeros((len(frames), 3))
+    e_p[order] = gauss_markov(times[order], sigma, rng)
+    e_r[order] = gauss_markov(times[order], sigma / 100.0, rng)
+    idx = {f: i for i, f in enumerate(frames)}
+
+    def left(f):
+        i = idx[f]
+        mo = world.reported_motion[f]
+        R_rep = mo.cam_from_world(np.array([mo.s_mid]))[0][0]
+        E = so3_exp(e_r[i])
+        # reported centre = true + e_p  ->  true cam = E (reported cam + R_rep e_p)
+        return E, E @ (R_rep @ e_p[i])
+
+    return world.with_changes(true_motion=_left_all(world, left))
+
+
+def _random_unit(rng):
+    a = rng.normal(size=3)
+    return a / np.linalg.norm(a)
+
+
+def _angular(world, th, ds, rng):
+    M = float(th[0])
+    new_true, new_rep = {}, {}
+    for f in sorted(world.true_motion):
+        rate = M * _random_unit(rng)
+        new_true[f] = world.true_motion[f].shifted(extra_rate=rate)
+        new_rep[f] = world.reported_motion[f].shifted(extra_rate=rate)  # the INS records it
+    return world.with_changes(true_motion=new_true, reported_motion=new_rep)
+
+
+def _acceleration(world, th, ds, rng):
+    M = float(th[0])
+    a_cam = ds.cam_from_ins[0] @ np.array([M, 0.0, 0.0])
+    new_true = {f: m.shifted(extra_accel=a_cam) for f, m in world.true_motion.items()}
+    new_rep = {f: m.shifted(extra_accel=a_cam) for f, m in world.reported_motion.items()}
+    return world.with_changes(true_motion=new_true, reported_motion=new_rep)
+
+
+DEFAULT_PX_PER_GREY = 0.05
+
+
+def _image_noise(world, th, ds, rng):
+    g = abs(float(th[0]))
+    k = float(world.params.get("image_noise_px_per_grey", DEFAULT_PX_PER_GREY))
+    return world.with_changes(noise_px=float(np.hypot(world.noise_px, k * g)))
+
+
+def _blur(world, th, ds, rng):
+    return world.with_changes(blur_s=abs(float(th[0])))
+
+
+def _direction(world, th, ds, rng):
+    code = int(round(float(th[0])))
+    decl = world.declared_camera.direction
+    if code == 1:
+        true_dir = OPPOSITE[decl]
+    elif code == 2:
+        true_dir = next(d for d, o in OTHER_AXIS.items() if o == decl)
+    else:
+        true_dir = decl
+    return world.with_changes(true_camera=camera_with(world.true_camera, direction=true_dir))
+
+
+CATALOGUE: dict[str, EffectModel] = {e.name: e for e in [
+    EffectModel("angular_velocity", 1, (0.1, 1.0), _angular, "per_frame"),
+    EffectModel("readout_time_error", 1, (0.05, 0.3), _readout, "geometric"),
+    EffectModel("lens_distortion", 1, (0.02, 0.15), _distortion, "geometric"),
+    EffectModel("ins_noise", 1, (0.02, 0.2), _ins_noise, "noise"),
+    EffectModel("ins_time_offset", 1, (0.005, 0.05), _time_offset, "geometric"),
+    EffectModel("lever_arm", 3, (0.02, 0.2), _lever, "geometric"),
+    EffectModel("boresight", 3, (0.002, 0.02), _boresight, "geometric"),
+    EffectModel("focal_error", 1, (0.005, 0.05), _focal, "geometric"),
+    EffectModel("acceleration", 1, (1.0, 5.0), _acceleration, "per_frame"),
+    EffectModel("image_noise", 1, (4.0, 30.0), _image_noise, "noise"),
+    EffectModel("motion_blur", 1, (0.002, 0.01), _blur, "noise"),
+    EffectModel("rs_direction", 1, (1.0, 2.0), _direction, "discrete"),
+]}

@@ -1,0 +1,357 @@
+"""Fitting an effect's magnitude from the real data.
+
+Geometric and discrete effects: under the hypothesis "effect E with
+parameters theta is the truth", the real observations were made by the world
+``E(theta)`` applied to the GPS/INS. The map is re-triangulated from the real
+map observations with that world's true cameras and motion, and the real
+query observations (the matches any method took as inliers, on the *fit*
+frames only) are reprojected through it; ``theta`` minimises the robust
+(Cauchy, scale ``loss_scale_px``) sum of squared pixel residuals of both sets:
+
+    theta* = argmin sum_i rho(|f (x_i - pi(cam_from_world_theta(s_i) X_i(theta)))|^2)
+
+The fit is bounded to twice the effect's realistic range. The 90 % interval comes from a frame-clustered sandwich covariance
+``H^-1 (sum_f g_f g_f^T) H^-1`` of the robust objective (observations of one
+frame are not independent), ``theta* +- 1.645 sigma``; for a vector effect the
+interval is on its norm.
+
+Per-frame motion effects (``angular_velocity``, ``acceleration``) are read off
+the GPS/INS: per frame, the rate (or acceleration) over the readout minus the
+constant-velocity rate of a +-window fit; the magnitude is their RMS, the
+interval a bootstrap over frames.
+
+Noise effects: ``image_noise`` from the spread of the refined inlier residuals
+against the nominal keypoint noise; ``motion_blur`` from the excess of the
+residual variance along the image motion over the variance across it;
+``ins_noise`` from the scatter of the refined camera centres around the
+GPS/INS (about their mean, which a lever arm would shift), net of the twin's
+own scatter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ..geometry import so3_log
+from ..pipeline.triangulation import triangulate
+from .effects import CATALOGUE, EffectModel
+from .rundata import METHODS, RunData
+from .twin import World, ins_world, smooth_motion
+
+Z90 = 1.6448536269514722
+
+
+@dataclass
+class Fit:
+    name: str
+    theta: np.ndarray
+    magnitude: float
+    interval: tuple[float, float]
+    cost_ratio: float = 1.0          # robust cost after / before (geometric effects)
+    note: str = ""
+
+
+def _inlier_union(run: RunData, f: int) -> np.ndarray:
+    q = run.queries[f]
+    m = np.zeros(len(q.xy), bool)
+    for meth in METHODS:
+        m |= q.inliers[meth]
+    return m
+
+
+class ConsistencyProblem:
+    """Residuals of the real observations under a hypothesised world (see module docstring)."""
+
+    def __init__(self, run: RunData, fit_frames: list[int], max_map_obs: int = 40000, seed: int = 0):
+        self.run = run
+        self.frames = list(fit_frames)
+        rng = np.random.default_rng(seed)
+        # A subsample of whole tracks keeps the cost bounded on big maps.
+        P = len(run.xyz)
+        pts = np.arange(P)
+        if len(run.obs_point) > max_map_obs:
+            per = max(1, len(run.obs_point) // P)
+            pts = rng.choice(P, size=max(100, max_map_obs // per), replace=False)
+        keep = np.isin(run.obs_point, pts)
+        remap = np.full(P, -1)
+        remap[np.unique(run.obs_point[keep])] = np.arange(len(np.unique(run.obs_point[keep])))
+        self.map_point = remap[run.obs_point[keep]]
+        self.map_frame = run.obs_frame[keep]
+        self.map_xy = run.obs_xy[keep]
+        self.n_points = int(self.map_point.max()) + 1 if len(self.map_point) else 0
+        qp, qf, qxy = [], [], []
+        for f in self.frames:
+            q = run.queries[f]
+            m = _inlier_union(run, f) & (remap[q.point] >= 0 if len(q.point) else np.zeros(0, bool))
+            qp.append(remap[q.point[m]])
+            qf.append(np.full(m.sum(), f))
+            qxy.append(q.xy[m])
+        self.q_point = np.concatenate(qp) if qp else np.zeros(0, int)
+        self.q_frame = np.concatenate(qf) if qf else np.zeros(0, int)
+        self.q_xy = np.concatenate(qxy) if qxy else np.zeros((0, 2))
+
+    def _poses(self, world: World, frames, xy):
+        cam = world.true_camera
+        s = cam.time_of_pixel(xy)
+        R = np.empty((len(xy), 3, 3))
+        t = np.empty((len(xy), 3))
+        for f in np.unique(frames):
+            sel = frames == f
+            R[sel], t[sel] = world.true_motion[int(f)].cam_from_world(s[sel])
+        return R, t, cam.undistort(xy)
+
+    def residuals(self, world: World) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel residual vector (2 per observation) and the frame of each residual pair."""
+        if self.n_points == 0:
+            return np.zeros(0), np.zeros(0, int)
+        f_px = world.declared_camera.focal_px
+        R, t, xn = self._poses(world, self.map_frame, self.map_xy)
+        X = triangulate(self.map_point, xn, R, t, self.n_points, iterations=3)
+        out, frames = [], []
+        for (Ro, to, xo, pt, fr) in ((R, t, xn, self.map_point, self.map_frame),
+                                     (*self._poses(world, self.q_frame, self.q_xy), self.q_point, self.q_frame)):
+            Y = np.einsum("nij,nj->ni", Ro, X[pt]) + to
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = f_px * (Y[:, :2] / Y[:, 2:3] - xo)
+            r = np.where(np.isfinite(r) & (Y[:, 2:3] > 0), r, 50.0)
+            out.append(r.ravel())
+            frames.append(np.repeat(fr, 2))
+        return np.concatenate(out), np.concatenate(frames)
+
+
+def _robust_cost(r: np.ndarray, scale: float) -> np.ndarray:
+    return scale**2 * np.log1p((r / scale) ** 2)
+
+
+def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: World, ds, loss_scale_px: float,
+                  rng_seed: int = 0) -> Fit:
+    def world_of(theta):
+        return effect.apply(base, np.asarray(theta, float), ds, np.random.default_rng(rng_seed))
+
+    def fun(theta):
+        return problem.residuals(world_of(theta))[0]
+
+    x0 = np.zeros(effect.n_params)
+    r0 = fun(x0)
+    c0 = float(_robust_cost(r0, loss_scale_px).sum())
+    lo, hi = effect.realistic_range
+    step = max(abs(hi), 1e-6) * 1e-3
+    # Bounded to twice the realistic range: beyond it the data cannot tell an effect from a
+    # reparametrisation of the map (e.g. a lever arm on a straight drive).
+    bound = 2.0 * hi
+    sol = least_squares(fun, x0, loss="cauchy", f_scale=loss_scale_px, x_scale=hi,
+                        bounds=(-bound * np.ones(effect.n_params), bound * np.ones(effect.n_params)),
+                        max_nfev=30 * (effect.n_params + 1), method="trf")
+    theta = sol.x
+    r, frames = problem.residuals(world_of(theta))
+    c1 = float(_robust_cost(r, loss_scale_px).sum())
+    # Frame-clustered sandwich covariance of theta.
+    J = np.empty((len(r), effect.n_params))
+    for k in range(effect.n_params):
+        d = np.zeros(effect.n_params)
+        d[k] = step
+        J[:, k] = (fun(theta + d) - fun(theta - d)) / (2 * step)
+    wgt = 1.0 / (1.0 + (r / loss_scale_px) ** 2)      # IRLS weights of the Cauchy loss
+    H = (J * wgt[:, None]).T @ J
+    g_obs = J * (wgt * r)[:, None]
+    B = np.zeros((effect.n_params, effect.n_params))
+    for f in np.unique(frames):
+        gf = g_obs[frames == f].sum(axis=0)
+        B += np.outer(gf, gf)
+    try:
+        Hinv = np.linalg.inv(H)
+        cov = Hinv @ B @ Hinv
+    except np.linalg.LinAlgError:
+        cov = np.full((effect.n_params, effect.n_params), np.inf)
+    mag = effect.magnitude(theta)
+    if effect.n_params == 1:
+        sd = float(np.sqrt(max(cov[0, 0], 0.0)))
+        interval = (mag - Z90 * sd, mag + Z90 * sd)
+    else:
+        u = theta / max(np.linalg.norm(theta), 1e-300)
+        sd = float(np.sqrt(max(u @ cov @ u, 0.0)))
+        interval = (max(0.0, mag - Z90 * sd), mag + Z90 * sd)
+    return Fit(effect.name, theta, mag, interval, c1 / max(c0, 1e-300))
+
+
+def fit_discrete(problem: ConsistencyProblem, effect: EffectModel, base: World, ds, loss_scale_px: float) -> Fit:
+    costs = {}
+    for code in (0.0, 1.0, 2.0):
+        w = effect.apply(base, np.array([code]), ds, np.random.default_rng(0))
+        costs[code] = float(_robust_cost(problem.residuals(w)[0], loss_scale_px).sum())
+    best = min(costs, key=costs.get)
+    return Fit(effect.name, np.array([best]), best, (best, best), costs[best] / max(costs[0.0], 1e-300),
+               note=f"robust costs by code: {costs}")
+
+
+def per_frame_excess(ds, frames: list[int], window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame: |angular rate over the readout - window rate| and the forward acceleration excess."""
+    T = ds.camera.readout_time_s or 0.072
+    rates, accels = [], []
+    R_ci = ds.cam_from_ins[0]
+    for f in frames:
+        t0 = ds.t_first_row(f)
+        sm = smooth_motion(ds, f, window_s)
+        s = np.linspace(0.0, T, 9)
+        Rs, _ = ds.cam_from_world(t0 + s, clamp=True)
+        logs = so3_log(Rs @ Rs[0].T)
+        w = (s[:, None] * logs).sum(0) / (s * s).sum()
+        rates.append(np.linalg.norm(w - sm.base.w))
+        # Acceleration along the body x axis: second difference of the centre over the readout.
+        C = ds.camera_centers(t0 + np.array([0.0, T / 2, T]), clamp=True)
+        a_world = (C[2] - 2 * C[1] + C[0]) / (T / 2) ** 2
+        R_wc, _ = ds.world_from_cam(np.array([t0 + T / 2]), clamp=True)
+        a_body = R_ci.T @ (R_wc[0].T @ a_world)
+        # Subtract the window's acceleration (slow speed changes of the drive).
+        Cw = ds.camera_centers(t0 + T / 2 + np.array([-window_s, 0.0, window_s]), clamp=True)
+        aw_world = (Cw[2] - 2 * Cw[1] + Cw[0]) / window_s**2
+        aw_body = R_ci.T @ (R_wc[0].T @ aw_world)
+        accels.append(a_body[0] - aw_body[0])
+    return np.asarray(rates), np.asarray(accels)
+
+
+def _bootstrap_rms(x: np.ndarray, rng: np.random.Generator, n: int = 400) -> tuple[float, tuple[float, float]]:
+    x = np.asarray(x, float)
+    rms = float(np.sqrt(np.mean(x**2))) if len(x) else 0.0
+    if len(x) < 2:
+        return rms, (rms, rms)
+    bs = np.sqrt(np.mean(rng.choice(x, size=(n, len(x))) ** 2, axis=1))
+    return rms, (float(np.quantile(bs, 0.05)), float(np.quantile(bs, 0.95)))
+
+
+def fit_per_frame(name: str, ds, frames: list[int], window_s: float, seed: int = 0) -> Fit:
+    rates, accels = per_frame_excess(ds, frames, window_s)
+    rng = np.random.default_rng(seed)
+    x = rates if name == "angular_velocity" else accels
+    mag, iv = _bootstrap_rms(x, rng)
+    return Fit(name, np.array([mag]), mag, iv)
+
+
+def inlier_residuals(run: RunData, frames: list[int], method: str = "rs_refined"):
+    """Residual vectors (px) of the real refined poses on their inliers, with the image flow direction."""
+    cam = run.dataset.camera
+    res, flow = [], []
+    for f in frames:
+        q = run.queries[f]
+        p = q.poses.get(method)
+        if p is None or not q.inliers[method].any():
+            continue
+        m = q.inliers[method]
+        xy = q.xy[m]
+        X = run.xyz[q.point[m]]
+        s = cam.time_of_pixel(xy)
+        Y = p.transform(X, s)
+        r = cam.focal_px * (Y[:, :2] / Y[:, 2:3] - cam.undistort(xy))
+        # Image motion direction from the estimated velocity (finite difference of the projection).
+        h = 1e-3
+        Y2 = p.transform(X, s + h)
+        fl = cam.focal_px * (Y2[:, :2] / Y2[:, 2:3] - Y[:, :2] / Y[:, 2:3]) / h
+        res.append(r)
+        flow.append(fl)
+    if not res:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    return np.concatenate(res), np.concatenate(flow)
+
+
+def robust_sigma(r: np.ndarray) -> float:
+    """Per-axis Gaussian sigma from the median absolute deviation of residual components."""
+    r = np.asarray(r, float).ravel()
+    return float(1.4826 * np.median(np.abs(r - np.median(r)))) if len(r) else np.nan
+
+
+def fit_image_noise(run: RunData, frames: list[int], twin_sigma: float, nominal_px: float,
+                    px_per_grey: float) -> Fit:
+    r, _ = inlier_residuals(run, frames)
+    sig = robust_sigma(r)
+    # The twin's residual sigma at nominal noise calibrates the refinement's shrinkage factor.
+    scale = nominal_px / twin_sigma if twin_sigma > 0 else 1.0
+    sig_px = sig * scale
+    g = float(np.sqrt(max(sig_px**2 - nominal_px**2, 0.0)) / px_per_grey)
+    n = max(len(r), 2)
+    rel = 1.0 / np.sqrt(2 * n) * 3.0    # MAD efficiency and frame clustering (x3)
+    lo = float(np.sqrt(max((sig_px * (1 - Z90 * rel)) ** 2 - nominal_px**2, 0.0)) / px_per_grey)
+    hi = float(np.sqrt(max((sig_px * (1 + Z90 * rel)) ** 2 - nominal_px**2, 0.0)) / px_per_grey)
+    return Fit("image_noise", np.array([g]), g, (lo, hi), note=f"residual sigma {sig_px:.3f} px")
+
+
+def fit_motion_blur(run: RunData, frames: list[int]) -> Fit:
+    r, fl = inlier_residuals(run, frames)
+    sp = np.linalg.norm(fl, axis=1)
+    ok = sp > 1.0
+    if ok.sum() < 20:
+        return Fit("motion_blur", np.array([0.0]), 0.0, (0.0, 0.0), note="no image motion")
+    d = fl[ok] / sp[ok, None]
+    along = np.einsum("ni,ni->n", r[ok], d)
+    across = d[:, 0] * r[ok, 1] - d[:, 1] * r[ok, 0]
+    # var_along - var_across = (|flow| tau)^2 / 12 ; robust per-bin estimate via a least-squares slope on |flow|^2.
+    excess = along**2 - across**2
+    x = sp[ok] ** 2 / 12.0
+    tau2 = float(np.sum(x * excess) / np.sum(x * x))
+    tau = float(np.sqrt(max(tau2, 0.0)))
+    rng = np.random.default_rng(0)
+    bs = []
+    for _ in range(200):
+        i = rng.integers(0, len(x), len(x))
+        bs.append(np.sqrt(max(np.sum(x[i] * excess[i]) / np.sum(x[i] ** 2), 0.0)))
+    return Fit("motion_blur", np.array([tau]), tau, (float(np.quantile(bs, 0.05)), float(np.quantile(bs, 0.95))))
+
+
+def centre_errors(run: RunData, frames: list[int], method: str = "rs_refined") -> np.ndarray:
+    """World-frame camera-centre errors (estimate - GPS/INS) at mid-readout, (n,3)."""
+    ds = run.dataset
+    out = []
+    for f in frames:
+        p = run.queries[f].poses.get(method)
+        if p is None:
+            continue
+        sm = 0.5 * ds.camera.readout_time_s
+        C_est = p.center(np.array([sm]))[0]
+        C_gt = ds.camera_centers(np.array([ds.t_first_row(f) + sm]), clamp=True)[0]
+        out.append(C_est - C_gt)
+    return np.asarray(out).reshape(-1, 3)
+
+
+def fit_ins_noise(run: RunData, frames: list[int], twin_scatter_m: float) -> Fit:
+    e = centre_errors(run, frames)
+    if len(e) < 3:
+        return Fit("ins_noise", np.array([0.0]), 0.0, (0.0, 0.0), note="too few localised frames")
+    dev = e - np.median(e, axis=0)
+    var = float(np.mean(np.sum(dev**2, axis=1)) / 3.0)
+    sig = float(np.sqrt(max(var - twin_scatter_m**2, 0.0)))
+    # Few effective samples (2 s correlation): chi-square-like interval from the number of frames / 4.
+    n_eff = max(len(e) / 4.0, 2.0)
+    lo = sig * max(0.0, 1 - Z90 / np.sqrt(2 * n_eff))
+    hi = sig * (1 + Z90 / np.sqrt(2 * n_eff))
+    return Fit("ins_noise", np.array([sig]), sig, (lo, hi))
+
+
+def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict) -> dict[str, Fit]:
+    """Fit every effect of the catalogue on the fit frames."""
+    ds = run.dataset
+    base = ins_world(ds, cfg["nominal_noise_px"])
+    prob = ConsistencyProblem(run, fit_frames, seed=cfg.get("seed", 0))
+    fits: dict[str, Fit] = {}
+    for name, eff in CATALOGUE.items():
+        if eff.kind == "geometric":
+            if ds.camera.is_global_shutter and name == "readout_time_error":
+                fits[name] = Fit(name, np.zeros(1), 0.0, (0.0, 0.0), note="global shutter: readout is 0")
+                continue
+            fits[name] = fit_geometric(prob, eff, base, ds, cfg["loss_scale_px"])
+        elif eff.kind == "discrete":
+            if ds.camera.is_global_shutter:
+                fits[name] = Fit(name, np.zeros(1), 0.0, (0.0, 0.0), note="global shutter")
+                continue
+            fits[name] = fit_discrete(prob, eff, base, ds, cfg["loss_scale_px"])
+        elif eff.kind == "per_frame":
+            fits[name] = fit_per_frame(name, ds, fit_frames, cfg["motion_window_s"])
+        elif name == "image_noise":
+            fits[name] = fit_image_noise(run, fit_frames, twin_stats["residual_sigma_px"], cfg["nominal_noise_px"],
+                                         cfg["image_noise_px_per_grey"])
+        elif name == "motion_blur":
+            fits[name] = fit_motion_blur(run, fit_frames)
+        elif name == "ins_noise":
+            fits[name] = fit_ins_noise(run, fit_frames, twin_stats["centre_scatter_m"])
+    return fits

@@ -1,0 +1,57 @@
+"""Distances between the real and the twin distributions, and their noise floor.
+
+For a quantity ``q`` with per-frame (or per-point) samples ``A`` (real) and
+``B`` (twin), the distance is the absolute difference of medians after a
+transform ``g``:
+
+    D_q(A, B) = | median(g(A)) - median(g(B)) |,
+
+``g = log10`` for errors and residuals (D in decades: "the real errors are
+10^D times the twin's"), ``g = identity`` for ratios. The noise floor of ``q``
+is the largest distance between twin runs that differ only in their random
+seed (never below ``MIN_FLOOR``); ``z_q = D_q / floor_q``. The *gap* of a set
+of quantities is the root mean square of their distances.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+LOG_QUANTITIES = {"map_error_px", "residual_rs_px", "residual_refined_px", "dtheta_rad", "dt_m", "speed_err_kmh"}
+MIN_FLOOR = {"inlier_ratio": 0.02}
+DEFAULT_MIN_FLOOR = 0.05  # decades
+
+
+def _g(name: str, x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if name in LOG_QUANTITIES:
+        return np.log10(np.maximum(x, 1e-12))
+    return x
+
+
+def distance(name: str, a: np.ndarray, b: np.ndarray) -> float:
+    ga, gb = _g(name, a), _g(name, b)
+    if len(ga) == 0 or len(gb) == 0:
+        return np.nan
+    return float(abs(np.median(ga) - np.median(gb)))
+
+
+def signed_shift(name: str, a: np.ndarray, b: np.ndarray) -> float:
+    ga, gb = _g(name, a), _g(name, b)
+    if len(ga) == 0 or len(gb) == 0:
+        return np.nan
+    return float(np.median(ga) - np.median(gb))
+
+
+def floor(name: str, twin_samples: list[np.ndarray]) -> float:
+    ds = [distance(name, a, b) for a, b in itertools.combinations(twin_samples, 2)]
+    ds = [d for d in ds if np.isfinite(d)]
+    return float(max(max(ds) if ds else 0.0, MIN_FLOOR.get(name, DEFAULT_MIN_FLOOR)))
+
+
+def rms(values: list[float]) -> float:
+    v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
+    return float(np.sqrt(np.mean(v**2))) if len(v) else np.nan

@@ -1,0 +1,184 @@
+"""``diagnosis.json`` and ``diagnosis.pdf`` of one dataset.
+
+The PDF reads in five minutes: page 1 holds the one-paragraph verdict, the
+where-plot (gap over noise floor per stage), the ranked effects with their
+fitted magnitudes and 90 % intervals, and the gap before and after adding
+each effect to the twin; page 2 the real and twin statistics of every stage
+side by side; page 3 the refined inlier residuals against image row, column,
+radius and depth, real next to twin.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
+
+from .effects import CATALOGUE  # noqa: E402
+from .stats import STAGES  # noqa: E402
+
+UNITS = {"angular_velocity": "rad/s", "readout_time_error": "(rel.)", "lens_distortion": "(k1)",
+         "ins_noise": "m", "ins_time_offset": "s", "lever_arm": "m", "boresight": "rad",
+         "focal_error": "(rel.)", "acceleration": "m/s^2", "image_noise": "grey", "motion_blur": "s",
+         "rs_direction": "(code)"}
+
+
+def _clean(obj):
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        x = float(obj)
+        return x if math.isfinite(x) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    return obj
+
+
+def write_json(report: dict, path: Path) -> Path:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(_clean(report), indent=2))
+    tmp.replace(path)
+    return path
+
+
+def verdict_text(r: dict) -> str:
+    g = r["gap"]
+    v = r["verdict"]
+    head = (f"Dataset {r['dataset']}: the real errors differ from the twin's by {g['before']:.2f} decades "
+            f"(noise floor {g['floor']:.2f}) on the held-out query frames. ")
+    if v == "none":
+        return head + "No stage shows a gap above its noise floor: the declared model explains the data."
+    where = f"The gap first appears at the {r['where']} stage. "
+    if v == "unexplained":
+        best = r["effects"][0] if r["effects"] else None
+        tail = (f"No effect of the catalogue explains enough of it (best: {best['name']}, "
+                f"{100 * best['explained']:.0f} %)." if best else "No effect was fitted.")
+        return head + where + tail
+    e = r["effects"][0]
+    s = (f"The best explanation is {v} = {e['magnitude']:.4g} {UNITS.get(v, '')} "
+         f"(90 % interval {e['interval'][0]:.3g} to {e['interval'][1]:.3g}); adding it to the twin shrinks the "
+         f"gap from {e['gap_before']:.2f} to {e['gap_after']:.2f} decades ({100 * e['explained']:.0f} % explained). ")
+    if r["ambiguous"]:
+        s += "Ambiguous with: " + ", ".join(n for n in r["ambiguous"] if n != v) + " (they explain the data about equally well)."
+    return head + where + s
+
+
+def _page1(pdf, r):
+    fig = plt.figure(figsize=(8.27, 11.69))
+    fig.text(0.06, 0.96, f"Sim-to-real diagnosis — {r['dataset']}", fontsize=15, weight="bold")
+    import textwrap
+    fig.text(0.06, 0.93, "\n".join(textwrap.wrap(verdict_text(r), 105)), fontsize=8.5, va="top")
+    ax = fig.add_axes([0.1, 0.60, 0.85, 0.2])
+    names = [s["stage"] for s in r["stages"]]
+    z = [s["z_max"] for s in r["stages"]]
+    ax.bar(names, z, color=["tab:red" if zz >= r["config"]["z_threshold"] else "tab:gray" for zz in z])
+    ax.axhline(r["config"]["z_threshold"], color="k", ls="--", lw=1, label="threshold")
+    ax.set_ylabel("gap / noise floor")
+    ax.set_title("Where: the gap per stage (first red bar = where it appears)")
+    ax.legend(fontsize=8)
+    ax2 = fig.add_axes([0.1, 0.08, 0.38, 0.42])
+    eff = r["effects"]
+    y = np.arange(len(eff))[::-1]
+    ax2.barh(y, [100 * e["explained"] for e in eff], color="tab:blue")
+    ax2.set_yticks(y, [e["name"] for e in eff], fontsize=7)
+    ax2.axvline(100 * r["config"]["min_explained"], color="k", ls="--", lw=1)
+    ax2.set_xlabel("% of the gap explained (held-out half)")
+    ax2.set_xlim(-100, 100)
+    ax2.set_title("Which: ranked effects", fontsize=10)
+    ax3 = fig.add_axes([0.58, 0.08, 0.38, 0.42])
+    ax3.axis("off")
+    rows = [[e["name"], f"{e['magnitude']:.3g}", f"[{e['interval'][0]:.2g}, {e['interval'][1]:.2g}]",
+             f"{e['gap_before']:.2f}", f"{e['gap_after']:.2f}"] for e in eff]
+    tb = ax3.table(cellText=rows, colLabels=["effect", "fit", "90 % int.", "gap before", "after"],
+                   loc="upper center", fontsize=6)
+    tb.auto_set_font_size(False)
+    tb.set_fontsize(6)
+    tb.scale(1.0, 1.25)
+    ax3.set_title("Fitted magnitudes and the gap (decades)", fontsize=10)
+    pdf.savefig(fig)
+    plt.close(fig)
+
+
+def _page2(pdf, diag):
+    r = diag.report
+    qs = [(st, q) for st, qq in STAGES for q in qq]
+    fig, axes = plt.subplots(3, 3, figsize=(8.27, 11.69))
+    real = diag.real_table
+    twin = diag.twin_tables[0]
+    for ax, (st, q) in zip(axes.ravel(), qs):
+        if q == "map_error_px":
+            a = np.asarray(diag.real_map_error, float)
+            b = np.asarray(diag.twin_map_error, float)
+        else:
+            a = real[q].to_numpy(float)
+            b = twin[q].to_numpy(float)
+        a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+        if len(a) and len(b):
+            lo = min(a.min(), b.min())
+            hi = max(a.max(), b.max())
+            log = q != "inlier_ratio" and lo > 0
+            bins = np.geomspace(lo, hi, 25) if log and hi > lo else 25
+            ax.hist(a, bins=bins, alpha=0.6, label="real", density=True)
+            ax.hist(b, bins=bins, alpha=0.6, label="twin", density=True)
+            if log and hi > lo:
+                ax.set_xscale("log")
+        g = next(s for s in r["stages"] if s["stage"] == st)["gap"][q]
+        ax.set_title(f"{st}: {q}\nD={g['distance']:.2f}, z={g['z']:.1f}", fontsize=8)
+        ax.legend(fontsize=7)
+    for ax in axes.ravel()[len(qs):]:
+        ax.axis("off")
+    fig.suptitle("Real and twin statistics per stage", fontsize=12)
+    fig.tight_layout()
+    pdf.savefig(fig)
+    plt.close(fig)
+
+
+def _page3(pdf, diag):
+    fig, axes = plt.subplots(4, 2, figsize=(8.27, 11.69), sharey="row")
+    for col, (label, res) in enumerate((("real", diag.real_residuals), ("twin", diag.twin_residuals))):
+        if res is None or len(res["r"]) == 0:
+            continue
+        rn = np.linalg.norm(res["r"], axis=1)
+        for row, key in enumerate(("row", "col", "radius", "depth")):
+            ax = axes[row, col]
+            x = res[key]
+            ax.plot(x, rn, ".", ms=1, alpha=0.3, rasterized=True)
+            # Binned median.
+            qb = np.quantile(x, np.linspace(0, 1, 11))
+            mid = 0.5 * (qb[1:] + qb[:-1])
+            med = [np.median(rn[(x >= a) & (x <= b)]) if np.any((x >= a) & (x <= b)) else np.nan
+                   for a, b in zip(qb[:-1], qb[1:])]
+            ax.plot(mid, med, "r-", lw=1.5)
+            ax.set_xlabel(key)
+            ax.set_ylim(0, np.quantile(rn, 0.99) if len(rn) else 1)
+            if col == 0:
+                ax.set_ylabel("|residual| px")
+            if row == 0:
+                ax.set_title(f"{label}: refined inlier residuals")
+    fig.tight_layout()
+    pdf.savefig(fig)
+    plt.close(fig)
+
+
+def write_pdf(diag, path: Path) -> Path:
+    tmp = path.with_suffix(".pdf.tmp")
+    with PdfPages(tmp) as pdf:
+        _page1(pdf, diag.report)
+        _page2(pdf, diag)
+        _page3(pdf, diag)
+    tmp.replace(path)
+    return path
+
+
+__all__ = ["write_json", "write_pdf", "verdict_text", "CATALOGUE"]

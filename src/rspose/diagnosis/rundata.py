@@ -1,0 +1,94 @@
+"""The pipeline's outputs for one dataset, as the diagnosis reads them.
+
+Everything comes from the stage folders of a finished pipeline run
+(``build/<name>/{features,map,match,localize,evaluate}``) and the dataset
+folder; nothing from a renderer's truth file.
+
+* map observations: ``obs_point`` (N,), ``obs_frame`` (N,), ``obs_xy`` raw px (N,2);
+  map points ``xyz`` (P,3) ``point3D_in_world`` and their ``error_px`` (P,);
+* per query frame: the 2D-3D matches (``xy`` raw px, ``point`` map index) and,
+  per method, the inlier mask and the estimated :class:`~rspose.model.RSPose`
+  (None when not localised);
+* ``errors``: the evaluate stage's table (one row per query frame and method).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..dataset import Dataset
+from ..model import RSPose
+
+METHODS = ("rs", "rs_refined", "gs_refined")
+
+
+@dataclass
+class QueryData:
+    frame_id: int
+    xy: np.ndarray
+    point: np.ndarray
+    inliers: dict[str, np.ndarray] = field(default_factory=dict)
+    poses: dict[str, RSPose | None] = field(default_factory=dict)
+
+
+@dataclass
+class RunData:
+    dataset: Dataset
+    xyz: np.ndarray
+    error_px: np.ndarray
+    obs_point: np.ndarray
+    obs_frame: np.ndarray
+    obs_xy: np.ndarray
+    queries: dict[int, QueryData]
+    errors: pd.DataFrame
+    localize_cfg: dict
+
+    @property
+    def query_ids(self) -> list[int]:
+        return sorted(self.queries)
+
+
+def _pose_from_row(row: pd.Series) -> RSPose | None:
+    if str(row["status"]) != "ok":
+        return None
+    R = np.array([row[f"R{i}{j}"] for i in range(3) for j in range(3)], dtype=float).reshape(3, 3)
+    t = np.array([row[f"t{i}"] for i in range(3)], dtype=float)
+    v = np.array([row[f"v{i}"] for i in range(3)], dtype=float)
+    w = np.array([row[f"w{i}"] for i in range(3)], dtype=float)
+    return RSPose(R, t, v, w)
+
+
+def load_run(ds: Dataset, stage_dirs: dict[str, Path], localize_cfg: dict | None = None) -> RunData:
+    """Read the map, match, localize and evaluate outputs of a finished run."""
+    m = np.load(stage_dirs["map"] / "map.npz")
+    obs_point, obs_frame, obs_kp = m["obs_point"], m["obs_frame"], m["obs_kp"]
+    obs_xy = np.zeros((len(obs_point), 2))
+    for f in np.unique(obs_frame):
+        kp = np.load(stage_dirs["features"] / "frames" / f"{int(f)}.npz")["keypoints"]
+        sel = obs_frame == f
+        obs_xy[sel] = kp[obs_kp[sel], :2]
+    results = pd.read_csv(stage_dirs["localize"] / "results.csv")
+    queries: dict[int, QueryData] = {}
+    for f in ds.query_frame_ids:
+        f = int(f)
+        mf = stage_dirs["match"] / "frames" / f"{f}.npz"
+        if mf.exists():
+            z = np.load(mf)
+            q = QueryData(f, np.asarray(z["xy"], float).reshape(-1, 2), np.asarray(z["point"], int))
+        else:
+            q = QueryData(f, np.zeros((0, 2)), np.zeros(0, int))
+        inl = stage_dirs["localize"] / "inliers" / f"{f}.npz"
+        zi = np.load(inl) if inl.exists() else {}
+        for meth in METHODS:
+            q.inliers[meth] = np.asarray(zi[meth], bool) if meth in zi else np.zeros(len(q.xy), bool)
+            rows = results[(results.frame_id == f) & (results.method == meth)]
+            q.poses[meth] = _pose_from_row(rows.iloc[0]) if len(rows) else None
+        queries[f] = q
+    errors = pd.read_csv(stage_dirs["evaluate"] / "errors.csv")
+    return RunData(ds, np.asarray(m["xyz"], float), np.asarray(m["error_px"], float),
+                   np.asarray(obs_point, int), np.asarray(obs_frame, int), obs_xy, queries, errors,
+                   dict(localize_cfg or {}))

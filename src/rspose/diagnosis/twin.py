@@ -1,0 +1,218 @@
+"""The twin: the synthetic study's simulation instantiated on one dataset.
+
+World model (:class:`World`): per frame, the *true* camera motion that
+generates the observations and the *reported* motion (what the GPS/INS says,
+used to build the map and to score the estimates), the true camera (that
+projects) and the declared one (that the estimator assumes), and the pixel
+noise. The nominal world is what the declared model claims: true = reported =
+the paper's constant-velocity motion fitted to the INS over a window of
+``+-motion_window_s`` around each frame's mid-readout, true = declared camera,
+isotropic Gaussian noise of ``nominal_noise_px``.
+
+A twin run (:func:`run_twin`) replaces every real observation of a map point
+by its exact rolling-shutter projection through the world (plus noise), keeps
+the real query matches that no method took as an inlier as they are (the same
+outliers), then runs the *same* map triangulation and localisation as the
+pipeline and scores the estimates against the reported motion exactly as the
+evaluate stage does (Eq. 10, 11 and the speed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pandas as pd
+
+from ..camera import RollingShutterCamera
+from ..geometry import so3_exp, so3_log
+from ..localize import localize_frame
+from ..metrics import scanline_errors
+from ..model import MPS_TO_KMH, RSPose
+from ..pipeline.triangulation import triangulate_filtered
+from .motion import FrameMotion, project_exact
+from .rundata import METHODS, RunData
+
+
+@dataclass
+class World:
+    true_camera: RollingShutterCamera
+    declared_camera: RollingShutterCamera
+    true_motion: dict[int, FrameMotion]
+    reported_motion: dict[int, FrameMotion]
+    noise_px: float
+    # Extra noise along the image motion direction: sigma = blur_px_per_px_s * |image velocity (px/s)|.
+    blur_s: float = 0.0
+    label: str = "nominal"
+    params: dict = field(default_factory=dict)
+
+    def with_changes(self, **kw) -> "World":
+        return replace(self, **kw)
+
+
+def smooth_motion(ds, frame_id: int, window_s: float) -> FrameMotion:
+    """Constant-velocity motion of a frame from the INS: pose at mid-readout, rates over +-window."""
+    T = ds.camera.readout_time_s
+    t0 = ds.t_first_row(frame_id)
+    s_mid = 0.5 * T
+    tm = t0 + s_mid
+    ta = max(tm - window_s, ds.trajectory.t_min)
+    tb = min(tm + window_s, ds.trajectory.t_max)
+    (Rm,), (tmv,) = ds.cam_from_world(np.array([tm]), clamp=True)
+    (Ra, Rb), _ = ds.cam_from_world(np.array([ta, tb]), clamp=True)
+    Ca, Cb = ds.camera_centers(np.array([ta, tb]), clamp=True)
+    # Rates in the camera frame: R(s) = expm([w] (s - s_mid)) R_mid, C(s) = C_mid + (s - s_mid) R_mid^T v.
+    w = so3_log(Rb @ Ra.T) / (tb - ta)
+    w_cam = w  # left-multiplied rotation increments are expressed in the camera frame
+    v = Rm @ (Cb - Ca) / (tb - ta)
+    # First-scanline form (see rspose.model): R0 = E(-s_mid) R_mid, t0 = E(-s_mid)(t_mid + s_mid v), v0 = E(-s_mid) v.
+    E = so3_exp(-s_mid * w_cam)
+    base = RSPose(E @ Rm, E @ (tmv + s_mid * v), E @ v, w_cam)
+    return FrameMotion(base, s_mid)
+
+
+def ins_motion(ds, frame_id: int) -> FrameMotion:
+    """The reported motion of a frame exactly as the pipeline uses it: the interpolated GPS/INS."""
+    t0 = ds.t_first_row(frame_id)
+    return FrameMotion(lambda s: ds.cam_from_world(t0 + s, clamp=True), 0.5 * ds.camera.readout_time_s)
+
+
+def ins_world(ds, noise_px: float) -> World:
+    """True = reported = the GPS/INS per scanline, true = declared camera (the hypothesis of no effect)."""
+    motion = {int(f): ins_motion(ds, int(f)) for f in ds.frame_ids}
+    return World(ds.camera, ds.camera, motion, dict(motion), float(noise_px), label="ins")
+
+
+def nominal_world(ds, noise_px: float, window_s: float = 0.1) -> World:
+    motion = {int(f): smooth_motion(ds, int(f), window_s) for f in ds.frame_ids}
+    return World(ds.camera, ds.camera, motion, dict(motion), float(noise_px))
+
+
+def _noisy_projection(world: World, motion: FrameMotion, X: np.ndarray, rng: np.random.Generator):
+    xy, _ = project_exact(world.true_camera, motion, X)
+    noise = rng.normal(scale=world.noise_px, size=xy.shape) if world.noise_px > 0 else np.zeros_like(xy)
+    if world.blur_s > 0 and len(X):
+        # Image velocity from a finite difference of the motion over 1 ms.
+        xy2, _ = project_exact(world.true_camera, motion.shifted(time_shift=motion.time_shift + 1e-3), X)
+        flow = (xy2 - xy) / 1e-3
+        speed = np.linalg.norm(flow, axis=1, keepdims=True)
+        direction = np.where(speed > 0, flow / np.maximum(speed, 1e-12), 0.0)
+        # Box blur of length L = |flow| * exposure has standard deviation L / sqrt(12).
+        noise = noise + direction * (speed * world.blur_s / np.sqrt(12.0)) * rng.normal(size=(len(X), 1))
+    return xy + noise
+
+
+def speed_of(motion: FrameMotion, s: float, h: float = 1e-3) -> float:
+    """|dC/ds| of a motion's camera centre at time ``s`` (central difference)."""
+    R, t = motion.cam_from_world(np.array([s - h, s + h]))
+    C = -np.einsum("nji,nj->ni", R, t)
+    return float(np.linalg.norm(C[1] - C[0]) / (2 * h))
+
+
+def triangulate_map(run: RunData, world: World, rng: np.random.Generator, map_cfg: dict):
+    """Twin map: the real tracks re-observed through the world, triangulated with the reported motion."""
+    cam = world.declared_camera
+    xyz = run.xyz
+    xy = np.full((len(run.obs_point), 2), np.nan)
+    for f in np.unique(run.obs_frame):
+        sel = np.flatnonzero(run.obs_frame == f)
+        xy[sel] = _noisy_projection(world, world.true_motion[int(f)], xyz[run.obs_point[sel]], rng)
+    ok = cam.in_image(xy)
+    idx = np.flatnonzero(ok)
+    R = np.empty((len(idx), 3, 3))
+    t = np.empty((len(idx), 3))
+    s = cam.time_of_pixel(xy[idx])
+    for f in np.unique(run.obs_frame[idx]):
+        sel = run.obs_frame[idx] == f
+        R[sel], t[sel] = world.reported_motion[int(f)].cam_from_world(s[sel])
+    tri = triangulate_filtered(run.obs_point[idx], cam.undistort(xy[idx]), xy[idx], R, t, cam,
+                               max_reproj_px=float(map_cfg.get("max_reproj_px", 1.0)),
+                               min_angle_deg=float(map_cfg.get("min_angle_deg", 1.0)),
+                               min_track_length=int(map_cfg.get("min_track_length", 2)))
+    # Map from real point index to twin point index (-1 if the twin dropped it).
+    new_id = np.full(len(xyz), -1)
+    sel = tri.obs_point >= 0
+    new_id[run.obs_point[idx][sel]] = tri.obs_point[sel]
+    return tri, new_id
+
+
+def localize_twin_frame(run: RunData, world: World, f: int, X_map: np.ndarray, new_id: np.ndarray,
+                        rng: np.random.Generator, cfg: dict, seed: int, n_scanlines: int = 64,
+                        collect: list | None = None) -> list[dict]:
+    q = run.queries[f]
+    cam = world.declared_camera
+    rows = []
+    keep = new_id[q.point] >= 0 if len(q.point) else np.zeros(0, bool)
+    inl = np.zeros(len(q.xy), bool)
+    for m in METHODS:
+        inl |= q.inliers[m]
+    xy = q.xy.copy()
+    if inl.any():
+        xy[inl] = _noisy_projection(world, world.true_motion[f], run.xyz[q.point[inl]], rng)
+    keep &= np.isfinite(xy).all(axis=1)
+    xy = xy[keep]
+    X = X_map[new_id[q.point[keep]]] if keep.any() else np.zeros((0, 3))
+    x_n = cam.undistort(xy)
+    s = cam.time_of_pixel(xy)
+    rep = world.reported_motion[f]
+    s_eval = cam.scanline_times(n_scanlines) if cam.readout_time_s > 0 else np.zeros(1)
+    R_gt, t_gt = rep.cam_from_world(s_eval)
+    speed_gt = speed_of(rep, 0.5 * cam.readout_time_s)
+    for m in METHODS:
+        r = localize_frame(m, x_n, X, s, cam, cfg, seed=seed)
+        row = {"frame_id": f, "method": m, "status": r.status, "n_matches": len(xy), "n_inliers": r.n_inliers}
+        if r.pose is not None:
+            dth, dt = scanline_errors(r.pose, R_gt, t_gt, s_eval)
+            Y = r.pose.transform(X[r.inliers], s[r.inliers])
+            res = cam.focal_px * np.linalg.norm(Y[:, :2] / Y[:, 2:3] - x_n[r.inliers], axis=1)
+            if collect is not None and m == "rs_refined":
+                collect.append(residual_profile(cam, r.pose, xy[r.inliers], X[r.inliers]))
+            row.update(dtheta_rad=dth, dt_m=dt,
+                       speed_err_kmh=abs(r.pose.speed_mps - speed_gt) * MPS_TO_KMH if cam.readout_time_s > 0 else np.nan,
+                       residual_px=float(np.sqrt(np.mean(res**2))) if len(res) else np.nan)
+        else:
+            row.update(dtheta_rad=np.nan, dt_m=np.nan, speed_err_kmh=np.nan, residual_px=np.nan)
+        rows.append(row)
+    return rows
+
+
+def residual_profile(cam: RollingShutterCamera, pose: RSPose, xy: np.ndarray, X: np.ndarray) -> dict:
+    """Residual vectors (px) of a pose on its inliers with their row, column, radius and depth."""
+    s = cam.time_of_pixel(xy)
+    Y = pose.transform(X, s)
+    r = cam.focal_px * (Y[:, :2] / Y[:, 2:3] - cam.undistort(xy))
+    pp = np.array([cam.width / 2.0, cam.height / 2.0])
+    return {"r": r, "row": xy[:, 1], "col": xy[:, 0], "radius": np.linalg.norm(xy - pp, axis=1), "depth": Y[:, 2]}
+
+
+def merge_profiles(profiles: list[dict]) -> dict:
+    keys = ("r", "row", "col", "radius", "depth")
+    if not profiles:
+        return {"r": np.zeros((0, 2)), "row": np.zeros(0), "col": np.zeros(0), "radius": np.zeros(0), "depth": np.zeros(0)}
+    return {k: np.concatenate([p[k] for p in profiles]) for k in keys}
+
+
+@dataclass
+class TwinRun:
+    frames: pd.DataFrame      # one row per query frame and method
+    map_error_px: np.ndarray  # per twin map point
+    map_kept: float           # fraction of real points the twin map keeps
+    residuals: dict | None = None
+
+
+def run_twin(run: RunData, world: World, seed: int, frames: list[int] | None = None,
+             map_cfg: dict | None = None, loc_cfg: dict | None = None, perfect_map: bool = False) -> TwinRun:
+    """One twin run; ``perfect_map`` localises against the scene points themselves (a hybrid run)."""
+    rng = np.random.default_rng(seed)
+    if perfect_map:
+        X_map, new_id, err = run.xyz, np.arange(len(run.xyz)), np.zeros(len(run.xyz))
+    else:
+        tri, new_id = triangulate_map(run, world, rng, map_cfg or {})
+        X_map, err = tri.xyz, tri.error_px
+    rows: list[dict] = []
+    prof: list[dict] = []
+    for f in frames if frames is not None else run.query_ids:
+        rows += localize_twin_frame(run, world, f, X_map, new_id, rng, loc_cfg or run.localize_cfg, seed + f,
+                                    collect=prof)
+    return TwinRun(pd.DataFrame(rows), err, float(np.mean(new_id >= 0)) if len(new_id) else 0.0,
+                   merge_profiles(prof))
