@@ -32,7 +32,7 @@ from rspose.study.claims import check_claims  # noqa: E402
 from rspose.study.config import FIGURES, load_config, run_key  # noqa: E402
 from rspose.study.plots import plot_figure  # noqa: E402
 from rspose.study.protocol import sweep_points  # noqa: E402
-from rspose.study.runner import collect_trials, run_chunks  # noqa: E402
+from rspose.study.runner import collect_trials, complete_rounds, plan_chunks, run_chunks  # noqa: E402
 from rspose.study.summary import summarize, timing_table  # noqa: E402
 
 MAX_CSV_BYTES = 20 * 1024 * 1024
@@ -110,7 +110,6 @@ def main(argv: list[str] | None = None) -> int:
 
     t0 = time.perf_counter()
     if args.allow_partial:
-        from rspose.study.runner import plan_chunks
         stats = {"chunks": plan_chunks(cfg, work), "computed": 0, "computed_trials": 0, "compute_s": 0.0,
                  "wall_s": 0.0}
     else:
@@ -132,6 +131,8 @@ def main(argv: list[str] | None = None) -> int:
     timing = timing_table(trials)
     timing.to_csv(out / "timing.csv", float_format="%.4g")
     n_done = int(trials[["figure", "setting", "sweep_value", "trial"]].drop_duplicates().shape[0])
+    used = complete_rounds(stats["chunks"]) if args.allow_partial else stats["chunks"]
+    mtimes = [c.path.stat().st_mtime for c in used if c.path.exists()]
     total = time.perf_counter() - t0
     load1 = os.getloadavg()
     run = {
@@ -140,7 +141,10 @@ def main(argv: list[str] | None = None) -> int:
         "workers": args.workers, "cpu_count": os.cpu_count(), "wall_s_this_run": round(total, 1),
         "wall_s_computing": round(run_wall, 1), "chunk_compute_s_this_run": round(stats["compute_s"], 1),
         "load_average_start": [round(x, 2) for x in load0], "load_average_end": [round(x, 2) for x in load1],
-        "partial": bool(args.allow_partial),
+        "partial": bool(args.allow_partial), "trials_per_point_reported": n_done // n_points,
+        # Span between the first and the last chunk file written (the compute wall time of a resumed or
+        # interrupted run, up to the duration of the first chunk).
+        "chunk_files_span_s": round(max(mtimes) - min(mtimes), 1) if mtimes else None,
     }
     (out / "run.json").write_text(json.dumps(run, indent=2) + "\n")
 
@@ -155,6 +159,9 @@ def main(argv: list[str] | None = None) -> int:
         per = run_wall * args.workers / stats["computed_trials"]
         print(f"\ncomputed {stats['computed_trials']} trials in {run_wall:.1f} s wall with {args.workers} workers "
               f"({1e3 * per:.1f} ms per trial per worker, all methods + bound + simulation)")
+    if args.allow_partial:
+        print(f"partial report: {n_done // n_points} of {cfg['trials']} trials per point (complete rounds); "
+              f"chunk files written over {run['chunk_files_span_s']} s")
     print(f"total time {total:.1f} s (load average {load0[0]:.2f} -> {load1[0]:.2f}); outputs in {out}/ "
           f"({trials_path.name}, summary.csv, claims.csv, fig3-5.pdf/png, timing.csv, run.json)")
     return 0
