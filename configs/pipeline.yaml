@@ -5,7 +5,7 @@ seed: 0
 
 features:                  # pycolmap SIFT (CPU)
   max_num_features: 8192
-  first_octave: -1
+  first_octave: auto       # -1 (upsample) for images up to 1600 px, 0 above (full-resolution speed)
   peak_threshold: 0.006666666666666667
   max_image_size: 4096     # never downscale (keypoints stay in full-resolution pixels)
 
@@ -27,10 +27,15 @@ map:
     max_reproj_px: 1.0     # paper: points with reprojection error > 1 px are discarded
     min_angle_deg: 1.0
     min_track_length: 2
+  retrieval:               # VLAD vectors of the map frames, for appearance retrieval in `match`
+    n_words: 64
+    max_samples: 100000
 
 match:                     # query (odd) frames against the map; no GT, no temporal neighbours
   ratio: 0.7
   mutual: false
+  retrieval_top_k: 10               # map frames searched per query, chosen by appearance only ...
+  retrieval_min_descriptors: 200000 # ... when the map has more observations than this (else the whole map)
 
 localize:
   methods: [rs, rs_refined, gs_refined]

@@ -15,7 +15,9 @@
 
 Output ``<out_dir>/``: ``map.npz`` (``frame_ids``, ``xyz`` point3D_in_world
 (P,3), ``error_px`` (P,), and per observation ``obs_point``, ``obs_frame``,
-``obs_kp``, ``obs_desc`` (uint8 SIFT)), ``pairs.csv``, ``colmap/`` (a COLMAP
+``obs_kp``, ``obs_desc`` (uint8 SIFT)), ``retrieval.npz`` (visual words and
+VLAD vectors of the map frames, :mod:`rspose.pipeline.retrieval`),
+``pairs.csv``, ``colmap/`` (a COLMAP
 model; image poses at the middle scanline), ``summary.json``.
 
 Quaternions: none stored; the COLMAP export passes rotation matrices.
@@ -35,6 +37,7 @@ from rspose.pipeline.config import stage_config
 from rspose.pipeline.executor import SerialExecutor
 from rspose.pipeline.matching import match_descriptors
 from rspose.pipeline.pairs import select_pairs
+from rspose.pipeline.retrieval import build_vocabulary, vlad_vectors
 from rspose.pipeline.runtime import log, run_cached
 from rspose.pipeline.tracks import build_tracks
 from rspose.pipeline.triangulation import triangulate_filtered
@@ -43,7 +46,7 @@ from rspose.pipeline.verification import fundamental_inliers, known_pose_inliers
 from .features import load_features
 
 STAGE = "map"
-SCHEMA = 1
+SCHEMA = 2
 
 
 def _match_pair(item) -> dict:
@@ -158,6 +161,12 @@ def main(cfg: dict, dataset: str | Path, features_dir: str | Path, out_dir: str 
                    "keypoints": kps[f][:, :2], "R": R_mid[i], "t": t_mid[i]} for i, f in enumerate(fids)]
         write_colmap_model(tmp / "colmap", cam.camera, images, tri.xyz, tri.obs_point[keep],
                            img[keep] + 1, kp[keep], tri.error_px)
+        # Appearance retrieval index of the map frames (bag of visual words over all their keypoints).
+        rcfg = mcfg.get("retrieval", {})
+        all_desc = [load_features(features_dir, f)[1] for f in fids]
+        words = build_vocabulary(all_desc, int(rcfg.get("n_words", 64)), int(rcfg.get("max_samples", 100_000)), seed)
+        np.savez(tmp / "retrieval.npz", words=words, map_vectors=vlad_vectors(words, all_desc),
+                 frame_ids=np.asarray(fids))
         used = np.unique(obs_frame)
         return {"n_map_frames": len(fids), "n_cameras": int(len(used)), "n_points3D": int(len(tri.xyz)),
                 "n_observations": int(keep.sum()), "n_pairs": len(pairs),

@@ -1,16 +1,20 @@
 """Stage 3 — 2D-3D matches of every query (odd) frame against the map.
 
-Each query frame's SIFT descriptors are matched to the descriptors of every
-map observation (exact nearest neighbours, Lowe's ratio test against the
+Each query frame's SIFT descriptors are matched to the descriptors of the
+map observations (exact nearest neighbours, Lowe's ratio test against the
 second-best *other* 3D point, optional mutual check); each 3D point is kept
-at most once. Nothing about the query frame's ground truth, and nothing
-about its temporal neighbours, is used: the whole map is searched.
+at most once. For a large map (more than ``retrieval_min_descriptors``
+observations) only the observations of the ``retrieval_top_k`` map frames
+most similar in appearance (VLAD) are searched; a small map
+is searched whole. Nothing about the query frame's ground truth, and nothing
+about its temporal neighbours, is used.
 
 The query keypoints are undistorted (``camera.undistort``) and their
 observation times ``s`` (seconds after the first scanline) are computed from
 the *raw* pixel positions (``camera.time_of_pixel``).
 
-Output ``<out_dir>/``: ``frames/<frame_id>.npz`` (``kp`` keypoint indices,
+Output ``<out_dir>/``: ``frames/<frame_id>.npz`` (``retrieved`` map frame
+ids searched, empty = whole map, ``kp`` keypoint indices,
 ``point`` map point indices, ``xy`` raw px (n,2), ``x_norm`` (n,2), ``s``
 (n,), ``X`` point3D_in_world (n,3)), ``matches.csv``
 (``frame_id,status,n_matches``, every query frame), ``summary.json``.
@@ -30,13 +34,14 @@ from rspose.pipeline.cache import input_key, read_manifest
 from rspose.pipeline.config import stage_config
 from rspose.pipeline.executor import SerialExecutor
 from rspose.pipeline.matching import match_descriptors, normalise
+from rspose.pipeline.retrieval import top_k, vlad_vectors
 from rspose.pipeline.runtime import run_cached
 
 from .features import load_features
 from .map import load_map
 
 STAGE = "match"
-SCHEMA = 1
+SCHEMA = 2
 
 _MAPS: dict[tuple[str, str], dict] = {}
 
@@ -47,6 +52,8 @@ def _map_cached(map_dir: str) -> dict:
         _MAPS.clear()
         m = load_map(Path(map_dir))
         m["obs_desc_f"] = normalise(m["obs_desc"])
+        with np.load(Path(map_dir) / "retrieval.npz") as z:
+            m["retrieval"] = {k: z[k] for k in z.files}
         _MAPS[key] = m
     return _MAPS[key]
 
@@ -57,11 +64,19 @@ def _match_one(item) -> dict:
     cam = ds.camera
     m = _map_cached(map_dir)
     kq, dq = load_features(Path(features_dir), fid)
-    iq, idb, _ = match_descriptors(dq, m["obs_desc_f"], ratio=float(mcfg.get("ratio", 0.8)),
-                                   mutual=bool(mcfg.get("mutual", False)), labels=m["obs_point"])
-    point = m["obs_point"][idb]
+    db_idx = np.arange(len(m["obs_point"]))
+    k = int(mcfg.get("retrieval_top_k", 10))
+    retrieved = []
+    if k > 0 and len(db_idx) > int(mcfg.get("retrieval_min_descriptors", 200_000)):
+        r = m["retrieval"]
+        qv = vlad_vectors(r["words"], [dq])[0]
+        retrieved = r["frame_ids"][top_k(r["map_vectors"], qv, k)]
+        db_idx = np.nonzero(np.isin(m["obs_frame"], retrieved))[0]
+    iq, idb, _ = match_descriptors(dq, m["obs_desc_f"][db_idx], ratio=float(mcfg.get("ratio", 0.8)),
+                                   mutual=bool(mcfg.get("mutual", False)), labels=m["obs_point"][db_idx])
+    point = m["obs_point"][db_idx[idb]]
     xy = kq[iq, :2].astype(float)
-    return {"kp": iq.astype(np.int64), "point": point.astype(np.int64), "xy": xy,
+    return {"retrieved": np.asarray(retrieved, np.int64), "kp": iq.astype(np.int64), "point": point.astype(np.int64), "xy": xy,
             "x_norm": cam.undistort(xy), "s": cam.time_of_pixel(xy), "X": m["xyz"][point]}
 
 

@@ -188,6 +188,24 @@ def test_dask_local_cluster_gives_the_local_results(mini, tmp_path):
     assert (pd.read_csv(d["localize"] / "results.csv").status == "ok").sum() >= 12
 
 
+def test_appearance_retrieval_finds_the_neighbouring_map_frames(mini, tmp_path):
+    import shutil
+
+    build = tmp_path / "build"
+    d = stage_dirs("mini", build)
+    for s in ("features", "map"):
+        shutil.copytree(mini["dirs"][s], d[s])
+    cfg = with_values(mini["cfg"], match__retrieval_min_descriptors=0, match__retrieval_top_k=2)
+    run_pipeline(cfg, mini["ds"], build, tmp_path / "reports", until="localize", executor=mini["ex"])
+    assert read_manifest(d["map"]) == read_manifest(mini["dirs"]["map"])  # reused
+    for f in (3, 5, 7):
+        z = np.load(d["match"] / "frames" / f"{f}.npz")
+        # Chosen by appearance only; the right ones are the map frames either side.
+        assert len(z["retrieved"]) == 2 and set(z["retrieved"]) <= {f - 3, f - 1, f + 1, f + 3}
+    res = pd.read_csv(d["localize"] / "results.csv")
+    assert (res[res.method == "rs_refined"].status == "ok").sum() >= 4
+
+
 @pytest.mark.parametrize("stage", list(STAGES) + ["run"])
 def test_stage_cli_help(stage):
     r = subprocess.run([sys.executable, "-m", f"pipeline.{stage}", "--help"], cwd=REPO, capture_output=True, text=True)

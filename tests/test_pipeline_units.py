@@ -19,6 +19,7 @@ from rspose.pipeline.cache import is_valid, read_manifest, stable_hash, stage_ke
 from rspose.pipeline.executor import SerialExecutor, make_executor
 from rspose.pipeline.matching import match_descriptors
 from rspose.pipeline.pairs import select_pairs
+from rspose.pipeline.retrieval import build_vocabulary, top_k, vlad_vectors
 from rspose.pipeline.tracks import build_tracks
 from rspose.pipeline.triangulation import triangulate_filtered
 from rspose.pipeline.tum import read_tum, write_tum
@@ -224,3 +225,19 @@ def test_tum_roundtrip_scalar_last(tmp_path):
     rows = read_tum(tmp_path / "t.txt")
     np.testing.assert_allclose(rows[:, 1:4], C[:2], atol=1e-8)
     np.testing.assert_allclose(rows[:, 4:8], np.c_[q[:2, 1:], q[:2, :1]], atol=1e-9)  # qx qy qz qw
+
+
+def test_retrieval_finds_the_image_with_the_same_appearance():
+    rng = np.random.default_rng(3)
+    protos = rng.normal(size=(64, 128)).astype(np.float32)  # 64 "textures"
+    images = []
+    for i in range(8):  # each map image shows its own subset of textures
+        idx = rng.choice(64, 12, replace=False)
+        images.append(np.repeat(protos[idx], 20, 0) + 0.1 * rng.normal(size=(240, 128)).astype(np.float32))
+    words = build_vocabulary(images, n_words=64, seed=0)
+    V = vlad_vectors(words, images)
+    q = images[5][::3] + 0.1 * rng.normal(size=(80, 128)).astype(np.float32)
+    qv = vlad_vectors(words, [q])[0]
+    assert 5 in top_k(V, qv, 1)
+    assert list(top_k(V, qv, 3)) == sorted(top_k(V, qv, 3))
+    np.testing.assert_array_equal(build_vocabulary(images, n_words=64, seed=0), words)  # seeded

@@ -8,7 +8,9 @@ orientation], descriptors (n,128) uint8)``. Keypoint coordinates are raw
 (distorted) pixels in COLMAP's convention: the top-left image corner is
 (0, 0), the centre of the first pixel (0.5, 0.5) — the convention of
 :meth:`rspose.camera.RollingShutterCamera.time_of_pixel`. Descriptors are
-COLMAP's L1-root normalised SIFT quantised to uint8.
+COLMAP's L1-root normalised SIFT quantised to uint8. ``first_octave: auto``
+upsamples images whose longest side is <= 1600 px (octave -1) and not larger
+ones (octave 0, four times cheaper at full Streetview resolution).
 
 No quaternions here.
 """
@@ -25,6 +27,16 @@ _EXTRACTORS: dict[str, object] = {}
 # Config keys forwarded to pycolmap.SiftExtractionOptions.
 SIFT_KEYS = ("max_num_features", "first_octave", "num_octaves", "octave_resolution",
              "peak_threshold", "edge_threshold", "max_num_orientations", "upright")
+
+
+AUTO_UPSAMPLE_MAX_SIDE = 1600  # first_octave "auto": upsample (-1) images up to this side, else 0
+
+
+def _resolve(cfg: dict, shape: tuple[int, int]) -> dict:
+    cfg = dict(cfg)
+    if cfg.get("first_octave", -1) == "auto":
+        cfg["first_octave"] = -1 if max(shape) <= AUTO_UPSAMPLE_MAX_SIDE else 0
+    return cfg
 
 
 def _extractor(cfg: dict):
@@ -50,7 +62,7 @@ def extract_sift(image: np.ndarray, cfg: dict | None = None) -> tuple[np.ndarray
     longest = max(img.shape)
     if longest > int(cfg.get("max_image_size", 4096)):
         raise ValueError(f"image side {longest} px exceeds features.max_image_size; raise it (keypoints must stay at full resolution)")
-    kp, desc = _extractor(cfg).extract_from_uint8_array(img)
+    kp, desc = _extractor(_resolve(cfg, img.shape)).extract_from_uint8_array(img)
     K = np.asarray(pycolmap.keypoints_to_matrix(kp), dtype=np.float32).reshape(-1, 4)
     D = np.asarray(desc.data, dtype=np.uint8).reshape(-1, 128)
     if len(K) != len(D):
