@@ -118,3 +118,18 @@ def test_tiny_preset_end_to_end(tmp_path):
     assert ok.speed_est_kmh.notna().all()
     assert np.median(np.abs(ok.speed_est_kmh - ok.speed_gt_kmh)) <= 3.0
     assert "global shutter" not in (dirs["report"] / "notes.txt").read_text()
+    # The single-pose-per-image variant (diagnosis option): a map triangulated with one pose per image
+    # ignores the motion during the readout (~0.6 m here); the map shifts and the localisation with it.
+    from rspose.pipeline.config import with_values
+    from rspose.pipeline.runtime import read_summary
+
+    cfg = with_values(load_config(), map__triangulation={**load_config()["map"]["triangulation"], "pose": "image"})
+    ex = make_executor(2, quiet=True)
+    try:
+        d1 = run_pipeline(cfg, data, tmp_path / "build1", tmp_path / "reports1", until="evaluate", executor=ex)
+    finally:
+        ex.close()
+    s0, s1 = read_summary(dirs["map"]), read_summary(d1["map"])
+    assert s1["triangulation_pose"] == "image" and s0["triangulation_pose"] == "scanline"
+    e0, e1 = read_summary(dirs["evaluate"])["rs_refined"], read_summary(d1["evaluate"])["rs_refined"]
+    assert e1["median_dt_m"] > 3 * e0["median_dt_m"] and e1["median_dt_m"] > 0.05, (e0, e1)
