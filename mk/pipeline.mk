@@ -2,10 +2,9 @@
 #   DATASET=<rspose-dataset/1 folder>   (default: the embedded default dataset, rendered if missing)
 #   WORKERS=2  SCHEDULER=tcp://host:port (Dask)  FORCE=1 (rerun the named stage)  CONFIG=configs/pipeline.yaml
 #   SET="section.key=value ..."  (config overrides)   DATASETS="<folder> <folder> ..." (for make table)
+# The embedded default dataset is rendered by scripts/make_dataset.py on first use.
 DEFAULT_DATASET := data/default
-FALLBACK_DATASET := ../shared/datasets/kitti-seq1
-# Until scripts/make_dataset.py exists the default falls back to kitti-seq1.
-DATASET ?= $(if $(wildcard scripts/make_dataset.py),$(DEFAULT_DATASET),$(FALLBACK_DATASET))
+DATASET ?= $(DEFAULT_DATASET)
 CONFIG ?= configs/pipeline.yaml
 WORKERS ?= 2
 SCHEDULER ?=

@@ -43,6 +43,7 @@ def _extractor(cfg: dict):
     tag = json.dumps(cfg, sort_keys=True)
     ex = _EXTRACTORS.get(tag)
     if ex is None:
+        pycolmap.logging.minloglevel = max(int(pycolmap.logging.minloglevel), 1)  # no INFO line per extractor
         opts = pycolmap.FeatureExtractionOptions()
         opts.num_threads = 1
         opts.max_image_size = int(cfg.get("max_image_size", 4096))
