@@ -5,7 +5,7 @@ seed: 0
 
 features:                  # pycolmap SIFT (CPU)
   max_num_features: 8192
-  first_octave: auto       # -1 (upsample) for images up to 1600 px, 0 above (full-resolution speed)
+  first_octave: auto       # -1 (upsample) for images up to 0.6 Mpx, 0 above (full-resolution speed)
   peak_threshold: 0.006666666666666667
   max_image_size: 4096     # never downscale (keypoints stay in full-resolution pixels)
 

@@ -26,7 +26,7 @@ from rspose.pipeline.runtime import run_cached
 from rspose.pipeline.sift import extract_sift
 
 STAGE = "features"
-SCHEMA = 1
+SCHEMA = 2
 
 
 def _extract_one(item: tuple[str, int, dict]):

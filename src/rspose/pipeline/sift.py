@@ -9,8 +9,8 @@ orientation], descriptors (n,128) uint8)``. Keypoint coordinates are raw
 (0, 0), the centre of the first pixel (0.5, 0.5) — the convention of
 :meth:`rspose.camera.RollingShutterCamera.time_of_pixel`. Descriptors are
 COLMAP's L1-root normalised SIFT quantised to uint8. ``first_octave: auto``
-upsamples images whose longest side is <= 1600 px (octave -1) and not larger
-ones (octave 0, four times cheaper at full Streetview resolution).
+upsamples images of up to 0.6 megapixels (octave -1: KITTI, ``tiny``) and not
+larger ones (octave 0, four times cheaper: ``default``, full-resolution Streetview).
 
 No quaternions here.
 """
@@ -29,13 +29,13 @@ SIFT_KEYS = ("max_num_features", "first_octave", "num_octaves", "octave_resoluti
              "peak_threshold", "edge_threshold", "max_num_orientations", "upright")
 
 
-AUTO_UPSAMPLE_MAX_SIDE = 1600  # first_octave "auto": upsample (-1) images up to this side, else 0
+AUTO_UPSAMPLE_MAX_PIXELS = 600_000  # first_octave "auto": upsample (-1) images up to this size, else 0
 
 
 def _resolve(cfg: dict, shape: tuple[int, int]) -> dict:
     cfg = dict(cfg)
     if cfg.get("first_octave", -1) == "auto":
-        cfg["first_octave"] = -1 if max(shape) <= AUTO_UPSAMPLE_MAX_SIDE else 0
+        cfg["first_octave"] = -1 if shape[0] * shape[1] <= AUTO_UPSAMPLE_MAX_PIXELS else 0
     return cfg
 
 
