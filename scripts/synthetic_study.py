@@ -65,12 +65,15 @@ def print_ratio_table(summary: pd.DataFrame) -> None:
 
 
 def diagnose(cfg: dict, out: Path, n: int) -> int:
-    """Known-w bound at Fig. 3 6 m/s and Fig. 4 1 px; inlier re-selection at Fig. 5 0.55-3.3 rad/s."""
+    """Known-w bound (Fig. 3 at 6 m/s, Fig. 4 at 1 px); inlier re-selection for RS + refinement (Fig. 5)
+    and GS + refinement (Fig. 3 at 6, 12 m/s; Fig. 4 at 0, 1, 2 px)."""
     from rspose.study.diagnostics import known_w_bound, reselect_refinement
 
     t0 = time.perf_counter()
     d = pd.concat([known_w_bound(cfg, "fig3", [6.0], n), known_w_bound(cfg, "fig4", [1.0], n),
-                   reselect_refinement(cfg, [0.55, 1.1, 2.2, 3.3], n)], ignore_index=True)
+                   reselect_refinement(cfg, [0.55, 1.1, 2.2, 3.3], n),
+                   reselect_refinement(cfg, [6.0, 12.0], n, figure="fig3", method="gs"),
+                   reselect_refinement(cfg, [0.0, 1.0, 2.0], n, figure="fig4", method="gs")], ignore_index=True)
     out.mkdir(parents=True, exist_ok=True)
     d.to_csv(out / "diagnostics.csv", index=False, float_format="%.6g")
     with pd.option_context("display.width", 200, "display.max_columns", 20):

@@ -132,3 +132,5 @@ def test_diagnostics_known_w_bound_and_reselection():
     assert len(rs) == 1
     r = rs.iloc[0]
     assert r["reselect_rot_rad"] < 0.3 * r["paper_rot_rad"] and r["reselect_inliers"] > r["ransac_inliers"]
+    with pytest.raises(ValueError):
+        reselect_refinement(cfg, [1.1], 1, method="p4p")

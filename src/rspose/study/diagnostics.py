@@ -12,7 +12,8 @@ Both re-create trials of the study exactly (same seeds, :func:`.protocol.trial_s
   re-selection under the full model (same threshold) and re-refinement, until
   the inlier set no longer changes (at most ``rounds``). With ``w != 0`` the
   linear-model inliers are a noise-selected subset whose errors lean towards
-  ``w = 0``, which biases the paper's refinement.
+  ``w = 0``, which biases the paper's refinement. The same holds for the GS
+  (P3P) inliers with ``v != 0`` (``method="gs"``).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from ..metrics import scanline_errors
+from ..gs import ransac_gs
 from ..ransac import ransac_rs
 from ..refine import refine_rs
 from ..simulate import make_correspondences
@@ -77,20 +79,27 @@ def known_w_bound(cfg: dict[str, Any], figure: str, values: list[float], n_trial
 
 
 def reselect_refinement(cfg: dict[str, Any], values: list[float], n_trials: int, settings: list[str] | None = None,
-                        rounds: int = 5) -> pd.DataFrame:
-    """Fig. 5 trials: medians of the paper's RS + refinement and of the re-selecting variant."""
+                        rounds: int = 5, figure: str = "fig5", method: str = "rs") -> pd.DataFrame:
+    """Medians of the paper's ``<method>`` + refinement and of the re-selecting variant (``method`` rs or gs)."""
     M = cfg["methods"]
     focal = float(cfg["protocol"]["focal_px"])
     rows = []
-    for p in _points(cfg, "fig5", values):
+    if method not in ("rs", "gs"):
+        raise ValueError("method must be 'rs' or 'gs'")
+    for p in _points(cfg, figure, values):
         if settings and p.setting not in settings:
             continue
         paper, resel, n_inl = [], [], []
         for trial in range(n_trials):
             seed, cam, gt, c = _trial_data(cfg, p, trial)
             thr = threshold_px(M, p.noise_px)
-            rr = ransac_rs(c.x, c.X, c.s, threshold_px=thr, focal_px=focal, confidence=float(M["confidence"]),
-                           max_iterations=int(M["max_iterations"]), seed=seed, lo_rounds=int(M["rs_lo_rounds"]))
+            if method == "rs":
+                rr = ransac_rs(c.x, c.X, c.s, threshold_px=thr, focal_px=focal, confidence=float(M["confidence"]),
+                               max_iterations=int(M["max_iterations"]), seed=seed,
+                               lo_rounds=int(M["rs_lo_rounds"]))
+            else:
+                rr = ransac_gs(c.x, c.X, threshold_px=thr, focal_px=focal, confidence=float(M["confidence"]),
+                               max_iterations=int(M["max_iterations"]), seed=seed + 1)
             s = cam.scanline_times()
             R_gt, t_gt = gt.cam_from_world(s)
             if rr.pose is None:
@@ -110,7 +119,7 @@ def reselect_refinement(cfg: dict[str, Any], values: list[float], n_trials: int,
             n_inl.append((rr.n_inliers, int(m.sum())))
         a, b = np.median(paper, 0), np.median(resel, 0)
         ni = np.median(n_inl, 0) if n_inl else (np.nan, np.nan)
-        rows.append({"diagnostic": "reselect_refinement", "figure": "fig5", "setting": p.setting,
+        rows.append({"diagnostic": f"reselect_refinement_{method}", "figure": figure, "setting": p.setting,
                      "sweep_value": p.sweep_value, "n_trials": n_trials, "paper_rot_rad": a[0], "paper_trans_m": a[1],
                      "reselect_rot_rad": b[0], "reselect_trans_m": b[1], "ransac_inliers": ni[0],
                      "reselect_inliers": ni[1]})

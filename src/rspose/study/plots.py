@@ -40,6 +40,7 @@ def plot_figure(summary: pd.DataFrame, figure: str, out_stem: Path) -> list[Path
         raise ValueError(f"no summary rows for {figure}")
     settings = list(dict.fromkeys(d["setting"]))
     n_trials = int(d["n_trials"].min())
+    off_scale = False
     fig, axes = plt.subplots(2, len(settings), figsize=(3.6 * len(settings), 6.4), squeeze=False,
                              constrained_layout=True)
     for j, st in enumerate(settings):
@@ -65,6 +66,7 @@ def plot_figure(summary: pd.DataFrame, figure: str, out_stem: Path) -> list[Path
                 ax.plot(x[on], y[on], color=c, marker=mk, ms=4, lw=1.3, label=METHOD_LABELS[m])
                 below = fin & (y < lo)
                 if below.any():
+                    off_scale = True
                     ax.plot(x[below], np.full(below.sum(), lo), ls="none", marker="v", ms=8, mfc="none", mec=c, mew=1.3,
                             clip_on=False)
             db = ds[ds["method"] == METHODS[0]].sort_values("sweep_value")
@@ -82,6 +84,9 @@ def plot_figure(summary: pd.DataFrame, figure: str, out_stem: Path) -> list[Path
             if j == 0:
                 ax.set_ylabel(ylabel)
     axes[0, 0].legend(fontsize=7, loc="best")
+    if off_scale:
+        fig.text(0.995, 0.003, "open triangles on the bottom edge: median below the axis (0 px noise: exact to "
+                 "~1e-15; values in summary.csv)", ha="right", va="bottom", fontsize=7, color="0.3")
     fig.suptitle(f"{TITLES.get(figure, figure)} - median over {n_trials} trials", fontsize=11)
     paths = []
     for ext in ("pdf", "png"):
