@@ -34,6 +34,7 @@ class CityParams:
     tree_prob: float = 0.6  # probability a street side has trees
     pole_spacing: float = 22.0
     ground_contrast: float = 0.7  # contrast of the asphalt photograph
+    ground_mix: float = 0.0  # weight of a second photograph on the ground (0: off, saves a texture fetch)
     facade_scale: tuple = (45.0, 160.0)  # texels per metre of the main facade photograph
     facade_mix: tuple = (0.3, 0.6)  # weight of the second photograph
     facade_contrast: tuple = (0.9, 1.3)
@@ -224,5 +225,5 @@ def _build_city(seed: int, params: CityParams | None, bank: TextureBank | None) 
     g[L.G_ROT] = rng.uniform(0.3, 1.2)
     g[L.G_TEX2] = bank.index("photo:moon.png")
     g[L.G_TEX2_SCALE] = rng.uniform(9.0, 14.0)
-    g[L.G_TEX2_MIX] = 0.35
+    g[L.G_TEX2_MIX] = p.ground_mix
     return Scene(np.array(prims), np.array(ptype), np.array(pmat), np.array(mats), g, xs, ys, bank)

@@ -198,8 +198,10 @@ def _shade_ground(x, y, fp, g, xs, ys, data, info, nlev):
     ru = cr * x - sr * y
     rv = sr * x + cr * y
     # a second photograph at an incommensurate scale breaks the repetition of the first
-    t2 = tex_sample(data, info, nlev, int(g[G_TEX2]), rv * g[G_TEX2_SCALE], ru * g[G_TEX2_SCALE], fp * g[G_TEX2_SCALE])
-    mod = 1.0 - g[G_TEX2_MIX] + 2.0 * g[G_TEX2_MIX] * t2
+    mod = 1.0
+    if g[G_TEX2_MIX] > 0.0:
+        t2 = tex_sample(data, info, nlev, int(g[G_TEX2]), rv * g[G_TEX2_SCALE], ru * g[G_TEX2_SCALE], fp * g[G_TEX2_SCALE])
+        mod = 1.0 - g[G_TEX2_MIX] + 2.0 * g[G_TEX2_MIX] * t2
     asph = 0.0
     walk = 0.0
     if road > 0.0:

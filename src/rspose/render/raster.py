@@ -8,7 +8,8 @@ is ``camera.undistort(x, y)`` in the camera frame (exact lens model through
 
 Anti-aliasing: texture detail is pre-filtered at the ray footprint by the
 kernels; geometric edges (pixels whose 4-neighbours see another primitive or
-face) are re-rendered with ``edge_aa x edge_aa`` stratified samples. With
+face) and a value step above ``EDGE_CONTRAST`` are re-rendered with
+``edge_aa x edge_aa`` stratified samples. With
 ``supersample = k > 1`` every pixel gets ``k x k`` samples instead.
 """
 
@@ -27,6 +28,7 @@ from .scene import Scene
 # world_from_cam at times s (n,) seconds after the first row -> (R (n,3,3), C (n,3))
 PoseFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 POSE_STEPS_PER_LINE = 4
+EDGE_CONTRAST = 0.03  # edges between primitives whose values differ less are left alone
 
 
 @dataclass
@@ -126,9 +128,10 @@ def render_frame(scene: Scene, camera: RollingShutterCamera, pose_fn: PoseFn, *,
     img = acc.reshape(H, W)
     idimg = ids.reshape(H, W)
     if edge_aa > 1:
+        # geometric edges (another primitive or face next door) with visible contrast
         e = np.zeros((H, W), bool)
-        dh = idimg[:, 1:] != idimg[:, :-1]
-        dv = idimg[1:, :] != idimg[:-1, :]
+        dh = (idimg[:, 1:] != idimg[:, :-1]) & (np.abs(img[:, 1:] - img[:, :-1]) > EDGE_CONTRAST)
+        dv = (idimg[1:, :] != idimg[:-1, :]) & (np.abs(img[1:, :] - img[:-1, :]) > EDGE_CONTRAST)
         e[:, 1:] |= dh
         e[:, :-1] |= dh
         e[1:, :] |= dv
