@@ -101,8 +101,8 @@ class Preset:
     frame_rate_hz: float = 4.0
     first_frame_s: float = 1.0
     ins_rate_hz: float = 100.0
-    license: str = ("synthetic, rendered by rspose (scripts/make_dataset.py); textures from scikit-image's "
-                    "bundled sample photographs (BSD-3 / public-domain sources, see skimage/data/README.txt)")
+    license: str = ("synthetic, rendered by rspose (scripts/make_dataset.py); textures from sample photographs "
+                    "bundled with scikit-image (CC0 / public domain, as documented in skimage.data)")
     camera: CameraSpec = field(default_factory=CameraSpec)
     rig: RigSpec = field(default_factory=RigSpec)
     city: CityParams = field(default_factory=CityParams)

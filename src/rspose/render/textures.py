@@ -25,12 +25,14 @@ import numpy as np
 from PIL import Image
 
 # Photographs used for surfaces, by role. All ship in scikit-image's wheel.
+# Only images that scikit-image documents as CC0 / public domain / without copyright
+# restrictions (see skimage/data/_fetchers.py docstrings).
 FACADE_PHOTOS = (
     "brick.png", "gravel.png", "camera.png", "coffee.png", "chelsea.png", "astronaut.png",
-    "coins.png", "moon.png", "motorcycle_left.png", "motorcycle_right.png", "rocket.jpg",
-    "hubble_deep_field.jpg", "retina.jpg", "ihc.png", "cell.png", "color.png", "grass.png",
+    "coins.png", "moon.png", "rocket.jpg", "hubble_deep_field.jpg", "retina.jpg", "ihc.png",
+    "cell.png", "grass.png",
 )
-SIGN_PHOTOS = ("text.png", "page.png", "logo.png", "coins.png", "horse.png", "clock_motion.png")
+SIGN_PHOTOS = ("text.png", "page.png", "coins.png", "horse.png", "clock_motion.png")
 GROUND_PHOTOS = ("gravel.png", "brick.png", "grass.png")
 MAX_LEVELS = 12
 TEX_SIZE = 512  # every texture is TEX_SIZE x TEX_SIZE (a power of two)
