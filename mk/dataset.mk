@@ -5,7 +5,7 @@ OUT ?= data/$(PRESET)
 DATASET_ARGS = --preset $(PRESET) --out $(OUT) $(if $(SEED),--seed $(SEED)) \
 	$(foreach e,$(EFFECTS),--effect $(e)) $(if $(TRUTH),--truth-out $(TRUTH))
 
-.PHONY: dataset dataset-check bench-render
+.PHONY: dataset dataset-check bench-render render-figure
 
 dataset: $(STAMP)  ## render a dataset: make dataset PRESET=tiny OUT=data/tiny [SEED= EFFECTS= TRUTH=]
 	$(PY) scripts/make_dataset.py $(DATASET_ARGS)
@@ -15,3 +15,6 @@ dataset-check: $(STAMP)  ## validate a dataset folder: make dataset-check OUT=da
 
 bench-render: $(STAMP)  ## full-resolution render time per frame and SIFT features per frame
 	$(PY) scripts/bench_render.py
+
+render-figure: $(STAMP)  ## build/render/rs_vs_gs.png: one frame with rolling vs global shutter (for the README)
+	$(PY) scripts/bench_render.py --frames 1 --figure build/render/rs_vs_gs.png
