@@ -16,6 +16,8 @@
   rolling-shutter methods reduced to the global-shutter model.
 * ``notes.txt``: the same remarks as text.
 
+Files that other tools put in ``reports/<name>/`` survive a rerun of this stage.
+
 Quaternions: only in the TUM files (scalar-last there, converted from rspose's scalar-first).
 """
 
@@ -213,7 +215,8 @@ def main(cfg: dict, dataset: str | Path, map_dir: str | Path, match_dir: str | P
                   localize_dir / "inliers")
         return {"table_I": table.to_dict("records"), "notes": notes}
 
-    return run_cached(STAGE, SCHEMA, Path(out_dir), scfg, inputs, body, overwrite)
+    # Other tools (e.g. the diagnosis) also write into reports/<name>/: keep their files.
+    return run_cached(STAGE, SCHEMA, Path(out_dir), scfg, inputs, body, overwrite, keep_unlisted=True)
 
 
 if __name__ == "__main__":

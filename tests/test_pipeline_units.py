@@ -63,6 +63,20 @@ def test_stage_output_exception_keeps_previous_output(tmp_path):
     assert not list(tmp_path.glob(".stage.tmp-*"))
 
 
+def test_stage_output_can_keep_files_of_other_tools(tmp_path):
+    out = tmp_path / "report"
+    with stage_output(out, "s", "k1") as tmp:
+        (tmp / "table.csv").write_text("v1")
+    (out / "diagnosis.json").write_text("{}")  # written later by another tool
+    with stage_output(out, "s", "k2", keep_unlisted=True) as tmp:
+        (tmp / "table.csv").write_text("v2")
+    assert (out / "diagnosis.json").read_text() == "{}" and (out / "table.csv").read_text() == "v2"
+    assert is_valid(out, "k2") and "diagnosis.json" not in read_manifest(out)["files"]
+    with stage_output(out, "s", "k3") as tmp:
+        (tmp / "table.csv").write_text("v3")
+    assert not (out / "diagnosis.json").exists()
+
+
 def _killed_writer(out, ready):
     with stage_output(out, "s", "k") as tmp:
         (tmp / "part.bin").write_bytes(b"x" * 1000)

@@ -137,12 +137,15 @@ def _clean_orphans(out_dir: Path) -> None:
 
 
 @contextlib.contextmanager
-def stage_output(out_dir: Path, stage: str, key: str, record: dict | None = None) -> Iterator[Path]:
+def stage_output(out_dir: Path, stage: str, key: str, record: dict | None = None,
+                 keep_unlisted: bool = False) -> Iterator[Path]:
     """Yield a temporary directory; on normal exit publish it atomically as ``out_dir``.
 
     ``record`` (config, inputs, ...) is stored in the manifest for humans; the
     manifest is written after every other file. On an exception the temporary
-    directory is removed and ``out_dir`` is left as it was.
+    directory is removed and ``out_dir`` is left as it was. With
+    ``keep_unlisted``, files of the previous ``out_dir`` that its manifest does
+    not list (written there by other tools) are carried over, unlisted.
     """
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
@@ -163,6 +166,13 @@ def stage_output(out_dir: Path, stage: str, key: str, record: dict | None = None
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp / (MANIFEST + ".part"), tmp / MANIFEST)
+        if keep_unlisted and out_dir.is_dir():
+            listed = set((read_manifest(out_dir) or {}).get("files", {})) | {MANIFEST}
+            for p in sorted(out_dir.rglob("*")):
+                rel = p.relative_to(out_dir).as_posix()
+                if p.is_file() and rel not in listed and not (tmp / rel).exists():
+                    (tmp / rel).parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copy2(p, tmp / rel)
         old = None
         if out_dir.exists():
             old = out_dir.parent / f".{out_dir.name}.old-{uuid.uuid4().hex[:8]}"

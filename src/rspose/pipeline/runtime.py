@@ -45,6 +45,7 @@ def run_cached(
     inputs: dict[str, str],
     body: Callable[[Path], dict | None],
     overwrite: bool = False,
+    keep_unlisted: bool = False,
 ) -> Path:
     out_dir = Path(out_dir)
     key = stage_key(stage, schema, config, inputs)
@@ -63,7 +64,7 @@ def run_cached(
     log(f"[{stage}] running ({reason}) -> {out_dir}")
     t0 = time.perf_counter()
     record = {"schema": schema, "config": config, "inputs": inputs}
-    with stage_output(out_dir, stage, key, record) as tmp:
+    with stage_output(out_dir, stage, key, record, keep_unlisted) as tmp:
         summary = body(tmp)
         if summary is not None:
             with open(tmp / "summary.json", "w") as f:
