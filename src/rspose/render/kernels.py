@@ -57,7 +57,8 @@ def _bilinear(data, off, w, x, y):
     ix1 = _mirror(i0 + 1, w)
     r0 = off + _mirror(j0, w) * w
     r1 = off + _mirror(j0 + 1, w) * w
-    return (1 - fy) * ((1 - fx) * data[r0 + ix0] + fx * data[r0 + ix1]) + fy * ((1 - fx) * data[r1 + ix0] + fx * data[r1 + ix1])
+    a = (1 - fy) * ((1 - fx) * data[r0 + ix0] + fx * data[r0 + ix1]) + fy * ((1 - fx) * data[r1 + ix0] + fx * data[r1 + ix1])
+    return a * (1.0 / 255.0)
 
 
 @njit(cache=True, error_model="numpy")

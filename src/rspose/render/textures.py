@@ -4,7 +4,7 @@ Source photographs ship offline inside the ``scikit-image`` wheel
 (``skimage/data/*.png``); they are read as grey, contrast-equalised (CLAHE) and
 scaled to [0, 1]. Procedural textures are seeded, tileable multi-octave value
 noise. Every texture is stored with its mip pyramid (2x2 box averages) in one
-flat float32 array so that the numba kernels can sample it:
+flat uint8 array (value * 255) so that the numba kernels can sample it:
 
     info[k, level] = (offset, width, height)      level 0 = full size
 
@@ -105,7 +105,7 @@ def mip_pyramid(img: np.ndarray) -> list[np.ndarray]:
 class TextureBank:
     """Flat storage of textures with mip levels (see module docstring)."""
 
-    data: np.ndarray  # float32 flat
+    data: np.ndarray  # uint8 flat (value / 255)
     info: np.ndarray  # int64 (n_tex, MAX_LEVELS, 3): offset, width, height
     n_levels: np.ndarray  # int64 (n_tex,)
     names: list[str]
@@ -134,7 +134,8 @@ def build_bank(images: dict[str, np.ndarray]) -> TextureBank:
             info[k, l] = (off, a.shape[1], a.shape[0])
             chunks.append(np.ascontiguousarray(a).ravel())
             off += a.size
-    data = np.concatenate(chunks).astype(np.float32)
+    # 8-bit storage: a quarter of the memory traffic of float32 (the photographs are 8-bit anyway)
+    data = np.clip(np.rint(np.concatenate(chunks) * 255.0), 0, 255).astype(np.uint8)
     return TextureBank(data, info, n_levels, names, info[:, 0, 1].astype(np.float64))
 
 
