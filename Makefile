@@ -7,6 +7,13 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 export PYTHONHASHSEED := 0
 export NUMBA_CACHE_DIR := $(CURDIR)/build/numba_cache
+# One BLAS thread per process: parallelism comes from our worker processes; a
+# multi-threaded BLAS on small matrices oversubscribes the cores (an SVD of a
+# 2000 x 12 matrix measured 1.4 ms single-threaded against 200 ms with the
+# default threads while other work ran).
+export OMP_NUM_THREADS := 1
+export OPENBLAS_NUM_THREADS := 1
+export MKL_NUM_THREADS := 1
 
 .PHONY: all test test-quick venv clean help
 
