@@ -49,6 +49,7 @@ EFFECT_MARGIN_S = 0.010
 EFFECT_TAPER_S = 0.060
 INS_NOISE_TAU_S = 2.0
 INS_ROT_PER_M = 0.01  # orientation sigma (rad) per metre of position sigma
+RENDER_VERSION = 2  # bump when the pixels of a given configuration change (resume must not mix versions)
 
 
 class PresetError(ValueError):
@@ -342,7 +343,8 @@ def _render_to_file(k: int, path: str) -> tuple[int, float, float]:
 
 
 def config_hash(preset: Preset, seed: int, effects: dict) -> str:
-    blob = json.dumps({"preset": preset.to_dict(), "seed": seed, "effects": effects, "v": 1}, sort_keys=True, default=str)
+    blob = json.dumps({"preset": preset.to_dict(), "seed": seed, "effects": effects, "v": RENDER_VERSION},
+                      sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
