@@ -37,7 +37,7 @@ from ..camera import RollingShutterCamera
 from ..dataset.writer import write_metadata
 from ..geometry import compose_rigid, invert_rigid, rotmat_to_quat, so3_exp
 from .city import CityParams, build_city
-from .effects import parse_effects, true_direction
+from .effects import true_direction
 from .raster import render_frame
 from .rig import cam_from_ins, make_camera
 from .sensor import SensorParams, expose
