@@ -1,5 +1,5 @@
 # Sim-to-real diagnosis (make diagnose). See src/rspose/diagnosis/diagnose.py for the method.
-nominal_noise_px: 0.5          # keypoint noise of the twin (a property of the detector on clean images)
+nominal_noise_px: 0.23         # keypoint noise of the twin (pycolmap SIFT on clean renders; a detector property)
 image_noise_px_per_grey: 0.05  # keypoint noise added per grey level of sensor noise (detector constant)
 motion_window_s: 0.1           # the twin's constant-velocity motion: INS rates over +-window around mid-readout
 loss_scale_px: 1.0             # Cauchy scale of the consistency fit

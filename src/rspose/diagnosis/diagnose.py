@@ -10,11 +10,15 @@
    (even positions in frame order, :mod:`.fit`), added to the twin at its
    fitted magnitude, and the gap of the ground-truth errors is measured on the
    *held-out* half before and after: ``explained = 1 - gap_after / gap_before``.
-   Verdict: ``none`` when no stage's gap exceeds its noise floor;
-   else the effect explaining most if it explains at least ``min_explained``,
-   else ``unexplained``. Effects whose explained share is within
-   ``ambiguity_margin`` of the best form the ``ambiguous`` set when their
-   jointly fitted magnitudes correlate (``|rho| >= ambiguity_correlation``).
+   Verdict: ``none`` when no stage's gap exceeds its noise floor; else, among
+   the effects the data pin down (finite 90 % interval no wider than twice the
+   realistic maximum) and find non-zero, the one explaining most if it explains
+   at least ``min_explained``; else ``unexplained``. Candidates whose explained
+   share is within ``ambiguity_margin`` of the best form the ``ambiguous`` set
+   when their fits correlate (``|rho| >= ambiguity_correlation``, rho the cosine
+   of their directions in residual space, i.e. the correlation of their
+   linearised joint estimates; unknown for non-geometric effects, which then
+   count as ambiguous).
 
 Reads only the dataset folder and the pipeline's outputs.
 """
@@ -29,13 +33,13 @@ import numpy as np
 
 from . import gap as G
 from .effects import CATALOGUE
-from .fit import fit_all
+from .fit import correlation, fit_all
 from .rundata import RunData
 from .stats import GAP_QUANTITIES, STAGES, frame_table_real, frame_table_twin, samples
 from .twin import merge_profiles, nominal_world, residual_profile, run_twin
 
 DEFAULTS: dict[str, Any] = {
-    "nominal_noise_px": 0.5,
+    "nominal_noise_px": 0.23,
     "image_noise_px_per_grey": 0.05,
     "motion_window_s": 0.1,
     "loss_scale_px": 1.0,
@@ -157,29 +161,39 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
             "theta": [float(x) for x in np.atleast_1d(fit.theta)],
             "explained": float(np.clip(explained, -1.0, 1.0)) if np.isfinite(explained) else -1.0,
             "gap_before": gap_before, "gap_after": after, "cost_ratio": fit.cost_ratio, "note": fit.note,
+            "identifiable": fit.identifiable(CATALOGUE[name].realistic_range[1]),
+            "significant": fit.significant(),
         })
     effects.sort(key=lambda e: -e["explained"])
 
     any_gap = any(s["z_max"] >= c["z_threshold"] for s in stages)
+    # Candidates: effects the data pin down (finite interval) and find non-zero.
+    candidates = [e for e in effects if e["identifiable"] and e["significant"]]
     if not any_gap:
         verdict = "none"
-    elif effects and effects[0]["explained"] >= c["min_explained"]:
-        verdict = effects[0]["name"]
+    elif candidates and candidates[0]["explained"] >= c["min_explained"]:
+        verdict = candidates[0]["name"]
     else:
         verdict = "unexplained"
     ambiguous = []
+    correlations = {}
     if verdict not in ("none", "unexplained"):
-        best = effects[0]
-        close = [e for e in effects[1:] if e["explained"] >= best["explained"] - c["ambiguity_margin"]
-                 and e["explained"] >= c["min_explained"]]
-        if close:
-            ambiguous = [best["name"]] + [e["name"] for e in close]
-
+        best = candidates[0]
+        for e in candidates[1:]:
+            if e["explained"] < max(best["explained"] - c["ambiguity_margin"], c["min_explained"]):
+                continue
+            rho = correlation(fits[best["name"]], fits[e["name"]])
+            correlations[e["name"]] = rho
+            if rho is None or rho >= c["ambiguity_correlation"]:
+                ambiguous.append(e["name"])
+        if ambiguous:
+            ambiguous = [best["name"]] + ambiguous
     report = {
         "dataset": ds.name,
         "verdict": verdict,
         "where": where if any_gap else "none",
         "ambiguous": ambiguous,
+        "ambiguity_correlations": correlations,
         "effects": effects,
         "stages": stages,
         "gap": {"before": gap_before, "floor": gap_floor, "quantities": gap_quantities,

@@ -8,7 +8,10 @@ query observations (the matches any method took as inliers, on the *fit*
 frames only) are reprojected through it; ``theta`` minimises the robust
 (Cauchy, scale ``loss_scale_px``) sum of squared pixel residuals of both sets:
 
-    theta* = argmin sum_i rho(|f (x_i - pi(cam_from_world_theta(s_i) X_i(theta)))|^2)
+    theta* = argmin sum_i rho(|xy_i - img_from_cam_theta(cam_from_world_theta(s_i) X_i(theta))|^2)
+
+in raw pixels of the hypothesised camera (so that hypotheses that rescale
+the normalised coordinates, focal length or distortion, compare fairly).
 
 The fit is bounded to twice the effect's realistic range. The 90 % interval comes from a frame-clustered sandwich covariance
 ``H^-1 (sum_f g_f g_f^T) H^-1`` of the robust objective (observations of one
@@ -33,7 +36,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from ..geometry import so3_log
 from ..pipeline.triangulation import triangulate
@@ -52,6 +54,17 @@ class Fit:
     interval: tuple[float, float]
     cost_ratio: float = 1.0          # robust cost after / before (geometric effects)
     note: str = ""
+    direction: np.ndarray | None = None  # weighted residual change along the fit (geometric effects)
+
+    def identifiable(self, realistic_max: float) -> bool:
+        """The data pin the magnitude down: a finite 90 % interval no wider than twice the realistic maximum."""
+        lo, hi = self.interval
+        return bool(np.isfinite(lo) and np.isfinite(hi) and (hi - lo) <= 2.0 * realistic_max)
+
+    def significant(self) -> bool:
+        """The 90 % interval excludes zero."""
+        lo, hi = self.interval
+        return bool((lo > 0 and hi > 0) or (lo < 0 and hi < 0))
 
 
 def _inlier_union(run: RunData, f: int) -> np.ndarray:
@@ -107,16 +120,17 @@ class ConsistencyProblem:
         """Pixel residual vector (2 per observation) and the frame of each residual pair."""
         if self.n_points == 0:
             return np.zeros(0), np.zeros(0, int)
-        f_px = world.declared_camera.focal_px
+        cam = world.true_camera
         R, t, xn = self._poses(world, self.map_frame, self.map_xy)
         X = triangulate(self.map_point, xn, R, t, self.n_points, iterations=3)
         out, frames = [], []
-        for (Ro, to, xo, pt, fr) in ((R, t, xn, self.map_point, self.map_frame),
-                                     (*self._poses(world, self.q_frame, self.q_xy), self.q_point, self.q_frame)):
+        for (Ro, to, xy, pt, fr) in ((R, t, self.map_xy, self.map_point, self.map_frame),
+                                     (*self._poses(world, self.q_frame, self.q_xy)[:2], self.q_xy, self.q_point,
+                                      self.q_frame)):
             Y = np.einsum("nij,nj->ni", Ro, X[pt]) + to
-            with np.errstate(divide="ignore", invalid="ignore"):
-                r = f_px * (Y[:, :2] / Y[:, 2:3] - xo)
-            r = np.where(np.isfinite(r) & (Y[:, 2:3] > 0), r, 50.0)
+            # Raw-pixel residuals through the hypothesised (true) camera: comparable across hypotheses.
+            r = cam.img_from_cam(Y) - xy
+            r = np.where(np.isfinite(r), r, 50.0)
             out.append(r.ravel())
             frames.append(np.repeat(fr, 2))
         return np.concatenate(out), np.concatenate(frames)
@@ -124,6 +138,43 @@ class ConsistencyProblem:
 
 def _robust_cost(r: np.ndarray, scale: float) -> np.ndarray:
     return scale**2 * np.log1p((r / scale) ** 2)
+
+
+def _fd_jacobian(fun, theta, step, r=None):
+    cols = []
+    for k in range(len(theta)):
+        d = np.zeros(len(theta))
+        d[k] = step
+        cols.append((fun(theta + d) - fun(theta - d)) / (2 * step))
+    return np.stack(cols, axis=1)
+
+
+def _irls_gauss_newton(fun, x0, step, bound, scale, iterations: int = 12):
+    """Minimise sum rho(r_i(theta)) (Cauchy) by iteratively reweighted Gauss-Newton with a backtracking step."""
+    theta = np.asarray(x0, dtype=float).copy()
+    r = fun(theta)
+    cost = float(_robust_cost(r, scale).sum())
+    for _ in range(iterations):
+        J = _fd_jacobian(fun, theta, step)
+        w = 1.0 / (1.0 + (r / scale) ** 2)
+        H = (J * w[:, None]).T @ J
+        g = (J * w[:, None]).T @ r
+        try:
+            delta = -np.linalg.solve(H + 1e-12 * np.trace(H) * np.eye(len(theta)), g)
+        except np.linalg.LinAlgError:
+            break
+        improved = False
+        for _ in range(6):
+            cand = np.clip(theta + delta, -bound, bound)
+            rc = fun(cand)
+            cc = float(_robust_cost(rc, scale).sum())
+            if cc < cost:
+                theta, r, cost, improved = cand, rc, cc, True
+                break
+            delta *= 0.5
+        if not improved or np.max(np.abs(delta)) < 1e-4 * step:
+            break
+    return theta
 
 
 def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: World, ds, loss_scale_px: float,
@@ -142,10 +193,7 @@ def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: World,
     # Bounded to twice the realistic range: beyond it the data cannot tell an effect from a
     # reparametrisation of the map (e.g. a lever arm on a straight drive).
     bound = 2.0 * hi
-    sol = least_squares(fun, x0, loss="cauchy", f_scale=loss_scale_px, x_scale=hi,
-                        bounds=(-bound * np.ones(effect.n_params), bound * np.ones(effect.n_params)),
-                        max_nfev=30 * (effect.n_params + 1), method="trf")
-    theta = sol.x
+    theta = _irls_gauss_newton(fun, x0, step, bound, loss_scale_px)
     r, frames = problem.residuals(world_of(theta))
     c1 = float(_robust_cost(r, loss_scale_px).sum())
     # Frame-clustered sandwich covariance of theta.
@@ -167,6 +215,8 @@ def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: World,
     except np.linalg.LinAlgError:
         cov = np.full((effect.n_params, effect.n_params), np.inf)
     mag = effect.magnitude(theta)
+    u_dir = theta / np.linalg.norm(theta) if np.linalg.norm(theta) > 0 else np.eye(effect.n_params)[0]
+    direction = np.sqrt(wgt) * (J @ u_dir)
     if effect.n_params == 1:
         sd = float(np.sqrt(max(cov[0, 0], 0.0)))
         interval = (mag - Z90 * sd, mag + Z90 * sd)
@@ -174,7 +224,17 @@ def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: World,
         u = theta / max(np.linalg.norm(theta), 1e-300)
         sd = float(np.sqrt(max(u @ cov @ u, 0.0)))
         interval = (max(0.0, mag - Z90 * sd), mag + Z90 * sd)
-    return Fit(effect.name, theta, mag, interval, c1 / max(c0, 1e-300))
+    return Fit(effect.name, theta, mag, interval, c1 / max(c0, 1e-300), direction=direction)
+
+
+def correlation(a: Fit, b: Fit) -> float | None:
+    """Correlation of two geometric fits: |cos| of their residual directions (1 = indistinguishable)."""
+    if a.direction is None or b.direction is None or len(a.direction) != len(b.direction):
+        return None
+    na, nb = np.linalg.norm(a.direction), np.linalg.norm(b.direction)
+    if na == 0 or nb == 0:
+        return None
+    return float(abs(a.direction @ b.direction) / (na * nb))
 
 
 def fit_discrete(problem: ConsistencyProblem, effect: EffectModel, base: World, ds, loss_scale_px: float) -> Fit:

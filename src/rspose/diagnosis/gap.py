@@ -7,7 +7,8 @@ transform ``g``:
     D_q(A, B) = | median(g(A)) - median(g(B)) |,
 
 ``g = log10`` for errors and residuals (D in decades: "the real errors are
-10^D times the twin's"), ``g = identity`` for ratios. The noise floor of ``q``
+10^D times the twin's"), ``g = log10(1 - x)`` for the inlier ratio (the
+outlier fraction, floored at 1e-3). The noise floor of ``q``
 is the largest distance between twin runs that differ only in their random
 seed (never below ``MIN_FLOOR``); ``z_q = D_q / floor_q``. The *gap* of a set
 of quantities is the root mean square of their distances.
@@ -19,8 +20,11 @@ import itertools
 
 import numpy as np
 
-LOG_QUANTITIES = {"map_error_px", "residual_rs_px", "residual_refined_px", "dtheta_rad", "dt_m", "speed_err_kmh"}
-MIN_FLOOR = {"inlier_ratio": 0.02}
+LOG_QUANTITIES = {"map_error_px", "residual_rs_px", "residual_refined_px", "dtheta_rad", "dt_m", "speed_err_kmh",
+                  "gt_residual_px"}
+# Ratios enter as the log10 of their complement (inlier ratio -> outlier fraction).
+LOG_COMPLEMENT = {"inlier_ratio"}
+MIN_FLOOR: dict[str, float] = {}
 DEFAULT_MIN_FLOOR = 0.05  # decades
 
 
@@ -29,6 +33,8 @@ def _g(name: str, x: np.ndarray) -> np.ndarray:
     x = x[np.isfinite(x)]
     if name in LOG_QUANTITIES:
         return np.log10(np.maximum(x, 1e-12))
+    if name in LOG_COMPLEMENT:
+        return np.log10(np.maximum(1.0 - x, 1e-3))
     return x
 
 

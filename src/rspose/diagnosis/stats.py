@@ -7,7 +7,12 @@ Stages in pipeline order and their quantities:
 * ``localize``     ``residual_rs_px``: RMS inlier residual of the ``rs`` pose per query;
 * ``refinement``   ``residual_refined_px``: the same for ``rs_refined``;
 * ``ground_truth`` ``dtheta_rad``, ``dt_m``, ``speed_err_kmh`` of ``rs_refined``
-  against the GPS/INS (Eq. 10, 11).
+  against the GPS/INS (Eq. 10, 11), and ``gt_residual_px``: the median-based
+  RMS pixel residual of the matched inliers reprojected with the GPS/INS pose
+  of their own scanline (how well the ground truth explains the image).
+
+``inlier_ratio`` enters the gap as the outlier fraction ``1 - ratio`` on a log
+scale, so that every quantity's distance is in decades.
 """
 
 from __future__ import annotations
@@ -22,9 +27,9 @@ STAGES: list[tuple[str, list[str]]] = [
     ("match", ["inlier_ratio"]),
     ("localize", ["residual_rs_px"]),
     ("refinement", ["residual_refined_px"]),
-    ("ground_truth", ["dtheta_rad", "dt_m", "speed_err_kmh"]),
+    ("ground_truth", ["dtheta_rad", "dt_m", "speed_err_kmh", "gt_residual_px"]),
 ]
-GAP_QUANTITIES = ["dtheta_rad", "dt_m", "speed_err_kmh"]
+GAP_QUANTITIES = ["dtheta_rad", "dt_m", "speed_err_kmh", "gt_residual_px", "residual_refined_px", "inlier_ratio"]
 
 
 def _residual_rms(run: RunData, f: int, method: str) -> float:
@@ -38,6 +43,18 @@ def _residual_rms(run: RunData, f: int, method: str) -> float:
     Y = p.transform(run.xyz[q.point[m]], cam.time_of_pixel(xy))
     r = cam.focal_px * np.linalg.norm(Y[:, :2] / Y[:, 2:3] - cam.undistort(xy), axis=1)
     return float(np.sqrt(np.mean(r**2)))
+
+
+def _gt_residual(run: RunData, f: int) -> float:
+    from .twin import gt_residual_rms, ins_motion
+
+    q = run.queries[f]
+    m = np.zeros(len(q.xy), bool)
+    for meth in q.inliers.values():
+        m |= meth
+    if not m.any():
+        return np.nan
+    return gt_residual_rms(run.dataset.camera, ins_motion(run.dataset, f), q.xy[m], run.xyz[q.point[m]])
 
 
 def frame_table_real(run: RunData) -> pd.DataFrame:
@@ -56,6 +73,7 @@ def frame_table_real(run: RunData) -> pd.DataFrame:
             "dtheta_rad": float(r["dtheta_rad"]) if r is not None else np.nan,
             "dt_m": float(r["dt_m"]) if r is not None else np.nan,
             "speed_err_kmh": float(r["speed_err_kmh"]) if r is not None else np.nan,
+            "gt_residual_px": _gt_residual(run, f),
         })
     return pd.DataFrame(rows)
 
@@ -74,6 +92,7 @@ def frame_table_twin(frames: pd.DataFrame) -> pd.DataFrame:
             "dtheta_rad": ref["dtheta_rad"],
             "dt_m": ref["dt_m"],
             "speed_err_kmh": ref["speed_err_kmh"],
+            "gt_residual_px": ref["gt_residual_px"],
         })
     return pd.DataFrame(rows)
 

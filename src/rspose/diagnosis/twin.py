@@ -31,7 +31,7 @@ from ..metrics import scanline_errors
 from ..model import MPS_TO_KMH, RSPose
 from ..pipeline.triangulation import triangulate_filtered
 from .motion import FrameMotion, project_exact
-from .rundata import METHODS, RunData
+from .rundata import METHODS, QueryData, RunData
 
 
 @dataclass
@@ -133,12 +133,12 @@ def triangulate_map(run: RunData, world: World, rng: np.random.Generator, map_cf
     new_id = np.full(len(xyz), -1)
     sel = tri.obs_point >= 0
     new_id[run.obs_point[idx][sel]] = tri.obs_point[sel]
-    return tri, new_id
+    return tri, new_id, xy, idx
 
 
 def localize_twin_frame(run: RunData, world: World, f: int, X_map: np.ndarray, new_id: np.ndarray,
                         rng: np.random.Generator, cfg: dict, seed: int, n_scanlines: int = 64,
-                        collect: list | None = None) -> list[dict]:
+                        collect: list | None = None, synth: dict | None = None) -> list[dict]:
     q = run.queries[f]
     cam = world.declared_camera
     rows = []
@@ -158,9 +158,17 @@ def localize_twin_frame(run: RunData, world: World, f: int, X_map: np.ndarray, n
     s_eval = cam.scanline_times(n_scanlines) if cam.readout_time_s > 0 else np.zeros(1)
     R_gt, t_gt = rep.cam_from_world(s_eval)
     speed_gt = speed_of(rep, 0.5 * cam.readout_time_s)
+    gt_res = gt_residual_rms(cam, rep, xy[inl[keep]], X[inl[keep]])
+    qd = QueryData(f, xy, new_id[q.point[keep]]) if synth is not None else None
     for m in METHODS:
         r = localize_frame(m, x_n, X, s, cam, cfg, seed=seed)
-        row = {"frame_id": f, "method": m, "status": r.status, "n_matches": len(xy), "n_inliers": r.n_inliers}
+        if qd is not None:
+            qd.inliers[m] = r.inliers
+            qd.poses[m] = r.pose
+        row = {"frame_id": f, "method": m, "status": r.status, "n_matches": len(xy), "n_inliers": r.n_inliers,
+               "gt_residual_px": gt_res,
+               "speed_est_kmh": r.pose.speed_kmh if r.pose is not None else np.nan,
+               "speed_gt_kmh": speed_gt * MPS_TO_KMH}
         if r.pose is not None:
             dth, dt = scanline_errors(r.pose, R_gt, t_gt, s_eval)
             Y = r.pose.transform(X[r.inliers], s[r.inliers])
@@ -173,7 +181,20 @@ def localize_twin_frame(run: RunData, world: World, f: int, X_map: np.ndarray, n
         else:
             row.update(dtheta_rad=np.nan, dt_m=np.nan, speed_err_kmh=np.nan, residual_px=np.nan)
         rows.append(row)
+    if qd is not None:
+        synth[f] = qd
     return rows
+
+
+def gt_residual_rms(cam: RollingShutterCamera, motion: FrameMotion, xy: np.ndarray, X: np.ndarray) -> float:
+    """RMS raw-pixel residual of observations ``xy`` of points ``X`` at the reported (GPS/INS) motion."""
+    if len(xy) == 0:
+        return np.nan
+    R, t = motion.cam_from_world(cam.time_of_pixel(xy))
+    r = cam.img_from_cam(np.einsum("nij,nj->ni", R, X) + t) - xy
+    d2 = np.sum(r**2, axis=1)
+    d2 = d2[np.isfinite(d2)]
+    return float(np.sqrt(np.median(d2))) if len(d2) else np.nan
 
 
 def residual_profile(cam: RollingShutterCamera, pose: RSPose, xy: np.ndarray, X: np.ndarray) -> dict:
@@ -207,7 +228,7 @@ def run_twin(run: RunData, world: World, seed: int, frames: list[int] | None = N
     if perfect_map:
         X_map, new_id, err = run.xyz, np.arange(len(run.xyz)), np.zeros(len(run.xyz))
     else:
-        tri, new_id = triangulate_map(run, world, rng, map_cfg or {})
+        tri, new_id, _, _ = triangulate_map(run, world, rng, map_cfg or {})
         X_map, err = tri.xyz, tri.error_px
     rows: list[dict] = []
     prof: list[dict] = []
@@ -216,3 +237,23 @@ def run_twin(run: RunData, world: World, seed: int, frames: list[int] | None = N
                                     collect=prof)
     return TwinRun(pd.DataFrame(rows), err, float(np.mean(new_id >= 0)) if len(new_id) else 0.0,
                    merge_profiles(prof))
+
+
+def synthesize_run(run: RunData, world: World, seed: int, map_cfg: dict | None = None) -> RunData:
+    """A complete 'real' run made by the world: its map, matches, estimates and errors.
+
+    The observations of the real run's tracks and matches are regenerated
+    through ``world`` (true motion and camera), the map is triangulated with the
+    reported motion and the declared camera, and every query is localised and
+    scored, exactly as a twin run. Used to test the diagnosis on data whose
+    effects are known.
+    """
+    rng = np.random.default_rng(seed)
+    tri, new_id, xy, idx = triangulate_map(run, world, rng, map_cfg or {})
+    kept = tri.obs_point >= 0
+    synth: dict = {}
+    rows: list[dict] = []
+    for f in run.query_ids:
+        rows += localize_twin_frame(run, world, f, tri.xyz, new_id, rng, run.localize_cfg, seed + f, synth=synth)
+    return RunData(run.dataset, tri.xyz, tri.error_px, tri.obs_point[kept], run.obs_frame[idx[kept]],
+                   xy[idx[kept]], synth, pd.DataFrame(rows), dict(run.localize_cfg))
