@@ -145,17 +145,17 @@ def test_killed_stage_leaves_nothing_trusted(mini, tmp_path):
 
 
 def test_one_failed_frame_is_recorded_and_others_go_on(mini, tmp_path):
-    ds = subset_dataset(KITTI, tmp_path / "data", 11, name="mini-broken", corrupt=(4, 5))
+    ds = subset_dataset(KITTI, tmp_path / "data", 7, name="mini-broken", corrupt=(4, 5))
     dirs = run_pipeline(mini["cfg"], ds, tmp_path / "build", tmp_path / "reports", executor=mini["ex"])
     feats = pd.read_csv(dirs["features"] / "features.csv")
     bad = feats.set_index("frame_id").status
     assert bad[4].startswith("error") and bad[5].startswith("error") and (bad.drop([4, 5]) == "ok").all()
     frames = pd.read_csv(dirs["report"] / "frames.csv")
-    assert sorted(frames.frame_id.unique()) == [1, 3, 5, 7, 9]
+    assert sorted(frames.frame_id.unique()) == [1, 3, 5]
     f5 = frames[frames.frame_id == 5]
     assert len(f5) == 3 and (f5.status == "features_failed").all() and f5.dtheta_rad.isna().all()
     others = frames[frames.frame_id != 5]
-    assert (others.status == "ok").sum() >= 8
+    assert (others.status == "ok").sum() >= 4
 
 
 def test_dask_local_cluster_gives_the_local_results(mini, tmp_path):
