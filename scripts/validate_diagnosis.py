@@ -1,0 +1,223 @@
+#!/usr/bin/env python
+"""Validate the sim-to-real diagnosis on data whose effect it is not told.
+
+For every effect of the catalogue and a no-effect control, ``--trials``
+datasets are made with that effect at a random magnitude drawn uniformly in
+its validation range (seeded), the pipeline and the diagnosis run on each
+(the diagnosis sees only the dataset folder and the pipeline outputs), and
+the answers are scored: top-1 accuracy, |magnitude error| / truth, whether
+the 90 % interval covers the truth, the gap shrink on the held-out half, and
+the stage named as ``where``. Outputs in ``--out`` (default
+``reports/diagnosis_validation``): ``trials.csv``, ``confusion.csv`` and
+``confusion.pdf``, ``summary.csv``.
+
+Modes: ``--mode rendered`` renders small datasets with
+``scripts/make_dataset.py`` (preset ``--preset``, default ``diag``) and runs
+the full pipeline; ``--mode synthetic`` regenerates a render-free synthetic
+run (:mod:`rspose.diagnosis.synthetic`) through the effect's forward model,
+which validates the fitting and decision logic in seconds per trial.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from rspose.diagnosis.diagnose import DEFAULTS, diagnose_run  # noqa: E402
+from rspose.diagnosis.effects import CATALOGUE  # noqa: E402
+
+# Validation magnitudes (renderer units) per effect: realistic ranges.
+RANGES = {name: eff.realistic_range for name, eff in CATALOGUE.items()}
+EXPECTED_WHERE = {
+    "lens_distortion": "map", "focal_error": "map", "readout_time_error": "ground_truth", "rs_direction": "map",
+    "ins_noise": "map", "image_noise": "map", "motion_blur": "map", "lever_arm": "ground_truth",
+    "boresight": "ground_truth", "ins_time_offset": "ground_truth", "angular_velocity": "localize",
+    "acceleration": "localize",
+}
+
+
+def draw_magnitude(name: str, rng: np.random.Generator):
+    lo, hi = RANGES[name]
+    if name == "rs_direction":
+        return float(rng.integers(1, 3))
+    m = float(rng.uniform(lo, hi))
+    if CATALOGUE[name].n_params == 3:
+        u = rng.normal(size=3)
+        return (m * u / np.linalg.norm(u)).tolist()
+    if name in ("readout_time_error", "focal_error", "ins_time_offset") and rng.random() < 0.5:
+        m = -m
+    return m
+
+
+def synthetic_trial(base, name: str | None, value, seed: int, cfg: dict) -> dict:
+    from rspose.diagnosis.twin import ins_world, synthesize_run
+
+    world = ins_world(base.dataset, cfg["nominal_noise_px"])
+    if name:
+        world = CATALOGUE[name].apply(world, np.atleast_1d(np.asarray(value, float)), base.dataset,
+                                      np.random.default_rng(seed + 11))
+    run = synthesize_run(base, world, seed=seed)
+    return diagnose_run(run, cfg).report
+
+
+def rendered_trial(preset: str, name: str | None, value, seed: int, cfg: dict, work: Path) -> dict:
+    from pipeline.run import run_pipeline
+    from rspose.dataset import load_dataset
+    from rspose.diagnosis.rundata import load_run
+    from rspose.pipeline.config import load_config
+
+    tag = f"v{seed}-{name or 'control'}".replace("_", "-")
+    ds_dir = work / tag
+    preset_yaml = yaml_with_name(preset, tag, work)
+    cmd = [sys.executable, str(ROOT / "scripts" / "make_dataset.py"), "--preset", str(preset_yaml), "--out", str(ds_dir),
+           "--seed", str(seed), "--no-progress"]
+    if name:
+        v = value if not isinstance(value, list) else float(np.linalg.norm(value))
+        cmd += ["--effect", f"{name}={v}"]
+    subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+    pcfg = load_config(None, [])
+    dirs = run_pipeline(pcfg, ds_dir, build_root=work / "build", reports_root=work / "reports", until="evaluate")
+    ds = load_dataset(ds_dir)
+    loc = {**pcfg.get("localize", {}).get("localizer", {}), "min_matches": pcfg["localize"].get("min_matches", 20)}
+    return diagnose_run(load_run(ds, dirs, loc), cfg, map_cfg=pcfg["map"]["triangulation"]).report
+
+
+def yaml_with_name(preset: str, name: str, work: Path) -> Path:
+    import yaml
+
+    src = Path(preset) if Path(preset).exists() else ROOT / "configs" / "presets" / f"{preset}.yaml"
+    d = yaml.safe_load(src.read_text())
+    d["name"] = name
+    out = work / f"{name}.yaml"
+    out.write_text(yaml.safe_dump(d))
+    return out
+
+
+def score(report: dict, name: str | None, value) -> dict:
+    truth = name or "none"
+    row = {"truth": truth, "verdict": report["verdict"], "where": report["where"],
+           "ambiguous": ";".join(report["ambiguous"]), "gap_before": report["gap"]["before"],
+           "gap_floor": report["gap"]["floor"], "runtime_s": report["runtime_s"]}
+    row["correct"] = report["verdict"] == truth or (truth != "none" and truth in report["ambiguous"])
+    row["top1"] = report["verdict"] == truth
+    if name:
+        mag = float(np.linalg.norm(value)) if isinstance(value, list) else float(value)
+        e = next(e for e in report["effects"] if e["name"] == name)
+        row.update(true_magnitude=mag, fitted=e["magnitude"], interval_lo=e["interval"][0], interval_hi=e["interval"][1],
+                   rel_error=abs(e["magnitude"] - mag) / abs(mag) if mag else np.nan,
+                   covered=e["interval"][0] <= mag <= e["interval"][1],
+                   shrink=1 - e["gap_after"] / e["gap_before"] if e["gap_before"] else np.nan,
+                   where_expected=EXPECTED_WHERE.get(name), where_ok=report["where"] == EXPECTED_WHERE.get(name))
+    return row
+
+
+def write_outputs(df: pd.DataFrame, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out / "trials.csv", index=False)
+    labels = ["none"] + list(CATALOGUE) + ["unexplained"]
+    cm = pd.crosstab(df.truth, df.verdict).reindex(index=[l for l in labels if l != "unexplained"], columns=labels,
+                                                    fill_value=0)
+    cm.to_csv(out / "confusion.csv")
+    fig, ax = plt.subplots(figsize=(9, 7))
+    ax.imshow(cm.to_numpy(), cmap="Blues")
+    ax.set_xticks(range(len(cm.columns)), cm.columns, rotation=70, fontsize=7)
+    ax.set_yticks(range(len(cm.index)), cm.index, fontsize=7)
+    for i in range(cm.shape[0]):
+        for j in range(cm.shape[1]):
+            if cm.iat[i, j]:
+                ax.text(j, i, int(cm.iat[i, j]), ha="center", va="center", fontsize=7)
+    ax.set_xlabel("verdict")
+    ax.set_ylabel("true effect")
+    ax.set_title("Diagnosis validation: confusion matrix")
+    fig.tight_layout()
+    fig.savefig(out / "confusion.pdf")
+    fig.savefig(out / "confusion.png", dpi=110)
+    plt.close(fig)
+    eff = df[df.truth != "none"]
+    summary = {
+        "trials": int(len(df)),
+        "top1_accuracy": float(eff.top1.mean()) if len(eff) else np.nan,
+        "correct_incl_ambiguous": float(eff.correct.mean()) if len(eff) else np.nan,
+        "control_none_rate": float((df[df.truth == "none"].verdict == "none").mean()) if (df.truth == "none").any() else np.nan,
+        "median_rel_magnitude_error": float(eff.rel_error.median()) if len(eff) else np.nan,
+        "within_25pct": float((eff.rel_error <= 0.25).mean()) if len(eff) else np.nan,
+        "interval_coverage": float(eff.covered.mean()) if len(eff) else np.nan,
+        "median_gap_shrink": float(eff.shrink.median()) if len(eff) else np.nan,
+        "where_accuracy": float(eff.where_ok.mean()) if len(eff) else np.nan,
+    }
+    pd.DataFrame([summary]).to_csv(out / "summary.csv", index=False)
+    per = eff.groupby("truth").agg(top1=("top1", "mean"), rel_error=("rel_error", "median"),
+                                   covered=("covered", "mean"), shrink=("shrink", "median"), n=("top1", "size"))
+    per.to_csv(out / "per_effect.csv")
+    print(json.dumps(summary, indent=1))
+    print(per.to_string())
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--mode", choices=["rendered", "synthetic"], default="rendered")
+    ap.add_argument("--trials", type=int, default=3, help="trials per effect (default 3)")
+    ap.add_argument("--effects", nargs="*", default=None, help="subset of effects (default: all)")
+    ap.add_argument("--no-control", action="store_true")
+    ap.add_argument("--preset", default="diag", help="renderer preset for --mode rendered")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default=str(ROOT / "reports" / "diagnosis_validation"))
+    ap.add_argument("--work", default=None, help="work folder for datasets and builds (default: a temp dir)")
+    ap.add_argument("--quick", action="store_true", help="one trial for a few effects")
+    args = ap.parse_args(argv)
+    effects = args.effects or list(CATALOGUE)
+    trials = args.trials
+    if args.quick:
+        effects, trials = args.effects or ["lens_distortion", "focal_error"], 1
+    cfg = dict(DEFAULTS)
+    import yaml
+
+    cfg_path = ROOT / "configs" / "diagnosis.yaml"
+    if cfg_path.exists():
+        cfg.update(yaml.safe_load(cfg_path.read_text()) or {})
+    rng = np.random.default_rng(args.seed)
+    plan = [(None, None)] * (0 if args.no_control else trials) + [(e, None) for e in effects for _ in range(trials)]
+    work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="rspose-validate-"))
+    base = None
+    if args.mode == "synthetic":
+        from rspose.diagnosis.synthetic import make_synthetic_run
+
+        base = make_synthetic_run(work / "synthetic", seed=args.seed + 1, noise_px=cfg["nominal_noise_px"])
+    from tqdm import tqdm
+
+    rows = []
+    t0 = time.perf_counter()
+    for k, (name, _) in enumerate(tqdm(plan, desc="validation trials")):
+        value = draw_magnitude(name, rng) if name else None
+        seed = args.seed * 1000 + k
+        if args.mode == "synthetic":
+            rep = synthetic_trial(base, name, value, seed, cfg)
+        else:
+            rep = rendered_trial(args.preset, name, value, seed, cfg, work)
+        row = score(rep, name, value)
+        row["seed"] = seed
+        rows.append(row)
+    df = pd.DataFrame(rows)
+    write_outputs(df, Path(args.out))
+    print(f"[validate-diagnosis] {len(df)} trials in {time.perf_counter() - t0:.0f} s ({args.mode}) -> {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

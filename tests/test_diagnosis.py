@@ -1,0 +1,71 @@
+"""Sim-to-real diagnosis on render-free synthetic runs whose effect is known (and not told).
+
+A synthetic drive with a turn, a facade scene, a map and matches
+(:mod:`rspose.diagnosis.synthetic`) is regenerated through a world with one
+effect of the catalogue; the real estimators run on it; the diagnosis must
+name the effect, fit its magnitude, and shrink the gap, and call a clean run
+``none``. It never sees the world it was made with.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from rspose.diagnosis.diagnose import diagnose_run
+from rspose.diagnosis.effects import CATALOGUE
+from rspose.diagnosis.report import write_json, write_pdf
+from rspose.diagnosis.synthetic import make_synthetic_run
+from rspose.diagnosis.twin import ins_world, synthesize_run
+
+NOISE = 0.23
+CFG = {"nominal_noise_px": NOISE, "n_twin_seeds": 3}
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    return make_synthetic_run(tmp_path_factory.mktemp("synth"), seed=1, noise_px=NOISE)
+
+
+def _diagnose(base, effect=None, theta=None, seed=3):
+    world = ins_world(base.dataset, NOISE)
+    if effect:
+        world = CATALOGUE[effect].apply(world, np.asarray(theta, float), base.dataset, np.random.default_rng(5))
+    run = synthesize_run(base, world, seed=seed)
+    return diagnose_run(run, CFG)
+
+
+def test_control_is_none(base, tmp_path):
+    d = _diagnose(base)
+    r = d.report
+    assert r["verdict"] == "none", r["verdict"]
+    assert r["where"] == "none"
+    assert r["gap"]["before"] <= 2 * r["gap"]["floor"]
+    # The JSON has the pinned keys and the PDF is written.
+    js = json.loads(write_json(r, tmp_path / "diagnosis.json").read_text())
+    for key in ("dataset", "verdict", "where", "ambiguous", "effects", "stages"):
+        assert key in js
+    assert {"name", "magnitude", "interval", "explained", "gap_before", "gap_after"} <= set(js["effects"][0])
+    assert {"stage", "real", "twin", "gap"} <= set(js["stages"][0])
+    assert write_pdf(d, tmp_path / "diagnosis.pdf").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("effect,theta", [("lens_distortion", [0.05]),
+                                          pytest.param("readout_time_error", [0.15], marks=pytest.mark.heavy)])
+def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta):
+    r = _diagnose(base, effect, theta).report
+    assert r["verdict"] == effect, (r["verdict"], [(e["name"], e["explained"]) for e in r["effects"][:3]])
+    e = next(e for e in r["effects"] if e["name"] == effect)
+    assert abs(e["magnitude"] - theta[0]) <= 0.25 * theta[0]
+    assert e["interval"][0] <= theta[0] * 1.05 and e["interval"][1] >= theta[0] * 0.95
+    assert e["gap_after"] <= 0.5 * e["gap_before"]
+    assert r["where"] != "none"
+
+
+@pytest.mark.heavy
+def test_time_offset_and_readout_are_reported_ambiguous(base):
+    r = _diagnose(base, "ins_time_offset", [0.02]).report
+    assert r["verdict"] == "ins_time_offset"
+    e = next(e for e in r["effects"] if e["name"] == "ins_time_offset")
+    assert abs(e["magnitude"] - 0.02) <= 0.005
+    assert "readout_time_error" in r["ambiguous"]
