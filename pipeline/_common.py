@@ -18,6 +18,8 @@ from pathlib import Path
 from rspose.pipeline.config import load_config
 from rspose.pipeline.executor import make_executor
 
+REPO_ROOT = str(Path(__file__).resolve().parents[1])  # Dask workers import the stage functions from here
+
 
 def parser(stage: str, description: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=f"python -m pipeline.{stage}", description=description,
@@ -42,7 +44,7 @@ def run_cli(stage: str, description: str, argv: list[str] | None = None) -> Path
 
     args = parser(stage, description).parse_args(argv)
     cfg = load_config(args.config, args.overrides)
-    ex = make_executor(args.workers, args.scheduler, quiet=args.quiet)
+    ex = make_executor(args.workers, args.scheduler, quiet=args.quiet, sys_paths=[REPO_ROOT])
     try:
         dirs = run_pipeline(cfg, args.dataset, build_root=args.build, reports_root=args.reports,
                             until=stage, force={stage} if args.force else set(), executor=ex)

@@ -67,7 +67,9 @@ def cli(argv: list[str] | None = None) -> Path:
     p.add_argument("--workers", type=int, default=int(os.environ.get("WORKERS", 2) or 2))
     p.add_argument("--scheduler", default=os.environ.get("SCHEDULER") or None)
     a = p.parse_args(argv)
-    ex = make_executor(a.workers, a.scheduler)
+    from ._common import REPO_ROOT
+
+    ex = make_executor(a.workers, a.scheduler, sys_paths=[REPO_ROOT])
     try:
         return main(load_config(a.config, a.overrides), a.datasets, a.reports, a.build, ex)
     finally:

@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     p.add_argument("--build", default=None, help="build root (default: a fresh temporary folder)")
     a = p.parse_args(argv)
     cfg = load_config(a.config, a.overrides)
-    ex = make_executor(a.workers, a.scheduler, quiet=True)
+    ex = make_executor(a.workers, a.scheduler, quiet=True, sys_paths=[str(Path(__file__).resolve().parents[1])])
     with tempfile.TemporaryDirectory(prefix="rspose-bench-") as tmp:
         build = Path(a.build) if a.build else Path(tmp) / "build"
         reports = Path(tmp) / "reports"

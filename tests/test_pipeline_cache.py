@@ -162,7 +162,7 @@ def test_dask_local_cluster_gives_the_local_results(mini, tmp_path):
     from dask.distributed import LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        ex = DaskExecutor(cluster, quiet=True)
+        ex = DaskExecutor(cluster, quiet=True, sys_paths=[str(REPO)])
         try:
             build = tmp_path / "build"
             d = stage_dirs("mini", build)

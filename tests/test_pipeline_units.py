@@ -119,6 +119,23 @@ def test_executor_records_failures_and_keeps_order(workers):
     assert "frame 3 is broken" in out[3].error and "ValueError" in out[3].error
 
 
+def _die(x):
+    if x == 2:
+        os._exit(3)  # the worker process dies: an executor failure, not the frame's
+    return x
+
+
+def test_executor_failure_is_raised_not_recorded():
+    from rspose.pipeline.executor import ExecutorError
+
+    ex = make_executor(2, quiet=True)
+    try:
+        with pytest.raises(ExecutorError, match="executor failed"):
+            ex.map(_die, list(range(4)), desc="t")
+    finally:
+        ex.close()
+
+
 # --------------------------------------------------------------- matching
 def test_match_descriptors_ratio_mutual_and_labels():
     rng = np.random.default_rng(0)

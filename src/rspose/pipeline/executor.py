@@ -14,6 +14,11 @@ other items still run. A progress bar (tqdm) counts finished items.
   address (``tcp://host:port``) or to an existing client/cluster object. The
   workers must see the same file system paths as this process.
 
+A failure of the executor itself (a worker process died, a Dask task could
+not be deserialised or was lost) is not a property of the frame: ``map``
+then raises :class:`ExecutorError`, so that the stage publishes nothing and
+a later run retries, instead of caching the failure.
+
 ``fn`` must be deterministic given its item (seed inside the item), so that
 every executor returns the same results.
 """
@@ -26,6 +31,15 @@ from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from tqdm import tqdm
+
+
+class ExecutorError(RuntimeError):
+    """The executor (not the work) failed on some items."""
+
+
+def _raise_on_infrastructure(errors: list[str], desc: str) -> None:
+    if errors:
+        raise ExecutorError(f"{desc}: the executor failed on {len(errors)} item(s); first: {errors[0]}")
 
 
 @dataclass
@@ -87,14 +101,16 @@ class ProcessExecutor:
         pool = self._get_pool()
         futures = {pool.submit(_safe_call, fn, it): i for i, it in enumerate(items)}
         out: list[Outcome | None] = [None] * len(items)
+        infra: list[str] = []
         with _progress(len(items), desc, self.quiet) as bar:
             for fut in as_completed(futures):
                 i = futures[fut]
                 try:
                     out[i] = fut.result()
                 except Exception as e:  # the worker process died
-                    out[i] = Outcome(False, None, f"worker failed: {type(e).__name__}: {e}")
+                    infra.append(f"worker failed: {type(e).__name__}: {e}")
                 bar.update()
+        _raise_on_infrastructure(infra, desc)
         return out  # type: ignore[return-value]
 
     def close(self) -> None:
@@ -103,13 +119,37 @@ class ProcessExecutor:
             self._pool = None
 
 
+def _add_sys_paths(paths: list[str]) -> None:
+    import sys
+
+    for p in reversed(paths):
+        if p not in sys.path:
+            sys.path.insert(0, p)
+
+
+def _remote_call(fn_name: str, sys_paths: list[str], item: Any) -> Outcome:
+    """Run ``module:function`` on a Dask worker; the function travels by name, so the scheduler
+    (which unpickles task graphs) needs only rspose, not the stage scripts."""
+    import importlib
+
+    _add_sys_paths(sys_paths)
+    mod, _, qual = fn_name.partition(":")
+    fn = importlib.import_module(mod)
+    for part in qual.split("."):
+        fn = getattr(fn, part)
+    return _safe_call(fn, item)
+
+
 class DaskExecutor:
+    """``sys_paths``: folders every worker must import from (e.g. the checkout holding ``pipeline/``)."""
+
     name = "dask"
 
-    def __init__(self, scheduler: Any, quiet: bool = False):
+    def __init__(self, scheduler: Any, quiet: bool = False, sys_paths: Sequence[str] = ()):
         from dask.distributed import Client
 
         self.quiet = quiet
+        self.sys_paths = [str(p) for p in sys_paths]
         self._own = False
         if isinstance(scheduler, Client):
             self.client = scheduler
@@ -125,18 +165,21 @@ class DaskExecutor:
 
         if not items:
             return []
-        futures = [self.client.submit(_safe_call, fn, it, pure=False) for it in items]
+        fn_name = f"{fn.__module__}:{fn.__qualname__}"
+        futures = [self.client.submit(_remote_call, fn_name, self.sys_paths, it, pure=False) for it in items]
         index = {f.key: i for i, f in enumerate(futures)}
         out: list[Outcome | None] = [None] * len(items)
+        infra: list[str] = []
         with _progress(len(items), desc, self.quiet) as bar:
             for fut in dask_as_completed(futures, loop=self.client.loop):
                 i = index[fut.key]
                 try:
                     out[i] = fut.result()
-                except Exception as e:
-                    out[i] = Outcome(False, None, f"dask task failed: {type(e).__name__}: {e}")
+                except Exception as e:  # deserialisation on the worker, lost worker, ...
+                    infra.append(f"dask task failed: {type(e).__name__}: {e}")
                 fut.release()
                 bar.update()
+        _raise_on_infrastructure(infra, desc)
         return out  # type: ignore[return-value]
 
     def close(self) -> None:
@@ -144,10 +187,10 @@ class DaskExecutor:
             self.client.close()
 
 
-def make_executor(workers: int = 2, scheduler: Any = None, quiet: bool = False):
+def make_executor(workers: int = 2, scheduler: Any = None, quiet: bool = False, sys_paths: Sequence[str] = ()):
     """Dask if ``scheduler`` is given (address, Client or cluster), else processes, else serial."""
     if scheduler:
-        return DaskExecutor(scheduler, quiet=quiet)
+        return DaskExecutor(scheduler, quiet=quiet, sys_paths=sys_paths)
     if workers <= 1:
         return SerialExecutor(quiet=quiet)
     return ProcessExecutor(workers, quiet=quiet)
