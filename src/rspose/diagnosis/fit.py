@@ -55,11 +55,13 @@ class Fit:
     cost_ratio: float = 1.0          # robust cost after / before (geometric effects)
     note: str = ""
     direction: np.ndarray | None = None  # weighted residual change along the fit (geometric effects)
+    at_bound: bool = False               # the fit stopped at the search bound (a model mismatch)
 
     def identifiable(self, realistic_max: float) -> bool:
-        """The data pin the magnitude down: a finite 90 % interval no wider than twice the realistic maximum."""
+        """The data pin the magnitude down: a finite 90 % interval no wider than twice the realistic
+        maximum, and a fit inside the search bounds."""
         lo, hi = self.interval
-        return bool(np.isfinite(lo) and np.isfinite(hi) and (hi - lo) <= 2.0 * realistic_max)
+        return bool(np.isfinite(lo) and np.isfinite(hi) and (hi - lo) <= 2.0 * realistic_max and not self.at_bound)
 
     def significant(self) -> bool:
         """The 90 % interval excludes zero."""
@@ -224,7 +226,9 @@ def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: World,
         u = theta / max(np.linalg.norm(theta), 1e-300)
         sd = float(np.sqrt(max(u @ cov @ u, 0.0)))
         interval = (max(0.0, mag - Z90 * sd), mag + Z90 * sd)
-    return Fit(effect.name, theta, mag, interval, c1 / max(c0, 1e-300), direction=direction)
+    at_bound = bool(np.any(np.abs(theta) >= 0.99 * bound))
+    return Fit(effect.name, theta, mag, interval, c1 / max(c0, 1e-300), direction=direction, at_bound=at_bound,
+               note="fit at the search bound" if at_bound else "")
 
 
 def correlation(a: Fit, b: Fit) -> float | None:
