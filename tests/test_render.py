@@ -172,6 +172,18 @@ def test_table_I_presets(name):
     assert all(o.seed != P.seed for o in others)
 
 
+def test_preset_a_drives_a_table_I_length():
+    """The planned drive of preset a covers ~276 m in its 118 frames (4 Hz), with a 90-degree turn."""
+    P = load_preset("a")
+    w = World(P, P.seed, {})
+    t = np.arange(0.0, w.t_end, 0.01)
+    R, p = w.world_from_ins_true(t)
+    length = np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
+    assert 240 <= length <= 470, length
+    yaw = np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
+    assert abs(abs(yaw[-1] - yaw[0]) - np.pi / 2) < 0.05
+
+
 def test_make_dataset_help_lists_the_effects():
     r = subprocess.run([sys.executable, str(ROOT / "scripts" / "make_dataset.py"), "--help"], capture_output=True, text=True)
     assert r.returncode == 0

@@ -6,4 +6,4 @@ frames: 118
 camera: {width: 1944, height: 2592, hfov_deg: 55.0, k1: -0.02, readout_time_s: 0.072, direction: top_to_bottom}
 rig: {yaw_deg: 0.0, pitch_deg: 4.0}
 city: {n_x: 7, n_y: 7}
-drive: {length_m: 276.0, min_turns: 1, max_turns: 2, turn_prob: 0.3}
+drive: {length_m: 276.0, min_turns: 1, max_turns: 1, turn_prob: 0.3, turn_radius: 14.0, accel: 2.0, decel: 2.5}
