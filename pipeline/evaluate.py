@@ -35,7 +35,7 @@ from rspose.pipeline.config import stage_config
 from rspose.pipeline.executor import SerialExecutor
 from rspose.pipeline.runtime import run_cached
 
-from .localize import POSE_COLS, pose_from_row
+from .localize import pose_from_row
 
 STAGE = "evaluate"
 SCHEMA = 1

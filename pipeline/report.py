@@ -35,7 +35,6 @@ from rspose.pipeline.runtime import read_summary, run_cached
 from rspose.pipeline.tum import write_tum
 
 from .localize import pose_from_row
-from .map import load_map
 from .match import load_matches
 
 STAGE = "report"

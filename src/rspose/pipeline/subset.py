@@ -30,7 +30,6 @@ def subset_dataset(src: str | Path, dst: str | Path, n_frames: int, name: str | 
     (dst / images_dir).mkdir(parents=True, exist_ok=True)
     (dst / "dataset.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
     shutil.copyfile(src / meta["ins"]["file"], dst / meta["ins"]["file"])
-    (src / frames_file).read_text()
     frames.to_csv(dst / frames_file, index=False, float_format="%.6f")
     for fid, img in zip(frames.frame_id, frames.image):
         if int(fid) in corrupt:
