@@ -5,6 +5,7 @@ motion_window_s: 0.1           # the twin's constant-velocity motion: INS rates 
 loss_scale_px: 1.0             # Cauchy scale of the consistency fit
 n_twin_seeds: 3                # twin runs of the nominal world (noise floor = their spread)
 z_threshold: 3.0               # a stage has a gap when distance / floor >= this
+gap_factor: 2.0                # the gap is real when the held-out gap >= gap_factor x its noise floor
 min_explained: 0.5             # an effect must explain >= this share of the gap to be the verdict
 ambiguity_margin: 0.15         # effects within this share of the best are candidates for 'ambiguous'
 ambiguity_correlation: 0.7

@@ -10,7 +10,8 @@
    (even positions in frame order, :mod:`.fit`), added to the twin at its
    fitted magnitude, and the gap of the ground-truth errors is measured on the
    *held-out* half before and after: ``explained = 1 - gap_after / gap_before``.
-   Verdict: ``none`` when no stage's gap exceeds its noise floor; else, among
+   Verdict: ``none`` when the held-out gap is below ``gap_factor`` times its
+   noise floor (or no stage's gap exceeds its floor ``z_threshold`` times); else, among
    the effects the data pin down (finite 90 % interval no wider than twice the
    realistic maximum) and find non-zero, the one explaining most if it explains
    at least ``min_explained``; else ``unexplained``. Candidates whose explained
@@ -45,6 +46,7 @@ DEFAULTS: dict[str, Any] = {
     "loss_scale_px": 1.0,
     "n_twin_seeds": 3,
     "z_threshold": 3.0,
+    "gap_factor": 2.0,
     "min_explained": 0.5,
     "ambiguity_margin": 0.15,
     "ambiguity_correlation": 0.7,
@@ -166,7 +168,8 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
         })
     effects.sort(key=lambda e: -e["explained"])
 
-    any_gap = any(s["z_max"] >= c["z_threshold"] for s in stages)
+    # The gap is real when the held-out gap exceeds its noise floor by gap_factor (and some stage shows it).
+    any_gap = bool(gap_before >= c["gap_factor"] * gap_floor) and any(s["z_max"] >= c["z_threshold"] for s in stages)
     # Candidates: effects the data pin down (finite interval) and find non-zero.
     candidates = [e for e in effects if e["identifiable"] and e["significant"]]
     if not any_gap:

@@ -87,7 +87,7 @@ def _page1(pdf, r):
     ax.set_ylabel("gap / noise floor")
     ax.set_title("Where: the gap per stage (first red bar = where it appears)")
     ax.legend(fontsize=8)
-    ax2 = fig.add_axes([0.1, 0.08, 0.38, 0.42])
+    ax2 = fig.add_axes([0.22, 0.08, 0.26, 0.42])
     eff = r["effects"]
     y = np.arange(len(eff))[::-1]
     ax2.barh(y, [100 * e["explained"] for e in eff], color="tab:blue")
@@ -96,7 +96,7 @@ def _page1(pdf, r):
     ax2.set_xlabel("% of the gap explained (held-out half)")
     ax2.set_xlim(-100, 100)
     ax2.set_title("Which: ranked effects", fontsize=10)
-    ax3 = fig.add_axes([0.58, 0.08, 0.38, 0.42])
+    ax3 = fig.add_axes([0.52, 0.08, 0.46, 0.42])
     ax3.axis("off")
     rows = [[e["name"], f"{e['magnitude']:.3g}", f"[{e['interval'][0]:.2g}, {e['interval'][1]:.2g}]",
              f"{e['gap_before']:.2f}", f"{e['gap_after']:.2f}"] for e in eff]
@@ -135,7 +135,7 @@ def _page2(pdf, diag):
                 ax.set_xscale("log")
         g = next(s for s in r["stages"] if s["stage"] == st)["gap"][q]
         ax.set_title(f"{st}: {q}\nD={g['distance']:.2f}, z={g['z']:.1f}", fontsize=8)
-        ax.legend(fontsize=7)
+            ax.legend(fontsize=7)
     for ax in axes.ravel()[len(qs):]:
         ax.axis("off")
     fig.suptitle("Real and twin statistics per stage", fontsize=12)
