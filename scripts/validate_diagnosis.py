@@ -194,6 +194,7 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(args.seed)
     plan = [(None, None)] * (0 if args.no_control else trials) + [(e, None) for e in effects for _ in range(trials)]
     work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="rspose-validate-"))
+    work.mkdir(parents=True, exist_ok=True)
     base = None
     if args.mode == "synthetic":
         from rspose.diagnosis.synthetic import make_synthetic_run
