@@ -84,10 +84,9 @@ def plot_figure(summary: pd.DataFrame, figure: str, out_stem: Path) -> list[Path
             if j == 0:
                 ax.set_ylabel(ylabel)
     axes[0, 0].legend(fontsize=7, loc="best")
-    if off_scale:
-        fig.text(0.995, 0.003, "open triangles on the bottom edge: median below the axis (0 px noise: exact to "
-                 "~1e-15; values in summary.csv)", ha="right", va="bottom", fontsize=7, color="0.3")
-    fig.suptitle(f"{TITLES.get(figure, figure)} - median over {n_trials} trials", fontsize=11)
+    note = ("\nopen triangles on the bottom edge: median below the axis (0 px noise: exact to ~1e-15; "
+            "values in summary.csv)") if off_scale else ""
+    fig.suptitle(f"{TITLES.get(figure, figure)} - median over {n_trials} trials{note}", fontsize=10)
     paths = []
     for ext in ("pdf", "png"):
         p = Path(f"{out_stem}.{ext}")
