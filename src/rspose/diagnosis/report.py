@@ -133,9 +133,11 @@ def _page2(pdf, diag):
             ax.hist(b, bins=bins, alpha=0.6, label="twin", density=True)
             if log and hi > lo:
                 ax.set_xscale("log")
-        g = next(s for s in r["stages"] if s["stage"] == st)["gap"][q]
-        ax.set_title(f"{st}: {q}\nD={g['distance']:.2f}, z={g['z']:.1f}", fontsize=8)
             ax.legend(fontsize=7)
+        g = next(s for s in r["stages"] if s["stage"] == st)["gap"][q]
+        d_txt = f"{g['distance']:.2f}" if g["distance"] is not None and np.isfinite(g["distance"]) else "n/a"
+        z_txt = f"{g['z']:.1f}" if g["z"] is not None and np.isfinite(g["z"]) else "n/a"
+        ax.set_title(f"{st}: {q}\nD={d_txt}, z={z_txt}", fontsize=8)
     for ax in axes.ravel()[len(qs):]:
         ax.axis("off")
     fig.suptitle("Real and twin statistics per stage", fontsize=12)
