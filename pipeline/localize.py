@@ -34,7 +34,7 @@ from rspose.pipeline.runtime import run_cached
 from .match import load_matches
 
 STAGE = "localize"
-SCHEMA = 1
+SCHEMA = 2
 POSE_COLS = [f"R{i}{j}" for i in range(3) for j in range(3)] + [f"{k}{i}" for k in "tvw" for i in range(3)]
 
 
@@ -48,14 +48,19 @@ def _localize_one(item) -> list[dict]:
     min_matches = int(lcfg.get("min_matches", 20))
     loc_cfg = {**(lcfg.get("localizer") or {}), "min_matches": min_matches}
     out = []
+    shared = {}  # rs and rs_refined share one 5-point RANSAC (the same seed)
     for k, method in enumerate(lcfg.get("methods", ["rs", "rs_refined", "gs_refined"])):
         row = {"frame_id": fid, "method": method, "n_matches": n, "gs_model": ds.camera.is_global_shutter}
         if n < min_matches:
             row.update(status="too_few_matches", n_inliers=0, runtime_s=np.nan, inliers=np.zeros(n, bool))
             out.append(row)
             continue
+        family = "gs" if method == "gs_refined" else "rs"
         res = localize_frame(method, m["x_norm"], m["X"], m["s"], ds.camera, cfg=loc_cfg,
-                             seed=int(seed) * 1_000_003 + int(fid) * 101 + k)
+                             seed=int(seed) * 1_000_003 + int(fid) * 101 + (2 if family == "gs" else 0),
+                             ransac=shared.get(family))
+        if res.ransac is not None:
+            shared.setdefault(family, res.ransac)
         row.update(status=res.status, n_inliers=int(res.n_inliers), runtime_s=float(res.runtime_s),
                    gs_model=bool(res.gs_model), inliers=np.asarray(res.inliers, bool))
         if res.pose is not None and res.status == "ok":

@@ -173,3 +173,17 @@ def test_localize_frame_methods_and_statuses():
     r0 = localize_frame("rs_refined", c0.x, c0.X, c0.s, gs_cam)
     assert r0.ok and r0.gs_model and np.all(r0.pose.v == 0) and np.all(r0.pose.w == 0)
     assert rspose_errors(r0.pose, gt0, np.zeros(1))[0] < 1e-3
+
+
+def test_localize_frame_reuses_a_ransac_result():
+    rng = np.random.default_rng(8)
+    cam = paper_camera("top_to_bottom")
+    gt = street_pose(rng, 10.0, 0.2)
+    c = make_correspondences(rng, cam, gt, 400, depth=(5, 40), noise_px=0.5, outlier_ratio=0.2)
+    rs = localize_frame("rs", c.x, c.X, c.s, cam, seed=3)
+    shared = localize_frame("rs_refined", c.x, c.X, c.s, cam, seed=99, ransac=rs.ransac)
+    fresh = localize_frame("rs_refined", c.x, c.X, c.s, cam, seed=3)
+    assert shared.ransac is rs.ransac
+    np.testing.assert_allclose(shared.pose.R, fresh.pose.R, atol=1e-9)
+    np.testing.assert_allclose(shared.pose.v, fresh.pose.v, atol=1e-6)
+    assert shared.runtime_s >= rs.ransac.runtime_s

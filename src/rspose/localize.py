@@ -51,6 +51,7 @@ class LocalizationResult:
     gs_model: bool = False
     n_matches: int = 0
     info: dict[str, Any] = field(default_factory=dict)
+    ransac: RansacResult | None = None   # the robust estimate this result started from
 
     @property
     def n_inliers(self) -> int:
@@ -77,8 +78,15 @@ def localize_frame(
     camera: RollingShutterCamera,
     cfg: dict[str, Any] | None = None,
     seed: int = 0,
+    ransac: RansacResult | None = None,
 ) -> LocalizationResult:
-    """Localise one image: ``x`` (n,2) normalised undistorted, ``X`` (n,3) world, ``s`` (n,) seconds."""
+    """Localise one image: ``x`` (n,2) normalised undistorted, ``X`` (n,3) world, ``s`` (n,) seconds.
+
+    ``ransac``: a robust estimate of the same correspondences to start from
+    instead of running RANSAC again (``rs_refined`` can reuse the ``rs``
+    result: they share the 5-point RANSAC); its runtime is counted in this
+    result's ``runtime_s``.
+    """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
     c = {**DEFAULTS, **(cfg or {})}
@@ -98,7 +106,10 @@ def localize_frame(
     focal = camera.focal_px
     thr = float(c["threshold_px"])
     use_p3p = gs_model or method == "gs_refined"
-    if use_p3p:
+    if ransac is not None:
+        rr = ransac
+        t0 -= rr.runtime_s
+    elif use_p3p:
         rr: RansacResult = ransac_gs(x, X, threshold_px=thr, focal_px=focal, confidence=c["confidence"],
                                      max_iterations=c["max_iterations"], seed=seed, min_inliers=c["min_inliers"])
     else:
@@ -106,7 +117,9 @@ def localize_frame(
                        max_iterations=c["max_iterations"], seed=seed, lo_rounds=c["lo_rounds"],
                        min_inliers=c["min_inliers"])
     if rr.pose is None:
-        return fail("ransac_failed", ransac_iterations=rr.n_iterations)
+        res = fail("ransac_failed", ransac_iterations=rr.n_iterations)
+        res.ransac = rr
+        return res
     info: dict[str, Any] = {"ransac_iterations": rr.n_iterations, "ransac_inliers": rr.n_inliers,
                             "ransac_runtime_s": rr.runtime_s}
     pose, inliers = rr.pose, rr.inliers
@@ -118,9 +131,13 @@ def localize_frame(
         info.update(refine_cost_initial=ref.initial_cost, refine_cost_final=ref.final_cost,
                     refine_evaluations=ref.n_evaluations)
         if not ref.success:
-            return fail("refinement_failed", **info)
+            res = fail("refinement_failed", **info)
+            res.ransac = rr
+            return res
         pose = ref.pose
         inliers = _inliers_full_model(pose, x, X, s, thr / focal)
     if np.count_nonzero(inliers) < c["min_inliers"]:
-        return fail("too_few_inliers", **info)
-    return LocalizationResult(method, "ok", pose, inliers, time.perf_counter() - t0, gs_model, n, info)
+        res = fail("too_few_inliers", **info)
+        res.ransac = rr
+        return res
+    return LocalizationResult(method, "ok", pose, inliers, time.perf_counter() - t0, gs_model, n, info, rr)
