@@ -187,6 +187,26 @@ def _gauss_newton_linear(x, X, s, mask, R, t, v, iters):
 
 
 @njit(cache=True, error_model="numpy")
+def _lo_step(x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_cost, iters, bail_count, rel_gain):
+    """One local-optimisation step: Gauss-Newton on the best model's inliers, kept if it scores better.
+
+    Returns (accepted, best_count, best_cost); the best model is updated in place when accepted.
+    """
+    _inlier_mask(x, X, s, bestR, bestt, bestv, thr2, mask)
+    Rl = bestR.copy()
+    tl = bestt.copy()
+    vl = bestv.copy()
+    _gauss_newton_linear(x, X, s, mask, Rl, tl, vl, iters)
+    c, cost = _score(x, X, s, Rl, tl, vl, thr2, bail_count)
+    if c > best_count or (c == best_count and cost < best_cost - rel_gain * abs(best_cost)):
+        bestR[:, :] = Rl
+        bestt[:] = tl
+        bestv[:] = vl
+        return True, c, cost
+    return False, best_count, best_cost
+
+
+@njit(cache=True, error_model="numpy")
 def _sample(n, idx, k):
     """k distinct indices of range(n) into idx (partial Fisher-Yates via rejection)."""
     for j in range(k):
@@ -262,38 +282,18 @@ def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds,
         if improved and lo_rounds > 0 and best_count >= 6:
             # Local optimisation: Gauss-Newton on the inliers of the best model, kept if it scores better.
             for _ in range(lo_rounds):
-                _inlier_mask(x, X, s, bestR, bestt, bestv, thr2, mask)
-                Rl = bestR.copy()
-                tl = bestt.copy()
-                vl = bestv.copy()
-                _gauss_newton_linear(x, X, s, mask, Rl, tl, vl, 3)
-                c, cost = _score(x, X, s, Rl, tl, vl, thr2, best_count)
-                if c > best_count or (c == best_count and cost < best_cost):
-                    best_count = c
-                    best_cost = cost
-                    bestR[:, :] = Rl
-                    bestt[:] = tl
-                    bestv[:] = vl
-                else:
+                ok, best_count, best_cost = _lo_step(x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_cost,
+                                                     3, best_count, 0.0)
+                if not ok:
                     break
         if improved:
             required = _required_iterations(best_count / n, confidence, max_iter)
     if best_count >= 6 and lo_rounds > 0:
         # Final polish: iterate inlier set <-> Gauss-Newton until the score stops improving.
         for _ in range(10):
-            _inlier_mask(x, X, s, bestR, bestt, bestv, thr2, mask)
-            Rl = bestR.copy()
-            tl = bestt.copy()
-            vl = bestv.copy()
-            _gauss_newton_linear(x, X, s, mask, Rl, tl, vl, 5)
-            c, cost = _score(x, X, s, Rl, tl, vl, thr2, 0)
-            if c > best_count or (c == best_count and cost < best_cost - 1e-12 * abs(best_cost)):
-                best_count = c
-                best_cost = cost
-                bestR[:, :] = Rl
-                bestt[:] = tl
-                bestv[:] = vl
-            else:
+            ok, best_count, best_cost = _lo_step(x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_cost,
+                                                 5, 0, 1e-12)
+            if not ok:
                 break
     if best_count > 0:
         _inlier_mask(x, X, s, bestR, bestt, bestv, thr2, mask)

@@ -81,6 +81,20 @@ def _mm3(A, B, out):
             out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _hat_into(v, out):
+    """out = [v]_x (3x3) without allocation."""
+    out[0, 0] = 0.0
+    out[0, 1] = -v[2]
+    out[0, 2] = v[1]
+    out[1, 0] = v[2]
+    out[1, 1] = 0.0
+    out[1, 2] = -v[0]
+    out[2, 0] = -v[1]
+    out[2, 1] = v[0]
+    out[2, 2] = 0.0
+
+
 @njit(cache=True, error_model="numpy")
 def _exp_and_jr(phi, E, Jr):
     """E = expm([phi]_x) and the right Jacobian J_r(phi) (3x3 each)."""
@@ -150,27 +164,11 @@ def _jacobian_kernel(p, R0, X, s, focal, J):
         for r in range(3):
             Y[r] = E[r, 0] * Z[0] + E[r, 1] * Z[1] + E[r, 2] * Z[2]
         # d/dd: E (-Ed [RX0]_x Jrd)
-        Hm[0, 0] = 0.0
-        Hm[0, 1] = -RX0[2]
-        Hm[0, 2] = RX0[1]
-        Hm[1, 0] = RX0[2]
-        Hm[1, 1] = 0.0
-        Hm[1, 2] = -RX0[0]
-        Hm[2, 0] = -RX0[1]
-        Hm[2, 1] = RX0[0]
-        Hm[2, 2] = 0.0
+        _hat_into(RX0, Hm)
         _mm3(Ed, Hm, Tm)
         _mm3(Tm, Jrd, T1)
         _mm3(E, T1, Rd)
-        Hm[0, 0] = 0.0
-        Hm[0, 1] = -Z[2]
-        Hm[0, 2] = Z[1]
-        Hm[1, 0] = Z[2]
-        Hm[1, 1] = 0.0
-        Hm[1, 2] = -Z[0]
-        Hm[2, 0] = -Z[1]
-        Hm[2, 1] = Z[0]
-        Hm[2, 2] = 0.0
+        _hat_into(Z, Hm)
         _mm3(E, Hm, Tm)
         _mm3(Tm, Jrw, T2)
         for r in range(3):
