@@ -92,7 +92,7 @@ def main() -> None:
         t0 = time.perf_counter()
         rr = ransac_rs(c.x, c.X, c.s, threshold_px=2.0, focal_px=cam.focal_px, seed=rep)
         t1 = time.perf_counter()
-        ref = refine_rs(rr.pose, c.x[rr.inliers], c.X[rr.inliers], c.s[rr.inliers], focal_px=cam.focal_px)
+        refine_rs(rr.pose, c.x[rr.inliers], c.X[rr.inliers], c.s[rr.inliers], focal_px=cam.focal_px)
         t2 = time.perf_counter()
         if rep == 0:
             continue  # warm-up

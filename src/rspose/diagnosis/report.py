@@ -21,7 +21,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
-from .effects import CATALOGUE  # noqa: E402
 from .stats import STAGES  # noqa: E402
 
 UNITS = {"angular_velocity": "rad/s", "readout_time_error": "(rel.)", "lens_distortion": "(k1)",
@@ -183,4 +182,4 @@ def write_pdf(diag, path: Path) -> Path:
     return path
 
 
-__all__ = ["write_json", "write_pdf", "verdict_text", "CATALOGUE"]
+__all__ = ["write_json", "write_pdf", "verdict_text"]
