@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from rspose.camera import RollingShutterCamera
-from rspose.geometry import so3_exp
+from rspose.geometry import rotation_angle, so3_exp, so3_log
 from rspose.gs import ransac_gs
 from rspose.localize import localize_frame
 from rspose.metrics import rspose_errors, scanline_errors, speed_error_kmh
@@ -147,6 +147,29 @@ def test_scanline_errors_definition():
     est2 = RSPose(np.eye(3), [0, 0, 0], [11.0, 0, 0])
     assert rspose_errors(est2, gt, s)[1] == pytest.approx(0.036, rel=1e-9)
     assert speed_error_kmh(est2, 10.0) == pytest.approx(3.6)
+
+
+def test_scanline_errors_match_a_direct_evaluation_with_angular_velocity():
+    """The numba error kernel equals Eq. 10/11 evaluated with matrix products and so3_log."""
+    rng = np.random.default_rng(11)
+    s = np.linspace(0, 0.072, 257)
+    for _ in range(20):
+        gt = RSPose(so3_exp(rng.normal(0, 1, 3)), rng.normal(0, 5, 3), rng.normal(0, 10, 3), rng.normal(0, 2, 3))
+        est = RSPose(so3_exp(rng.normal(0, 0.01, 3)) @ gt.R, gt.t + rng.normal(0, 0.1, 3),
+                     gt.v + rng.normal(0, 1, 3), gt.w + rng.normal(0, 0.5, 3))
+        R, t = gt.cam_from_world(s)
+        Re, te = est.cam_from_world(s)
+        ang = np.linalg.norm(so3_log(R @ np.swapaxes(Re, 1, 2)), axis=1).mean()
+        cen = np.linalg.norm(np.einsum("nji,nj->ni", R, t) - np.einsum("nji,nj->ni", Re, te), axis=1).mean()
+        dth, dt = scanline_errors(est, R, t, s)
+        assert dth == pytest.approx(ang, rel=1e-10, abs=1e-15)
+        assert dt == pytest.approx(cen, rel=1e-10, abs=1e-15)
+
+
+def test_rotation_angle_is_accurate_near_zero_and_pi():
+    for th in (1e-12, 1e-7, 0.3, 3.0, np.pi - 1e-6):
+        axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+        assert rotation_angle(so3_exp(th * axis)) == pytest.approx(th, rel=1e-9)
 
 
 def test_localize_frame_methods_and_statuses():

@@ -72,8 +72,15 @@ def so3_right_jacobian(phi: np.ndarray) -> np.ndarray:
 
 
 def rotation_angle(R: np.ndarray) -> np.ndarray:
-    """Rotation angle ``arccos((tr R - 1) / 2)`` computed stably (via the quaternion), in [0, pi]."""
-    return np.linalg.norm(so3_log(R), axis=-1)
+    """Rotation angle ``theta`` of ``R`` (..., 3, 3), in [0, pi], computed stably as
+    ``atan2(|vee(R - R^T)| / 2, (tr R - 1) / 2) = atan2(sin theta, cos theta)``
+    (exact to rounding near 0, unlike ``arccos``)."""
+    R = np.asarray(R, dtype=float)
+    c = 0.5 * (R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2] - 1.0)
+    s0 = R[..., 2, 1] - R[..., 1, 2]
+    s1 = R[..., 0, 2] - R[..., 2, 0]
+    s2 = R[..., 1, 0] - R[..., 0, 1]
+    return np.arctan2(0.5 * np.sqrt(s0 * s0 + s1 * s1 + s2 * s2), c)
 
 
 def quat_to_rotmat(q: np.ndarray) -> np.ndarray:

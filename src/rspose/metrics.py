@@ -11,8 +11,8 @@ For scanline times ``s_n`` (seconds after the first scanline) with ground-truth
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
-from .geometry import rotation_angle
 from .model import MPS_TO_KMH, RSPose
 
 
@@ -21,15 +21,86 @@ def camera_centers(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     return -np.einsum("nji,nj->ni", R, t)
 
 
+def relative_rotation_angle(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``angle(A_n B_n^T)`` for (n,3,3) stacks, from ``tr(A B^T) = sum(A * B)`` and the
+    antisymmetric part of ``A B^T`` (no batched matrix products: fast for many scanlines)."""
+    c = 0.5 * ((A * B).sum(axis=(-1, -2)) - 1.0)
+
+    def m(i: int, j: int) -> np.ndarray:  # (A B^T)_ij
+        return (A[..., i, :] * B[..., j, :]).sum(axis=-1)
+
+    s0, s1, s2 = m(2, 1) - m(1, 2), m(0, 2) - m(2, 0), m(1, 0) - m(0, 1)
+    return np.arctan2(0.5 * np.sqrt(s0 * s0 + s1 * s1 + s2 * s2), c)
+
+
 def scanline_errors(est: RSPose, gt_R: np.ndarray, gt_t: np.ndarray, s: np.ndarray) -> tuple[float, float]:
     """Mean rotation angle (rad) and mean camera-centre distance (m) over the scanline times ``s``."""
     s = np.asarray(s, dtype=float).reshape(-1)
     gt_R = np.asarray(gt_R, dtype=float).reshape(-1, 3, 3)
     gt_t = np.asarray(gt_t, dtype=float).reshape(-1, 3)
-    R_e, t_e = est.cam_from_world(s)
-    dtheta = rotation_angle(gt_R @ np.swapaxes(R_e, -1, -2))
-    dt = np.linalg.norm(camera_centers(gt_R, gt_t) - camera_centers(R_e, t_e), axis=1)
-    return float(dtheta.mean()), float(dt.mean())
+    if not (len(gt_R) == len(gt_t) == len(s)):
+        raise ValueError(f"gt_R, gt_t, s lengths differ: {len(gt_R)}, {len(gt_t)}, {len(s)}")
+    if len(s) == 0:
+        return float("nan"), float("nan")
+    dtheta, dt = _scanline_error_sums(np.ascontiguousarray(gt_R), np.ascontiguousarray(gt_t), s,
+                                      np.asarray(est.R, dtype=float), np.asarray(est.t, dtype=float),
+                                      np.asarray(est.v, dtype=float), np.asarray(est.w, dtype=float))
+    return dtheta / len(s), dt / len(s)
+
+
+@njit(cache=True, error_model="numpy")
+def _scanline_error_sums(gR, gt, s, R, t, v, w):
+    """Sums over scanlines of ``angle(gR_n R_n^T)`` and ``|C_n - C~_n|`` with the estimate's
+    ``R_n = expm([w] s_n) R``, ``t_n = expm([w] s_n)(t - s_n v)`` (the same as
+    :meth:`RSPose.cam_from_world`, one scanline at a time, without temporaries)."""
+    sum_a = 0.0
+    sum_c = 0.0
+    E = np.empty((3, 3))
+    Rn = np.empty((3, 3))
+    tn = np.empty(3)
+    m = np.empty((3, 3))
+    for n in range(s.shape[0]):
+        kx, ky, kz = w[0] * s[n], w[1] * s[n], w[2] * s[n]
+        th2 = kx * kx + ky * ky + kz * kz
+        if th2 < 1e-16:
+            a = 1.0 - th2 / 6.0
+            b = 0.5 - th2 / 24.0
+        else:
+            th = np.sqrt(th2)
+            a = np.sin(th) / th
+            b = (1.0 - np.cos(th)) / th2
+        E[0, 0] = 1.0 - b * (ky * ky + kz * kz)
+        E[0, 1] = -a * kz + b * kx * ky
+        E[0, 2] = a * ky + b * kx * kz
+        E[1, 0] = a * kz + b * kx * ky
+        E[1, 1] = 1.0 - b * (kx * kx + kz * kz)
+        E[1, 2] = -a * kx + b * ky * kz
+        E[2, 0] = -a * ky + b * kx * kz
+        E[2, 1] = a * kx + b * ky * kz
+        E[2, 2] = 1.0 - b * (kx * kx + ky * ky)
+        for i in range(3):
+            acc = 0.0
+            for j in range(3):
+                Rn[i, j] = E[i, 0] * R[0, j] + E[i, 1] * R[1, j] + E[i, 2] * R[2, j]
+                acc += E[i, j] * (t[j] - s[n] * v[j])
+            tn[i] = acc
+        # M = gR_n Rn^T: trace and antisymmetric part give the angle stably.
+        for i in range(3):
+            for j in range(3):
+                m[i, j] = gR[n, i, 0] * Rn[j, 0] + gR[n, i, 1] * Rn[j, 1] + gR[n, i, 2] * Rn[j, 2]
+        tr = m[0, 0] + m[1, 1] + m[2, 2]
+        s0 = m[2, 1] - m[1, 2]
+        s1 = m[0, 2] - m[2, 0]
+        s2 = m[1, 0] - m[0, 1]
+        sum_a += np.arctan2(0.5 * np.sqrt(s0 * s0 + s1 * s1 + s2 * s2), 0.5 * (tr - 1.0))
+        # Camera centres C = -R^T t.
+        d2 = 0.0
+        for j in range(3):
+            cg = -(gR[n, 0, j] * gt[n, 0] + gR[n, 1, j] * gt[n, 1] + gR[n, 2, j] * gt[n, 2])
+            ce = -(Rn[0, j] * tn[0] + Rn[1, j] * tn[1] + Rn[2, j] * tn[2])
+            d2 += (cg - ce) ** 2
+        sum_c += np.sqrt(d2)
+    return sum_a, sum_c
 
 
 def rspose_errors(est: RSPose, gt: RSPose, s: np.ndarray) -> tuple[float, float]:

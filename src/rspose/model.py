@@ -59,8 +59,10 @@ class RSPose:
         """
         s_arr = np.asarray(s, dtype=float)
         E = so3_exp(s_arr[..., None] * self.w)
-        R_s = E @ self.R
-        t_s = np.einsum("...ij,...j->...i", E, self.t - s_arr[..., None] * self.v)
+        # One (3n, 3) @ (3, 3) product instead of n small ones (much faster in numpy).
+        R_s = (E.reshape(-1, 3) @ self.R).reshape(E.shape)
+        u = self.t - s_arr[..., None] * self.v
+        t_s = (E * u[..., None, :]).sum(axis=-1)
         return R_s, t_s
 
     def center(self, s: np.ndarray | float) -> np.ndarray:
