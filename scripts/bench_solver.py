@@ -7,6 +7,13 @@ both shutter axes, speeds 0-30 m/s, depths 5-60 m): microseconds per solve
 batched path), the mean number of real solutions and the failure rate (truth
 not among the solutions to 1e-6); then one RANSAC + refinement on 2,000
 matches with 50 % inliers (0.5 px noise), in milliseconds (median of repeats).
+
+P3P section: microseconds per global-shutter P3P solve (Python API and bare
+numba kernel) on N random noise-free instances with the failure rate (truth
+not among the solutions to 1e-8), then ``ransac_gs`` on 1,000 matches at 25 %
+and 100 % inliers (0.5 px noise, 2 px threshold, confidence 0.9999, at most
+1,000 iterations) with the numba and the pycolmap backend on the same data in
+the same run, in milliseconds (median of repeats), and their ratio.
 """
 
 from __future__ import annotations
@@ -15,14 +22,17 @@ import argparse
 import time
 
 import numpy as np
+from numba import njit
 
-from rspose.geometry import so3_exp
+from rspose.geometry import random_rotation, so3_exp
+from rspose.gs import ransac_gs
 from rspose.model import RSPose
 from rspose.ransac import ransac_rs
 from rspose.refine import refine_rs
 from rspose.simulate import make_correspondences, paper_camera, random_pose
 from rspose.solvers import rs5p, rs5p_batch
 from rspose.solvers import _rs_kernel as K
+from rspose.solvers.p3p import WORK_SIZE, p3p, p3p_kernel, p3p_solve
 
 DIRECTIONS = ["top_to_bottom", "left_to_right"]
 
@@ -47,7 +57,14 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=10000, help="number of minimal instances (default 10000)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeats", type=int, default=20, help="RANSAC+refinement repeats (default 20)")
+    ap.add_argument("--p3p-only", action="store_true", help="run only the P3P / ransac_gs section")
     args = ap.parse_args()
+    if not args.p3p_only:
+        bench_rs(args)
+    bench_p3p(args)
+
+
+def bench_rs(args) -> None:
 
     x, X, s, gts = make_instances(args.n, args.seed)
     # Warm up (numba compilation / cache load).
@@ -101,6 +118,84 @@ def main() -> None:
     print(f"RANSAC + refinement, 2000 matches, 50 % inliers: {1e3 * np.median(times):.1f} ms median "
           f"(RANSAC {1e3 * np.median(r_times):.1f} ms, refinement {1e3 * np.median(f_times):.1f} ms; "
           f"target <= 30); inlier classification accuracy {100 * np.mean(errs):.2f} %")
+
+
+def make_p3p_instances(n: int, seed: int):
+    """Haar rotations, translations ~ N(0, 10^2), random field of view and depths 0.2-200 m."""
+    rng = np.random.default_rng(seed)
+    x = np.empty((n, 3, 2))
+    X = np.empty((n, 3, 3))
+    Rs = random_rotation(rng, n)
+    ts = rng.normal(scale=10.0, size=(n, 3))
+    for i in range(n):
+        fov = rng.uniform(0.05, 1.5)
+        depth = rng.uniform(1.0, 100.0) * rng.uniform(0.2, 2.0, 3)
+        Xc = np.c_[rng.uniform(-fov, fov, (3, 2)), np.ones(3)] * depth[:, None]
+        X[i] = (Xc - ts[i]) @ Rs[i]
+        x[i] = Xc[:, :2] / Xc[:, 2:]
+    return x, X, Rs, ts
+
+
+@njit
+def _p3p_loop(x, X, Rs, ts):
+    """Every instance solved inside numba (no Python call overhead), one scratch buffer."""
+    work = np.empty(WORK_SIZE)
+    total = 0
+    for i in range(x.shape[0]):
+        total += p3p_solve(x[i], X[i], Rs, ts, work)
+    return total
+
+
+def bench_p3p(args) -> None:
+    x, X, R_gt, t_gt = make_p3p_instances(args.n, args.seed + 2)
+    p3p(x[0], X[0])  # warm up
+    t0 = time.perf_counter()
+    sols = [p3p(x[i], X[i]) for i in range(args.n)]
+    single_us = (time.perf_counter() - t0) / args.n * 1e6
+    Rs = np.empty((4, 3, 3)); ts = np.empty((4, 3))
+    t0 = time.perf_counter()
+    for i in range(args.n):
+        p3p_kernel(x[i], X[i], Rs, ts)
+    kernel_us = (time.perf_counter() - t0) / args.n * 1e6
+    _p3p_loop(x[:2], X[:2], Rs, ts)
+    t0 = time.perf_counter()
+    _p3p_loop(x, X, Rs, ts)
+    loop_us = (time.perf_counter() - t0) / args.n * 1e6
+    fails = 0
+    for i, ss in enumerate(sols):
+        sc = max(1.0, np.abs(t_gt[i]).max())
+        errs = [max(np.abs(R - R_gt[i]).max(), np.abs(t - t_gt[i]).max() / sc) for R, t in ss]
+        fails += not errs or min(errs) > 1e-8
+    print(f"P3P single call (Python API)    {single_us:8.1f} us/solve")
+    print(f"P3P single call (numba kernel)  {kernel_us:8.1f} us/solve")
+    print(f"P3P inside numba (as in RANSAC) {loop_us:8.2f} us/solve")
+    print(f"P3P mean number of solutions    {np.mean([len(ss) for ss in sols]):8.3f}")
+    print(f"P3P failure rate (truth > 1e-8) {100.0 * fails / args.n:8.3f} %")
+
+    cam = paper_camera("top_to_bottom")
+    for inlier_ratio in (0.25, 1.0):
+        rng = np.random.default_rng(args.seed + 3)
+        times = {"numba": [], "pycolmap": []}
+        iters = []
+        agree = []
+        for rep in range(args.repeats + 1):
+            gt = RSPose(so3_exp(rng.uniform(-0.01, 0.01, 3)), rng.uniform(0, 1, 3))
+            c = make_correspondences(rng, cam, gt, 1000, depth=(10.0, 30.0), noise_px=0.5,
+                                     outlier_ratio=1.0 - inlier_ratio)
+            res = {}
+            for backend in times:
+                t0 = time.perf_counter()
+                res[backend] = ransac_gs(c.x, c.X, threshold_px=2.0, focal_px=cam.focal_px, confidence=0.9999,
+                                         max_iterations=1000, seed=rep, backend=backend)
+                if rep > 0:  # rep 0: warm-up
+                    times[backend].append(time.perf_counter() - t0)
+            if rep > 0:
+                iters.append(res["numba"].n_iterations)
+                agree.append(np.mean(res["numba"].inliers == res["pycolmap"].inliers))
+        tn, tp = 1e3 * np.median(times["numba"]), 1e3 * np.median(times["pycolmap"])
+        print(f"ransac_gs, 1000 matches, {100 * inlier_ratio:3.0f} % inliers: numba {tn:7.2f} ms, "
+              f"pycolmap {tp:7.2f} ms median; ratio pycolmap/numba {tp / tn:5.1f}x "
+              f"(numba iterations {np.median(iters):.0f}; inlier masks agree {100 * np.mean(agree):.2f} %)")
 
 
 if __name__ == "__main__":
