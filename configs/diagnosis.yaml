@@ -10,3 +10,13 @@ min_explained: 0.5             # an effect must explain >= this share of the gap
 ambiguity_margin: 0.15         # effects within this share of the best are candidates for 'ambiguous'
 ambiguity_correlation: 0.7
 seed: 0
+z_consistency: 3.0             # a geometric fit is confirmed when its held-out frame t >= this ...
+min_consistency_gain: 0.01     # ... and it lowers the held-out robust cost by >= this share
+# Reporting floors: a fitted magnitude below its floor is not a candidate for the verdict
+# (set from control runs: the largest magnitude a clean run fits, with a margin; see README).
+min_magnitude:
+  angular_velocity: 0.08       # rad/s
+  acceleration: 0.5            # m/s^2
+  ins_noise: 0.015             # m
+  motion_blur: 0.012           # s
+  image_noise: 3.0             # grey levels

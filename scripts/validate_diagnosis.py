@@ -34,7 +34,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rspose.diagnosis.diagnose import DEFAULTS, diagnose_run  # noqa: E402
+from rspose.diagnosis.diagnose import DEFAULTS, decide, diagnose_run  # noqa: E402
 from rspose.diagnosis.effects import CATALOGUE  # noqa: E402
 
 # Validation magnitudes (renderer units) per effect: realistic ranges.
@@ -104,11 +104,35 @@ def yaml_with_name(preset: str, name: str, work: Path) -> Path:
     return out
 
 
+def _jsonable(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    return str(x)
+
+
+def _diag_cfg() -> dict:
+    import yaml
+
+    cfg = dict(DEFAULTS)
+    path = ROOT / "configs" / "diagnosis.yaml"
+    if path.exists():
+        cfg.update(yaml.safe_load(path.read_text()) or {})
+    return cfg
+
+
 def score(report: dict, name: str | None, value) -> dict:
     truth = name or "none"
     row = {"truth": truth, "verdict": report["verdict"], "where": report["where"],
            "ambiguous": ";".join(report["ambiguous"]), "gap_before": report["gap"]["before"],
-           "gap_floor": report["gap"]["floor"], "runtime_s": report["runtime_s"]}
+           "gap_floor": report["gap"]["floor"], "runtime_s": report["runtime_s"],
+           "errors_real": report["gap"].get("errors_real"), "consistency_real": report["gap"].get("consistency_real")}
+    # Predictivity: the median errors of the held-out half, real and as the twin predicts them.
+    for q, p in (report.get("prediction") or {}).items():
+        row.update({f"{q}_real": p["real"], f"{q}_twin": p["twin"], f"{q}_twin_fitted": p["twin_fitted"]})
     row["correct"] = report["verdict"] == truth or (truth != "none" and truth in report["ambiguous"])
     row["top1"] = report["verdict"] == truth
     if name:
@@ -117,6 +141,7 @@ def score(report: dict, name: str | None, value) -> dict:
         row.update(true_magnitude=mag, fitted=e["magnitude"], interval_lo=e["interval"][0], interval_hi=e["interval"][1],
                    rel_error=abs(e["magnitude"] - mag) / abs(mag) if mag else np.nan,
                    covered=e["interval"][0] <= mag <= e["interval"][1],
+                   held_gain=e.get("held_gain"), held_z=e.get("held_z"), explained=e.get("explained"),
                    shrink=1 - e["gap_after"] / e["gap_before"] if e["gap_before"] else np.nan,
                    where_expected=EXPECTED_WHERE.get(name), where_ok=report["where"] == EXPECTED_WHERE.get(name))
     return row
@@ -161,7 +186,41 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
         "median_gap_shrink": float(eff.shrink.median()) if len(eff) else np.nan,
         "where_accuracy": float(eff.where_ok.mean()) if len(eff) else np.nan,
     }
+    from scipy.stats import spearmanr
+
+    for q in ("dtheta_rad", "dt_m"):
+        if f"{q}_real" in df and df[f"{q}_real"].notna().sum() >= 3:
+            ok = df[[f"{q}_real", f"{q}_twin", f"{q}_twin_fitted"]].dropna()
+            summary[f"predictivity_{q}_n"] = int(len(ok))
+            summary[f"predictivity_{q}_before"] = float(spearmanr(ok[f"{q}_real"], ok[f"{q}_twin"])[0])
+            summary[f"predictivity_{q}_after"] = float(spearmanr(ok[f"{q}_real"], ok[f"{q}_twin_fitted"])[0])
     pd.DataFrame([summary]).to_csv(out / "summary.csv", index=False)
+    if len(eff) and "held_gain" in eff:
+        # Detection floor per effect, from the trials by the small-effect scaling of the evidence:
+        # a geometric fit's held-out gain and its t grow like magnitude^2, so the magnitude at which
+        # they would just reach their thresholds is m sqrt(min_gain / gain) and m sqrt(z_min / z);
+        # the floor is the larger (median over the effect's trials). Other effects: their reporting
+        # floor (min_magnitude) or, if larger, the half-width of their 90 % interval x 1.645 / 1.645.
+        cfg = _diag_cfg()
+        floors = {}
+        for name, g in eff.groupby("truth"):
+            if CATALOGUE[name].kind in ("geometric", "discrete"):
+                m = g.true_magnitude.abs().to_numpy(float)
+                gain = g.held_gain.to_numpy(float)
+                z = g.held_z.to_numpy(float)
+                ok = (gain > 0) & (z > 0)
+                f = np.maximum(m[ok] * np.sqrt(cfg["min_consistency_gain"] / gain[ok]),
+                               m[ok] * np.sqrt(cfg["z_consistency"] / z[ok]))
+                floors[name] = float(np.median(f)) if ok.any() else np.nan
+            else:
+                half = ((g.interval_hi - g.interval_lo) / 2).to_numpy(float)
+                floors[name] = float(max(cfg["min_magnitude"].get(name, 0.0), np.nanmedian(half) if len(half) else 0.0))
+        fl = pd.DataFrame({"effect": list(floors), "detection_floor": list(floors.values())})
+        fl["validated_from"] = [RANGES[n][0] for n in fl.effect]
+        fl["validated_to"] = [RANGES[n][1] for n in fl.effect]
+        fl["range_starts_at_2x_floor"] = fl.validated_from >= 2 * fl.detection_floor
+        fl.to_csv(out / "detection_floors.csv", index=False)
+        print(fl.to_string(index=False))
     per = eff.groupby("truth").agg(top1=("top1", "mean"), rel_error=("rel_error", "median"),
                                    covered=("covered", "mean"), shrink=("shrink", "median"), n=("top1", "size"))
     per.to_csv(out / "per_effect.csv")
@@ -180,17 +239,26 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "reports" / "diagnosis_validation"))
     ap.add_argument("--work", default=None, help="work folder for datasets and builds (default: a temp dir)")
     ap.add_argument("--quick", action="store_true", help="one trial for a few effects")
+    ap.add_argument("--rescore", nargs="+", default=None, metavar="DIR",
+                    help="do not run: re-decide the saved trial reports in DIR/reports/*.json with the current "
+                         "configs/diagnosis.yaml and write the outputs to --out")
     args = ap.parse_args(argv)
     effects = args.effects or list(CATALOGUE)
     trials = args.trials
     if args.quick:
         effects, trials = args.effects or ["lens_distortion", "focal_error"], 1
-    cfg = dict(DEFAULTS)
-    import yaml
-
-    cfg_path = ROOT / "configs" / "diagnosis.yaml"
-    if cfg_path.exists():
-        cfg.update(yaml.safe_load(cfg_path.read_text()) or {})
+    cfg = _diag_cfg()
+    if args.rescore:
+        saved = [json.loads(f.read_text()) for d in args.rescore for f in sorted(Path(d, "reports").glob("*.json"))]
+        if not saved:
+            ap.error(f"no saved trial reports in {args.rescore}")
+        rows = []
+        for t in saved:
+            rep = decide(t["report"], cfg)
+            rows.append({**score(rep, t["truth"], t["value"]), "seed": t["seed"]})
+        write_outputs(pd.DataFrame(rows), Path(args.out))
+        print(f"[validate-diagnosis] re-decided {len(rows)} saved trials -> {args.out}")
+        return 0
     rng = np.random.default_rng(args.seed)
     plan = [(None, None)] * (0 if args.no_control else trials) + [(e, None) for e in effects for _ in range(trials)]
     work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="rspose-validate-"))
@@ -214,6 +282,10 @@ def main(argv=None) -> int:
         row = score(rep, name, value)
         row["seed"] = seed
         rows.append(row)
+        saved_dir = Path(args.out) / "reports"
+        saved_dir.mkdir(parents=True, exist_ok=True)
+        (saved_dir / f"trial-{seed:05d}-{name or 'control'}.json").write_text(
+            json.dumps({"truth": name, "value": value, "seed": seed, "report": rep}, default=_jsonable))
     df = pd.DataFrame(rows)
     write_outputs(df, Path(args.out))
     print(f"[validate-diagnosis] {len(df)} trials in {time.perf_counter() - t0:.0f} s ({args.mode}) -> {args.out}")

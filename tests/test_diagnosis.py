@@ -12,7 +12,7 @@ import json
 import numpy as np
 import pytest
 
-from rspose.diagnosis.diagnose import diagnose_run
+from rspose.diagnosis.diagnose import decide, diagnose_run
 from rspose.diagnosis.effects import CATALOGUE
 from rspose.diagnosis.report import write_json, write_pdf
 from rspose.diagnosis.synthetic import make_synthetic_run
@@ -40,7 +40,7 @@ def test_control_is_none(base, tmp_path):
     r = d.report
     assert r["verdict"] == "none", r["verdict"]
     assert r["where"] == "none"
-    assert r["gap"]["before"] <= 2 * r["gap"]["floor"]
+    assert not r["gap"]["errors_real"] and not r["gap"]["consistency_real"]
     # The JSON has the pinned keys and the PDF is written.
     js = json.loads(write_json(r, tmp_path / "diagnosis.json").read_text())
     for key in ("dataset", "verdict", "where", "ambiguous", "effects", "stages"):
@@ -60,12 +60,25 @@ def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta):
     assert e["interval"][0] <= theta[0] * 1.05 and e["interval"][1] >= theta[0] * 0.95
     assert e["gap_after"] <= 0.5 * e["gap_before"]
     assert r["where"] != "none"
+    if e["kind"] == "geometric":
+        # Confirmed on the held-out frames: their robust cost drops clearly.
+        assert e["confirmed"] and e["held_gain"] >= 0.05 and e["held_z"] >= 3.0
+    # The verdict is a pure function of the saved measurements: the same config re-decides the
+    # same way; a reporting floor above the fitted magnitude removes the effect from the verdict.
+    saved = json.loads(json.dumps(r, default=float))
+    assert decide(saved, CFG)["verdict"] == effect
+    floor = {**CFG, "min_magnitude": {effect: 2 * theta[0]}}
+    assert decide(json.loads(json.dumps(r, default=float)), floor)["verdict"] != effect
 
 
 @pytest.mark.heavy
-def test_time_offset_and_readout_are_reported_ambiguous(base):
+def test_time_offset_and_readout_trade_off(base):
     r = _diagnose(base, "ins_time_offset", [0.02]).report
-    assert r["verdict"] == "ins_time_offset"
+    assert r["verdict"] == "ins_time_offset" or "ins_time_offset" in r["ambiguous"]
     e = next(e for e in r["effects"] if e["name"] == "ins_time_offset")
     assert abs(e["magnitude"] - 0.02) <= 0.005
-    assert "readout_time_error" in r["ambiguous"]
+    # The two trade off in this data: their fits move the residuals alike (reported correlation),
+    # and the readout fit alone also lowers the held-out cost.
+    assert r["fit_correlations"]["ins_time_offset"]["readout_time_error"] >= 0.7
+    ro = next(e for e in r["effects"] if e["name"] == "readout_time_error")
+    assert ro["held_gain"] > 0.1

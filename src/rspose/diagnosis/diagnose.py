@@ -7,19 +7,20 @@
    Hybrid runs attribute the error: the twin with a perfect map (queries
    localised against the scene itself), the twin, and the real run.
 3. **Which**: every effect is fitted on the *fit* half of the query frames
-   (even positions in frame order, :mod:`.fit`), added to the twin at its
-   fitted magnitude, and the gap of the ground-truth errors is measured on the
-   *held-out* half before and after: ``explained = 1 - gap_after / gap_before``.
-   Verdict: ``none`` when the held-out gap is below ``gap_factor`` times its
-   noise floor (or no stage's gap exceeds its floor ``z_threshold`` times); else, among
-   the effects the data pin down (finite 90 % interval no wider than twice the
-   realistic maximum) and find non-zero, the one explaining most if it explains
-   at least ``min_explained``; else ``unexplained``. Candidates whose explained
-   share is within ``ambiguity_margin`` of the best form the ``ambiguous`` set
-   when their fits correlate (``|rho| >= ambiguity_correlation``, rho the cosine
-   of their directions in residual space, i.e. the correlation of their
-   linearised joint estimates; unknown for non-geometric effects, which then
-   count as ambiguous).
+   (even positions in frame order, :mod:`.fit`); a geometric or discrete fit is
+   tested on the *held-out* half (robust consistency cost of its observations,
+   :func:`.fit.held_out_consistency`); each effect is added to the twin at its
+   fitted magnitude (common random numbers: the same noise as the nominal twin)
+   and the gap of the ground-truth errors is measured on the held-out half
+   before and after. The verdict (:func:`decide`): ``none`` when neither gap
+   component (errors, consistency) is real; else the candidate (identifiable,
+   non-zero, above its reporting floor, and for a geometric fit confirmed on the
+   held-out half) explaining most, if it explains at least ``min_explained``;
+   else ``unexplained``. Candidates whose explained share is within
+   ``ambiguity_margin`` of the best form the ``ambiguous`` set when their fits
+   correlate (``|rho| >= ambiguity_correlation``, rho the cosine of their
+   directions in residual space, i.e. the correlation of their linearised joint
+   estimates; unknown for non-geometric effects, which then count as ambiguous).
 
 Reads only the dataset folder and the pipeline's outputs.
 """
@@ -50,6 +51,9 @@ DEFAULTS: dict[str, Any] = {
     "min_explained": 0.5,
     "ambiguity_margin": 0.15,
     "ambiguity_correlation": 0.7,
+    "z_consistency": 3.0,
+    "min_consistency_gain": 0.01,
+    "min_magnitude": {},
     "seed": 0,
 }
 
@@ -110,7 +114,6 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
 
     # 2. Where.
     stages = []
-    where = None
     for stage, quantities in STAGES:
         entry = {"stage": stage, "real": {}, "twin": {}, "gap": {}}
         zmax = 0.0
@@ -127,8 +130,6 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
                 zmax = max(zmax, z)
         entry["z_max"] = zmax
         stages.append(entry)
-        if where is None and zmax >= c["z_threshold"]:
-            where = stage
 
     # Hybrid: twin with a perfect map (queries localised against the scene itself).
     say("hybrid run (perfect map)")
@@ -146,7 +147,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     gap_before = G.rms([G.distance(qn, held_real[qn], held_twin[0][qn]) for qn in gap_quantities])
     gap_floor = G.rms([G.floor(qn, [t[qn] for t in held_twin]) for qn in gap_quantities])
     say("fitting effects")
-    fits = fit_all(run, fit_frames, c, _twin_stats_for_fits(run, twins[0].frames, fit_frames))
+    fits = fit_all(run, fit_frames, c, _twin_stats_for_fits(run, twins[0].frames, fit_frames), held_frames)
     effects = []
     effect_tables = {}
     for name, fit in fits.items():
@@ -161,54 +162,119 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
         effects.append({
             "name": name, "magnitude": fit.magnitude, "interval": [float(fit.interval[0]), float(fit.interval[1])],
             "theta": [float(x) for x in np.atleast_1d(fit.theta)],
-            "explained": float(np.clip(explained, -1.0, 1.0)) if np.isfinite(explained) else -1.0,
+            "explained_errors": float(np.clip(explained, -1.0, 1.0)) if np.isfinite(explained) else -1.0,
             "gap_before": gap_before, "gap_after": after, "cost_ratio": fit.cost_ratio, "note": fit.note,
+            "held_gain": _finite_or_none(fit.held_gain), "held_z": _finite_or_none(fit.held_z),
             "identifiable": fit.identifiable(CATALOGUE[name].realistic_range[1]),
             "significant": fit.significant(),
+            "kind": CATALOGUE[name].kind,
+            "median_dtheta_rad": _median(tt, "dtheta_rad"), "median_dt_m": _median(tt, "dt_m"),
         })
-    effects.sort(key=lambda e: -e["explained"])
 
-    # The gap is real when the held-out gap exceeds its noise floor by gap_factor (and some stage shows it).
-    any_gap = bool(gap_before >= c["gap_factor"] * gap_floor) and any(s["z_max"] >= c["z_threshold"] for s in stages)
-    # Candidates: effects the data pin down (finite interval) and find non-zero.
-    candidates = [e for e in effects if e["identifiable"] and e["significant"]]
+    names = list(fits)
+    fit_correlations = {a: {b: correlation(fits[a], fits[b]) for b in names if b != a} for a in names}
+    report = {
+        "dataset": ds.name,
+        "effects": effects,
+        "fit_correlations": fit_correlations,
+        "stages": stages,
+        "gap": {"before": gap_before, "floor": gap_floor, "quantities": gap_quantities,
+                "definition": "errors: RMS over quantities of |median(log10 real) - median(log10 twin)|, decades, "
+                              "held-out half of the query frames; consistency: held-out robust cost reduction of "
+                              "the best confirmed geometric fit"},
+        "hybrids": hybrids,
+        "split": {"fit_frames": fit_frames, "held_out_frames": held_frames},
+        "config": c,
+    }
+    decide(report, c)
+    report["prediction"] = _prediction(held_real, held_twin[0], report["effects"], report["verdict"])
+    report["runtime_s"] = time.perf_counter() - t_start
+    return Diagnosis(report, real_table, twin_tables, effect_tables, run.error_px, twins[0].map_error_px,
+                     real_residual_profile(run), twins[0].residuals)
+
+
+def decide(report: dict, cfg: dict | None = None) -> dict:
+    """The verdict from a report's measurements (effects, stages, gap), in place; also returned.
+
+    A pure function of the report so that a validation can re-decide saved reports with other
+    thresholds. Two components of the held-out gap: *errors* (RMS distance of the error
+    distributions in decades) is real when it is >= ``gap_factor`` x its noise floor and some stage
+    shows a gap (``z_threshold``); *consistency* is real when some geometric or discrete fit,
+    tested on the held-out frames, reduces their robust cost by >= ``min_consistency_gain`` with a
+    frame-level t >= ``z_consistency`` (the fit is *confirmed*). Each effect's ``explained`` is the
+    mean, over the real components, of its share of that component: ``1 - gap_after / gap_before``
+    for the errors, its held-out gain over the best gain for the consistency. Candidates are the
+    effects the data pin down (identifiable), find non-zero (significant) and at or above their
+    reporting floor ``min_magnitude``; a geometric or discrete fit must also be confirmed.
+    """
+    c = {**DEFAULTS, **(cfg or {})}
+    effects, stages, gap = report["effects"], report["stages"], report["gap"]
+    error_gap = bool(gap["before"] >= c["gap_factor"] * gap["floor"]) and any(
+        s["z_max"] >= c["z_threshold"] for s in stages)
+    confirmed = {e["name"] for e in effects if e["kind"] in ("geometric", "discrete") and e["held_z"] is not None
+                 and e["held_z"] >= c["z_consistency"] and e["held_gain"] >= c["min_consistency_gain"]}
+    consistency_gap = bool(confirmed)
+    best_gain = max([e["held_gain"] for e in effects if e["held_gain"] is not None and e["held_gain"] > 0],
+                    default=0.0)
+    for e in effects:
+        e["explained_consistency"] = (max(e["held_gain"] or 0.0, 0.0) / best_gain) if best_gain > 0 else 0.0
+        parts = ([e["explained_errors"]] if error_gap else []) + ([e["explained_consistency"]] if consistency_gap else [])
+        e["explained"] = float(np.mean(parts)) if parts else e["explained_errors"]
+        e["above_floor"] = bool(e["magnitude"] >= float(c["min_magnitude"].get(e["name"], 0.0)))
+        e["confirmed"] = e["name"] in confirmed
+    effects.sort(key=lambda e: -e["explained"])
+    any_gap = error_gap or consistency_gap
+    candidates = [e for e in effects if e["identifiable"] and e["significant"] and e["above_floor"]
+                  and (e["kind"] not in ("geometric", "discrete") or e["confirmed"])]
     if not any_gap:
         verdict = "none"
     elif candidates and candidates[0]["explained"] >= c["min_explained"]:
         verdict = candidates[0]["name"]
     else:
         verdict = "unexplained"
-    ambiguous = []
-    correlations = {}
+    ambiguous, correlations = [], {}
     if verdict not in ("none", "unexplained"):
         best = candidates[0]
         for e in candidates[1:]:
             if e["explained"] < max(best["explained"] - c["ambiguity_margin"], c["min_explained"]):
                 continue
-            rho = correlation(fits[best["name"]], fits[e["name"]])
+            rho = report["fit_correlations"].get(best["name"], {}).get(e["name"])
             correlations[e["name"]] = rho
             if rho is None or rho >= c["ambiguity_correlation"]:
                 ambiguous.append(e["name"])
         if ambiguous:
             ambiguous = [best["name"]] + ambiguous
-    report = {
-        "dataset": ds.name,
-        "verdict": verdict,
-        "where": where if any_gap else "none",
-        "ambiguous": ambiguous,
-        "ambiguity_correlations": correlations,
-        "effects": effects,
-        "stages": stages,
-        "gap": {"before": gap_before, "floor": gap_floor, "quantities": gap_quantities,
-                "definition": "RMS over quantities of |median(log10 real) - median(log10 twin)|, decades, "
-                              "held-out half of the query frames"},
-        "hybrids": hybrids,
-        "split": {"fit_frames": fit_frames, "held_out_frames": held_frames},
-        "config": c,
-        "runtime_s": time.perf_counter() - t_start,
-    }
-    return Diagnosis(report, real_table, twin_tables, effect_tables, run.error_px, twins[0].map_error_px,
-                     real_residual_profile(run), twins[0].residuals)
+    where = next((s["stage"] for s in stages if s["z_max"] >= c["z_threshold"]), None)
+    report.update(verdict=verdict, ambiguous=ambiguous, ambiguity_correlations=correlations,
+                  where=(where or max(stages, key=lambda st: st["z_max"])["stage"]) if any_gap else "none")
+    gap.update(errors_real=error_gap, consistency_real=consistency_gap)
+    return report
+
+
+def _finite_or_none(x) -> float | None:
+    return float(x) if x is not None and np.isfinite(x) else None
+
+
+def _median(table, q: str) -> float | None:
+    v = table[q].to_numpy(float) if q in table else np.zeros(0)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if len(v) else None
+
+
+def _prediction(held_real: dict, held_twin: dict, effects: list[dict], verdict: str) -> dict:
+    """Median errors on the held-out half: real, the nominal twin's, and the twin with the verdict's
+    fitted effect (the nominal twin when the verdict is none or unexplained)."""
+    def med(x):
+        x = np.asarray(x, float)
+        x = x[np.isfinite(x)]
+        return float(np.median(x)) if len(x) else None
+
+    best = next((e for e in effects if e["name"] == verdict), None)
+    out = {}
+    for q in ("dtheta_rad", "dt_m"):
+        out[q] = {"real": med(held_real[q]), "twin": med(held_twin[q]),
+                  "twin_fitted": best[f"median_{q}"] if best else med(held_twin[q])}
+    return out
 
 
 def _summary(x) -> dict:

@@ -56,6 +56,8 @@ class Fit:
     note: str = ""
     direction: np.ndarray | None = None  # weighted residual change along the fit (geometric effects)
     at_bound: bool = False               # the fit stopped at the search bound (a model mismatch)
+    held_gain: float = float("nan")      # held-out robust cost reduction, relative (geometric, discrete)
+    held_z: float = float("nan")         # ... its frame-level t statistic
 
     def identifiable(self, realistic_max: float) -> bool:
         """The data pin the magnitude down: a finite 90 % interval no wider than twice the realistic
@@ -231,6 +233,33 @@ def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: World,
                note="fit at the search bound" if at_bound else "")
 
 
+def held_out_consistency(problem: ConsistencyProblem, effect: EffectModel, base: World, ds, theta,
+                         loss_scale_px: float, rng_seed: int = 0) -> tuple[float, float]:
+    """Held-out test of a fit: the robust cost of the *held-out* query observations (the map
+    re-triangulated in each world) at ``theta`` against the declared model (``theta = 0``).
+
+    Per held-out frame ``f``: ``d_f = C_f(0) - C_f(theta)``, ``g_f = d_f / C_f(0)``. Returns
+    the relative gain ``sum d_f / sum C_f(0)`` and the t statistic ``mean(g) / (sd(g) / sqrt(n))``
+    over the frames (observations of one frame are not independent; frames nearly are). A fit that
+    only absorbs the noise of the fit half gains nothing here."""
+    frames = np.asarray(problem.frames)
+    if len(frames) < 2 or problem.n_points == 0:
+        return float("nan"), float("nan")
+    zero = np.zeros(effect.n_params) if effect.kind != "discrete" else np.array([0.0])
+    out = []
+    for th in (zero, np.asarray(theta, float)):
+        w = effect.apply(base, th, ds, np.random.default_rng(rng_seed))
+        r, fr = problem.residuals(w)
+        c = _robust_cost(r, loss_scale_px)
+        out.append(np.array([c[fr == f].sum() for f in frames]))
+    c0, c1 = out
+    gain = float((c0 - c1).sum() / max(c0.sum(), 1e-300))
+    g = (c0 - c1) / np.maximum(c0, 1e-300)      # per-frame relative gains: comparable across frames
+    sd = float(np.std(g, ddof=1))
+    z = float(np.mean(g) / (sd / np.sqrt(len(g)))) if sd > 0 else (np.inf if np.mean(g) > 0 else 0.0)
+    return gain, z
+
+
 def correlation(a: Fit, b: Fit) -> float | None:
     """Correlation of two geometric fits: |cos| of their residual directions (1 = indistinguishable)."""
     if a.direction is None or b.direction is None or len(a.direction) != len(b.direction):
@@ -392,11 +421,14 @@ def fit_ins_noise(run: RunData, frames: list[int], twin_scatter_m: float) -> Fit
     return Fit("ins_noise", np.array([sig]), sig, (lo, hi))
 
 
-def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict) -> dict[str, Fit]:
-    """Fit every effect of the catalogue on the fit frames."""
+def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict,
+            held_frames: list[int] | None = None) -> dict[str, Fit]:
+    """Fit every effect of the catalogue on the fit frames; geometric and discrete fits are
+    tested on ``held_frames`` (:func:`held_out_consistency`) when given."""
     ds = run.dataset
     base = ins_world(ds, cfg["nominal_noise_px"])
     prob = ConsistencyProblem(run, fit_frames, seed=cfg.get("seed", 0))
+    held = ConsistencyProblem(run, held_frames, seed=cfg.get("seed", 0)) if held_frames else None
     fits: dict[str, Fit] = {}
     for name, eff in CATALOGUE.items():
         if eff.kind == "geometric":
@@ -418,4 +450,7 @@ def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict) ->
             fits[name] = fit_motion_blur(run, fit_frames)
         elif name == "ins_noise":
             fits[name] = fit_ins_noise(run, fit_frames, twin_stats["centre_scatter_m"])
+        if held is not None and eff.kind in ("geometric", "discrete") and not fits[name].note.startswith("global"):
+            fits[name].held_gain, fits[name].held_z = held_out_consistency(held, eff, base, ds, fits[name].theta,
+                                                                           cfg["loss_scale_px"])
     return fits

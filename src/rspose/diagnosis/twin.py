@@ -221,20 +221,30 @@ class TwinRun:
     residuals: dict | None = None
 
 
+def twin_rng(seed: int, frame_id: int | None = None) -> np.random.Generator:
+    """The random stream of a twin run's map (``frame_id`` None) or of one query frame."""
+    return np.random.default_rng([int(seed), 0] if frame_id is None else [int(seed), 1, int(frame_id)])
+
+
 def run_twin(run: RunData, world: World, seed: int, frames: list[int] | None = None,
              map_cfg: dict | None = None, loc_cfg: dict | None = None, perfect_map: bool = False) -> TwinRun:
-    """One twin run; ``perfect_map`` localises against the scene points themselves (a hybrid run)."""
-    rng = np.random.default_rng(seed)
+    """One twin run; ``perfect_map`` localises against the scene points themselves (a hybrid run).
+
+    Random numbers are common across runs of the same ``seed``: the map and every
+    query frame draw from their own stream (:func:`twin_rng`), so a run on a subset
+    of the frames, or in another world, sees the same noise on the frames it shares
+    with a run of the nominal world, and their difference is the world's alone.
+    """
     if perfect_map:
         X_map, new_id, err = run.xyz, np.arange(len(run.xyz)), np.zeros(len(run.xyz))
     else:
-        tri, new_id, _, _ = triangulate_map(run, world, rng, map_cfg or {})
+        tri, new_id, _, _ = triangulate_map(run, world, twin_rng(seed), map_cfg or {})
         X_map, err = tri.xyz, tri.error_px
     rows: list[dict] = []
     prof: list[dict] = []
     for f in frames if frames is not None else run.query_ids:
-        rows += localize_twin_frame(run, world, f, X_map, new_id, rng, loc_cfg or run.localize_cfg, seed + f,
-                                    collect=prof)
+        rows += localize_twin_frame(run, world, f, X_map, new_id, twin_rng(seed, f), loc_cfg or run.localize_cfg,
+                                    seed + f, collect=prof)
     return TwinRun(pd.DataFrame(rows), err, float(np.mean(new_id >= 0)) if len(new_id) else 0.0,
                    merge_profiles(prof))
 
@@ -248,12 +258,12 @@ def synthesize_run(run: RunData, world: World, seed: int, map_cfg: dict | None =
     scored, exactly as a twin run. Used to test the diagnosis on data whose
     effects are known.
     """
-    rng = np.random.default_rng(seed)
-    tri, new_id, xy, idx = triangulate_map(run, world, rng, map_cfg or {})
+    tri, new_id, xy, idx = triangulate_map(run, world, twin_rng(seed), map_cfg or {})
     kept = tri.obs_point >= 0
     synth: dict = {}
     rows: list[dict] = []
     for f in run.query_ids:
-        rows += localize_twin_frame(run, world, f, tri.xyz, new_id, rng, run.localize_cfg, seed + f, synth=synth)
+        rows += localize_twin_frame(run, world, f, tri.xyz, new_id, twin_rng(seed, f), run.localize_cfg, seed + f,
+                                    synth=synth)
     return RunData(run.dataset, tri.xyz, tri.error_px, tri.obs_point[kept], run.obs_frame[idx[kept]],
                    xy[idx[kept]], synth, pd.DataFrame(rows), dict(run.localize_cfg))
