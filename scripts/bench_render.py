@@ -5,16 +5,20 @@ Targets (issue 4): <= 4 s per 1944x2592 frame on one core, >= 8000 pycolmap SIFT
 features per full-resolution frame. ``--figure PNG`` also writes a frame rendered
 with the rolling shutter next to the same frame with a global shutter (taken in
 the sharpest turn of the drive, where the slant of poles and edges shows).
+``--compare GITREF`` times GITREF's renderer on the same frames first (same
+session) and prints both CPU figures and their ratio.
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+_SRC = sys.argv[sys.argv.index("--src") + 1] if "--src" in sys.argv[:-1] else None
+sys.path.insert(0, _SRC or str(Path(__file__).resolve().parents[1] / "src"))
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
@@ -30,7 +34,13 @@ def main(argv=None) -> int:
     p.add_argument("--frames", type=int, default=3, help="frames to time")
     p.add_argument("--figure", default=None, help="write the rolling- vs global-shutter comparison PNG here")
     p.add_argument("--figure-scale", type=float, default=0.5, help="resolution of the comparison, relative")
+    p.add_argument("--compare", default=None, metavar="GITREF",
+                   help="also time the renderer of GITREF (src/rspose/render/ from git, in a subprocess) "
+                        "on the same frames and print the CPU ratio")
+    p.add_argument("--src", default=None, help=argparse.SUPPRESS)  # import rspose from here (used by --compare)
     a = p.parse_args(argv)
+    if a.compare:
+        return compare(a)
     P = load_preset(a.preset)
     t = time.perf_counter()
     world = World(P, P.seed, {})
@@ -51,8 +61,42 @@ def main(argv=None) -> int:
         counts.append(n)
     print(f"mean per frame (one core): {np.mean(walls):.2f} s wall, {np.mean(cpus):.2f} s CPU  (target <= 4 s)")
     print(f"SIFT features per full-res frame: min {min(counts)}, mean {np.mean(counts):.0f}  (target >= 8000)")
+    print(f"RESULT cpu={np.mean(cpus):.4f} sift={np.mean(counts):.1f}")
     if a.figure:
         figure(P, a.figure, a.figure_scale)
+    return 0
+
+
+def compare(a) -> int:
+    """Time GITREF's renderer and this tree's on the same frames, one after the other."""
+    import re
+    import subprocess
+    import tempfile
+
+    root = Path(__file__).resolve().parents[1]
+    res = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        ref_src = Path(tmp) / "src"
+        shutil.copytree(root / "src", ref_src, ignore=shutil.ignore_patterns("__pycache__"))
+        files = subprocess.run(["git", "ls-tree", "-r", "--name-only", a.compare, "src/rspose/render"], cwd=root,
+                               check=True, capture_output=True, text=True).stdout.split()
+        shutil.rmtree(ref_src / "rspose" / "render")
+        for f in files:
+            out = Path(tmp) / f
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_bytes(subprocess.run(["git", "show", f"{a.compare}:{f}"], cwd=root, check=True,
+                                           capture_output=True).stdout)
+        for label, src in ((a.compare, ref_src), ("working tree", root / "src")):
+            print(f"--- {label}", flush=True)
+            cmd = [sys.executable, __file__, "--preset", str(root / "configs" / "presets" / f"{a.preset}.yaml")
+                   if not a.preset.endswith(".yaml") else a.preset, "--frames", str(a.frames), "--src", str(src)]
+            out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+            print(out, end="", flush=True)
+            m = re.search(r"RESULT cpu=([0-9.]+) sift=([0-9.]+)", out)
+            res[label] = (float(m.group(1)), float(m.group(2)))
+    (c0, s0), (c1, s1) = res[a.compare], res["working tree"]
+    print(f"CPU per frame: {a.compare} {c0:.2f} s -> working tree {c1:.2f} s (ratio {c1 / c0:.3f}); "
+          f"SIFT features {s0:.0f} -> {s1:.0f}")
     return 0
 
 

@@ -192,3 +192,23 @@ def test_make_dataset_help_lists_the_effects():
     r = subprocess.run([sys.executable, str(ROOT / "scripts" / "make_dataset.py"), "--preset", "tiny", "--out", "/tmp/x",
                         "--effect", "warp_drive=9"], capture_output=True, text=True)
     assert r.returncode == 2 and "unknown effect" in r.stderr
+
+
+def test_edge_mask_matches_the_numpy_definition():
+    """The fused edge detection of render_frame equals the former numpy formulation."""
+    from rspose.render.kernels import edge_mask
+    from rspose.render.raster import EDGE_CONTRAST
+
+    rng = np.random.default_rng(3)
+    ids = rng.integers(0, 3, size=(37, 53)).astype(np.int32)
+    for img in (rng.random((37, 53)).astype(np.float32), rng.random((37, 53)) * 0.1):
+        e = np.zeros(ids.shape, bool)
+        dh = (ids[:, 1:] != ids[:, :-1]) & (np.abs(img[:, 1:].astype(float) - img[:, :-1]) > EDGE_CONTRAST)
+        dv = (ids[1:, :] != ids[:-1, :]) & (np.abs(img[1:, :].astype(float) - img[:-1, :]) > EDGE_CONTRAST)
+        e[:, 1:] |= dh
+        e[:, :-1] |= dh
+        e[1:, :] |= dv
+        e[:-1, :] |= dv
+        out = np.empty(ids.shape, np.bool_)
+        edge_mask(ids, img, EDGE_CONTRAST, out)
+        assert np.array_equal(out, e)

@@ -31,10 +31,20 @@ from .layout import (
 )
 
 EPS = 1e-6
+# Compilation of the per-sample code (speed; see scripts/bench_render.py):
+# * _nrt=False: no reference counting. With it, every helper call (and every array
+#   view such as ``prims[k]``) did atomic NRT_incref / NRT_decref pairs, ~40 % of the
+#   kernel time. None of these functions allocates.
+# * inline="always" for the helpers: one straight-line function per sample.
+# * a value-safe fast-math subset: FMA contraction, reassociation, reciprocal
+#   division, no signed zeros change results at rounding level only; no-NaN /
+#   no-Inf are left out because np.inf is a sentinel here.
+FM = {"contract", "reassoc", "nsz", "arcp", "afn"}
+_POW2 = np.array([0.5 ** l for l in range(16)])  # mip level -> texel scale (exact)
 
 
 # ------------------------------------------------------------------ textures
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
 def _mirror(i, n):
     """Mirrored repeat of integer texel index ``i`` for a power-of-two size ``n``."""
     p = i & (2 * n - 1)
@@ -43,7 +53,7 @@ def _mirror(i, n):
     return p
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
 def _bilinear(data, off, w, x, y):
     x -= 0.5
     y -= 0.5
@@ -61,16 +71,22 @@ def _bilinear(data, off, w, x, y):
     return a * (1.0 / 255.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
 def tex_sample(data, info, nlev, k, u, v, fp_texels):
     """Trilinear sample of square texture ``k`` at level-0 texel coords (u, v), footprint in texels."""
-    lev = math.log2(fp_texels) if fp_texels > 1.0 else 0.0
     maxl = nlev[k] - 1
-    if lev > maxl:
-        lev = maxl
-    l0 = int(lev)
-    f = lev - l0
-    sc = 1.0 / (1 << l0)
+    if fp_texels > 1.0:
+        mant, e = math.frexp(fp_texels)  # fp = mant 2^e, mant in [0.5, 1)
+        l0 = e - 1
+        if l0 >= maxl:
+            l0 = maxl
+            f = 0.0
+        else:
+            f = math.log2(fp_texels) - l0
+    else:
+        l0 = 0
+        f = 0.0
+    sc = _POW2[l0]
     a = _bilinear(data, info[k, l0, 0], info[k, l0, 1], u * sc, v * sc)
     if f > 1e-6 and l0 < maxl:
         b = _bilinear(data, info[k, l0 + 1, 0], info[k, l0 + 1, 1], 0.5 * u * sc, 0.5 * v * sc)
@@ -79,12 +95,12 @@ def tex_sample(data, info, nlev, k, u, v, fp_texels):
 
 
 # ------------------------------------------------------- analytic filtering
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
 def _clamp01(x):
     return 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
 def _interval_cov(x, lo, hi, fp):
     """Fraction of [x - fp/2, x + fp/2] inside [lo, hi]."""
     a = x - 0.5 * fp
@@ -93,7 +109,7 @@ def _interval_cov(x, lo, hi, fp):
     return _clamp01(ov / fp) if ov > 0 else 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
 def _periodic_cov(x, period, width, fp):
     """Fraction of the footprint inside [k*period, k*period + width] for any integer k."""
     if fp >= period:
@@ -106,14 +122,14 @@ def _periodic_cov(x, period, width, fp):
     return _clamp01(c)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
 def _tri(x):
     """Integral of the unit square wave (+1 on [0,1), -1 on [1,2)), period 2."""
     m = x - 2.0 * math.floor(x / 2.0)
     return 1.0 - abs(m - 1.0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
 def _square_filtered(x, fp):
     """Box-filtered square wave (+1 on even cells, -1 on odd cells), footprint fp (cells)."""
     if fp < 1e-9:
@@ -122,7 +138,7 @@ def _square_filtered(x, fp):
 
 
 # ---------------------------------------------------------------- shading
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
 def _shade_material(mats, mi, u, v, fp, data, info, nlev):
     m = mats[mi]
     kind = int(m[KIND])
@@ -172,8 +188,9 @@ def _shade_material(mats, mi, u, v, fp, data, info, nlev):
     return m[BRIGHT] + m[CONTRAST] * (val - 0.5)
 
 
-@njit(cache=True, error_model="numpy")
-def _shade_ground(x, y, fp, g, xs, ys, data, info, nlev):
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
+def _shade_ground(x, y, fp, g, xs, ys, data, info, nlev, cr, sr):
+    """Ground at (x, y); ``cr, sr`` = cos / sin of the texture rotation ``g[G_ROT]`` (hoisted)."""
     rh = g[G_ROAD_HALF]
     dx = 1e9
     ix = -1
@@ -194,8 +211,6 @@ def _shade_ground(x, y, fp, g, xs, ys, data, info, nlev):
     road = _interval_cov(dmin, -1e9, rh, fp)
     curb = _interval_cov(dmin, rh, rh + 0.25, fp)
     na = tex_sample(data, info, nlev, int(g[G_NOISE_TEX]), x * g[G_NOISE_SCALE], y * g[G_NOISE_SCALE], fp * g[G_NOISE_SCALE])
-    cr = math.cos(g[G_ROT])
-    sr = math.sin(g[G_ROT])
     ru = cr * x - sr * y
     rv = sr * x + cr * y
     # a second photograph at an incommensurate scale breaks the repetition of the first
@@ -230,7 +245,7 @@ def _shade_ground(x, y, fp, g, xs, ys, data, info, nlev):
 
 
 # ------------------------------------------------------------ intersection
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
 def _hit_box(p, ox, oy, oz, dx, dy, dz, idx, idy, idz):
     """Entry distance and entry axis (0,1,2) of a ray into a box; (inf, -1) if missed."""
     t0 = (p[0] - ox) * idx
@@ -259,7 +274,7 @@ def _hit_box(p, ox, oy, oz, dx, dy, dz, idx, idy, idz):
     return tmin, ax
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
 def _hit_cylinder(p, ox, oy, oz, dx, dy, dz):
     a = dx * dx + dy * dy
     if a < 1e-14:
@@ -280,7 +295,7 @@ def _hit_cylinder(p, ox, oy, oz, dx, dy, dz):
     return t
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
 def _hit_sphere(p, ox, oy, oz, dx, dy, dz):
     fx = ox - p[0]
     fy = oy - p[1]
@@ -296,7 +311,7 @@ def _hit_sphere(p, ox, oy, oz, dx, dy, dz):
     return t
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FM, _nrt=False)
 def _cast(ox, oy, oz, dx, dy, dz, prims, ptype, gx0, gy0, cs, nx, ny, cstart, citems, czmax, ground_on, zmax):
     """Nearest hit: (t, prim index or GROUND / SKY, box axis); ``zmax`` = top of all primitives."""
     best = T_FAR
@@ -349,6 +364,8 @@ def _cast(ox, oy, oz, dx, dy, dz, prims, ptype, gx0, gy0, cs, nx, ny, cstart, ci
         jstart = cstart[c] if zlo <= czmax[c] else cstart[c + 1]  # ray passes above the cell's contents
         for j in range(jstart, cstart[c + 1]):
             k = citems[j]
+            if k == hit:  # already the nearest hit (found in an earlier cell)
+                continue
             pt = ptype[k]
             if pt == BOX:
                 t, ax = _hit_box(prims[k], ox, oy, oz, dx, dy, dz, idx, idy, idz)
@@ -380,7 +397,7 @@ def _cast(ox, oy, oz, dx, dy, dz, prims, ptype, gx0, gy0, cs, nx, ny, cstart, ci
     return best, hit, hax
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FM, _nrt=False)
 def trace_samples(ray_c, s_time, pose_R, pose_C, t0, dt, pix_ang,
                   prims, ptype, pmat, gx0, gy0, cs, nx, ny, cstart, citems, czmax,
                   mats, ground, xs, ys, data, info, nlev, sun, zmax,
@@ -392,6 +409,8 @@ def trace_samples(ray_c, s_time, pose_R, pose_C, t0, dt, pix_ang,
     n = ray_c.shape[0]
     m = pose_R.shape[0]
     ground_on = ground[G_ENABLED] > 0.5
+    g_cr = math.cos(ground[G_ROT])
+    g_sr = math.sin(ground[G_ROT])
     for i in range(n):
         fj = (s_time[i] - t0) / dt
         j = int(math.floor(fj))
@@ -429,7 +448,7 @@ def trace_samples(ray_c, s_time, pose_R, pose_C, t0, dt, pix_ang,
         if hit == GROUND:
             cosi = abs(dz)
             fp = t * ang / math.sqrt(max(cosi, 0.03))
-            val = _shade_ground(px, py, fp, ground, xs, ys, data, info, nlev)
+            val = _shade_ground(px, py, fp, ground, xs, ys, data, info, nlev, g_cr, g_sr)
             out_val[i] = val * (0.62 + 0.45 * max(sun[2], 0.0))
             out_id[i] = GROUND
             continue
@@ -471,3 +490,24 @@ def trace_samples(ray_c, s_time, pose_R, pose_C, t0, dt, pix_ang,
         lam = nxv * sun[0] + nyv * sun[1] + nzv * sun[2]
         out_val[i] = val * (0.62 + 0.45 * max(lam, 0.0))
         out_id[i] = 8 * hit + face
+
+
+@njit(cache=True, error_model="numpy")
+def edge_mask(ids, val, thr, out):
+    """``out[y, x]``: a 4-neighbour sees another id and differs in value by more than ``thr``.
+
+    Differences in float64 (as ``numpy`` on float64 images).
+    """
+    h, w = ids.shape
+    for y in range(h):
+        for x in range(w):
+            out[y, x] = False
+    for y in range(h):
+        for x in range(w):
+            a = np.float64(val[y, x])
+            if x + 1 < w and ids[y, x] != ids[y, x + 1] and abs(np.float64(val[y, x + 1]) - a) > thr:
+                out[y, x] = True
+                out[y, x + 1] = True
+            if y + 1 < h and ids[y, x] != ids[y + 1, x] and abs(np.float64(val[y + 1, x]) - a) > thr:
+                out[y, x] = True
+                out[y + 1, x] = True

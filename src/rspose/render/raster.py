@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from ..camera import RollingShutterCamera
-from .kernels import trace_samples
+from .kernels import edge_mask, trace_samples
 from .scene import Scene
 
 # world_from_cam at times s (n,) seconds after the first row -> (R (n,3,3), C (n,3))
@@ -49,6 +49,16 @@ def _centre_rays_cached(key: tuple) -> np.ndarray:
     xs, ys = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
     xy = np.c_[xs.ravel(), ys.ravel()]
     return _rays(cam, xy)
+
+
+@lru_cache(maxsize=4)
+def _centre_times_cached(key: tuple, readout: float, direction: str) -> np.ndarray:
+    model, w, h, params = key
+    cam = RollingShutterCamera.create(model, w, h, list(params), readout, direction)
+    xs, ys = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    s = np.ascontiguousarray(cam.time_of_pixel(np.c_[xs.ravel(), ys.ravel()]), dtype=np.float64)
+    s.flags.writeable = False
+    return s
 
 
 def _rays(camera: RollingShutterCamera, xy: np.ndarray) -> np.ndarray:
@@ -97,11 +107,11 @@ def render_frame(scene: Scene, camera: RollingShutterCamera, pose_fn: PoseFn, *,
     blur = blur * exposure_s
     table = pose_table(pose_fn, -0.5 * exposure_s - 1e-6, T + 0.5 * exposure_s + 1e-6, camera.n_scanlines, T)
 
-    xs, ys = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
-    centres = np.c_[xs.ravel(), ys.ravel()]
-    s_centre = camera.time_of_pixel(centres)
+    s_centre = _centre_times_cached(_cam_key(camera), float(T), camera.direction)
 
     if supersample > 1:
+        xs, ys = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
+        centres = np.c_[xs.ravel(), ys.ravel()]
         offs = _subpixel_offsets(supersample)
         acc = np.zeros(W * H, np.float64)
         ids = dist = None
@@ -117,25 +127,24 @@ def render_frame(scene: Scene, camera: RollingShutterCamera, pose_fn: PoseFn, *,
         return FrameBuffers(acc.reshape(H, W).astype(np.float32), ids.reshape(H, W), dist.reshape(H, W))
 
     rays = _centre_rays_cached(_cam_key(camera))
-    acc = np.zeros(W * H, np.float64)
-    ids = dist = None
-    for k, b in enumerate(blur):
-        v, i_, d_ = _trace(scene, rays, s_centre + b, table, pix_ang)
-        acc += v
-        if k == len(blur) // 2 or ids is None:
-            ids, dist = i_, d_
-    acc /= nb
-    img = acc.reshape(H, W)
+    if nb == 1:  # the float32 values as they are (the mean of one sample)
+        img, ids, dist = _trace(scene, rays, s_centre, table, pix_ang)
+    else:
+        acc = np.zeros(W * H, np.float64)
+        ids = dist = None
+        for k, b in enumerate(blur):
+            v, i_, d_ = _trace(scene, rays, s_centre + b, table, pix_ang)
+            acc += v
+            if k == len(blur) // 2 or ids is None:
+                ids, dist = i_, d_
+        acc /= nb
+        img = acc
+    img = img.reshape(H, W)
     idimg = ids.reshape(H, W)
     if edge_aa > 1:
         # geometric edges (another primitive or face next door) with visible contrast
-        e = np.zeros((H, W), bool)
-        dh = (idimg[:, 1:] != idimg[:, :-1]) & (np.abs(img[:, 1:] - img[:, :-1]) > EDGE_CONTRAST)
-        dv = (idimg[1:, :] != idimg[:-1, :]) & (np.abs(img[1:, :] - img[:-1, :]) > EDGE_CONTRAST)
-        e[:, 1:] |= dh
-        e[:, :-1] |= dh
-        e[1:, :] |= dv
-        e[:-1, :] |= dv
+        e = np.empty((H, W), np.bool_)
+        edge_mask(idimg, img, EDGE_CONTRAST, e)
         py, px = np.nonzero(e)
         if len(py):
             offs = _subpixel_offsets(edge_aa)
@@ -149,7 +158,7 @@ def render_frame(scene: Scene, camera: RollingShutterCamera, pose_fn: PoseFn, *,
                 sub += v
             sub /= nb
             img[py, px] = sub.reshape(-1, len(offs)).mean(axis=1)
-    return FrameBuffers(img.astype(np.float32), idimg, dist.reshape(H, W))
+    return FrameBuffers(img.astype(np.float32, copy=False), idimg, dist.reshape(H, W))
 
 
 def cast_points(scene: Scene, camera: RollingShutterCamera, pose_fn: PoseFn, xy: np.ndarray):
