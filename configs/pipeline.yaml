@@ -35,7 +35,7 @@ match:                     # query (odd) frames against the map; no GT, no tempo
   ratio: 0.7
   mutual: false
   retrieval_top_k: 10               # map frames searched per query, chosen by appearance only ...
-  retrieval_min_descriptors: 200000 # ... when the map has more observations than this (else the whole map)
+  retrieval_min_descriptors: 50000  # ... when the map has more observations than this (else the whole map)
 
 localize:
   methods: [rs, rs_refined, gs_refined]

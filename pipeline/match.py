@@ -67,7 +67,7 @@ def _match_one(item) -> dict:
     db_idx = np.arange(len(m["obs_point"]))
     k = int(mcfg.get("retrieval_top_k", 10))
     retrieved = []
-    if k > 0 and len(db_idx) > int(mcfg.get("retrieval_min_descriptors", 200_000)):
+    if k > 0 and len(db_idx) > int(mcfg.get("retrieval_min_descriptors", 50_000)):
         r = m["retrieval"]
         qv = vlad_vectors(r["words"], [dq])[0]
         retrieved = r["frame_ids"][top_k(r["map_vectors"], qv, k)]
