@@ -166,6 +166,28 @@ def test_scanline_errors_match_a_direct_evaluation_with_angular_velocity():
         assert dt == pytest.approx(cen, rel=1e-10, abs=1e-15)
 
 
+def test_numba_lm_refinement_matches_scipy():
+    """The numba Levenberg-Marquardt (linear loss) reaches scipy's least-squares minimum."""
+    rng = np.random.default_rng(21)
+    cam = paper_camera("top_to_bottom")
+    for motion in ("full", "linear", "none"):
+        for _ in range(5):
+            gt = street_pose(rng, 10.0, 0.8 if motion == "full" else 0.0)
+            c = make_correspondences(rng, cam, gt, 400, noise_px=0.5, outlier_ratio=0.0)
+            init = RSPose(so3_exp(rng.normal(0, 0.003, 3)) @ gt.R, gt.t + rng.normal(0, 0.05, 3),
+                          gt.v + rng.normal(0, 0.5, 3), gt.w)
+            a = refine_rs(init, c.x, c.X, c.s, focal_px=FOCAL, motion=motion, solver="scipy")
+            b = refine_rs(init, c.x, c.X, c.s, focal_px=FOCAL, motion=motion, solver="numba")
+            assert b.success and b.final_cost <= a.final_cost * (1 + 1e-9)
+            np.testing.assert_allclose(b.pose.R, a.pose.R, atol=1e-9)
+            np.testing.assert_allclose(b.pose.t, a.pose.t, atol=1e-7)
+            np.testing.assert_allclose(b.pose.v, a.pose.v, atol=1e-5)
+            if motion != "full":   # the fixed parameters stay fixed
+                np.testing.assert_array_equal(b.pose.w, init.w)
+    with pytest.raises(ValueError):
+        refine_rs(init, c.x, c.X, c.s, focal_px=FOCAL, loss="huber", solver="numba")
+
+
 def test_rotation_angle_is_accurate_near_zero_and_pi():
     for th in (1e-12, 1e-7, 0.3, 3.0, np.pi - 1e-6):
         axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])

@@ -9,8 +9,8 @@ pixels, so residuals are in pixels. Parameters ``p = (d, t, v, w)`` with
     dY/dt = E,  dY/dv = -s E,  dY/dd = -E expm([d]) [R0 X]_x J_r(d),
     dY/dw = -s E [Z]_x J_r(s w)     (E = expm([w] s), Z = R X + t - s v),
 
-with ``J_r`` the right Jacobian of SO(3). Solved with
-``scipy.optimize.least_squares`` (robust loss optional).
+with ``J_r`` the right Jacobian of SO(3). Solved by Levenberg-Marquardt in
+numba for plain least squares, ``scipy.optimize.least_squares`` for a robust loss.
 """
 
 from __future__ import annotations
@@ -183,6 +183,131 @@ def _jacobian_kernel(p, R0, X, s, focal, J):
             J[2 * i + 1, k] = focal * (A[1, k] * iz - Y[1] * iz * iz * A[2, k])
 
 
+@njit(cache=True, error_model="numpy")
+def _residual_kernel(p, R0, x, X, s, focal, r):
+    """Fill r (2n,) with the pixel residuals of :func:`residuals`; returns 0.5 |r|^2 (inf if a
+    point is behind the camera)."""
+    Ed = np.empty((3, 3))
+    Jd = np.empty((3, 3))
+    _exp_and_jr(p[0:3], Ed, Jd)
+    E = np.empty((3, 3))
+    Jw = np.empty((3, 3))
+    phi = np.empty(3)
+    RX0 = np.empty(3)
+    Z = np.empty(3)
+    cost = 0.0
+    for i in range(X.shape[0]):
+        si = s[i]
+        for k in range(3):
+            RX0[k] = R0[k, 0] * X[i, 0] + R0[k, 1] * X[i, 1] + R0[k, 2] * X[i, 2]
+        for k in range(3):
+            Z[k] = Ed[k, 0] * RX0[0] + Ed[k, 1] * RX0[1] + Ed[k, 2] * RX0[2] + p[3 + k] - si * p[6 + k]
+            phi[k] = si * p[9 + k]
+        _exp_and_jr(phi, E, Jw)
+        y0 = E[0, 0] * Z[0] + E[0, 1] * Z[1] + E[0, 2] * Z[2]
+        y1 = E[1, 0] * Z[0] + E[1, 1] * Z[1] + E[1, 2] * Z[2]
+        y2 = E[2, 0] * Z[0] + E[2, 1] * Z[1] + E[2, 2] * Z[2]
+        if y2 <= 0.0:
+            r[2 * i] = np.inf
+            r[2 * i + 1] = np.inf
+            cost = np.inf
+            continue
+        r[2 * i] = focal * (y0 / y2 - x[i, 0])
+        r[2 * i + 1] = focal * (y1 / y2 - x[i, 1])
+        cost += 0.5 * (r[2 * i] * r[2 * i] + r[2 * i + 1] * r[2 * i + 1])
+    return cost
+
+
+@njit(cache=True, error_model="numpy")
+def _lm_kernel(p, R0, x, X, s, focal, free, max_evaluations):
+    """Levenberg-Marquardt on ``0.5 |r(p)|^2`` over the ``free`` parameters, in place on ``p``.
+
+    Step ``(H + lam diag H) delta = -g`` with ``H = J^T J``, ``g = J^T r`` (free columns);
+    accepted when the cost drops (then ``lam *= 0.3``), else ``lam *= 10``. Stops when the
+    relative cost decrease or the step falls below 1e-12, or after ``max_evaluations``
+    residual evaluations. Returns (initial cost, final cost, evaluations, converged).
+    """
+    n = X.shape[0]
+    idx = np.flatnonzero(free)
+    m = idx.shape[0]
+    r = np.empty(2 * n)
+    J = np.empty((2 * n, 12))
+    cost = _residual_kernel(p, R0, x, X, s, focal, r)
+    cost0 = cost
+    n_eval = 1
+    if not np.isfinite(cost):
+        return cost0, cost, n_eval, False
+    H = np.empty((m, m))
+    g = np.empty(m)
+    A = np.empty((m, m))
+    trial = p.copy()
+    r_new = np.empty(2 * n)
+    lam = -1.0
+    converged = False
+    while n_eval < max_evaluations and not converged:
+        _jacobian_kernel(p, R0, X, s, focal, J)
+        for a in range(m):
+            ca = idx[a]
+            acc = 0.0
+            for i in range(2 * n):
+                acc += J[i, ca] * r[i]
+            g[a] = acc
+            for b in range(a, m):
+                cb = idx[b]
+                acc = 0.0
+                for i in range(2 * n):
+                    acc += J[i, ca] * J[i, cb]
+                H[a, b] = acc
+                H[b, a] = acc
+        if lam < 0.0:
+            dmax = 0.0
+            for a in range(m):
+                dmax = max(dmax, H[a, a])
+            lam = 1e-3 if dmax > 0 else 1.0
+        gmax = 0.0
+        for a in range(m):
+            gmax = max(gmax, abs(g[a]))
+        if gmax < 1e-14:
+            converged = True
+            break
+        accepted = False
+        while n_eval < max_evaluations:
+            for a in range(m):
+                for b in range(m):
+                    A[a, b] = H[a, b]
+                A[a, a] = H[a, a] * (1.0 + lam) + 1e-300
+            delta = np.linalg.solve(A, -g)
+            step2 = 0.0
+            p2 = 0.0
+            for k in range(12):
+                trial[k] = p[k]
+            for a in range(m):
+                trial[idx[a]] = p[idx[a]] + delta[a]
+                step2 += delta[a] * delta[a]
+                p2 += p[idx[a]] * p[idx[a]]
+            c_new = _residual_kernel(trial, R0, x, X, s, focal, r_new)
+            n_eval += 1
+            if c_new < cost:
+                rel = (cost - c_new) / max(cost, 1e-300)
+                for k in range(12):
+                    p[k] = trial[k]
+                for i in range(2 * n):
+                    r[i] = r_new[i]
+                cost = c_new
+                lam = max(lam * 0.3, 1e-12)
+                accepted = True
+                if rel < 1e-12 or np.sqrt(step2) < 1e-12 * (1.0 + np.sqrt(p2)):
+                    converged = True
+                break
+            lam *= 10.0
+            if lam > 1e16 or np.sqrt(step2) < 1e-15 * (1.0 + np.sqrt(p2)):
+                converged = True
+                break
+        if not accepted and not converged:
+            break
+    return cost0, cost, n_eval, converged
+
+
 def jacobian(p: np.ndarray, R0: np.ndarray, x: np.ndarray, X: np.ndarray, s: np.ndarray,
              focal: float, free: np.ndarray | None = None, fixed: np.ndarray | None = None) -> np.ndarray:
     """Analytic Jacobian (2n, 12) of :func:`residuals` (only the ``free`` columns if given)."""
@@ -228,8 +353,12 @@ def refine_rs(
     loss_scale_px: float = 1.0,
     motion: str = "full",
     max_evaluations: int = 100,
+    solver: str = "auto",
 ) -> RefineResult:
     """Refine ``pose`` on the correspondences (typically the RANSAC inliers).
+
+    ``solver``: 'auto' uses the numba Levenberg-Marquardt (:func:`_lm_kernel`) for the
+    linear loss and ``scipy.optimize.least_squares`` otherwise; 'scipy' forces the latter.
 
     ``motion``: 'full' refines R, t, v, w (paper III-D); 'linear' keeps ``w``
     at its initial value (R, t, v); 'none' refines R, t only (global shutter,
@@ -255,6 +384,17 @@ def refine_rs(
     if not np.all(np.isfinite(r0)):
         return RefineResult(pose.copy(), np.inf, np.inf, 0, False, time.perf_counter() - t0,
                             "initial pose puts points behind the camera")
+    if solver not in ("auto", "numba", "scipy"):
+        raise ValueError(f"solver must be 'auto', 'numba' or 'scipy', got {solver!r}")
+    if solver == "numba" and loss != "linear":
+        raise ValueError("solver='numba' implements the linear loss only")
+    if loss == "linear" and solver != "scipy":
+        p = np.ascontiguousarray(full0.copy())
+        c0, c1, nev, conv = _lm_kernel(p, np.ascontiguousarray(R0), np.ascontiguousarray(x), np.ascontiguousarray(X),
+                                       np.ascontiguousarray(s), float(focal_px), free, int(max_evaluations))
+        ok = bool(np.isfinite(c1))
+        return RefineResult(_unpack(p, R0), float(c0), float(c1), int(nev), ok, time.perf_counter() - t0,
+                            "converged" if conv else "evaluation limit")
     method = "lm" if loss == "linear" and len(r0) >= n_par else "trf"
     sol = least_squares(
         residuals, p0, jac=jacobian, args=args, method=method, loss=loss, f_scale=loss_scale_px,
