@@ -14,6 +14,19 @@ not among the solutions to 1e-8), then ``ransac_gs`` on 1,000 matches at 25 %
 and 100 % inliers (0.5 px noise, 2 px threshold, confidence 0.9999, at most
 1,000 iterations) with the numba and the pycolmap backend on the same data in
 the same run, in milliseconds (median of repeats), and their ratio.
+
+SPRT section (``--sprt-only`` runs only it): the early rejection by Wald's SPRT
+in the RANSAC scoring (``sprt=True``, the default) against the previous rate
+rule (``sprt=False``) on the same data in the same run, interleaved: ms per
+``ransac_rs`` / ``ransac_gs`` on 1,000 matches (0.5 px noise, 2 px threshold,
+confidence 0.999, at most 1,000 iterations as in the synthetic study) at 10 %,
+25 % and 100 % inliers, with the median iteration count, the median rotation
+error vs the truth and the share of trials that recover the inlier set; then
+the synthetic-study trial workload (``rspose.study.protocol.run_trial`` with
+``configs/synthetic.yaml``) at fig3 12 m/s and fig5 2.2 rad/s, all four
+settings, ``--study-trials`` trials each, both ways: seconds of ``run_trial``,
+of the RS RANSAC and of the GS RANSAC + refinement, and the median rotation
+errors of ``rs_refined`` / ``gs_refined``.
 """
 
 from __future__ import annotations
@@ -58,10 +71,15 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeats", type=int, default=20, help="RANSAC+refinement repeats (default 20)")
     ap.add_argument("--p3p-only", action="store_true", help="run only the P3P / ransac_gs section")
+    ap.add_argument("--sprt-only", action="store_true", help="run only the SPRT on/off section")
+    ap.add_argument("--sprt-repeats", type=int, default=10, help="RANSAC repeats per case in the SPRT section")
+    ap.add_argument("--study-trials", type=int, default=3, help="trials per setting in the SPRT study workload")
     args = ap.parse_args()
-    if not args.p3p_only:
-        bench_rs(args)
-    bench_p3p(args)
+    if not args.sprt_only:
+        if not args.p3p_only:
+            bench_rs(args)
+        bench_p3p(args)
+    bench_sprt(args)
 
 
 def bench_rs(args) -> None:
@@ -196,6 +214,100 @@ def bench_p3p(args) -> None:
         print(f"ransac_gs, 1000 matches, {100 * inlier_ratio:3.0f} % inliers: numba {tn:7.2f} ms, "
               f"pycolmap {tp:7.2f} ms median; ratio pycolmap/numba {tp / tn:5.1f}x "
               f"(numba iterations {np.median(iters):.0f}; inlier masks agree {100 * np.mean(agree):.2f} %)")
+
+
+def bench_sprt(args) -> None:
+    from rspose.geometry import rotation_angle
+
+    cam = paper_camera("top_to_bottom")
+    focal = cam.focal_px
+    print("SPRT early rejection: sprt=True (new) vs sprt=False (previous rule), same data, same run")
+    for name in ("rs", "gs"):
+        for inlier_ratio in (0.10, 0.25, 1.0):
+            rng = np.random.default_rng(args.seed + 4)
+            out = {f: {"t": [], "it": [], "rot": [], "ok": []} for f in (False, True)}
+            for rep in range(args.sprt_repeats + 1):
+                gt = RSPose(so3_exp(rng.uniform(-0.01, 0.01, 3)), rng.uniform(0, 1, 3),
+                            [6.9, 0.0, 0.0] if name == "rs" else [0.0, 0.0, 0.0])
+                c = make_correspondences(rng, cam, gt, 1000, depth=(10.0, 30.0), noise_px=0.5,
+                                         outlier_ratio=1.0 - inlier_ratio)
+                for flag in ((False, True) if rep % 2 else (True, False)):   # alternate the order
+                    t0 = time.perf_counter()
+                    if name == "rs":
+                        r = ransac_rs(c.x, c.X, c.s, threshold_px=2.0, focal_px=focal, confidence=0.999,
+                                      max_iterations=1000, seed=rep, sprt=flag)
+                    else:
+                        r = ransac_gs(c.x, c.X, threshold_px=2.0, focal_px=focal, confidence=0.999,
+                                      max_iterations=1000, seed=rep, sprt=flag)
+                    dt = time.perf_counter() - t0
+                    if rep == 0:
+                        continue  # warm-up
+                    o = out[flag]
+                    o["t"].append(dt)
+                    o["it"].append(r.n_iterations)
+                    o["rot"].append(rotation_angle(r.pose.R @ gt.R.T) if r.pose is not None else np.inf)
+                    o["ok"].append(r.pose is not None and np.mean(r.inliers[c.is_inlier]) >= 0.95
+                                   and np.mean(c.is_inlier[r.inliers]) >= 0.97)
+            t_off, t_on = (1e3 * np.median(out[f]["t"]) for f in (False, True))
+            print(f"  ransac_{name}, 1000 matches, {100 * inlier_ratio:3.0f} % inliers: "
+                  f"off {t_off:7.2f} ms, on {t_on:7.2f} ms median, ratio off/on {t_off / t_on:5.2f}x; "
+                  f"iterations {np.median(out[False]['it']):.0f} / {np.median(out[True]['it']):.0f}; "
+                  f"median rot err {1e3 * np.median(out[False]['rot']):.4f} / {1e3 * np.median(out[True]['rot']):.4f} "
+                  f"mrad; inlier set found {100 * np.mean(out[False]['ok']):.0f} / "
+                  f"{100 * np.mean(out[True]['ok']):.0f} %")
+    bench_sprt_study(args)
+
+
+def bench_sprt_study(args) -> None:
+    """The synthetic study's trial workload with the SPRT on and off (run_trial's RANSACs patched)."""
+    import functools
+    from pathlib import Path
+
+    import rspose.study.protocol as proto
+    from rspose.study.config import load_config
+
+    cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "synthetic.yaml")
+    points = [p for p in proto.sweep_points(cfg)
+              if (p.figure, p.sweep_value) in (("fig3", 12.0), ("fig5", 2.2))]
+    orig = proto.ransac_rs, proto.ransac_gs
+    res = {}
+    try:
+        for fig in ("fig3", "fig5"):
+            pts = [p for p in points if p.figure == fig]
+            acc = {f: {"total": 0.0, "rs": 0.0, "gs": 0.0, "rot_rs": [], "rot_gs": [], "inl_gs": [], "inl_rs": []}
+                   for f in (False, True)}
+            for k, (p, trial) in enumerate([(p, tr) for p in pts for tr in range(-1, args.study_trials)]):
+                for flag in ((False, True) if k % 2 else (True, False)):
+                    proto.ransac_rs = functools.partial(orig[0], sprt=flag)
+                    proto.ransac_gs = functools.partial(orig[1], sprt=flag)
+                    t0 = time.perf_counter()
+                    rows = proto.run_trial(cfg, p, max(trial, 0))
+                    dt = time.perf_counter() - t0
+                    if trial < 0:
+                        continue  # warm-up
+                    a = acc[flag]
+                    a["total"] += dt
+                    by = {r["method"]: r for r in rows if r["draw"] == 0}
+                    a["rs"] += by["rs"]["runtime_s"]
+                    a["gs"] += by["gs_refined"]["runtime_s"]
+                    a["rot_rs"].append(by["rs_refined"]["rot_err_rad"])
+                    a["rot_gs"].append(by["gs_refined"]["rot_err_rad"])
+                    a["inl_rs"].append(by["rs"]["n_inliers"])
+                    a["inl_gs"].append(by["gs_refined"]["n_inliers"])
+            res[fig] = acc
+    finally:
+        proto.ransac_rs, proto.ransac_gs = orig
+    for fig, label in (("fig3", "fig3 12 m/s"), ("fig5", "fig5 2.2 rad/s")):
+        off, on = res[fig][False], res[fig][True]
+        n = len(off["rot_rs"])
+        print(f"  study {label:15s} ({n} trials): run_trial off {off['total']:6.2f} s, on {on['total']:6.2f} s "
+              f"(ratio {off['total'] / on['total']:4.2f}x); RS RANSAC {off['rs']:6.2f} / {on['rs']:6.2f} s "
+              f"({off['rs'] / on['rs']:4.2f}x); GS RANSAC+refine {off['gs']:6.2f} / {on['gs']:6.2f} s "
+              f"({off['gs'] / on['gs']:4.2f}x)")
+        print(f"  {'':15s}   median rot err rs_refined {1e3 * np.nanmedian(off['rot_rs']):.4f} / "
+              f"{1e3 * np.nanmedian(on['rot_rs']):.4f} mrad, gs_refined {1e3 * np.nanmedian(off['rot_gs']):.4f} / "
+              f"{1e3 * np.nanmedian(on['rot_gs']):.4f} mrad; median inliers rs {np.median(off['inl_rs']):.0f} / "
+              f"{np.median(on['inl_rs']):.0f}, gs {np.median(off['inl_gs']):.0f} / {np.median(on['inl_gs']):.0f}")
 
 
 if __name__ == "__main__":

@@ -98,6 +98,68 @@ def test_ransac_finds_inliers_with_half_outliers():
     assert found >= 0.99 * trials, f"{found}/{trials}"
 
 
+def test_ransac_sprt_at_high_outlier_ratios():
+    """1,000 matches, 0.5 px: >= 95 of 100 seeded trials recover the inlier set with the SPRT at 75 %
+    outliers (the previous rule also recovers 100 of 100). At 90 % outliers the 5-point sampler
+    cannot: an all-inlier sample has probability 1e-5, so 10,000 iterations find one in ~10 % of
+    the trials with or without the SPRT (0 of 10 measured; the P3P test is in test_p3p.py)."""
+    found = 0
+    trials = 100
+    for seed in range(trials):
+        rng = np.random.default_rng(500 + seed)
+        cam = paper_camera(["top_to_bottom", "left_to_right"][seed % 2])
+        gt = street_pose(rng, rng.uniform(0, 15), 0.0)
+        c = make_correspondences(rng, cam, gt, 1000, depth=(5, 40), noise_px=0.5, outlier_ratio=0.75)
+        r = ransac_rs(c.x, c.X, c.s, threshold_px=2.0, focal_px=FOCAL, seed=seed)
+        if r.pose is None:
+            continue
+        found += np.mean(r.inliers[c.is_inlier]) >= 0.95 and np.mean(c.is_inlier[r.inliers]) >= 0.97
+    assert found >= 95, f"{found}/{trials}"
+
+
+def test_ransac_sprt_keeps_noise_free_results_exact():
+    """Noise-free, 50 % outliers: with and without the SPRT the truth is recovered to ~1e-8."""
+    rng = np.random.default_rng(31)
+    for k in range(4):
+        cam = paper_camera(["top_to_bottom", "left_to_right"][k % 2])
+        gt = street_pose(rng, 10.0, 0.0)
+        c = make_correspondences(rng, cam, gt, 1000, depth=(5, 40), noise_px=0.0, outlier_ratio=0.5)
+        for sprt in (True, False):
+            r = ransac_rs(c.x, c.X, c.s, threshold_px=1.0, focal_px=FOCAL, seed=k, sprt=sprt)
+            np.testing.assert_allclose(r.pose.R, gt.R, atol=1e-9)
+            np.testing.assert_allclose(r.pose.t, gt.t, atol=1e-8 * max(1.0, np.abs(gt.t).max()))
+            np.testing.assert_allclose(r.pose.v, gt.v, atol=1e-6 * max(1.0, np.abs(gt.v).max()))
+            assert np.array_equal(r.inliers, c.is_inlier)
+
+
+def test_sprt_rejection_rates():
+    """The SPRT of the scoring (A = 100): the true model of data with inlier ratio eps is rejected
+    in <= ~1/A of random point orders, a wrong model after a few tens of points."""
+    from rspose.ransac import SPRT_A, _score_sprt, _sprt_design
+
+    rng = np.random.default_rng(8)
+    cam = paper_camera("top_to_bottom")
+    gt = street_pose(rng, 6.9, 0.0)
+    c = make_correspondences(rng, cam, gt, 1000, depth=(5, 40), noise_px=0.5, outlier_ratio=0.9)
+    thr2 = (2.0 / FOCAL) ** 2
+    n_in = int(c.is_inlier.sum())
+    use, log_in, log_out = _sprt_design(n_in, 1000, 0.01)    # eps = the true inlier ratio, delta = 0.01
+    assert use and log_in < 0 < log_out
+    wrong = RSPose(so3_exp([0.0, 0.02, 0.0]) @ gt.R, gt.t, gt.v)
+    rejected, scored = 0, []
+    for _ in range(2000):
+        p = rng.permutation(1000)
+        x, X, s = c.x[p].copy(), c.X[p].copy(), c.s[p].copy()
+        cnt, _, _, _ = _score_sprt(x, X, s, gt.R, gt.t, gt.v, thr2, 0, True, log_in, log_out, np.log(SPRT_A))
+        rejected += cnt < 0
+        cnt, _, n_sc, _ = _score_sprt(x, X, s, wrong.R, wrong.t, wrong.v, thr2, 0, True, log_in, log_out,
+                                      np.log(SPRT_A))
+        assert cnt < 0
+        scored.append(n_sc)
+    assert rejected / 2000 <= 1.5 / SPRT_A, rejected
+    assert np.median(scored) < 60, np.median(scored)
+
+
 def test_ransac_is_seeded_and_reports():
     rng = np.random.default_rng(3)
     cam = paper_camera("top_to_bottom")

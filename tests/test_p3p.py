@@ -143,3 +143,28 @@ def test_ransac_gs_degenerate_input_is_not_success():
     assert r.pose is not None and not r.inliers[:5].any() and r.inliers[5:][c.is_inlier[5:]].mean() > 0.95
     with pytest.raises(ValueError, match="backend"):
         ransac_gs(c.x, c.X, threshold_px=2.0, focal_px=FOCAL, backend="opencv")
+
+
+def test_ransac_gs_sprt_at_90_percent_outliers():
+    """100 inliers of 1,000 (0.5 px): >= 95 of 100 seeded trials recover the inlier set with the
+    SPRT (the previous rule, ``sprt=False``, recovers 100 of 100 on these data)."""
+    found, trials = 0, 100
+    for seed in range(trials):
+        gt, c = _gs_instance(300 + seed, n=1000, outlier_ratio=0.9)
+        r = ransac_gs(c.x, c.X, threshold_px=2.0, focal_px=FOCAL, seed=seed)
+        if r.pose is None:
+            continue
+        found += np.mean(r.inliers[c.is_inlier]) >= 0.95 and np.mean(c.is_inlier[r.inliers]) >= 0.97
+    assert found >= 95, f"{found}/{trials}"
+
+
+@pytest.mark.parametrize("outlier_ratio", [0.5, 0.9])
+def test_ransac_gs_sprt_keeps_noise_free_results_exact(outlier_ratio):
+    """Noise-free: with and without the SPRT the truth is recovered to ~1e-8 and the inlier set exactly."""
+    for k in range(5):
+        gt, c = _gs_instance(400 + k, n=1000, outlier_ratio=outlier_ratio, noise_px=0.0)
+        for sprt in (True, False):
+            r = ransac_gs(c.x, c.X, threshold_px=1.0, focal_px=FOCAL, seed=k, sprt=sprt)
+            np.testing.assert_allclose(r.pose.R, gt.R, atol=1e-9)
+            np.testing.assert_allclose(r.pose.t, gt.t, atol=1e-8 * max(1.0, np.abs(gt.t).max()))
+            assert np.array_equal(r.inliers, c.is_inlier)

@@ -11,9 +11,12 @@ Two backends:
   LO-RANSAC as :func:`rspose.ransac.ransac_rs`: uniform seeded 3-point
   samples, every solution scored with the inlier rule of ``ransac.py`` (in
   front of the camera and ``|pi(Y) - x| < threshold``, MSAC tie-break) in
-  random point order with early rejection, adaptive stopping once
-  ``(1 - w^3)^k < 1 - confidence``, Gauss-Newton on ``(R, t)`` over the
-  inliers whenever a better model is found, and a final polish.
+  random point order with early rejection (by default Wald's SPRT, with the
+  stopping rule that accounts for its false rejections, ``(1 - w^3)^k_0
+  (1 - w^3 (1 - 1/A))^k_1 < 1 - confidence``; see :mod:`rspose.ransac`;
+  ``sprt=False``: the previous rate rule and ``(1 - w^3)^k < 1 - confidence``),
+  Gauss-Newton on ``(R, t)`` over the inliers whenever a better model is
+  found, and a final polish.
 * ``"pycolmap"``: pycolmap's ``estimate_absolute_pose`` (P3P LO-RANSAC) through
   an ideal pinhole camera of focal ``focal_px`` and principal point (0, 0);
   it does not report its iteration count (``n_iterations = -1``).
@@ -27,7 +30,8 @@ import numpy as np
 from numba import njit
 
 from .model import RSPose
-from .ransac import RansacResult, _inlier_mask, _sample, _score
+from .ransac import (SPRT_A, RansacResult, _inlier_mask, _log_miss, _sample, _score, _score_sprt, _sprt_delta,
+                     _sprt_design)
 from .solvers.p3p import MAX_SOLUTIONS, WORK_SIZE, p3p_solve
 
 SAMPLE_SIZE = 3
@@ -228,7 +232,7 @@ def _prepare(x, X, seed, rel_tol):
 
 
 @njit(cache=True, error_model="numpy")
-def _ransac_p3p(x, X, thr, max_iter, confidence, seed, lo_rounds, bestR, bestt):
+def _ransac_p3p(x, X, thr, max_iter, confidence, seed, lo_rounds, bestR, bestt, sprt):
     np.random.seed(seed)
     n = x.shape[0]
     thr2 = thr * thr
@@ -246,7 +250,22 @@ def _ransac_p3p(x, X, thr, max_iter, confidence, seed, lo_rounds, bestR, bestt):
     required = max_iter
     it = 0
     n_hyp = 0
-    while it < required and it < max_iter:
+    # SPRT state (see rspose.ransac): delta estimate, samples scored without / with the test.
+    log_eta = np.log(1.0 - confidence)
+    log_A = np.log(SPRT_A)
+    delta_sum = 0.0
+    delta_n = 0.0
+    delta = _sprt_delta(delta_sum, delta_n)
+    k_plain = 0
+    k_sprt = 0
+    n_sc = 1
+    c_sc = 0
+    while it < max_iter:
+        if sprt:
+            if _log_miss(best_count / n, SAMPLE_SIZE, k_plain, k_sprt) <= log_eta:
+                break
+        elif it >= required:
+            break
         it += 1
         _sample(n, idx, SAMPLE_SIZE)
         for j in range(SAMPLE_SIZE):
@@ -257,15 +276,29 @@ def _ransac_p3p(x, X, thr, max_iter, confidence, seed, lo_rounds, bestR, bestt):
             Xs[j, 2] = X[idx[j], 2]
         nsol = p3p_solve(xs, Xs, Rs, ts, work)
         improved = False
+        use, log_in, log_out = _sprt_design(best_count, n, delta)
+        if use and sprt:
+            k_sprt += 1
+        else:
+            k_plain += 1
         for q in range(nsol):
             n_hyp += 1
-            c, cost = _score(x, X, s0, Rs[q], ts[q], v0, thr2, best_count)
+            if sprt:
+                c, cost, n_sc, c_sc = _score_sprt(x, X, s0, Rs[q], ts[q], v0, thr2, best_count, use,
+                                                  log_in, log_out, log_A)
+            else:
+                c, cost = _score(x, X, s0, Rs[q], ts[q], v0, thr2, best_count)
             if c > best_count or (c == best_count and c > 0 and cost < best_cost):
                 best_count = c
                 best_cost = cost
                 bestR[:, :] = Rs[q]
                 bestt[:] = ts[q]
                 improved = True
+            elif sprt:
+                delta_sum += c_sc / n_sc
+                delta_n += 1.0
+        if sprt:
+            delta = _sprt_delta(delta_sum, delta_n)
         if improved and lo_rounds > 0 and best_count >= 4:
             for _ in range(lo_rounds):
                 ok, best_count, best_cost = _lo_step_rt(x, X, s0, v0, thr2, mask, bestR, bestt, best_count,
@@ -297,13 +330,16 @@ def ransac_gs(
     seed: int = 0,
     min_inliers: int = 6,
     backend: str = "numba",
+    sprt: bool = True,
 ) -> RansacResult:
     """Robust global-shutter pose from normalised ``x`` (n,2) and world ``X`` (n,3).
 
     Returns ``pose=None`` (and an all-False mask) when fewer than 4 finite
     correspondences are given, the world points are collinear (numba backend),
     or no model reaches ``min_inliers``. ``backend`` is ``"numba"`` (default) or
-    ``"pycolmap"`` (see the module docstring).
+    ``"pycolmap"`` (see the module docstring). ``sprt`` (numba backend): early
+    rejection by Wald's SPRT with the matching stopping rule; ``False`` restores
+    the previous scoring exactly.
     """
     if backend == "pycolmap":
         return _ransac_gs_pycolmap(x, X, threshold_px=threshold_px, focal_px=focal_px, confidence=confidence,
@@ -328,7 +364,7 @@ def ransac_gs(
     R = np.eye(3)
     t = np.zeros(3)
     count, iters, n_hyp, mask_f = _ransac_p3p(
-        xf, Xf, threshold_px / focal_px, int(max_iterations), float(confidence), seed31, 3, R, t,
+        xf, Xf, threshold_px / focal_px, int(max_iterations), float(confidence), seed31, 3, R, t, bool(sprt),
     )
     if count < min_inliers:
         return RansacResult(None, mask, int(iters), time.perf_counter() - t0, int(n_hyp))

@@ -4,11 +4,52 @@ Every hypothesis yields up to eight solutions; the one with the most inliers
 is kept (ties broken by the truncated squared error, MSAC). A correspondence
 ``i`` is an inlier of ``(R, t, v)`` when ``Y = R X_i + t - s_i v`` is in front
 of the camera and ``|pi(Y) - x_i| < threshold`` in normalised units
-(``threshold_px / focal_px``). Sampling is seeded; the loop stops adaptively
-once ``(1 - w^5)^k < 1 - confidence`` for the best inlier ratio ``w``.
+(``threshold_px / focal_px``). Sampling is seeded.
 Optional local optimisation (LO): whenever a better model is found,
 Gauss-Newton steps on the reprojection error of its inliers (same linear-
 velocity model) are taken and kept while they improve the score.
+
+Scoring and early rejection (:func:`_score_sprt`, shared with the P3P RANSAC
+of :mod:`rspose.gs`). Points are scored in a fixed random order; a hypothesis
+is dropped as soon as (a) it cannot reach the best count even if every
+remaining point is an inlier, or (b) Wald's sequential probability ratio test
+(SPRT; Matas & Chum, "Randomized RANSAC with sequential probability ratio
+test", ICCV 2005) decides it is bad: with ``eps`` the inlier ratio of the best
+model so far (a lower bound of a good model's) and ``delta`` the probability
+that a point is consistent with a bad model, the likelihood ratio
+``lambda = prod p(x_r | bad) / p(x_r | good)`` is multiplied by
+``delta / eps`` for every inlier and by ``(1 - delta) / (1 - eps)`` for every
+other point, and the model is rejected once ``lambda > A``. Wald's bound gives
+a good model (inlier ratio >= ``eps``, whatever ``delta`` is) a false-rejection
+probability ``alpha <= 1 / A``; we use the fixed ``A = SPRT_A = 100``
+(``alpha <= 1 %``) rather than the paper's time-optimal ``A*`` (``A* = 1 +
+t_M C / m_S + ln A*``, ``C = (1 - delta) ln((1 - delta) / (1 - eps)) + delta
+ln(delta / eps)``, ``t_M`` the solver time in point verifications, ``m_S``
+the solutions per sample). Measured at ``eps = 0.1``, ``delta = 0.0025``:
+``A*`` ~ 70-110 for the 5-point solver (``t_M`` ~ 3,000-4,400, ``m_S`` ~ 4),
+so 100 is near optimal there, and ~15-25 for P3P (``t_M`` ~ 300, ``m_S`` ~
+1.8), where the smaller ``A*`` would save < 0.2 us per sample but reject
+4-7 % of good models, which costs samples when the iteration cap binds.
+``delta`` starts at ``SPRT_DELTA0 = 0.01`` and is the running mean (the start
+value counted as one model) of the inlier fraction, over the points scored, of every hypothesis that did not
+become the best model (rejected by the SPRT or by (a), or fully scored and
+not better), clipped below at ``1e-4``. While ``delta >= 0.9 eps`` (or no
+model exists yet) the test cannot discriminate and is skipped; the older
+rule is used instead: after k >= 50 points a count more than
+``4 sqrt(e) + 4`` below the best model's ``e = best_count k / n`` rejects (this
+rule alone is used with ``sprt=False``; its false-rejection probability is far
+below 1e-4 and is not accounted for). ``eps`` and ``delta`` are fixed within
+one sample's solutions and updated after it.
+
+Adaptive stopping. Sampling stops once the probability of never having drawn
+an all-inlier sample whose model survived the test falls below
+``1 - confidence``: with ``P = w^m`` (``w`` the best inlier ratio, ``m`` the
+sample size), ``k_0`` samples scored without the SPRT and ``k_1`` with it,
+``(1 - P)^k_0 (1 - P (1 - 1 / A))^k_1 < 1 - confidence``. So ``confidence``
+keeps its meaning (the probability that a good model was found and kept,
+assuming an all-inlier sample gives a model with at least the best inlier
+ratio); the SPRT costs up to ~1 % more samples. Without the SPRT the rule is
+``(1 - w^m)^k < 1 - confidence`` as before. ``max_iterations`` caps ``k``.
 """
 
 from __future__ import annotations
@@ -24,6 +65,10 @@ from .solvers import _rs_kernel as K
 from .solvers.rs import degenerate_points
 
 SAMPLE_SIZE = 5
+SPRT_A = 100.0          # SPRT decision threshold: a good model is falsely rejected with probability <= 1 / A
+SPRT_DELTA0 = 0.01      # initial probability that a point is consistent with a bad model
+SPRT_DELTA_MIN = 1e-4
+SPRT_DELTA_MAX_FRAC = 0.9  # the test is skipped while delta >= this fraction of eps
 
 
 @dataclass
@@ -79,6 +124,91 @@ def _score(x, X, s, R, t, v, thr2, best_count):
             if count < expect - 4.0 * np.sqrt(expect) - 4.0:
                 return -1, np.inf
     return count, cost
+
+
+@njit(cache=True, error_model="numpy")
+def _score_sprt(x, X, s, R, t, v, thr2, best_count, use_sprt, log_in, log_out, log_A):
+    """:func:`_score` with Wald's SPRT in place of the rate rule when ``use_sprt``.
+
+    ``log_in = log(delta / eps)`` (< 0) is added to the log likelihood ratio for
+    every inlier, ``log_out = log((1 - delta) / (1 - eps))`` (> 0) for every other
+    point; the model is rejected once the sum exceeds ``log_A``. Returns
+    ``(count, cost, n_scored, n_consistent)``: ``count = -1`` (cost ``inf``) when
+    rejected, ``n_scored`` / ``n_consistent`` the points scored and the inliers
+    among them (for the estimate of ``delta``). Without ``use_sprt`` the early
+    rejection is :func:`_score`'s.
+    """
+    n = x.shape[0]
+    count = 0
+    cost = 0.0
+    llr = 0.0
+    for i in range(n):
+        y0 = R[0, 0] * X[i, 0] + R[0, 1] * X[i, 1] + R[0, 2] * X[i, 2] + t[0] - s[i] * v[0]
+        y1 = R[1, 0] * X[i, 0] + R[1, 1] * X[i, 1] + R[1, 2] * X[i, 2] + t[1] - s[i] * v[1]
+        y2 = R[2, 0] * X[i, 0] + R[2, 1] * X[i, 1] + R[2, 2] * X[i, 2] + t[2] - s[i] * v[2]
+        if y2 > 0.0:
+            du = y0 / y2 - x[i, 0]
+            dv = y1 / y2 - x[i, 1]
+            r2 = du * du + dv * dv
+            if r2 < thr2:
+                count += 1
+                cost += r2
+                llr += log_in
+                continue
+        cost += thr2
+        if count + (n - 1 - i) < best_count:
+            return -1, np.inf, i + 1, count
+        if use_sprt:
+            llr += log_out
+            if llr > log_A:
+                return -1, np.inf, i + 1, count
+        else:
+            k = i + 1
+            if best_count > 0 and k >= 50 and (k & 15) == 0:
+                expect = best_count * k / n
+                if count < expect - 4.0 * np.sqrt(expect) - 4.0:
+                    return -1, np.inf, k, count
+    return count, cost, n, count
+
+
+@njit(cache=True, error_model="numpy")
+def _sprt_design(best_count, n, delta):
+    """Test parameters for the current best model: ``(use, log_in, log_out)``.
+
+    ``eps = best_count / n``; the test is used only while ``delta < 0.9 eps``.
+    ``eps = 1`` gives ``log_out = inf`` (one outlier rejects: such a model cannot
+    beat the best anyway).
+    """
+    if best_count <= 0:
+        return False, 0.0, 0.0
+    eps = best_count / n
+    if delta >= SPRT_DELTA_MAX_FRAC * eps:
+        return False, 0.0, 0.0
+    log_in = np.log(delta / eps)
+    if eps >= 1.0:
+        log_out = np.inf
+    else:
+        log_out = np.log1p(-delta) - np.log1p(-eps)
+    return True, log_in, log_out
+
+
+@njit(cache=True, error_model="numpy")
+def _sprt_delta(delta_sum, delta_n):
+    """Running mean of the bad models' inlier fractions (``SPRT_DELTA0`` counted as one), clipped below."""
+    d = (SPRT_DELTA0 + delta_sum) / (1.0 + delta_n)
+    return max(d, SPRT_DELTA_MIN)
+
+
+@njit(cache=True, error_model="numpy")
+def _log_miss(w, m, k_plain, k_sprt):
+    """``log`` of the probability that no all-inlier sample was drawn and kept (module docstring)."""
+    if w <= 0.0:
+        return 0.0
+    p = w**m
+    if p >= 1.0:
+        # every sample is good: it is missed only if the SPRT rejects it
+        return -np.inf if k_plain > 0 else k_sprt * np.log(1.0 / SPRT_A)
+    return k_plain * np.log1p(-p) + k_sprt * np.log1p(-p * (1.0 - 1.0 / SPRT_A))
 
 
 @njit(cache=True, error_model="numpy")
@@ -240,7 +370,7 @@ def _required_iterations(w, confidence, max_iter):
 
 @njit(cache=True, error_model="numpy")
 def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds,
-               bestR, bestt, bestv):
+               bestR, bestt, bestv, sprt):
     np.random.seed(seed)
     n = x.shape[0]
     thr2 = thr * thr
@@ -257,7 +387,22 @@ def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds,
     required = max_iter
     it = 0
     n_hyp = 0
-    while it < max(required, min_iter) and it < max_iter:
+    # SPRT state (module docstring): delta estimate, samples scored without / with the test.
+    log_eta = np.log(1.0 - confidence)
+    log_A = np.log(SPRT_A)
+    delta_sum = 0.0
+    delta_n = 0.0
+    delta = _sprt_delta(delta_sum, delta_n)
+    k_plain = 0
+    k_sprt = 0
+    n_sc = 1
+    c_sc = 0
+    while it < max_iter:
+        if sprt:
+            if it >= min_iter and _log_miss(best_count / n, SAMPLE_SIZE, k_plain, k_sprt) <= log_eta:
+                break
+        elif it >= max(required, min_iter):
+            break
         it += 1
         _sample(n, idx, SAMPLE_SIZE)
         for j in range(SAMPLE_SIZE):
@@ -269,9 +414,18 @@ def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds,
             ss[j] = s[idx[j]]
         nsol = K.solve_minimal(xs, Xs, ss, Rs, ts, vs)
         improved = False
+        use, log_in, log_out = _sprt_design(best_count, n, delta)
+        if use and sprt:
+            k_sprt += 1
+        else:
+            k_plain += 1
         for q in range(nsol):
             n_hyp += 1
-            c, cost = _score(x, X, s, Rs[q], ts[q], vs[q], thr2, best_count)
+            if sprt:
+                c, cost, n_sc, c_sc = _score_sprt(x, X, s, Rs[q], ts[q], vs[q], thr2, best_count, use,
+                                                  log_in, log_out, log_A)
+            else:
+                c, cost = _score(x, X, s, Rs[q], ts[q], vs[q], thr2, best_count)
             if c > best_count or (c == best_count and c > 0 and cost < best_cost):
                 best_count = c
                 best_cost = cost
@@ -279,6 +433,11 @@ def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds,
                 bestt[:] = ts[q]
                 bestv[:] = vs[q]
                 improved = True
+            elif sprt:
+                delta_sum += c_sc / n_sc
+                delta_n += 1.0
+        if sprt:
+            delta = _sprt_delta(delta_sum, delta_n)
         if improved and lo_rounds > 0 and best_count >= 6:
             # Local optimisation: Gauss-Newton on the inliers of the best model, kept if it scores better.
             for _ in range(lo_rounds):
@@ -313,11 +472,14 @@ def ransac_rs(
     seed: int = 0,
     lo_rounds: int = 3,
     min_inliers: int = 6,
+    sprt: bool = True,
 ) -> RansacResult:
     """Robust (R, t, v) from correspondences: normalised ``x`` (n,2), world ``X`` (n,3), times ``s`` (n,).
 
     Returns ``pose=None`` (and an all-False mask) when fewer than 5
-    correspondences are given or no model reaches ``min_inliers``.
+    correspondences are given or no model reaches ``min_inliers``. ``sprt``:
+    early rejection by Wald's SPRT and the matching stopping rule (module
+    docstring); ``False`` restores the previous scoring exactly.
     """
     t0 = time.perf_counter()
     x = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(-1, 2))
@@ -332,7 +494,7 @@ def ransac_rs(
     empty = np.zeros(n, dtype=bool)
     if finite.sum() < SAMPLE_SIZE or not np.any(s[finite] != s[finite][0]):
         return RansacResult(None, empty, 0, time.perf_counter() - t0)
-    # Score in random order (required by the early rejection in _score).
+    # Score in random order (required by the early rejection in _score / _score_sprt).
     idx = np.flatnonzero(finite)
     idx = idx[np.random.default_rng(seed).permutation(len(idx))]
     if degenerate_points(x[idx], X[idx]):
@@ -342,7 +504,7 @@ def ransac_rs(
     v = np.zeros(3)
     count, iters, n_hyp, mask_f = _ransac_rs(
         x[idx], X[idx], s[idx], threshold_px / focal_px, int(max_iterations), int(min_iterations),
-        float(confidence), int(seed) % (2**31), int(lo_rounds), R, t, v,
+        float(confidence), int(seed) % (2**31), int(lo_rounds), R, t, v, bool(sprt),
     )
     mask = empty.copy()
     mask[idx] = mask_f
