@@ -196,31 +196,43 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
             summary[f"predictivity_{q}_after"] = float(spearmanr(ok[f"{q}_real"], ok[f"{q}_twin_fitted"])[0])
     pd.DataFrame([summary]).to_csv(out / "summary.csv", index=False)
     if len(eff) and "held_gain" in eff:
-        # Detection floor per effect, from the trials by the small-effect scaling of the evidence:
-        # a geometric fit's held-out gain and its t grow like magnitude^2, so the magnitude at which
-        # they would just reach their thresholds is m sqrt(min_gain / gain) and m sqrt(z_min / z);
-        # the floor is the larger (median over the effect's trials). Other effects: their reporting
-        # floor (min_magnitude) or, if larger, the half-width of their 90 % interval x 1.645 / 1.645.
+        # Detection floor per effect. Geometric and discrete effects, from the trials by the
+        # small-effect scaling of the held-out evidence: gain and t grow like magnitude^2, so the
+        # magnitude at which both would just reach their thresholds is the larger of
+        # m sqrt(min_gain / gain) and m sqrt(z_min / z) (median over the effect's trials). Motion
+        # and noise effects are detected through the error gap, which has no such scaling: the
+        # smallest detected magnitude is an upper bound of the floor; none detected means the floor
+        # lies above the largest magnitude tried.
         cfg = _diag_cfg()
-        floors = {}
+        rows_fl = []
         for name, g in eff.groupby("truth"):
+            m = g.true_magnitude.abs().to_numpy(float)
             if CATALOGUE[name].kind in ("geometric", "discrete"):
-                m = g.true_magnitude.abs().to_numpy(float)
                 gain = g.held_gain.to_numpy(float)
                 z = g.held_z.to_numpy(float)
                 ok = (gain > 0) & (z > 0)
                 f = np.maximum(m[ok] * np.sqrt(cfg["min_consistency_gain"] / gain[ok]),
                                m[ok] * np.sqrt(cfg["z_consistency"] / z[ok]))
-                floors[name] = float(np.median(f)) if ok.any() else np.nan
+                floor, how = (float(np.median(f)), "estimate (held-out evidence ~ m^2)") if ok.any() else \
+                    (float(m.max()), "above the largest magnitude tried")
             else:
-                half = ((g.interval_hi - g.interval_lo) / 2).to_numpy(float)
-                floors[name] = float(max(cfg["min_magnitude"].get(name, 0.0), np.nanmedian(half) if len(half) else 0.0))
-        fl = pd.DataFrame({"effect": list(floors), "detection_floor": list(floors.values())})
-        fl["validated_from"] = [RANGES[n][0] for n in fl.effect]
-        fl["validated_to"] = [RANGES[n][1] for n in fl.effect]
-        fl["range_starts_at_2x_floor"] = fl.validated_from >= 2 * fl.detection_floor
+                det = g.correct.to_numpy(bool)
+                floor, how = (float(m[det].min()), "upper bound (smallest detected)") if det.any() else \
+                    (float(m.max()), "above the largest magnitude tried")
+            rows_fl.append({"effect": name, "detection_floor": floor, "kind": how,
+                            "validation_from": RANGES[name][0], "validation_to": RANGES[name][1],
+                            "range_starts_at_2x_floor": bool(RANGES[name][0] >= 2 * floor)
+                            if how.startswith("estimate") else None})
+        fl = pd.DataFrame(rows_fl)
         fl.to_csv(out / "detection_floors.csv", index=False)
         print(fl.to_string(index=False))
+        # Top-1 where the trial's magnitude is at least twice its effect's floor (estimates only).
+        est = {r["effect"]: r["detection_floor"] for r in rows_fl if r["kind"].startswith("estimate")}
+        above = eff[[t in est and abs(m) >= 2 * est[t] for t, m in zip(eff.truth, eff.true_magnitude)]]
+        summary["top1_above_2x_floor"] = float(above.top1.mean()) if len(above) else np.nan
+        summary["correct_above_2x_floor"] = float(above.correct.mean()) if len(above) else np.nan
+        summary["n_above_2x_floor"] = int(len(above))
+        pd.DataFrame([summary]).to_csv(out / "summary.csv", index=False)
     per = eff.groupby("truth").agg(top1=("top1", "mean"), rel_error=("rel_error", "median"),
                                    covered=("covered", "mean"), shrink=("shrink", "median"), n=("top1", "size"))
     per.to_csv(out / "per_effect.csv")

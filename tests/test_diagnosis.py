@@ -10,6 +10,7 @@ name the effect, fit its magnitude, and shrink the gap, and call a clean run
 import json
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from rspose.diagnosis.diagnose import decide, diagnose_run
@@ -52,7 +53,7 @@ def test_control_is_none(base, tmp_path):
 
 @pytest.mark.parametrize("effect,theta", [("lens_distortion", [0.05]),
                                           pytest.param("readout_time_error", [0.15], marks=pytest.mark.heavy)])
-def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta):
+def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta, tmp_path):
     r = _diagnose(base, effect, theta).report
     assert r["verdict"] == effect, (r["verdict"], [(e["name"], e["explained"]) for e in r["effects"][:3]])
     e = next(e for e in r["effects"] if e["name"] == effect)
@@ -69,6 +70,40 @@ def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta):
     assert decide(saved, CFG)["verdict"] == effect
     floor = {**CFG, "min_magnitude": {effect: 2 * theta[0]}}
     assert decide(json.loads(json.dumps(r, default=float)), floor)["verdict"] != effect
+    # The validation re-scores saved trial reports (scripts/validate_diagnosis.py --rescore).
+    saved_dir = tmp_path / "saved" / "reports"
+    saved_dir.mkdir(parents=True)
+    (saved_dir / "trial-00000.json").write_text(json.dumps({"truth": effect, "value": theta[0], "seed": 0,
+                                                            "report": saved}, default=float))
+    vd = _validate_module()
+    assert vd.main(["--rescore", str(tmp_path / "saved"), "--out", str(tmp_path / "out")]) == 0
+    trials = pd.read_csv(tmp_path / "out" / "trials.csv")
+    assert list(trials.truth) == [effect] and trials.top1.all()
+    for f in ("confusion.csv", "summary.csv", "per_effect.csv", "detection_floors.csv"):
+        assert (tmp_path / "out" / f).stat().st_size > 0
+
+
+def _validate_module():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "validate_diagnosis.py"
+    spec = importlib.util.spec_from_file_location("validate_diagnosis", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.heavy
+def test_quick_validation_runs_end_to_end(tmp_path):
+    """`make validate-diagnosis-quick` in small: a control and one effect, render-free."""
+    vd = _validate_module()
+    assert vd.main(["--mode", "synthetic", "--quick", "--effects", "lens_distortion", "--out", str(tmp_path)]) == 0
+    trials = pd.read_csv(tmp_path / "trials.csv")
+    assert sorted(trials.truth) == ["lens_distortion", "none"]
+    assert trials.set_index("truth").loc["none", "verdict"] == "none"
+    assert trials.set_index("truth").loc["lens_distortion", "top1"]
+    assert (tmp_path / "confusion.pdf").stat().st_size > 0
 
 
 @pytest.mark.heavy

@@ -220,7 +220,7 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
         e["explained_consistency"] = (max(e["held_gain"] or 0.0, 0.0) / best_gain) if best_gain > 0 else 0.0
         parts = ([e["explained_errors"]] if error_gap else []) + ([e["explained_consistency"]] if consistency_gap else [])
         e["explained"] = float(np.mean(parts)) if parts else e["explained_errors"]
-        e["above_floor"] = bool(e["magnitude"] >= float(c["min_magnitude"].get(e["name"], 0.0)))
+        e["above_floor"] = bool(abs(e["magnitude"]) >= float(c["min_magnitude"].get(e["name"], 0.0)))
         e["confirmed"] = e["name"] in confirmed
     effects.sort(key=lambda e: -e["explained"])
     any_gap = error_gap or consistency_gap
