@@ -47,8 +47,11 @@ EXPECTED_WHERE = {
 }
 
 
-def draw_magnitude(name: str, rng: np.random.Generator):
+def draw_magnitude(name: str, rng: np.random.Generator, floors: dict | None = None):
+    """A magnitude uniform in the effect's realistic range, or in [2 x floor, max] with ``floors``."""
     lo, hi = RANGES[name]
+    if floors and name in floors and np.isfinite(floors[name]):
+        lo = max(lo, min(2.0 * floors[name], hi))
     if name == "rs_direction":
         return float(rng.integers(1, 3))
     m = float(rng.uniform(lo, hi))
@@ -251,6 +254,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "reports" / "diagnosis_validation"))
     ap.add_argument("--work", default=None, help="work folder for datasets and builds (default: a temp dir)")
     ap.add_argument("--quick", action="store_true", help="one trial for a few effects")
+    ap.add_argument("--floors", default=None, metavar="CSV",
+                    help="detection_floors.csv of an earlier validation: draw magnitudes in [2 x floor, max] "
+                         "(effects whose 2 x floor exceeds the realistic maximum are skipped)")
     ap.add_argument("--rescore", nargs="+", default=None, metavar="DIR",
                     help="do not run: re-decide the saved trial reports in DIR/reports/*.json with the current "
                          "configs/diagnosis.yaml and write the outputs to --out")
@@ -271,6 +277,14 @@ def main(argv=None) -> int:
         write_outputs(pd.DataFrame(rows), Path(args.out))
         print(f"[validate-diagnosis] re-decided {len(rows)} saved trials -> {args.out}")
         return 0
+    floors = None
+    if args.floors:
+        fl = pd.read_csv(args.floors)
+        floors = {e: float(f) for e, f in zip(fl.effect, fl.detection_floor) if CATALOGUE[e].kind != "discrete"}
+        skipped = [e for e in effects if e in floors and 2 * floors[e] > RANGES[e][1]]
+        if skipped:
+            print(f"[validate-diagnosis] not validatable (2 x floor above the realistic maximum): {skipped}")
+        effects = [e for e in effects if e not in skipped]
     rng = np.random.default_rng(args.seed)
     plan = [(None, None)] * (0 if args.no_control else trials) + [(e, None) for e in effects for _ in range(trials)]
     work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="rspose-validate-"))
@@ -285,7 +299,7 @@ def main(argv=None) -> int:
     rows = []
     t0 = time.perf_counter()
     for k, (name, _) in enumerate(tqdm(plan, desc="validation trials")):
-        value = draw_magnitude(name, rng) if name else None
+        value = draw_magnitude(name, rng, floors) if name else None
         seed = args.seed * 1000 + k
         if args.mode == "synthetic":
             rep = synthetic_trial(base, name, value, seed, cfg)

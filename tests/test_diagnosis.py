@@ -117,3 +117,13 @@ def test_time_offset_and_readout_trade_off(base):
     assert r["fit_correlations"]["ins_time_offset"]["readout_time_error"] >= 0.7
     ro = next(e for e in r["effects"] if e["name"] == "readout_time_error")
     assert ro["held_gain"] > 0.1
+
+
+def test_validation_draws_from_twice_the_detection_floor():
+    vd = _validate_module()
+    rng = np.random.default_rng(0)
+    lo, hi = vd.RANGES["lens_distortion"]
+    plain = [vd.draw_magnitude("lens_distortion", rng) for _ in range(200)]
+    floored = [vd.draw_magnitude("lens_distortion", rng, {"lens_distortion": 0.05}) for _ in range(200)]
+    assert min(plain) >= lo and max(plain) <= hi and min(plain) < 0.1
+    assert min(floored) >= 0.1 and max(floored) <= hi
