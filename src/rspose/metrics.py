@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from .model import MPS_TO_KMH, RSPose
+from .refine import _exp_and_jr
 
 
 def camera_centers(R: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -56,28 +57,15 @@ def _scanline_error_sums(gR, gt, s, R, t, v, w):
     sum_a = 0.0
     sum_c = 0.0
     E = np.empty((3, 3))
+    Jr = np.empty((3, 3))
+    phi = np.empty(3)
     Rn = np.empty((3, 3))
     tn = np.empty(3)
     m = np.empty((3, 3))
     for n in range(s.shape[0]):
-        kx, ky, kz = w[0] * s[n], w[1] * s[n], w[2] * s[n]
-        th2 = kx * kx + ky * ky + kz * kz
-        if th2 < 1e-16:
-            a = 1.0 - th2 / 6.0
-            b = 0.5 - th2 / 24.0
-        else:
-            th = np.sqrt(th2)
-            a = np.sin(th) / th
-            b = (1.0 - np.cos(th)) / th2
-        E[0, 0] = 1.0 - b * (ky * ky + kz * kz)
-        E[0, 1] = -a * kz + b * kx * ky
-        E[0, 2] = a * ky + b * kx * kz
-        E[1, 0] = a * kz + b * kx * ky
-        E[1, 1] = 1.0 - b * (kx * kx + kz * kz)
-        E[1, 2] = -a * kx + b * ky * kz
-        E[2, 0] = -a * ky + b * kx * kz
-        E[2, 1] = a * kx + b * ky * kz
-        E[2, 2] = 1.0 - b * (kx * kx + ky * ky)
+        for k in range(3):
+            phi[k] = w[k] * s[n]
+        _exp_and_jr(phi, E, Jr)
         for i in range(3):
             acc = 0.0
             for j in range(3):
