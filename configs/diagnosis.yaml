@@ -12,6 +12,7 @@ ambiguity_correlation: 0.7
 seed: 0
 z_consistency: 3.0             # a geometric fit is confirmed when its held-out frame t >= this ...
 min_consistency_gain: 0.01     # ... and it lowers the held-out robust cost by >= this share
+bootstrap_replicates: 2        # twin runs at a confirmed scalar fit that measure its attenuation (bias.py)
 # Reporting floors: a fitted magnitude below its floor is not a candidate for the verdict
 # (set from control runs: the largest magnitude a clean run fits, with a margin; see README).
 min_magnitude:

@@ -39,11 +39,24 @@ from rspose.diagnosis.effects import CATALOGUE  # noqa: E402
 
 # Validation magnitudes (renderer units) per effect: realistic ranges.
 RANGES = {name: eff.realistic_range for name, eff in CATALOGUE.items()}
+# The stage where each effect's gap first appears, from the physics of the pipeline:
+# * noise in the observations or the GPS/INS poses (image_noise, motion_blur, ins_noise) raises
+#   the map's triangulation residuals: "map";
+# * motion the constant-velocity model lacks (angular_velocity, acceleration) leaves the map intact
+#   (it is triangulated per scanline with the INS poses, which have the motion) and raises the
+#   localisation residuals: "localize";
+# * a static calibration or GPS/INS offset (distortion, focal length, readout time or direction,
+#   boresight, lever arm, time offset) is absorbed by the map to first order -- the rays of a
+#   mis-calibrated camera still meet, in a slightly deformed map -- so the localisation against
+#   that map is self-consistent and the gap first shows against the ground truth: "ground_truth".
+#   (At large magnitudes, turns make a boresight or a time offset inconsistent across views and
+#   the map residuals grow too; the validation counts "map" as wrong there.)
 EXPECTED_WHERE = {
-    "lens_distortion": "map", "focal_error": "map", "readout_time_error": "ground_truth", "rs_direction": "map",
-    "ins_noise": "map", "image_noise": "map", "motion_blur": "map", "lever_arm": "ground_truth",
-    "boresight": "ground_truth", "ins_time_offset": "ground_truth", "angular_velocity": "localize",
-    "acceleration": "localize",
+    "image_noise": "map", "motion_blur": "map", "ins_noise": "map",
+    "angular_velocity": "localize", "acceleration": "localize",
+    "lens_distortion": "ground_truth", "focal_error": "ground_truth", "readout_time_error": "ground_truth",
+    "rs_direction": "ground_truth", "boresight": "ground_truth", "lever_arm": "ground_truth",
+    "ins_time_offset": "ground_truth",
 }
 
 
@@ -188,7 +201,20 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
         "interval_coverage": float(eff.covered.mean()) if len(eff) else np.nan,
         "median_gap_shrink": float(eff.shrink.median()) if len(eff) else np.nan,
         "where_accuracy": float(eff.where_ok.mean()) if len(eff) else np.nan,
+        # ... over the effect trials in which a gap was found (where != none).
+        "where_accuracy_detected": float(eff[eff["where"] != "none"].where_ok.mean())
+        if (eff["where"] != "none").any() else np.nan,
     }
+    # The round drawn in [2 x floor, max] (--floors): the issue's validation range.
+    r2 = eff[eff.at_2x_floor.fillna(False).astype(bool)] if "at_2x_floor" in eff else eff.iloc[:0]
+    if len(r2):
+        summary.update({
+            "n_2x_floor_round": int(len(r2)), "top1_2x_floor_round": float(r2.top1.mean()),
+            "within_25pct_2x_floor_round": float((r2.rel_error <= 0.25).mean()),
+            "interval_coverage_2x_floor_round": float(r2.covered.mean()),
+            "median_gap_shrink_2x_floor_round": float(r2.shrink.median()),
+            "where_accuracy_2x_floor_round": float(r2.where_ok.mean()),
+        })
     from scipy.stats import spearmanr
 
     for q in ("dtheta_rad", "dt_m"):
@@ -202,7 +228,9 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
         # Detection floor per effect. Geometric and discrete effects, from the trials by the
         # small-effect scaling of the held-out evidence: gain and t grow like magnitude^2, so the
         # magnitude at which both would just reach their thresholds is the larger of
-        # m sqrt(min_gain / gain) and m sqrt(z_min / z) (median over the effect's trials). Motion
+        # m sqrt(min_gain / gain) and m sqrt(z_min / z), taken from the effect's smallest-magnitude
+        # trial with positive evidence (the scaling holds for small effects only: t saturates at
+        # large ones, where the frames' gains become alike). Motion
         # and noise effects are detected through the error gap, which has no such scaling: the
         # smallest detected magnitude is an upper bound of the floor; none detected means the floor
         # lies above the largest magnitude tried.
@@ -216,7 +244,7 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
                 ok = (gain > 0) & (z > 0)
                 f = np.maximum(m[ok] * np.sqrt(cfg["min_consistency_gain"] / gain[ok]),
                                m[ok] * np.sqrt(cfg["z_consistency"] / z[ok]))
-                floor, how = (float(np.median(f)), "estimate (held-out evidence ~ m^2)") if ok.any() else \
+                floor, how = (float(f[np.argmin(m[ok])]), "estimate (held-out evidence ~ m^2)") if ok.any() else \
                     (float(m.max()), "above the largest magnitude tried")
             else:
                 det = g.correct.to_numpy(bool)
@@ -273,7 +301,8 @@ def main(argv=None) -> int:
         rows = []
         for t in saved:
             rep = decide(t["report"], cfg)
-            rows.append({**score(rep, t["truth"], t["value"]), "seed": t["seed"]})
+            rows.append({**score(rep, t["truth"], t["value"]), "seed": t["seed"],
+                         "at_2x_floor": bool(t.get("at_2x_floor", False))})
         write_outputs(pd.DataFrame(rows), Path(args.out))
         print(f"[validate-diagnosis] re-decided {len(rows)} saved trials -> {args.out}")
         return 0
@@ -307,11 +336,13 @@ def main(argv=None) -> int:
             rep = rendered_trial(args.preset, name, value, seed, cfg, work)
         row = score(rep, name, value)
         row["seed"] = seed
+        row["at_2x_floor"] = bool(floors and name in floors)
         rows.append(row)
         saved_dir = Path(args.out) / "reports"
         saved_dir.mkdir(parents=True, exist_ok=True)
         (saved_dir / f"trial-{seed:05d}-{name or 'control'}.json").write_text(
-            json.dumps({"truth": name, "value": value, "seed": seed, "report": rep}, default=_jsonable))
+            json.dumps({"truth": name, "value": value, "seed": seed, "at_2x_floor": row["at_2x_floor"],
+                        "report": rep}, default=_jsonable))
     df = pd.DataFrame(rows)
     write_outputs(df, Path(args.out))
     print(f"[validate-diagnosis] {len(df)} trials in {time.perf_counter() - t0:.0f} s ({args.mode}) -> {args.out}")

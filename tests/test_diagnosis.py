@@ -127,3 +127,28 @@ def test_validation_draws_from_twice_the_detection_floor():
     floored = [vd.draw_magnitude("lens_distortion", rng, {"lens_distortion": 0.05}) for _ in range(200)]
     assert min(plain) >= lo and max(plain) <= hi and min(plain) < 0.1
     assert min(floored) >= 0.1 and max(floored) <= hi
+
+
+def test_bootstrap_removes_the_fit_attenuation(base):
+    """The consistency fit is attenuated (the re-triangulated map absorbs part of an effect); a
+    parametric bootstrap at the fitted value measures the attenuation and removes it, and the
+    widened interval covers the truth."""
+    from rspose.diagnosis.bias import bootstrap_correct
+    from rspose.diagnosis.fit import ConsistencyProblem, fit_geometric
+
+    k1 = 0.08
+    eff = CATALOGUE["lens_distortion"]
+    ds = base.dataset
+    world = eff.apply(ins_world(ds, NOISE), np.array([k1]), ds, np.random.default_rng(5))
+    run = synthesize_run(base, world, seed=4)
+    frames = run.query_ids[0::2]
+    raw = fit_geometric(ConsistencyProblem(run, frames), eff, ins_world(ds, NOISE), ds, 1.0)
+    fixed = bootstrap_correct(raw, run, eff, ins_world(ds, NOISE), frames, 1.0, replicates=2)
+    assert raw.magnitude < k1, "the raw fit is attenuated"
+    assert 0.8 < fixed.attenuation < 1.0
+    assert abs(fixed.magnitude - k1) < 0.5 * abs(raw.magnitude - k1)
+    assert fixed.interval[0] <= k1 <= fixed.interval[1]
+    assert fixed.interval[1] - fixed.interval[0] >= raw.interval[1] - raw.interval[0]
+    # Vector effects are left as fitted (the norm of a noisy 3-vector is biased up).
+    vec = fit_geometric(ConsistencyProblem(run, frames), CATALOGUE["boresight"], ins_world(ds, NOISE), ds, 1.0)
+    assert bootstrap_correct(vec, run, CATALOGUE["boresight"], ins_world(ds, NOISE), frames, 1.0) is vec

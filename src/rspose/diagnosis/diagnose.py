@@ -3,7 +3,8 @@
 1. Twin runs of the nominal world with ``n_twin_seeds`` seeds give, per
    quantity, the twin's distribution and the noise floor (:mod:`.gap`).
 2. **Where**: per stage (:data:`.stats.STAGES`) the real and twin statistics
-   side by side, ``z = D / floor``; the first stage with ``z >= z_threshold``.
+   side by side, ``z = D / floor``; the first stage with ``z >= z_threshold``
+   in a quantity where the real run is *worse* than the twin.
    Hybrid runs attribute the error: the twin with a perfect map (queries
    localised against the scene itself), the twin, and the real run.
 3. **Which**: every effect is fitted on the *fit* half of the query frames
@@ -12,7 +13,9 @@
    :func:`.fit.held_out_consistency`); each effect is added to the twin at its
    fitted magnitude (common random numbers: the same noise as the nominal twin)
    and the gap of the ground-truth errors is measured on the held-out half
-   before and after. The verdict (:func:`decide`): ``none`` when neither gap
+   before and after. A scalar geometric fit the held-out half confirms is first
+   freed of its attenuation by a parametric bootstrap (:mod:`.bias`), which also
+   widens its interval by the size of the correction. The verdict (:func:`decide`): ``none`` when neither gap
    component (errors, consistency) is real; else the candidate (identifiable,
    non-zero, above its reporting floor, and for a geometric fit confirmed on the
    held-out half) explaining most, if it explains at least ``min_explained``;
@@ -34,11 +37,12 @@ from typing import Any
 import numpy as np
 
 from . import gap as G
+from .bias import bootstrap_correct
 from .effects import CATALOGUE
 from .fit import correlation, fit_all
 from .rundata import RunData
 from .stats import GAP_QUANTITIES, STAGES, frame_table_real, frame_table_twin, samples
-from .twin import merge_profiles, nominal_world, residual_profile, run_twin
+from .twin import ins_world, merge_profiles, nominal_world, residual_profile, run_twin
 
 DEFAULTS: dict[str, Any] = {
     "nominal_noise_px": 0.23,
@@ -54,6 +58,7 @@ DEFAULTS: dict[str, Any] = {
     "z_consistency": 3.0,
     "min_consistency_gain": 0.01,
     "min_magnitude": {},
+    "bootstrap_replicates": 2,
     "seed": 0,
 }
 
@@ -148,6 +153,13 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     gap_floor = G.rms([G.floor(qn, [t[qn] for t in held_twin]) for qn in gap_quantities])
     say("fitting effects")
     fits = fit_all(run, fit_frames, c, _twin_stats_for_fits(run, twins[0].frames, fit_frames), held_frames)
+    # Bias correction of the scalar geometric fits the held-out half confirms (the candidates).
+    for name, fit in fits.items():
+        if _confirmed(fit, c) and fit.significant():
+            say(f"bootstrap bias of {name}")
+            fits[name] = bootstrap_correct(fit, run, CATALOGUE[name], ins_world(ds, c["nominal_noise_px"]),
+                                           fit_frames, c["loss_scale_px"], map_cfg=map_cfg,
+                                           replicates=int(c["bootstrap_replicates"]), seed=int(c["seed"]))
     effects = []
     effect_tables = {}
     for name, fit in fits.items():
@@ -165,6 +177,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
             "explained_errors": float(np.clip(explained, -1.0, 1.0)) if np.isfinite(explained) else -1.0,
             "gap_before": gap_before, "gap_after": after, "cost_ratio": fit.cost_ratio, "note": fit.note,
             "held_gain": _finite_or_none(fit.held_gain), "held_z": _finite_or_none(fit.held_z),
+            "attenuation": fit.attenuation,
             "identifiable": fit.identifiable(CATALOGUE[name].realistic_range[1]),
             "significant": fit.significant(),
             "kind": CATALOGUE[name].kind,
@@ -209,8 +222,10 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     """
     c = {**DEFAULTS, **(cfg or {})}
     effects, stages, gap = report["effects"], report["stages"], report["gap"]
+    for s in stages:
+        s["z_worse"] = _z_worse(s)
     error_gap = bool(gap["before"] >= c["gap_factor"] * gap["floor"]) and any(
-        s["z_max"] >= c["z_threshold"] for s in stages)
+        s["z_worse"] >= c["z_threshold"] for s in stages)
     confirmed = {e["name"] for e in effects if e["kind"] in ("geometric", "discrete") and e["held_z"] is not None
                  and e["held_z"] >= c["z_consistency"] and e["held_gain"] >= c["min_consistency_gain"]}
     consistency_gap = bool(confirmed)
@@ -244,11 +259,27 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
                 ambiguous.append(e["name"])
         if ambiguous:
             ambiguous = [best["name"]] + ambiguous
-    where = next((s["stage"] for s in stages if s["z_max"] >= c["z_threshold"]), None)
+    where = next((s["stage"] for s in stages if s["z_worse"] >= c["z_threshold"]), None)
     report.update(verdict=verdict, ambiguous=ambiguous, ambiguity_correlations=correlations,
-                  where=(where or max(stages, key=lambda st: st["z_max"])["stage"]) if any_gap else "none")
+                  where=(where or max(stages, key=lambda st: st["z_worse"])["stage"]) if any_gap else "none")
     gap.update(errors_real=error_gap, consistency_real=consistency_gap)
     return report
+
+
+def _z_worse(stage: dict) -> float:
+    """A stage's largest z over the quantities in which the real run is *worse* than the twin
+    (positive shift): an unmodelled effect degrades a stage; a real run better than the twin is a
+    twin miscalibration (for example real keypoint errors correlated across views shrink the map's
+    triangulation residuals), not a gap."""
+    zs = [g["z"] for g in stage["gap"].values()
+          if g.get("shift") is not None and g["shift"] > 0 and g.get("z") is not None and np.isfinite(g["z"])]
+    return float(max(zs, default=0.0))
+
+
+def _confirmed(fit, c: dict) -> bool:
+    """The held-out test confirms the fit (see :func:`decide`)."""
+    return bool(np.isfinite(fit.held_z) and fit.held_z >= c["z_consistency"]
+                and fit.held_gain >= c["min_consistency_gain"])
 
 
 def _finite_or_none(x) -> float | None:

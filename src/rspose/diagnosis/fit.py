@@ -58,6 +58,7 @@ class Fit:
     at_bound: bool = False               # the fit stopped at the search bound (a model mismatch)
     held_gain: float = float("nan")      # held-out robust cost reduction, relative (geometric, discrete)
     held_z: float = float("nan")         # ... its frame-level t statistic
+    attenuation: float = 1.0             # bootstrap attenuation removed from the magnitude (:mod:`.bias`)
 
     def identifiable(self, realistic_max: float) -> bool:
         """The data pin the magnitude down: a finite 90 % interval no wider than twice the realistic

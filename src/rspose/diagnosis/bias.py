@@ -1,0 +1,65 @@
+"""Parametric-bootstrap bias correction of a scalar geometric fit.
+
+The consistency fit (:func:`.fit.fit_geometric`) is attenuated: the map it
+re-triangulates is made from noisy observations, so part of an effect is
+absorbed by the map (errors in variables), by 2-5 % on the rendered data.
+The attenuation is a property of the estimator, so the twin measures it:
+``B`` complete runs are synthesised in the world with the effect at the
+fitted value ``theta_hat`` (:func:`.twin.synthesize_run`: the real tracks and
+matches re-observed, the map triangulated, the queries localised), the
+effect is re-fitted on each, and with the mean attenuation
+``r = mean(theta*_b) / theta_hat``
+
+    theta_corrected = theta_hat / r
+
+(the estimator maps theta to ~ r theta near theta_hat). The 90 % interval
+combines three standard deviations in quadrature: the statistical one of the
+fit (scaled by ``1 / r``), the replicates' spread, and a systematic term
+equal to the correction itself, ``|theta_corrected - theta_hat|``: the twin's
+noise model is not the real detector's (for example, real keypoint errors are
+correlated across the views of a point), so the correction is trusted to
+within its own size. Vector effects (lever arm, boresight) are left as
+fitted: the norm of a noisy 3-vector is biased *up* by the noise, which two
+replicates cannot separate from the attenuation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from .effects import EffectModel
+from .fit import Z90, ConsistencyProblem, Fit, fit_geometric
+from .rundata import RunData
+from .twin import World, synthesize_run
+
+MAX_CORRECTION = 0.25   # an attenuation outside [1 - this, 1 + this] is a model mismatch: keep the fit
+
+
+def bootstrap_correct(fit: Fit, run: RunData, effect: EffectModel, base: World, fit_frames: list[int],
+                      loss_scale_px: float, map_cfg: dict | None = None, replicates: int = 2,
+                      seed: int = 0) -> Fit:
+    """``fit`` with its attenuation removed and its interval widened (see the module docstring)."""
+    if effect.n_params != 1 or effect.kind != "geometric" or fit.magnitude == 0 or replicates < 1:
+        return fit
+    ds = run.dataset
+    world = effect.apply(base, fit.theta, ds, np.random.default_rng(seed + 7))
+    refits = []
+    for b in range(replicates):
+        syn = synthesize_run(run, world, seed=int(seed) + 5000 + 97 * b, map_cfg=map_cfg)
+        refits.append(fit_geometric(ConsistencyProblem(syn, fit_frames, seed=seed), effect, base, ds,
+                                    loss_scale_px).magnitude)
+    refits = np.asarray(refits, float)
+    r = float(np.mean(refits) / fit.magnitude)
+    note = f"bootstrap refits {np.round(refits, 6).tolist()} at {fit.magnitude:.6g}"
+    if not np.isfinite(r) or abs(r - 1.0) > MAX_CORRECTION:
+        return replace(fit, note=(fit.note + "; " if fit.note else "") + note + ": attenuation out of range, kept")
+    corrected = fit.magnitude / r
+    sd_stat = (fit.interval[1] - fit.interval[0]) / (2 * Z90) / r
+    sd_rep = float(np.std(refits, ddof=1)) / r if len(refits) > 1 else 0.0
+    sd = float(np.sqrt(sd_stat**2 + sd_rep**2 + (corrected - fit.magnitude) ** 2))
+    return replace(fit, theta=np.array([corrected]), magnitude=float(corrected),
+                   interval=(corrected - Z90 * sd, corrected + Z90 * sd),
+                   note=(fit.note + "; " if fit.note else "") + note + f": attenuation {r:.4f}, corrected",
+                   attenuation=r)
