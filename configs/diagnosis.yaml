@@ -1,5 +1,6 @@
 # Sim-to-real diagnosis (make diagnose). See src/rspose/diagnosis/diagnose.py for the method.
 nominal_noise_px: 0.23         # keypoint noise of the twin (pycolmap SIFT on clean renders; a detector property)
+nominal_noise_dof: 3            # its Student-t degrees of freedom: SIFT errors are heavy-tailed (twin.py; calibrated on clean renders)
 image_noise_px_per_grey: 0.05  # keypoint noise added per grey level of sensor noise (detector constant)
 motion_window_s: 0.1           # the twin's constant-velocity motion: INS rates over +-window around mid-readout
 loss_scale_px: 1.0             # Cauchy scale of the consistency fit
@@ -13,6 +14,7 @@ seed: 0
 z_consistency: 3.0             # a geometric fit is confirmed when its held-out frame t >= this ...
 min_consistency_gain: 0.01     # ... and it lowers the held-out robust cost by >= this share
 bootstrap_replicates: 2        # twin runs at a confirmed scalar fit that measure its attenuation (bias.py)
+bootstrap_noise_dof: .inf      # their keypoint noise: Gaussian (reproduces the measured attenuation; t3 does not, see bias.py)
 # Reporting floors: a fitted magnitude below its floor is not a candidate for the verdict
 # (set from control runs: the largest magnitude a clean run fits, with a margin; see README).
 min_magnitude:

@@ -79,7 +79,7 @@ def draw_magnitude(name: str, rng: np.random.Generator, floors: dict | None = No
 def synthetic_trial(base, name: str | None, value, seed: int, cfg: dict) -> dict:
     from rspose.diagnosis.twin import ins_world, synthesize_run
 
-    world = ins_world(base.dataset, cfg["nominal_noise_px"])
+    world = ins_world(base.dataset, cfg["nominal_noise_px"], cfg["nominal_noise_dof"])
     if name:
         world = CATALOGUE[name].apply(world, np.atleast_1d(np.asarray(value, float)), base.dataset,
                                       np.random.default_rng(seed + 11))
@@ -87,13 +87,27 @@ def synthetic_trial(base, name: str | None, value, seed: int, cfg: dict) -> dict
     return diagnose_run(run, cfg).report
 
 
-def rendered_trial(preset: str, name: str | None, value, seed: int, cfg: dict, work: Path) -> dict:
+def trial_tag(seed: int, name: str | None) -> str:
+    """The folder name of a rendered trial's dataset in the work folder."""
+    return f"v{seed}-{name or 'control'}".replace("_", "-")
+
+
+def diagnose_folder(ds_dir: Path, cfg: dict, work: Path) -> dict:
+    """Run (or reuse, the stages are cached) the pipeline on a trial's dataset and diagnose it."""
     from pipeline.run import run_pipeline
     from rspose.dataset import load_dataset
     from rspose.diagnosis.rundata import load_run
     from rspose.pipeline.config import load_config
 
-    tag = f"v{seed}-{name or 'control'}".replace("_", "-")
+    pcfg = load_config(None, [])
+    dirs = run_pipeline(pcfg, ds_dir, build_root=work / "build", reports_root=work / "reports", until="evaluate")
+    ds = load_dataset(ds_dir)
+    loc = {**pcfg.get("localize", {}).get("localizer", {}), "min_matches": pcfg["localize"].get("min_matches", 20)}
+    return diagnose_run(load_run(ds, dirs, loc), cfg, map_cfg=pcfg["map"]["triangulation"]).report
+
+
+def rendered_trial(preset: str, name: str | None, value, seed: int, cfg: dict, work: Path) -> dict:
+    tag = trial_tag(seed, name)
     ds_dir = work / tag
     preset_yaml = yaml_with_name(preset, tag, work)
     cmd = [sys.executable, str(ROOT / "scripts" / "make_dataset.py"), "--preset", str(preset_yaml), "--out", str(ds_dir),
@@ -102,11 +116,7 @@ def rendered_trial(preset: str, name: str | None, value, seed: int, cfg: dict, w
         v = value if not isinstance(value, list) else float(np.linalg.norm(value))
         cmd += ["--effect", f"{name}={v}"]
     subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
-    pcfg = load_config(None, [])
-    dirs = run_pipeline(pcfg, ds_dir, build_root=work / "build", reports_root=work / "reports", until="evaluate")
-    ds = load_dataset(ds_dir)
-    loc = {**pcfg.get("localize", {}).get("localizer", {}), "min_matches": pcfg["localize"].get("min_matches", 20)}
-    return diagnose_run(load_run(ds, dirs, loc), cfg, map_cfg=pcfg["map"]["triangulation"]).report
+    return diagnose_folder(ds_dir, cfg, work)
 
 
 def yaml_with_name(preset: str, name: str, work: Path) -> Path:
@@ -271,6 +281,40 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
     print(per.to_string())
 
 
+def save_trial(out: Path, name: str | None, value, seed: int, at_2x_floor: bool, rep: dict) -> None:
+    saved_dir = out / "reports"
+    saved_dir.mkdir(parents=True, exist_ok=True)
+    (saved_dir / f"trial-{seed:05d}-{name or 'control'}.json").write_text(
+        json.dumps({"truth": name, "value": value, "seed": seed, "at_2x_floor": at_2x_floor, "report": rep},
+                   default=_jsonable))
+
+
+def rediagnose(pairs: list[str], cfg: dict, out: Path) -> int:
+    """Diagnose the saved trials of earlier runs again (same datasets, cached pipeline outputs)."""
+    from tqdm import tqdm
+
+    todo = []
+    for pair in pairs:
+        old_out, _, work = pair.partition(":")
+        if not work:
+            raise SystemExit(f"--rediagnose wants OUT:WORK, got {pair!r}")
+        for f in sorted(Path(old_out, "reports").glob("*.json")):
+            t = json.loads(f.read_text())
+            todo.append((t, Path(work)))
+    rows = []
+    for t, work in tqdm(todo, desc="re-diagnosed trials"):
+        ds_dir = work / trial_tag(t["seed"], t["truth"])
+        if not (ds_dir / "dataset.yaml").exists():
+            raise SystemExit(f"dataset of saved trial {t['seed']} not found: {ds_dir}")
+        rep = diagnose_folder(ds_dir, cfg, work)
+        at2 = bool(t.get("at_2x_floor", False))
+        save_trial(out, t["truth"], t["value"], t["seed"], at2, rep)
+        rows.append({**score(rep, t["truth"], t["value"]), "seed": t["seed"], "at_2x_floor": at2})
+    write_outputs(pd.DataFrame(rows), out)
+    print(f"[validate-diagnosis] re-diagnosed {len(rows)} saved trials -> {out}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mode", choices=["rendered", "synthetic"], default="rendered")
@@ -288,6 +332,10 @@ def main(argv=None) -> int:
     ap.add_argument("--rescore", nargs="+", default=None, metavar="DIR",
                     help="do not run: re-decide the saved trial reports in DIR/reports/*.json with the current "
                          "configs/diagnosis.yaml and write the outputs to --out")
+    ap.add_argument("--rediagnose", nargs="+", default=None, metavar="OUT:WORK",
+                    help="do not render: run the current diagnosis again on the saved trials of an earlier run "
+                         "(its --out OUT and --work WORK, whose datasets and cached pipeline outputs are reused) "
+                         "and save the new reports to --out")
     args = ap.parse_args(argv)
     effects = args.effects or list(CATALOGUE)
     trials = args.trials
@@ -306,6 +354,8 @@ def main(argv=None) -> int:
         write_outputs(pd.DataFrame(rows), Path(args.out))
         print(f"[validate-diagnosis] re-decided {len(rows)} saved trials -> {args.out}")
         return 0
+    if args.rediagnose:
+        return rediagnose(args.rediagnose, cfg, Path(args.out))
     floors = None
     if args.floors:
         fl = pd.read_csv(args.floors)
@@ -338,11 +388,7 @@ def main(argv=None) -> int:
         row["seed"] = seed
         row["at_2x_floor"] = bool(floors and name in floors)
         rows.append(row)
-        saved_dir = Path(args.out) / "reports"
-        saved_dir.mkdir(parents=True, exist_ok=True)
-        (saved_dir / f"trial-{seed:05d}-{name or 'control'}.json").write_text(
-            json.dumps({"truth": name, "value": value, "seed": seed, "at_2x_floor": row["at_2x_floor"],
-                        "report": rep}, default=_jsonable))
+        save_trial(Path(args.out), name, value, seed, row["at_2x_floor"], rep)
     df = pd.DataFrame(rows)
     write_outputs(df, Path(args.out))
     print(f"[validate-diagnosis] {len(df)} trials in {time.perf_counter() - t0:.0f} s ({args.mode}) -> {args.out}")

@@ -20,7 +20,7 @@ from rspose.diagnosis.synthetic import make_synthetic_run
 from rspose.diagnosis.twin import ins_world, synthesize_run
 
 NOISE = 0.23
-CFG = {"nominal_noise_px": NOISE, "n_twin_seeds": 3}
+CFG = {"nominal_noise_px": NOISE, "nominal_noise_dof": float("inf"), "n_twin_seeds": 3}  # the synthetic runs are Gaussian
 
 
 @pytest.fixture(scope="module")
@@ -152,3 +152,23 @@ def test_bootstrap_removes_the_fit_attenuation(base):
     # Vector effects are left as fitted (the norm of a noisy 3-vector is biased up).
     vec = fit_geometric(ConsistencyProblem(run, frames), CATALOGUE["boresight"], ins_world(ds, NOISE), ds, 1.0)
     assert bootstrap_correct(vec, run, CATALOGUE["boresight"], ins_world(ds, NOISE), frames, 1.0) is vec
+
+
+def test_twin_keypoint_noise_is_heavy_tailed_with_the_requested_rms():
+    """Student-t keypoint noise: the requested per-axis RMS, a smaller median radius than a
+    Gaussian of the same RMS (what clean SIFT keypoints show), Gaussian for dof = inf."""
+    from rspose.diagnosis.twin import keypoint_noise
+
+    rng = np.random.default_rng(0)
+    g = keypoint_noise(rng, 200_000, 0.23)
+    t = keypoint_noise(rng, 200_000, 0.23, dof=5.0)
+    for x in (g, t):
+        assert abs(np.sqrt(np.mean(x**2)) - 0.23) < 0.01
+    med_g, med_t = np.median(np.linalg.norm(g, axis=1)), np.median(np.linalg.norm(t, axis=1))
+    assert abs(med_g - 0.23 * np.sqrt(2 * np.log(2))) < 0.003          # Rayleigh median
+    # Bivariate t(5): median radius^2 = rms^2 (nu - 2) / nu * 2 * median F(2, nu).
+    f_med = 5 / 2 * (2 ** (2 / 5) - 1)
+    assert abs(med_t - 0.23 * np.sqrt(3 / 5 * 2 * f_med)) < 0.003
+    assert med_t < 0.9 * med_g
+    with pytest.raises(ValueError):
+        keypoint_noise(rng, 10, 0.23, dof=2.0)

@@ -133,3 +133,22 @@ def test_tiny_preset_end_to_end(tmp_path):
     assert s1["triangulation_pose"] == "image" and s0["triangulation_pose"] == "scanline"
     e0, e1 = read_summary(dirs["evaluate"])["rs_refined"], read_summary(d1["evaluate"])["rs_refined"]
     assert e1["median_dt_m"] > 3 * e0["median_dt_m"] and e1["median_dt_m"] > 0.05, (e0, e1)
+    # make diagnose on the same run: reads only the dataset folder and the pipeline outputs. The
+    # dataset was rendered without --truth-out, so no renderer truth exists anywhere to be read,
+    # and the diagnosis writes nothing into the dataset folder.
+    import json
+
+    from pipeline import diagnose as diagnose_stage
+
+    assert not list(tmp_path.rglob("*truth*"))
+    before = sorted((p.relative_to(data), p.stat().st_mtime_ns) for p in data.rglob("*"))
+    js = diagnose_stage.cli(["--dataset", str(data), "--build", str(tmp_path / "build"),
+                             "--reports", str(tmp_path / "reports"), "--workers", "1", "--quiet"])
+    rep = json.loads(js.read_text())
+    assert {"dataset", "verdict", "where", "ambiguous", "effects", "stages"} <= set(rep)
+    assert rep["dataset"] == ds.name and len(rep["effects"]) >= 12
+    assert [s["stage"] for s in rep["stages"]] == ["map", "match", "localize", "refinement", "ground_truth"]
+    # A clean render: no unmodelled effect to find.
+    assert rep["verdict"] == "none", (rep["verdict"], rep["gap"])
+    assert (js.parent / "diagnosis.pdf").stat().st_size > 10_000
+    assert sorted((p.relative_to(data), p.stat().st_mtime_ns) for p in data.rglob("*")) == before

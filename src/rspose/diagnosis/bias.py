@@ -7,7 +7,11 @@ The attenuation is a property of the estimator, so the twin measures it:
 ``B`` complete runs are synthesised in the world with the effect at the
 fitted value ``theta_hat`` (:func:`.twin.synthesize_run`: the real tracks and
 matches re-observed, the map triangulated, the queries localised), the
-effect is re-fitted on each, and with the mean attenuation
+effect is re-fitted on each (with Gaussian keypoint noise of the nominal RMS,
+``bootstrap_noise_dof``: on rendered trials with a known truth it reproduced
+the attenuation measured against the truth -- INS time offset 0.976 measured
+vs 0.982 bootstrapped, k1 0.960 vs 0.961 -- whereas the twin's heavy-tailed
+t3 noise gave 1.04 for k1), and with the mean attenuation
 ``r = mean(theta*_b) / theta_hat``
 
     theta_corrected = theta_hat / r
@@ -16,8 +20,8 @@ effect is re-fitted on each, and with the mean attenuation
 combines three standard deviations in quadrature: the statistical one of the
 fit (scaled by ``1 / r``), the replicates' spread, and a systematic term
 equal to the correction itself, ``|theta_corrected - theta_hat|``: the twin's
-noise model is not the real detector's (for example, real keypoint errors are
-correlated across the views of a point), so the correction is trusted to
+noise model is not the real detector's (real keypoint errors are heavy-tailed, and
+their effect on the attenuation is not modelled), so the correction is trusted to
 within its own size. Vector effects (lever arm, boresight) are left as
 fitted: the norm of a noisy 3-vector is biased *up* by the noise, which two
 replicates cannot separate from the attenuation.

@@ -46,6 +46,7 @@ from .twin import ins_world, merge_profiles, nominal_world, residual_profile, ru
 
 DEFAULTS: dict[str, Any] = {
     "nominal_noise_px": 0.23,
+    "nominal_noise_dof": 3.0,
     "image_noise_px_per_grey": 0.05,
     "motion_window_s": 0.1,
     "loss_scale_px": 1.0,
@@ -59,6 +60,7 @@ DEFAULTS: dict[str, Any] = {
     "min_consistency_gain": 0.01,
     "min_magnitude": {},
     "bootstrap_replicates": 2,
+    "bootstrap_noise_dof": float("inf"),
     "seed": 0,
 }
 
@@ -103,7 +105,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     ds = run.dataset
     q = run.query_ids
     fit_frames, held_frames = q[0::2], q[1::2]
-    nominal = nominal_world(ds, c["nominal_noise_px"], c["motion_window_s"])
+    nominal = nominal_world(ds, c["nominal_noise_px"], c["motion_window_s"], c["nominal_noise_dof"])
     nominal.params["image_noise_px_per_grey"] = c["image_noise_px_per_grey"]
     say = progress or (lambda msg: None)
 
@@ -157,8 +159,9 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     for name, fit in fits.items():
         if _confirmed(fit, c) and fit.significant():
             say(f"bootstrap bias of {name}")
-            fits[name] = bootstrap_correct(fit, run, CATALOGUE[name], ins_world(ds, c["nominal_noise_px"]),
-                                           fit_frames, c["loss_scale_px"], map_cfg=map_cfg,
+            base = ins_world(ds, c["nominal_noise_px"], c["bootstrap_noise_dof"])
+            fits[name] = bootstrap_correct(fit, run, CATALOGUE[name], base, fit_frames, c["loss_scale_px"],
+                                           map_cfg=map_cfg,
                                            replicates=int(c["bootstrap_replicates"]), seed=int(c["seed"]))
     effects = []
     effect_tables = {}

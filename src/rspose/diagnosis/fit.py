@@ -427,7 +427,7 @@ def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict,
     """Fit every effect of the catalogue on the fit frames; geometric and discrete fits are
     tested on ``held_frames`` (:func:`held_out_consistency`) when given."""
     ds = run.dataset
-    base = ins_world(ds, cfg["nominal_noise_px"])
+    base = ins_world(ds, cfg["nominal_noise_px"], cfg.get("nominal_noise_dof", float("inf")))
     prob = ConsistencyProblem(run, fit_frames, seed=cfg.get("seed", 0))
     held = ConsistencyProblem(run, held_frames, seed=cfg.get("seed", 0)) if held_frames else None
     fits: dict[str, Fit] = {}

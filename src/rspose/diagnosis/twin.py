@@ -7,7 +7,13 @@ projects) and the declared one (that the estimator assumes), and the pixel
 noise. The nominal world is what the declared model claims: true = reported =
 the paper's constant-velocity motion fitted to the INS over a window of
 ``+-motion_window_s`` around each frame's mid-readout, true = declared camera,
-isotropic Gaussian noise of ``nominal_noise_px``.
+isotropic keypoint noise of RMS ``nominal_noise_px`` per axis: Gaussian, or with
+``noise_dof = nu`` a bivariate Student t (a Gaussian whose variance varies from
+keypoint to keypoint as ``nu / chi2_nu``), scaled to the same RMS. Detector
+errors are heavy-tailed -- most keypoints are precise, some sloppy -- so a
+Gaussian of the right RMS has too large a median: on clean renders it
+over-predicts the median-based map and ground-truth residuals by ~0.2 decades
+while matching the RMS-based query residuals.
 
 A twin run (:func:`run_twin`) replaces every real observation of a map point
 by its exact rolling-shutter projection through the world (plus noise), keeps
@@ -41,6 +47,7 @@ class World:
     true_motion: dict[int, FrameMotion]
     reported_motion: dict[int, FrameMotion]
     noise_px: float
+    noise_dof: float = float("inf")   # Student-t degrees of freedom of the keypoint noise (inf: Gaussian)
     # Extra noise along the image motion direction: sigma = blur_px_per_px_s * |image velocity (px/s)|.
     blur_s: float = 0.0
     label: str = "nominal"
@@ -77,20 +84,34 @@ def ins_motion(ds, frame_id: int) -> FrameMotion:
     return FrameMotion(lambda s: ds.cam_from_world(t0 + s, clamp=True), 0.5 * ds.camera.readout_time_s)
 
 
-def ins_world(ds, noise_px: float) -> World:
+def ins_world(ds, noise_px: float, noise_dof: float = float("inf")) -> World:
     """True = reported = the GPS/INS per scanline, true = declared camera (the hypothesis of no effect)."""
     motion = {int(f): ins_motion(ds, int(f)) for f in ds.frame_ids}
-    return World(ds.camera, ds.camera, motion, dict(motion), float(noise_px), label="ins")
+    return World(ds.camera, ds.camera, motion, dict(motion), float(noise_px), float(noise_dof), label="ins")
 
 
-def nominal_world(ds, noise_px: float, window_s: float = 0.1) -> World:
+def nominal_world(ds, noise_px: float, window_s: float = 0.1, noise_dof: float = float("inf")) -> World:
     motion = {int(f): smooth_motion(ds, int(f), window_s) for f in ds.frame_ids}
-    return World(ds.camera, ds.camera, motion, dict(motion), float(noise_px))
+    return World(ds.camera, ds.camera, motion, dict(motion), float(noise_px), float(noise_dof))
+
+
+def keypoint_noise(rng: np.random.Generator, n: int, rms_px: float, dof: float = float("inf")) -> np.ndarray:
+    """(n, 2) keypoint errors of RMS ``rms_px`` per axis: Gaussian, or for finite ``dof > 2`` the
+    bivariate Student t ``sqrt((dof - 2) / dof) * rms * z / sqrt(chi2_dof / dof)`` (one scale per keypoint)."""
+    if rms_px <= 0 or n == 0:
+        return np.zeros((n, 2))
+    z = rng.normal(size=(n, 2))
+    if not np.isfinite(dof):
+        return rms_px * z
+    if dof <= 2:
+        raise ValueError(f"noise_dof must be > 2 (finite variance), got {dof}")
+    w = rng.chisquare(dof, size=(n, 1)) / dof
+    return rms_px * np.sqrt((dof - 2.0) / dof) * z / np.sqrt(w)
 
 
 def _noisy_projection(world: World, motion: FrameMotion, X: np.ndarray, rng: np.random.Generator):
     xy, _ = project_exact(world.true_camera, motion, X)
-    noise = rng.normal(scale=world.noise_px, size=xy.shape) if world.noise_px > 0 else np.zeros_like(xy)
+    noise = keypoint_noise(rng, len(xy), world.noise_px, world.noise_dof)
     if world.blur_s > 0 and len(X):
         # Image velocity from a finite difference of the motion over 1 ms.
         xy2, _ = project_exact(world.true_camera, motion.shifted(time_shift=motion.time_shift + 1e-3), X)
