@@ -16,6 +16,13 @@ Modes: ``--mode rendered`` renders small datasets with
 the full pipeline; ``--mode synthetic`` regenerates a render-free synthetic
 run (:mod:`rspose.diagnosis.synthetic`) through the effect's forward model,
 which validates the fitting and decision logic in seconds per trial.
+
+Every trial's report is saved (``OUT/reports/trial-*.json``). ``--rescore
+OUT...`` re-decides saved reports (the verdict is a pure function of the
+report); ``--rediagnose OUT:WORK...`` runs the current diagnosis again on
+saved trials, reusing their datasets and cached pipeline outputs in WORK.
+``--floors detection_floors.csv`` draws the magnitudes in [2 x floor, max];
+such trials are flagged ``at_2x_floor`` and summarised as a round of their own.
 """
 
 from __future__ import annotations
@@ -45,18 +52,21 @@ RANGES = {name: eff.realistic_range for name, eff in CATALOGUE.items()}
 # * motion the constant-velocity model lacks (angular_velocity, acceleration) leaves the map intact
 #   (it is triangulated per scanline with the INS poses, which have the motion) and raises the
 #   localisation residuals: "localize";
-# * a static calibration or GPS/INS offset (distortion, focal length, readout time or direction,
-#   boresight, lever arm, time offset) is absorbed by the map to first order -- the rays of a
-#   mis-calibrated camera still meet, in a slightly deformed map -- so the localisation against
-#   that map is self-consistent and the gap first shows against the ground truth: "ground_truth".
-#   (At large magnitudes, turns make a boresight or a time offset inconsistent across views and
-#   the map residuals grow too; the validation counts "map" as wrong there.)
+# * a wrong time per scanline (readout time, readout direction) gives every observation a pose
+#   error that depends on where it lies in the image (up to the speed x the readout time), so the
+#   views of a point disagree and the map's triangulation residuals grow: "map";
+# * a static calibration or GPS/INS offset (distortion, focal length, boresight, lever arm, time
+#   offset) is absorbed by the map to first order -- the rays of a mis-calibrated camera still
+#   meet, in a slightly deformed map -- so the localisation against that map is self-consistent
+#   and the gap first shows against the ground truth: "ground_truth". (At large magnitudes, turns
+#   make a boresight or a time offset inconsistent across views and the map residuals grow too;
+#   the validation counts "map" as wrong there.)
 EXPECTED_WHERE = {
     "image_noise": "map", "motion_blur": "map", "ins_noise": "map",
+    "readout_time_error": "map", "rs_direction": "map",
     "angular_velocity": "localize", "acceleration": "localize",
-    "lens_distortion": "ground_truth", "focal_error": "ground_truth", "readout_time_error": "ground_truth",
-    "rs_direction": "ground_truth", "boresight": "ground_truth", "lever_arm": "ground_truth",
-    "ins_time_offset": "ground_truth",
+    "lens_distortion": "ground_truth", "focal_error": "ground_truth", "boresight": "ground_truth",
+    "lever_arm": "ground_truth", "ins_time_offset": "ground_truth",
 }
 
 
@@ -386,7 +396,7 @@ def main(argv=None) -> int:
             rep = rendered_trial(args.preset, name, value, seed, cfg, work)
         row = score(rep, name, value)
         row["seed"] = seed
-        row["at_2x_floor"] = bool(floors and name in floors)
+        row["at_2x_floor"] = bool(floors) and name is not None  # drawn in the [2 x floor, max] round
         rows.append(row)
         save_trial(Path(args.out), name, value, seed, row["at_2x_floor"], rep)
     df = pd.DataFrame(rows)

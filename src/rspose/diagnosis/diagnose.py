@@ -157,7 +157,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     fits = fit_all(run, fit_frames, c, _twin_stats_for_fits(run, twins[0].frames, fit_frames), held_frames)
     # Bias correction of the scalar geometric fits the held-out half confirms (the candidates).
     for name, fit in fits.items():
-        if _confirmed(fit, c) and fit.significant():
+        if _confirmed(fit, c) and fit.significant() and not fit.at_bound:
             say(f"bootstrap bias of {name}")
             base = ins_world(ds, c["nominal_noise_px"], c["bootstrap_noise_dof"])
             fits[name] = bootstrap_correct(fit, run, CATALOGUE[name], base, fit_frames, c["loss_scale_px"],
