@@ -6,7 +6,7 @@ diagnose: pipeline-dataset  ## diagnose the sim-to-real gap of DATASET -> report
 		$(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(foreach s,$(SET),--set $(s))
 
 validate-diagnosis: $(STAMP)  ## validate the diagnosis on rendered datasets with withheld effects
-	$(PY) scripts/validate_diagnosis.py --mode rendered --trials 3
+	$(PY) scripts/validate_diagnosis.py --mode rendered --trials 3 --jobs $(WORKERS)
 
 validate-diagnosis-quick: $(STAMP)  ## one render-free trial for a few effects
 	$(PY) scripts/validate_diagnosis.py --mode synthetic --quick --out build/diagnosis_validation_quick

@@ -336,6 +336,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "reports" / "diagnosis_validation"))
     ap.add_argument("--work", default=None, help="work folder for datasets and builds (default: a temp dir)")
     ap.add_argument("--quick", action="store_true", help="one trial for a few effects")
+    ap.add_argument("--jobs", type=int, default=1,
+                    help="rendered trials run at once, each in its own process (default 1)")
     ap.add_argument("--floors", default=None, metavar="CSV",
                     help="detection_floors.csv of an earlier validation: draw magnitudes in [2 x floor, max] "
                          "(effects whose 2 x floor exceeds the realistic maximum are skipped)")
@@ -385,20 +387,35 @@ def main(argv=None) -> int:
         base = make_synthetic_run(work / "synthetic", seed=args.seed + 1, noise_px=cfg["nominal_noise_px"])
     from tqdm import tqdm
 
+    # Magnitudes and seeds are drawn up front, in plan order: the same trials whatever --jobs.
+    trials_todo = []
+    for k, (name, _) in enumerate(plan):
+        value = draw_magnitude(name, rng, floors) if name else None
+        trials_todo.append((name, value, args.seed * 1000 + k))
     rows = []
     t0 = time.perf_counter()
-    for k, (name, _) in enumerate(tqdm(plan, desc="validation trials")):
-        value = draw_magnitude(name, rng, floors) if name else None
-        seed = args.seed * 1000 + k
-        if args.mode == "synthetic":
-            rep = synthetic_trial(base, name, value, seed, cfg)
-        else:
-            rep = rendered_trial(args.preset, name, value, seed, cfg, work)
+
+    def finish(name, value, seed, rep):
         row = score(rep, name, value)
         row["seed"] = seed
         row["at_2x_floor"] = bool(floors) and name is not None  # drawn in the [2 x floor, max] round
         rows.append(row)
         save_trial(Path(args.out), name, value, seed, row["at_2x_floor"], rep)
+
+    if args.jobs > 1 and args.mode == "rendered":
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+            futures = {pool.submit(rendered_trial, args.preset, name, value, seed, cfg, work): (name, value, seed)
+                       for name, value, seed in trials_todo}
+            for fut in tqdm(as_completed(futures), total=len(futures), desc="validation trials"):
+                finish(*futures[fut], fut.result())
+        rows.sort(key=lambda r: r["seed"])
+    else:
+        for name, value, seed in tqdm(trials_todo, desc="validation trials"):
+            rep = synthetic_trial(base, name, value, seed, cfg) if args.mode == "synthetic" else \
+                rendered_trial(args.preset, name, value, seed, cfg, work)
+            finish(name, value, seed, rep)
     df = pd.DataFrame(rows)
     write_outputs(df, Path(args.out))
     print(f"[validate-diagnosis] {len(df)} trials in {time.perf_counter() - t0:.0f} s ({args.mode}) -> {args.out}")
