@@ -90,6 +90,20 @@ class RansacResult:
         return self.pose is not None
 
 
+@njit(cache=True, inline="always")
+def _squared_residual(x, X, s, R, t, v, i):
+    """``|pi(R X_i + t - s_i v) - x_i|^2`` (normalised coordinates, no angular velocity); inf when
+    the point is behind the camera."""
+    y0 = R[0, 0] * X[i, 0] + R[0, 1] * X[i, 1] + R[0, 2] * X[i, 2] + t[0] - s[i] * v[0]
+    y1 = R[1, 0] * X[i, 0] + R[1, 1] * X[i, 1] + R[1, 2] * X[i, 2] + t[1] - s[i] * v[1]
+    y2 = R[2, 0] * X[i, 0] + R[2, 1] * X[i, 1] + R[2, 2] * X[i, 2] + t[2] - s[i] * v[2]
+    if y2 <= 0.0:
+        return np.inf
+    du = y0 / y2 - x[i, 0]
+    dv = y1 / y2 - x[i, 1]
+    return du * du + dv * dv
+
+
 @njit(cache=True, error_model="numpy")
 def _score(x, X, s, R, t, v, thr2, best_count):
     """Inlier count and MSAC cost of one model; -1 when it cannot beat ``best_count``.
@@ -102,17 +116,11 @@ def _score(x, X, s, R, t, v, thr2, best_count):
     count = 0
     cost = 0.0
     for i in range(n):
-        y0 = R[0, 0] * X[i, 0] + R[0, 1] * X[i, 1] + R[0, 2] * X[i, 2] + t[0] - s[i] * v[0]
-        y1 = R[1, 0] * X[i, 0] + R[1, 1] * X[i, 1] + R[1, 2] * X[i, 2] + t[1] - s[i] * v[1]
-        y2 = R[2, 0] * X[i, 0] + R[2, 1] * X[i, 1] + R[2, 2] * X[i, 2] + t[2] - s[i] * v[2]
-        if y2 > 0.0:
-            du = y0 / y2 - x[i, 0]
-            dv = y1 / y2 - x[i, 1]
-            r2 = du * du + dv * dv
-            if r2 < thr2:
-                count += 1
-                cost += r2
-                continue
+        r2 = _squared_residual(x, X, s, R, t, v, i)
+        if r2 < thr2:
+            count += 1
+            cost += r2
+            continue
         cost += thr2
         if count + (n - 1 - i) < best_count:
             return -1, np.inf
@@ -143,18 +151,12 @@ def _score_sprt(x, X, s, R, t, v, thr2, best_count, use_sprt, log_in, log_out, l
     cost = 0.0
     llr = 0.0
     for i in range(n):
-        y0 = R[0, 0] * X[i, 0] + R[0, 1] * X[i, 1] + R[0, 2] * X[i, 2] + t[0] - s[i] * v[0]
-        y1 = R[1, 0] * X[i, 0] + R[1, 1] * X[i, 1] + R[1, 2] * X[i, 2] + t[1] - s[i] * v[1]
-        y2 = R[2, 0] * X[i, 0] + R[2, 1] * X[i, 1] + R[2, 2] * X[i, 2] + t[2] - s[i] * v[2]
-        if y2 > 0.0:
-            du = y0 / y2 - x[i, 0]
-            dv = y1 / y2 - x[i, 1]
-            r2 = du * du + dv * dv
-            if r2 < thr2:
-                count += 1
-                cost += r2
-                llr += log_in
-                continue
+        r2 = _squared_residual(x, X, s, R, t, v, i)
+        if r2 < thr2:
+            count += 1
+            cost += r2
+            llr += log_in
+            continue
         cost += thr2
         if count + (n - 1 - i) < best_count:
             return -1, np.inf, i + 1, count
@@ -215,15 +217,7 @@ def _log_miss(w, m, k_plain, k_sprt):
 def _inlier_mask(x, X, s, R, t, v, thr2, mask):
     n = x.shape[0]
     for i in range(n):
-        y0 = R[0, 0] * X[i, 0] + R[0, 1] * X[i, 1] + R[0, 2] * X[i, 2] + t[0] - s[i] * v[0]
-        y1 = R[1, 0] * X[i, 0] + R[1, 1] * X[i, 1] + R[1, 2] * X[i, 2] + t[1] - s[i] * v[1]
-        y2 = R[2, 0] * X[i, 0] + R[2, 1] * X[i, 1] + R[2, 2] * X[i, 2] + t[2] - s[i] * v[2]
-        ok = False
-        if y2 > 0.0:
-            du = y0 / y2 - x[i, 0]
-            dv = y1 / y2 - x[i, 1]
-            ok = du * du + dv * dv < thr2
-        mask[i] = ok
+        mask[i] = _squared_residual(x, X, s, R, t, v, i) < thr2
 
 
 @njit(cache=True, error_model="numpy")
