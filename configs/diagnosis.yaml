@@ -14,7 +14,11 @@ seed: 0
 z_consistency: 3.0             # a geometric fit is confirmed when its held-out frame t >= this ...
 min_consistency_gain: 0.01     # ... and it lowers the held-out robust cost by >= this share
 bootstrap_replicates: 2        # twin runs at a confirmed scalar fit that measure its attenuation (bias.py)
+ins_noise_bootstrap_replicates: 4  # synthesised runs, each with its own GPS/INS error, that measure the ins_noise attenuation
 bootstrap_noise_dof: .inf      # their keypoint noise: Gaussian (reproduces the measured attenuation; t3 does not, see bias.py)
+systematic_rel:                # relative systematic sd added to the 90 % intervals, per effect kind (systematic.py;
+  geometric: 0.03              #   calibrated on the session-3 trials build/val_T1, val_T2, tested on others: README)
+  per_frame: 0.04
 # Reporting floors: a fitted magnitude below its floor is not a candidate for the verdict
 # (set from control runs: the largest magnitude a clean run fits, with a margin; see README).
 min_magnitude:

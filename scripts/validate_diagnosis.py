@@ -23,6 +23,13 @@ report); ``--rediagnose OUT:WORK...`` runs the current diagnosis again on
 saved trials, reusing their datasets and cached pipeline outputs in WORK.
 ``--floors detection_floors.csv`` draws the magnitudes in [2 x floor, max];
 such trials are flagged ``at_2x_floor`` and summarised as a round of their own.
+
+``where`` is scored two ways: against ``EXPECTED_WHERE``, one stage per effect
+fixed from the physics before any trial was run, and against the *where
+oracle* (:mod:`rspose.diagnosis.oracle`): the first stage at which the twin
+with the trial's true effect (magnitude and, for vectors, the renderer's
+seeded axis) departs from the nominal twin, run with common random numbers.
+``--oracle OUT:WORK...`` adds the oracle to saved trials.
 """
 
 from __future__ import annotations
@@ -94,7 +101,12 @@ def synthetic_trial(base, name: str | None, value, seed: int, cfg: dict) -> dict
         world = CATALOGUE[name].apply(world, np.atleast_1d(np.asarray(value, float)), base.dataset,
                                       np.random.default_rng(seed + 11))
     run = synthesize_run(base, world, seed=seed)
-    return diagnose_run(run, cfg).report
+    oracle = None
+    if name:
+        from rspose.diagnosis.oracle import where_oracle
+
+        oracle = where_oracle(run, name, value, cfg)
+    return diagnose_run(run, cfg).report, oracle
 
 
 def trial_tag(seed: int, name: str | None) -> str:
@@ -102,8 +114,21 @@ def trial_tag(seed: int, name: str | None) -> str:
     return f"v{seed}-{name or 'control'}".replace("_", "-")
 
 
-def diagnose_folder(ds_dir: Path, cfg: dict, work: Path) -> dict:
-    """Run (or reuse, the stages are cached) the pipeline on a trial's dataset and diagnose it."""
+def true_theta(name: str, value, seed: int) -> np.ndarray:
+    """The parameter vector of a rendered trial's effect: for the vector effects the renderer's seeded
+    axis (:func:`rspose.render.generate.effect_axes`) times the magnitude, else ``[value]``."""
+    from rspose.render.generate import effect_axes
+
+    mag = float(np.linalg.norm(value)) if isinstance(value, list) else float(value)
+    if CATALOGUE[name].n_params == 1:
+        return np.array([mag])
+    lever_dir, bore_axis, _ = effect_axes(seed, 1)
+    # declared = true + M u (lever arm); declared R = expm(M [a]) true R (boresight): theta = M u, M a.
+    return mag * (lever_dir if name == "lever_arm" else bore_axis)
+
+
+def _trial_run(ds_dir: Path, work: Path):
+    """Run (or reuse, the stages are cached) the pipeline on a trial's dataset; its RunData and map config."""
     from pipeline.run import run_pipeline
     from rspose.dataset import load_dataset
     from rspose.diagnosis.rundata import load_run
@@ -113,7 +138,23 @@ def diagnose_folder(ds_dir: Path, cfg: dict, work: Path) -> dict:
     dirs = run_pipeline(pcfg, ds_dir, build_root=work / "build", reports_root=work / "reports", until="evaluate")
     ds = load_dataset(ds_dir)
     loc = {**pcfg.get("localize", {}).get("localizer", {}), "min_matches": pcfg["localize"].get("min_matches", 20)}
-    return diagnose_run(load_run(ds, dirs, loc), cfg, map_cfg=pcfg["map"]["triangulation"]).report
+    return load_run(ds, dirs, loc), pcfg["map"]["triangulation"]
+
+
+def diagnose_folder(ds_dir: Path, cfg: dict, work: Path) -> dict:
+    """Run (or reuse) the pipeline on a trial's dataset and diagnose it."""
+    run, map_cfg = _trial_run(ds_dir, work)
+    return diagnose_run(run, cfg, map_cfg=map_cfg).report
+
+
+def oracle_folder(ds_dir: Path, cfg: dict, work: Path, name: str | None, value, seed: int) -> dict | None:
+    """The where oracle of a rendered trial (None for a control)."""
+    if not name:
+        return None
+    from rspose.diagnosis.oracle import where_oracle
+
+    run, map_cfg = _trial_run(ds_dir, work)
+    return where_oracle(run, name, true_theta(name, value, seed), cfg, map_cfg=map_cfg)
 
 
 def rendered_trial(preset: str, name: str | None, value, seed: int, cfg: dict, work: Path) -> dict:
@@ -126,7 +167,7 @@ def rendered_trial(preset: str, name: str | None, value, seed: int, cfg: dict, w
         v = value if not isinstance(value, list) else float(np.linalg.norm(value))
         cmd += ["--effect", f"{name}={v}"]
     subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
-    return diagnose_folder(ds_dir, cfg, work)
+    return diagnose_folder(ds_dir, cfg, work), oracle_folder(ds_dir, cfg, work, name, value, seed)
 
 
 def yaml_with_name(preset: str, name: str, work: Path) -> Path:
@@ -160,7 +201,7 @@ def _diag_cfg() -> dict:
     return cfg
 
 
-def score(report: dict, name: str | None, value) -> dict:
+def score(report: dict, name: str | None, value, oracle: dict | None = None) -> dict:
     truth = name or "none"
     row = {"truth": truth, "verdict": report["verdict"], "where": report["where"],
            "ambiguous": ";".join(report["ambiguous"]), "gap_before": report["gap"]["before"],
@@ -180,7 +221,20 @@ def score(report: dict, name: str | None, value) -> dict:
                    held_gain=e.get("held_gain"), held_z=e.get("held_z"), explained=e.get("explained"),
                    shrink=1 - e["gap_after"] / e["gap_before"] if e["gap_before"] else np.nan,
                    where_expected=EXPECTED_WHERE.get(name), where_ok=report["where"] == EXPECTED_WHERE.get(name))
+        # Against the oracle; unscored (None) when the effect shows in no stage or no oracle was run.
+        w_or = (oracle or {}).get("where")
+        row.update(where_oracle=w_or if oracle else None,
+                   where_oracle_ok=(report["where"] == w_or) if w_or else None)
     return row
+
+
+def _oracle_summary(eff: pd.DataFrame, suffix: str) -> dict:
+    """``where`` against the oracle, over the trials whose effect shows in some stage."""
+    if "where_oracle_ok" not in eff:
+        return {}
+    ok = eff.where_oracle_ok.dropna().astype(bool)
+    return {f"where_accuracy_oracle{suffix}": float(ok.mean()) if len(ok) else np.nan,
+            f"n_where_oracle{suffix}": int(len(ok))}
 
 
 def write_outputs(df: pd.DataFrame, out: Path) -> None:
@@ -224,6 +278,7 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
         # ... over the effect trials in which a gap was found (where != none).
         "where_accuracy_detected": float(eff[eff["where"] != "none"].where_ok.mean())
         if (eff["where"] != "none").any() else np.nan,
+        **_oracle_summary(eff, ""),
     }
     # The round drawn in [2 x floor, max] (--floors): the issue's validation range.
     r2 = eff[eff.at_2x_floor.fillna(False).astype(bool)] if "at_2x_floor" in eff else eff.iloc[:0]
@@ -234,6 +289,7 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
             "interval_coverage_2x_floor_round": float(r2.covered.mean()),
             "median_gap_shrink_2x_floor_round": float(r2.shrink.median()),
             "where_accuracy_2x_floor_round": float(r2.where_ok.mean()),
+            **_oracle_summary(r2, "_2x_floor_round"),
         })
     from scipy.stats import spearmanr
 
@@ -291,35 +347,60 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
     print(per.to_string())
 
 
-def save_trial(out: Path, name: str | None, value, seed: int, at_2x_floor: bool, rep: dict) -> None:
+def save_trial(out: Path, name: str | None, value, seed: int, at_2x_floor: bool, rep: dict,
+               oracle: dict | None = None) -> None:
     saved_dir = out / "reports"
     saved_dir.mkdir(parents=True, exist_ok=True)
     (saved_dir / f"trial-{seed:05d}-{name or 'control'}.json").write_text(
-        json.dumps({"truth": name, "value": value, "seed": seed, "at_2x_floor": at_2x_floor, "report": rep},
-                   default=_jsonable))
+        json.dumps({"truth": name, "value": value, "seed": seed, "at_2x_floor": at_2x_floor, "report": rep,
+                    "where_oracle": oracle}, default=_jsonable))
+
+
+def _saved_trials(pairs: list[str]) -> list[tuple[Path, dict, Path]]:
+    """(file, trial, work folder) of the saved trials of earlier runs given as OUT:WORK, where WORK may
+    list several folders separated by commas (the first holding the trial's dataset is used)."""
+    todo = []
+    for pair in pairs:
+        old_out, _, works = pair.partition(":")
+        if not works:
+            raise SystemExit(f"expected OUT:WORK, got {pair!r}")
+        for f in sorted(Path(old_out, "reports").glob("*.json")):
+            t = json.loads(f.read_text())
+            tag = trial_tag(t["seed"], t["truth"])
+            work = next((Path(w) for w in works.split(",") if (Path(w) / tag / "dataset.yaml").exists()), None)
+            if work is None:
+                raise SystemExit(f"dataset {tag} of saved trial {f.name} not found in {works}")
+            todo.append((f, t, work))
+    return todo
+
+
+def add_oracles(pairs: list[str], cfg: dict) -> int:
+    """Compute the where oracle of saved trials that lack it, in their saved files."""
+    from tqdm import tqdm
+
+    todo = [(f, t, w) for f, t, w in _saved_trials(pairs) if t["truth"] and t.get("where_oracle") is None]
+    for f, t, work in tqdm(todo, desc="where oracles"):
+        ds_dir = work / trial_tag(t["seed"], t["truth"])
+        t["where_oracle"] = oracle_folder(ds_dir, cfg, work, t["truth"], t["value"], t["seed"])
+        tmp = f.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(t, default=_jsonable))
+        tmp.replace(f)
+    print(f"[validate-diagnosis] where oracle added to {len(todo)} saved trials")
+    return 0
 
 
 def rediagnose(pairs: list[str], cfg: dict, out: Path) -> int:
     """Diagnose the saved trials of earlier runs again (same datasets, cached pipeline outputs)."""
     from tqdm import tqdm
 
-    todo = []
-    for pair in pairs:
-        old_out, _, work = pair.partition(":")
-        if not work:
-            raise SystemExit(f"--rediagnose wants OUT:WORK, got {pair!r}")
-        for f in sorted(Path(old_out, "reports").glob("*.json")):
-            t = json.loads(f.read_text())
-            todo.append((t, Path(work)))
     rows = []
-    for t, work in tqdm(todo, desc="re-diagnosed trials"):
+    for _, t, work in tqdm(_saved_trials(pairs), desc="re-diagnosed trials"):
         ds_dir = work / trial_tag(t["seed"], t["truth"])
-        if not (ds_dir / "dataset.yaml").exists():
-            raise SystemExit(f"dataset of saved trial {t['seed']} not found: {ds_dir}")
         rep = diagnose_folder(ds_dir, cfg, work)
         at2 = bool(t.get("at_2x_floor", False))
-        save_trial(out, t["truth"], t["value"], t["seed"], at2, rep)
-        rows.append({**score(rep, t["truth"], t["value"]), "seed": t["seed"], "at_2x_floor": at2})
+        oracle = t.get("where_oracle")
+        save_trial(out, t["truth"], t["value"], t["seed"], at2, rep, oracle)
+        rows.append({**score(rep, t["truth"], t["value"], oracle), "seed": t["seed"], "at_2x_floor": at2})
     write_outputs(pd.DataFrame(rows), out)
     print(f"[validate-diagnosis] re-diagnosed {len(rows)} saved trials -> {out}")
     return 0
@@ -348,6 +429,9 @@ def main(argv=None) -> int:
                     help="do not render: run the current diagnosis again on the saved trials of an earlier run "
                          "(its --out OUT and --work WORK, whose datasets and cached pipeline outputs are reused) "
                          "and save the new reports to --out")
+    ap.add_argument("--oracle", nargs="+", default=None, metavar="OUT:WORK",
+                    help="do not run: add the where oracle to the saved trials of an earlier run that lack it "
+                         "(in OUT/reports, using the datasets and cached pipeline outputs in WORK)")
     args = ap.parse_args(argv)
     effects = args.effects or list(CATALOGUE)
     trials = args.trials
@@ -355,19 +439,23 @@ def main(argv=None) -> int:
         effects, trials = args.effects or ["lens_distortion", "focal_error"], 1
     cfg = _diag_cfg()
     if args.rescore:
-        saved = [json.loads(f.read_text()) for d in args.rescore for f in sorted(Path(d, "reports").glob("*.json"))]
+        saved = [{"set": Path(d).name, **json.loads(f.read_text())}
+                 for d in args.rescore for f in sorted(Path(d, "reports").glob("*.json"))]
         if not saved:
             ap.error(f"no saved trial reports in {args.rescore}")
         rows = []
         for t in saved:
             rep = decide(t["report"], cfg)
-            rows.append({**score(rep, t["truth"], t["value"]), "seed": t["seed"],
+            rows.append({**score(rep, t["truth"], t["value"], t.get("where_oracle")), "seed": t["seed"],
+                         "set": t["set"],
                          "at_2x_floor": bool(t.get("at_2x_floor", False))})
         write_outputs(pd.DataFrame(rows), Path(args.out))
         print(f"[validate-diagnosis] re-decided {len(rows)} saved trials -> {args.out}")
         return 0
     if args.rediagnose:
         return rediagnose(args.rediagnose, cfg, Path(args.out))
+    if args.oracle:
+        return add_oracles(args.oracle, cfg)
     floors = None
     if args.floors:
         fl = pd.read_csv(args.floors)
@@ -395,12 +483,13 @@ def main(argv=None) -> int:
     rows = []
     t0 = time.perf_counter()
 
-    def finish(name, value, seed, rep):
-        row = score(rep, name, value)
+    def finish(name, value, seed, result):
+        rep, oracle = result
+        row = score(rep, name, value, oracle)
         row["seed"] = seed
         row["at_2x_floor"] = bool(floors) and name is not None  # drawn in the [2 x floor, max] round
         rows.append(row)
-        save_trial(Path(args.out), name, value, seed, row["at_2x_floor"], rep)
+        save_trial(Path(args.out), name, value, seed, row["at_2x_floor"], rep, oracle)
 
     if args.jobs > 1 and args.mode == "rendered":
         from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -413,9 +502,9 @@ def main(argv=None) -> int:
         rows.sort(key=lambda r: r["seed"])
     else:
         for name, value, seed in tqdm(trials_todo, desc="validation trials"):
-            rep = synthetic_trial(base, name, value, seed, cfg) if args.mode == "synthetic" else \
+            result = synthetic_trial(base, name, value, seed, cfg) if args.mode == "synthetic" else \
                 rendered_trial(args.preset, name, value, seed, cfg, work)
-            finish(name, value, seed, rep)
+            finish(name, value, seed, result)
     df = pd.DataFrame(rows)
     write_outputs(df, Path(args.out))
     print(f"[validate-diagnosis] {len(df)} trials in {time.perf_counter() - t0:.0f} s ({args.mode}) -> {args.out}")

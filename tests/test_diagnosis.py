@@ -172,3 +172,82 @@ def test_twin_keypoint_noise_is_heavy_tailed_with_the_requested_rms():
     assert med_t < 0.9 * med_g
     with pytest.raises(ValueError):
         keypoint_noise(rng, 10, 0.23, dof=2.0)
+
+
+def test_systematic_term_widens_the_fitted_intervals_by_kind():
+    """A relative systematic sd c |m| is added in quadrature to each side of a geometric or per-frame
+    interval; noise intervals stay; re-applying changes nothing; significance follows the new interval."""
+    from rspose.diagnosis.fit import Z90
+    from rspose.diagnosis.systematic import add_systematic
+
+    def eff(name, kind, m, lo, hi):
+        return {"name": name, "kind": kind, "magnitude": m, "interval": [lo, hi], "significant": True,
+                "identifiable": True}
+
+    es = [eff("focal_error", "geometric", 0.02, 0.019, 0.0205), eff("acceleration", "per_frame", 2.0, 1.9, 2.1),
+          eff("image_noise", "noise", 5.0, 4.0, 6.0), eff("readout_time_error", "geometric", 0.01, 0.002, 0.018)]
+    add_systematic(es, {"geometric": 0.03, "per_frame": 0.04})
+    w = Z90 * 0.03 * 0.02
+    assert es[0]["interval"] == pytest.approx([0.02 - np.hypot(0.001, w), 0.02 + np.hypot(0.0005, w)], rel=1e-12)
+    assert es[0]["interval_stat"] == [0.019, 0.0205]
+    w = Z90 * 0.04 * 2.0
+    assert es[1]["interval"] == pytest.approx([2.0 - np.hypot(0.1, w), 2.0 + np.hypot(0.1, w)], rel=1e-12)
+    assert es[2]["interval"] == [4.0, 6.0]
+    assert es[3]["significant"]
+    again = json.loads(json.dumps(es))
+    assert add_systematic(again, {"geometric": 0.03, "per_frame": 0.04}) == es
+    # A large systematic takes the readout interval across zero: no longer significant.
+    add_systematic(es, {"geometric": 0.6})
+    assert es[3]["interval"][0] < 0 and not es[3]["significant"]
+    assert es[0]["significant"]
+    add_systematic(es, {})
+    assert es[0]["interval"] == [0.019, 0.0205] and es[3]["significant"]
+
+
+def test_where_oracle_names_the_first_stage_a_known_effect_reaches(base):
+    """The oracle runs the twin with the true effect and the nominal twin with the same random
+    numbers: with a zero effect the two runs are identical (no stage, z = 0 everywhere); a 30 ms
+    INS time offset shows at the ground truth at least, and the oracle's stage is the first one whose
+    z reaches the threshold."""
+    from rspose.diagnosis.oracle import where_oracle
+    from rspose.diagnosis.stats import STAGES
+
+    zero = where_oracle(base, "ins_time_offset", [0.0], CFG)
+    assert zero["where"] is None and max(zero["z_worse"].values()) == 0.0
+    hit = where_oracle(base, "ins_time_offset", [0.03], CFG)
+    order = [s for s, _ in STAGES]
+    assert hit["z_worse"]["ground_truth"] >= 3.0
+    assert hit["where"] == next(s for s in order if hit["z_worse"][s] >= 3.0)
+
+
+def test_ins_noise_bootstrap_undoes_the_map_absorbing_the_gps_ins_error(base):
+    """The map is triangulated with the same noisy GPS/INS poses, so the localised centres follow part
+    of the error and the raw scatter fit is low; the bootstrap (each replicate with its own error
+    realisation) measures that attenuation and removes it. The estimator is noisy (six fit frames
+    over 5.5 s against a 2 s correlation), so the test is over six seeded realisations: the corrected
+    fits are closer to sigma on average and their intervals cover it."""
+    from rspose.diagnosis.bias import bootstrap_ins_noise
+    from rspose.diagnosis.fit import centre_errors, fit_ins_noise
+
+    eff = CATALOGUE["ins_noise"]
+    ds = base.dataset
+    clean = synthesize_run(base, ins_world(ds, NOISE), seed=4)
+    frames = clean.query_ids[0::2]
+    e0 = centre_errors(clean, frames)
+    scatter = float(np.sqrt(np.mean(np.sum(e0**2, axis=1)) / 3.0))
+    raw_err, fixed_err, covered, atts = [], [], 0, []
+    for sigma in (0.05, 0.1):
+        for k in range(3):
+            world = eff.apply(ins_world(ds, NOISE), np.array([sigma]), ds, np.random.default_rng(11 + k))
+            run = synthesize_run(base, world, seed=4)
+            raw = fit_ins_noise(run, frames, scatter)
+            fixed = bootstrap_ins_noise(raw, run, eff, ins_world(ds, NOISE), frames, scatter, replicates=4)
+            raw_err.append(abs(raw.magnitude - sigma))
+            fixed_err.append(abs(fixed.magnitude - sigma))
+            covered += fixed.interval[0] <= sigma <= fixed.interval[1]
+            atts.append(fixed.attenuation)
+    assert np.mean(fixed_err) < 0.9 * np.mean(raw_err), (raw_err, fixed_err)
+    assert covered >= 5, covered
+    assert min(atts) < 0.8 and max(atts) <= 1.25
+    # Too few replicates to measure a spread: left alone.
+    assert bootstrap_ins_noise(raw, run, eff, ins_world(ds, NOISE), frames, scatter, replicates=1) is raw

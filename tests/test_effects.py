@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from rspose.dataset import load_dataset
-from rspose.geometry import quat_to_rotmat, rotation_angle, so3_log
+from rspose.geometry import quat_to_rotmat, rotation_angle, so3_exp, so3_log
 from rspose.render.effects import CATALOGUE, EffectError, parse_effects
 from rspose.render.generate import generate, load_preset, load_truth
 
@@ -201,6 +201,28 @@ def test_lever_arm_and_boresight(root):
     for d, name in ((d1, "lever_arm"), (d2, "boresight")):
         assert np.abs(images(d) - images(base)).mean() > 0.2
         assert_no_leak(d, base, name)
+    # The validation rebuilds the true effect vectors from the seed alone (its where oracle needs
+    # them): the diagnosis's parametrisation, declared t = true t + theta and declared R = expm(theta) true R.
+    vd = _validate_module()
+    seed = micro_preset().seed
+    d_lever = vd.true_theta("lever_arm", 0.25, seed)
+    np.testing.assert_allclose(np.subtract(t1["meta"]["cam_from_ins_declared"]["t"],
+                                           t1["meta"]["cam_from_ins_true"]["t"]), d_lever, atol=1e-12)
+    a = vd.true_theta("boresight", 0.02, seed)
+    R_decl = quat_to_rotmat(np.array(decl["q_wxyz"]))
+    R_true = quat_to_rotmat(np.array(true["q_wxyz"]))
+    np.testing.assert_allclose(so3_exp(a) @ R_true, R_decl, atol=1e-12)
+    assert vd.true_theta("focal_error", -0.02, seed).tolist() == [-0.02]
+
+
+def _validate_module():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "validate_diagnosis.py"
+    spec = importlib.util.spec_from_file_location("validate_diagnosis", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def test_rs_direction(root):

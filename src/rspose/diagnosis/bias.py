@@ -25,6 +25,17 @@ their effect on the attenuation is not modelled), so the correction is trusted t
 within its own size. Vector effects (lever arm, boresight) are left as
 fitted: the norm of a noisy 3-vector is biased *up* by the noise, which two
 replicates cannot separate from the attenuation.
+
+GPS/INS noise (:func:`bootstrap_ins_noise`) is attenuated far more: the map is
+triangulated with the same noisy poses, and the Gauss-Markov error (2 s
+correlation) is nearly the same for a query and the map frames around it, so
+the localisation follows most of it and the centre scatter about the GPS/INS
+shows 35-60 % of sigma on the rendered trials. The same bootstrap measures
+it, with two changes: every replicate draws its own error realisation (the
+estimator's response varies from one realisation to the next as much as the
+attenuation itself), and the interval combines the statistical and the
+replicates' standard deviations only (the attenuation is the map's, which the
+twin reproduces, not a noise-model mismatch).
 """
 
 from __future__ import annotations
@@ -34,11 +45,12 @@ from dataclasses import replace
 import numpy as np
 
 from .effects import EffectModel
-from .fit import Z90, ConsistencyProblem, Fit, fit_geometric
+from .fit import Z90, ConsistencyProblem, Fit, fit_geometric, fit_ins_noise
 from .rundata import RunData
 from .twin import World, synthesize_run
 
 MAX_CORRECTION = 0.25   # an attenuation outside [1 - this, 1 + this] is a model mismatch: keep the fit
+INS_NOISE_ATTENUATION = (0.15, 1.25)   # the range of plausible ins_noise attenuations (else keep the fit)
 
 
 def bootstrap_correct(fit: Fit, run: RunData, effect: EffectModel, base: World, fit_frames: list[int],
@@ -66,4 +78,32 @@ def bootstrap_correct(fit: Fit, run: RunData, effect: EffectModel, base: World, 
     return replace(fit, theta=np.array([corrected]), magnitude=float(corrected),
                    interval=(corrected - Z90 * sd, corrected + Z90 * sd),
                    note=(fit.note + "; " if fit.note else "") + note + f": attenuation {r:.4f}, corrected",
+                   attenuation=r)
+
+
+def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World, fit_frames: list[int],
+                        twin_scatter_m: float, map_cfg: dict | None = None, replicates: int = 4,
+                        seed: int = 0) -> Fit:
+    """The ``ins_noise`` fit with its attenuation removed (see the module docstring)."""
+    if effect.name != "ins_noise" or fit.magnitude <= 0 or replicates < 2:
+        return fit
+    ds = run.dataset
+    refits = []
+    for b in range(replicates):
+        world = effect.apply(base, fit.theta, ds, np.random.default_rng(seed + 7 + 31 * b))
+        syn = synthesize_run(run, world, seed=int(seed) + 6000 + 97 * b, map_cfg=map_cfg)
+        refits.append(fit_ins_noise(syn, fit_frames, twin_scatter_m).magnitude)
+    refits = np.asarray(refits, float)
+    r = float(np.mean(refits) / fit.magnitude)
+    note = f"bootstrap refits {np.round(refits, 5).tolist()} at {fit.magnitude:.5g}"
+    lo_r, hi_r = INS_NOISE_ATTENUATION
+    if not np.isfinite(r) or not lo_r <= r <= hi_r:
+        return replace(fit, note=(fit.note + "; " if fit.note else "") + note + ": attenuation out of range, kept")
+    corrected = fit.magnitude / r
+    sd_stat = (fit.interval[1] - fit.interval[0]) / (2 * Z90) / r
+    sd_rep = float(np.std(refits, ddof=1)) / r
+    sd = float(np.hypot(sd_stat, sd_rep))
+    return replace(fit, theta=np.array([corrected]), magnitude=float(corrected),
+                   interval=(max(0.0, corrected - Z90 * sd), corrected + Z90 * sd),
+                   note=(fit.note + "; " if fit.note else "") + note + f": attenuation {r:.3f}, corrected",
                    attenuation=r)

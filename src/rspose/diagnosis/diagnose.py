@@ -15,7 +15,8 @@
    and the gap of the ground-truth errors is measured on the held-out half
    before and after. A scalar geometric fit the held-out half confirms is first
    freed of its attenuation by a parametric bootstrap (:mod:`.bias`), which also
-   widens its interval by the size of the correction. The verdict (:func:`decide`): ``none`` when neither gap
+   widens its interval by the size of the correction; a significant ``ins_noise``
+   fit is freed of its (much larger) attenuation the same way. The verdict (:func:`decide`): ``none`` when neither gap
    component (errors, consistency) is real; else the candidate (identifiable,
    non-zero, above its reporting floor, and for a geometric fit confirmed on the
    held-out half) explaining most, if it explains at least ``min_explained``;
@@ -37,10 +38,11 @@ from typing import Any
 import numpy as np
 
 from . import gap as G
-from .bias import bootstrap_correct
+from .bias import bootstrap_correct, bootstrap_ins_noise
 from .effects import CATALOGUE
 from .fit import correlation, fit_all
 from .rundata import RunData
+from .systematic import add_systematic
 from .stats import GAP_QUANTITIES, STAGES, frame_table_real, frame_table_twin, samples
 from .twin import ins_world, merge_profiles, nominal_world, residual_profile, run_twin
 
@@ -61,6 +63,8 @@ DEFAULTS: dict[str, Any] = {
     "min_magnitude": {},
     "bootstrap_replicates": 2,
     "bootstrap_noise_dof": float("inf"),
+    "ins_noise_bootstrap_replicates": 4,
+    "systematic_rel": {"geometric": 0.03, "per_frame": 0.04},
     "seed": 0,
 }
 
@@ -120,23 +124,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     twin_s = [samples(tt, t.map_error_px) for tt, t in zip(twin_tables, twins)]
 
     # 2. Where.
-    stages = []
-    for stage, quantities in STAGES:
-        entry = {"stage": stage, "real": {}, "twin": {}, "gap": {}}
-        zmax = 0.0
-        for qn in quantities:
-            a = real_s[qn]
-            fl = G.floor(qn, [t[qn] for t in twin_s])
-            d = G.distance(qn, a, twin_s[0][qn])
-            z = d / fl if np.isfinite(d) else np.nan
-            entry["real"][qn] = _summary(a)
-            entry["twin"][qn] = _summary(np.concatenate([t[qn] for t in twin_s]))
-            entry["gap"][qn] = {"distance": d, "floor": fl, "z": z,
-                                "shift": G.signed_shift(qn, a, twin_s[0][qn])}
-            if np.isfinite(z):
-                zmax = max(zmax, z)
-        entry["z_max"] = zmax
-        stages.append(entry)
+    stages = stage_gaps(real_s, twin_s)
 
     # Hybrid: twin with a perfect map (queries localised against the scene itself).
     say("hybrid run (perfect map)")
@@ -154,7 +142,8 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     gap_before = G.rms([G.distance(qn, held_real[qn], held_twin[0][qn]) for qn in gap_quantities])
     gap_floor = G.rms([G.floor(qn, [t[qn] for t in held_twin]) for qn in gap_quantities])
     say("fitting effects")
-    fits = fit_all(run, fit_frames, c, _twin_stats_for_fits(run, twins[0].frames, fit_frames), held_frames)
+    twin_stats = _twin_stats_for_fits(run, twins[0].frames, fit_frames)
+    fits = fit_all(run, fit_frames, c, twin_stats, held_frames)
     # Bias correction of the scalar geometric fits the held-out half confirms (the candidates).
     for name, fit in fits.items():
         if _confirmed(fit, c) and fit.significant() and not fit.at_bound:
@@ -163,6 +152,13 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
             fits[name] = bootstrap_correct(fit, run, CATALOGUE[name], base, fit_frames, c["loss_scale_px"],
                                            map_cfg=map_cfg,
                                            replicates=int(c["bootstrap_replicates"]), seed=int(c["seed"]))
+        elif name == "ins_noise" and fit.significant() and int(c["ins_noise_bootstrap_replicates"]) >= 2:
+            say("bootstrap attenuation of ins_noise")
+            base = ins_world(ds, c["nominal_noise_px"], c["bootstrap_noise_dof"])
+            fits[name] = bootstrap_ins_noise(fit, run, CATALOGUE[name], base, fit_frames,
+                                             twin_stats["centre_scatter_m"], map_cfg=map_cfg,
+                                             replicates=int(c["ins_noise_bootstrap_replicates"]),
+                                             seed=int(c["seed"]))
     effects = []
     effect_tables = {}
     for name, fit in fits.items():
@@ -209,13 +205,44 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
                      real_residual_profile(run), twins[0].residuals)
 
 
+def stage_gaps(real_s: dict, twin_s: list[dict]) -> list[dict]:
+    """Per stage of :data:`.stats.STAGES`: real and twin summaries and, per quantity, the distance
+    ``D`` of the real samples from the first twin run's, the floor (largest distance between twin
+    runs), ``z = D / floor`` and the signed shift (positive: real worse); ``z_max`` over quantities."""
+    stages = []
+    for stage, quantities in STAGES:
+        entry = {"stage": stage, "real": {}, "twin": {}, "gap": {}}
+        zmax = 0.0
+        for qn in quantities:
+            a = real_s[qn]
+            fl = G.floor(qn, [t[qn] for t in twin_s])
+            d = G.distance(qn, a, twin_s[0][qn])
+            z = d / fl if np.isfinite(d) else np.nan
+            entry["real"][qn] = _summary(a)
+            entry["twin"][qn] = _summary(np.concatenate([t[qn] for t in twin_s]))
+            entry["gap"][qn] = {"distance": d, "floor": fl, "z": z,
+                                "shift": G.signed_shift(qn, a, twin_s[0][qn])}
+            if np.isfinite(z):
+                zmax = max(zmax, z)
+        entry["z_max"] = zmax
+        stages.append(entry)
+    return stages
+
+
+def first_gap_stage(stages: list[dict], z_threshold: float) -> str | None:
+    """The first stage, in pipeline order, with ``z_worse >= z_threshold`` (None if there is none)."""
+    return next((s["stage"] for s in stages if z_worse(s) >= z_threshold), None)
+
+
 def decide(report: dict, cfg: dict | None = None) -> dict:
     """The verdict from a report's measurements (effects, stages, gap), in place; also returned.
 
     A pure function of the report so that a validation can re-decide saved reports with other
     thresholds. Two components of the held-out gap: *errors* (RMS distance of the error
     distributions in decades) is real when it is >= ``gap_factor`` x its noise floor and some stage
-    shows a gap (``z_threshold``); *consistency* is real when some geometric or discrete fit,
+    shows a gap (``z_threshold``). The intervals first get their systematic term
+    (:func:`.systematic.add_systematic`, ``systematic_rel``), which also re-derives ``significant``
+    and ``identifiable``; *consistency* is real when some geometric or discrete fit,
     tested on the held-out frames, reduces their robust cost by >= ``min_consistency_gain`` with a
     frame-level t >= ``z_consistency`` (the fit is *confirmed*). Each effect's ``explained`` is the
     mean, over the real components, of its share of that component: ``1 - gap_after / gap_before``
@@ -225,8 +252,9 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     """
     c = {**DEFAULTS, **(cfg or {})}
     effects, stages, gap = report["effects"], report["stages"], report["gap"]
+    add_systematic(effects, c["systematic_rel"])
     for s in stages:
-        s["z_worse"] = _z_worse(s)
+        s["z_worse"] = z_worse(s)
     error_gap = bool(gap["before"] >= c["gap_factor"] * gap["floor"]) and any(
         s["z_worse"] >= c["z_threshold"] for s in stages)
     confirmed = {e["name"] for e in effects if e["kind"] in ("geometric", "discrete") and e["held_z"] is not None
@@ -262,14 +290,14 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
                 ambiguous.append(e["name"])
         if ambiguous:
             ambiguous = [best["name"]] + ambiguous
-    where = next((s["stage"] for s in stages if s["z_worse"] >= c["z_threshold"]), None)
+    where = first_gap_stage(stages, c["z_threshold"])
     report.update(verdict=verdict, ambiguous=ambiguous, ambiguity_correlations=correlations,
                   where=(where or max(stages, key=lambda st: st["z_worse"])["stage"]) if any_gap else "none")
     gap.update(errors_real=error_gap, consistency_real=consistency_gap)
     return report
 
 
-def _z_worse(stage: dict) -> float:
+def z_worse(stage: dict) -> float:
     """A stage's largest z over the quantities in which the real run is *worse* than the twin
     (positive shift): an unmodelled effect degrades a stage; a real run better than the twin is a
     twin miscalibration (for example real keypoint errors correlated across views shrink the map's

@@ -143,6 +143,17 @@ def load_preset(name_or_path: str | Path) -> Preset:
 
 
 # ------------------------------------------------------------------ the world
+def effect_axes(seed: int, n_frames: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The seeded unit vectors of the effects: lever-arm direction (3,), boresight axis (3,) and one
+    shake axis per frame (n_frames, 3). A function of the seed alone, so that a validation can
+    rebuild the true effect vector of a rendering without rendering it."""
+    erng = _rng(seed, STREAM["effects"])
+    lever_dir = _unit(erng.normal(size=3))
+    bore_axis = _unit(erng.normal(size=3))
+    shake_axes = np.array([_unit(v) for v in erng.normal(size=(n_frames, 3))])
+    return lever_dir, bore_axis, shake_axes
+
+
 def _bump_window(tau: np.ndarray, half: float) -> np.ndarray:
     """1 on |tau| <= half, cosine taper to 0 over EFFECT_TAPER_S, C1-smooth."""
     a = np.abs(tau)
@@ -191,10 +202,7 @@ class World:
         # rig: declared = nominal; true = nominal corrected by the (unknown) errors
         r = P.rig
         self.cam_from_ins_declared = cam_from_ins(r.yaw_deg, r.pitch_deg, r.roll_deg, r.position_in_ins)
-        erng = _rng(seed, STREAM["effects"])
-        lever_dir = _unit(erng.normal(size=3))
-        bore_axis = _unit(erng.normal(size=3))
-        self.shake_axes = np.array([_unit(v) for v in erng.normal(size=(n, 3))])
+        lever_dir, bore_axis, self.shake_axes = effect_axes(seed, n)
         self.lever_dir, self.bore_axis = lever_dir, bore_axis
         R, t = self.cam_from_ins_declared
         # declared t = true t + M u ; declared R = exp(M [a]) true R

@@ -1,0 +1,50 @@
+"""A systematic term in the 90 % intervals of the fitted magnitudes.
+
+The statistical interval of a fit (sandwich covariance, frame bootstrap,
+parametric-bootstrap correction) assumes the twin's forward model is exact.
+On rendered trials with a known truth it is not quite: consistency fits come
+out 2-5 % low beyond the bootstrap's correction (the map they re-triangulate
+is the real map, built under the wrong hypothesis), and the per-frame motion
+fits read off the GPS/INS are 4-6 % low (the rate in excess of the +-window
+rate depends on the shake's time profile, which the data do not give). Each
+interval therefore gets a relative systematic standard deviation
+``c_kind |m|`` added in quadrature to each side:
+
+    lo' = m - sqrt((m - lo)^2 + (z90 c m)^2),   hi' = m + sqrt((hi - m)^2 + (z90 c m)^2).
+
+``c_kind`` (``systematic_rel`` in configs/diagnosis.yaml, per effect kind)
+was calibrated on a calibration set of validation trials and tested on
+others (README, "Interval coverage"). Noise and discrete effects get none.
+The statistical interval is kept as ``interval_stat``; the function is
+idempotent, so saved reports can be re-decided with another ``c``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .effects import CATALOGUE
+from .fit import Z90
+
+
+def add_systematic(effects: list[dict], systematic_rel: dict[str, float]) -> list[dict]:
+    """In place (also returned): each effect's ``interval`` widened by its kind's systematic, and its
+    ``significant`` / ``identifiable`` flags re-derived from the widened interval."""
+    for e in effects:
+        if "interval_stat" not in e:
+            e["interval_stat"] = list(e["interval"])
+            e["significant_stat"] = e.get("significant", True)
+            e["identifiable_stat"] = e.get("identifiable", True)
+        c = float(systematic_rel.get(e.get("kind", ""), 0.0))
+        m = float(e["magnitude"])
+        lo, hi = (float(x) for x in e["interval_stat"])
+        if c > 0 and np.isfinite(lo) and np.isfinite(hi):
+            w = Z90 * c * abs(m)
+            lo, hi = m - float(np.hypot(m - lo, w)), m + float(np.hypot(hi - m, w))
+            if CATALOGUE[e["name"]].n_params > 1 or e["name"] in ("ins_noise", "image_noise", "motion_blur"):
+                lo = max(lo, 0.0)  # a norm or a standard deviation
+        e["interval"] = [lo, hi]
+        e["significant"] = bool(e["significant_stat"] and ((lo > 0 and hi > 0) or (lo < 0 and hi < 0)))
+        e["identifiable"] = bool(e["identifiable_stat"] and np.isfinite(lo) and np.isfinite(hi)
+                                 and (hi - lo) <= 2.0 * CATALOGUE[e["name"]].realistic_range[1])
+    return effects
