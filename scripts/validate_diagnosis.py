@@ -53,7 +53,10 @@ from rspose.diagnosis.effects import CATALOGUE  # noqa: E402
 
 # Validation magnitudes (renderer units) per effect: realistic ranges.
 RANGES = {name: eff.realistic_range for name, eff in CATALOGUE.items()}
-# The stage where each effect's gap first appears, from the physics of the pipeline:
+# The pre-registered hypothesis (written before any rendered trial ran, kept as written): the stage
+# where each effect's gap first appears, from the physics of the pipeline. Two parts proved wrong
+# (an INS time offset shows first at the map, a readout error at the ground truth) and the stage can
+# depend on the magnitude, so ``where`` is primarily scored against the where oracle (module docstring).
 # * noise in the observations or the GPS/INS poses (image_noise, motion_blur, ins_noise) raises
 #   the map's triangulation residuals: "map";
 # * motion the constant-velocity model lacks (angular_velocity, acceleration) leaves the map intact
@@ -228,6 +231,11 @@ def score(report: dict, name: str | None, value, oracle: dict | None = None) -> 
     return row
 
 
+def _median_where(df: pd.DataFrame, col: str, flag: str) -> float:
+    sel = df[df[flag].fillna(False).astype(bool)] if flag in df else df.iloc[:0]
+    return float(sel[col].median()) if len(sel) else np.nan
+
+
 def _oracle_summary(eff: pd.DataFrame, suffix: str) -> dict:
     """``where`` against the oracle, over the trials whose effect shows in some stage."""
     if "where_oracle_ok" not in eff:
@@ -274,6 +282,9 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
         "within_25pct": float((eff.rel_error <= 0.25).mean()) if len(eff) else np.nan,
         "interval_coverage": float(eff.covered.mean()) if len(eff) else np.nan,
         "median_gap_shrink": float(eff.shrink.median()) if len(eff) else np.nan,
+        # ... over the trials whose held-out error gap is real (>= gap_factor x its floor): a gap
+        # inside its noise floor cannot shrink below that floor.
+        "median_gap_shrink_error_gap_real": _median_where(eff, "shrink", "errors_real"),
         "where_accuracy": float(eff.where_ok.mean()) if len(eff) else np.nan,
         # ... over the effect trials in which a gap was found (where != none).
         "where_accuracy_detected": float(eff[eff["where"] != "none"].where_ok.mean())
@@ -288,6 +299,7 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
             "within_25pct_2x_floor_round": float((r2.rel_error <= 0.25).mean()),
             "interval_coverage_2x_floor_round": float(r2.covered.mean()),
             "median_gap_shrink_2x_floor_round": float(r2.shrink.median()),
+            "median_gap_shrink_error_gap_real_2x_floor_round": _median_where(r2, "shrink", "errors_real"),
             "where_accuracy_2x_floor_round": float(r2.where_ok.mean()),
             **_oracle_summary(r2, "_2x_floor_round"),
         })

@@ -248,7 +248,9 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     mean, over the real components, of its share of that component: ``1 - gap_after / gap_before``
     for the errors, its held-out gain over the best gain for the consistency. Candidates are the
     effects the data pin down (identifiable), find non-zero (significant) and at or above their
-    reporting floor ``min_magnitude``; a geometric or discrete fit must also be confirmed.
+    reporting floor ``min_magnitude`` (compared with the raw fit, before any bias correction: the
+    floors are on the statistic clean runs were calibrated on); a geometric or discrete fit must
+    also be confirmed.
     """
     c = {**DEFAULTS, **(cfg or {})}
     effects, stages, gap = report["effects"], report["stages"], report["gap"]
@@ -266,7 +268,10 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
         e["explained_consistency"] = (max(e["held_gain"] or 0.0, 0.0) / best_gain) if best_gain > 0 else 0.0
         parts = ([e["explained_errors"]] if error_gap else []) + ([e["explained_consistency"]] if consistency_gap else [])
         e["explained"] = float(np.mean(parts)) if parts else e["explained_errors"]
-        e["above_floor"] = bool(abs(e["magnitude"]) >= float(c["min_magnitude"].get(e["name"], 0.0)))
+        # The reporting floors were calibrated on the raw fits of clean runs: compare the raw fit
+        # (before the bootstrap's bias correction), not the corrected magnitude.
+        raw = abs(e["magnitude"]) * float(e.get("attenuation") or 1.0)
+        e["above_floor"] = bool(raw >= float(c["min_magnitude"].get(e["name"], 0.0)))
         e["confirmed"] = e["name"] in confirmed
     effects.sort(key=lambda e: -e["explained"])
     any_gap = error_gap or consistency_gap
