@@ -150,13 +150,14 @@ def diagnose_folder(ds_dir: Path, cfg: dict, work: Path) -> dict:
     return diagnose_run(run, cfg, map_cfg=map_cfg).report
 
 
-def oracle_folder(ds_dir: Path, cfg: dict, work: Path, name: str | None, value, seed: int) -> dict | None:
-    """The where oracle of a rendered trial (None for a control)."""
+def oracle_folder(ds_dir: Path, cfg: dict, work: Path, name: str | None, value, seed: int,
+                  loaded=None) -> dict | None:
+    """The where oracle of a rendered trial (None for a control); ``loaded`` reuses a ``_trial_run``."""
     if not name:
         return None
     from rspose.diagnosis.oracle import where_oracle
 
-    run, map_cfg = _trial_run(ds_dir, work)
+    run, map_cfg = loaded or _trial_run(ds_dir, work)
     return where_oracle(run, name, true_theta(name, value, seed), cfg, map_cfg=map_cfg)
 
 
@@ -170,7 +171,9 @@ def rendered_trial(preset: str, name: str | None, value, seed: int, cfg: dict, w
         v = value if not isinstance(value, list) else float(np.linalg.norm(value))
         cmd += ["--effect", f"{name}={v}"]
     subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
-    return diagnose_folder(ds_dir, cfg, work), oracle_folder(ds_dir, cfg, work, name, value, seed)
+    loaded = _trial_run(ds_dir, work)
+    report = diagnose_run(loaded[0], cfg, map_cfg=loaded[1]).report
+    return report, oracle_folder(ds_dir, cfg, work, name, value, seed, loaded)
 
 
 def yaml_with_name(preset: str, name: str, work: Path) -> Path:

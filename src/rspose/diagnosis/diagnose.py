@@ -16,7 +16,8 @@
    before and after. A scalar geometric fit the held-out half confirms is first
    freed of its attenuation by a parametric bootstrap (:mod:`.bias`), which also
    widens its interval by the size of the correction; a significant ``ins_noise``
-   fit is freed of its (much larger) attenuation the same way. The verdict (:func:`decide`): ``none`` when neither gap
+   fit is freed of its (much larger) attenuation the same way. Every interval
+   gets a relative systematic term (:mod:`.systematic`). The verdict (:func:`decide`): ``none`` when neither gap
    component (errors, consistency) is real; else the candidate (identifiable,
    non-zero, above its reporting floor, and for a geometric fit confirmed on the
    held-out half) explaining most, if it explains at least ``min_explained``;
@@ -240,9 +241,7 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     A pure function of the report so that a validation can re-decide saved reports with other
     thresholds. Two components of the held-out gap: *errors* (RMS distance of the error
     distributions in decades) is real when it is >= ``gap_factor`` x its noise floor and some stage
-    shows a gap (``z_threshold``). The intervals first get their systematic term
-    (:func:`.systematic.add_systematic`, ``systematic_rel``), which also re-derives ``significant``
-    and ``identifiable``; *consistency* is real when some geometric or discrete fit,
+    shows a gap (``z_threshold``); *consistency* is real when some geometric or discrete fit,
     tested on the held-out frames, reduces their robust cost by >= ``min_consistency_gain`` with a
     frame-level t >= ``z_consistency`` (the fit is *confirmed*). Each effect's ``explained`` is the
     mean, over the real components, of its share of that component: ``1 - gap_after / gap_before``
@@ -250,7 +249,9 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     effects the data pin down (identifiable), find non-zero (significant) and at or above their
     reporting floor ``min_magnitude`` (compared with the raw fit, before any bias correction: the
     floors are on the statistic clean runs were calibrated on); a geometric or discrete fit must
-    also be confirmed.
+    also be confirmed. Before all this the intervals get their systematic term
+    (:func:`.systematic.add_systematic`, ``systematic_rel``), which also re-derives
+    ``significant`` and ``identifiable``.
     """
     c = {**DEFAULTS, **(cfg or {})}
     effects, stages, gap = report["effects"], report["stages"], report["gap"]
