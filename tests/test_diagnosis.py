@@ -251,3 +251,20 @@ def test_ins_noise_bootstrap_undoes_the_map_absorbing_the_gps_ins_error(base):
     assert min(atts) < 0.8 and max(atts) <= 1.25
     # Too few replicates to measure a spread: left alone.
     assert bootstrap_ins_noise(raw, run, eff, ins_world(ds, NOISE), frames, scatter, replicates=1) is raw
+
+
+def test_consistency_problem_subsamples_maps_with_short_tracks(base):
+    """Big maps are subsampled by whole tracks; with a mean track length that is short or not an
+    integer the requested number of points can exceed the map's, which must not fail."""
+    from rspose.diagnosis.fit import ConsistencyProblem
+
+    n_obs, n_pts = len(base.obs_point), len(base.xyz)
+    frames = base.query_ids[0::2]
+    full = ConsistencyProblem(base, frames)
+    assert len(full.map_point) == n_obs and full.n_points == n_pts
+    for cap in (n_obs - 1, n_pts + 1, n_obs // 3):
+        sub = ConsistencyProblem(base, frames, max_map_obs=cap)
+        assert 0 < sub.n_points <= n_pts and len(sub.map_point) <= n_obs
+        # Whole tracks: every kept point keeps all of its observations.
+        kept_tracks = np.bincount(sub.map_point)
+        assert kept_tracks.sum() == len(sub.map_point)

@@ -92,7 +92,9 @@ class ConsistencyProblem:
         pts = np.arange(P)
         if len(run.obs_point) > max_map_obs:
             per = max(1, len(run.obs_point) // P)
-            pts = rng.choice(P, size=max(100, max_map_obs // per), replace=False)
+            # At most every point: with short tracks (under 2 observations on average, or a
+            # fractional mean length) max_map_obs // per can exceed the number of points.
+            pts = rng.choice(P, size=min(P, max(100, max_map_obs // per)), replace=False)
         keep = np.isin(run.obs_point, pts)
         remap = np.full(P, -1)
         remap[np.unique(run.obs_point[keep])] = np.arange(len(np.unique(run.obs_point[keep])))
