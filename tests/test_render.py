@@ -212,3 +212,18 @@ def test_edge_mask_matches_the_numpy_definition():
         out = np.empty(ids.shape, np.bool_)
         edge_mask(ids, img, EDGE_CONTRAST, out)
         assert np.array_equal(out, e)
+
+
+def test_diag_long_preset_doubles_the_diag_drive():
+    """diag_long: the diag camera, twice the frames (12 held-out queries instead of 6), a drive of
+    ~80 m in ~14 s with a turn."""
+    short, long_ = load_preset("diag"), load_preset("diag_long")
+    assert long_.frames == 2 * short.frames
+    assert (long_.camera.width, long_.camera.height, long_.camera.readout_time_s) == \
+        (short.camera.width, short.camera.height, short.camera.readout_time_s)
+    w = World(long_, long_.seed, {})
+    t = np.arange(0.0, w.t_end, 0.01)
+    R, p = w.world_from_ins_true(t)
+    yaw = np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
+    assert np.abs(np.diff(yaw)).sum() > 1.0
+    assert np.linalg.norm(np.diff(p, axis=0), axis=1).sum() > 70.0
