@@ -442,8 +442,8 @@ def main(argv=None) -> int:
                          "configs/diagnosis.yaml and write the outputs to --out")
     ap.add_argument("--rediagnose", nargs="+", default=None, metavar="OUT:WORK",
                     help="do not render: run the current diagnosis again on the saved trials of an earlier run "
-                         "(its --out OUT and --work WORK, whose datasets and cached pipeline outputs are reused; WORK may list several folders, comma-separated) "
-                         "and save the new reports to --out")
+                         "(its --out OUT and --work WORK, whose datasets and cached pipeline outputs are reused; "
+                         "WORK may list several folders, comma-separated) and save the new reports to --out")
     ap.add_argument("--oracle", nargs="+", default=None, metavar="OUT:WORK",
                     help="do not run: add the where oracle to the saved trials of an earlier run that lack it "
                          "(in OUT/reports, using the datasets and cached pipeline outputs in WORK)")
