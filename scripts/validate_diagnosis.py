@@ -104,12 +104,8 @@ def synthetic_trial(base, name: str | None, value, seed: int, cfg: dict) -> dict
         world = CATALOGUE[name].apply(world, np.atleast_1d(np.asarray(value, float)), base.dataset,
                                       np.random.default_rng(seed + 11))
     run = synthesize_run(base, world, seed=seed)
-    oracle = None
-    if name:
-        from rspose.diagnosis.oracle import where_oracle
-
-        oracle = where_oracle(run, name, value, cfg)
-    return diagnose_run(run, cfg).report, oracle
+    d = diagnose_run(run, cfg)
+    return d.report, trial_oracle(run, None, cfg, name, value, d.twin_samples)
 
 
 def trial_tag(seed: int, name: str | None) -> str:
@@ -150,15 +146,13 @@ def diagnose_folder(ds_dir: Path, cfg: dict, work: Path) -> dict:
     return diagnose_run(run, cfg, map_cfg=map_cfg).report
 
 
-def oracle_folder(ds_dir: Path, cfg: dict, work: Path, name: str | None, value, seed: int,
-                  loaded=None) -> dict | None:
-    """The where oracle of a rendered trial (None for a control); ``loaded`` reuses a ``_trial_run``."""
+def trial_oracle(run, map_cfg, cfg: dict, name: str | None, theta, twin_samples=None) -> dict | None:
+    """The where oracle of a trial whose effect has parameters ``theta`` (None for a control)."""
     if not name:
         return None
     from rspose.diagnosis.oracle import where_oracle
 
-    run, map_cfg = loaded or _trial_run(ds_dir, work)
-    return where_oracle(run, name, true_theta(name, value, seed), cfg, map_cfg=map_cfg)
+    return where_oracle(run, name, theta, cfg, map_cfg=map_cfg, twin_samples=twin_samples)
 
 
 def rendered_trial(preset: str, name: str | None, value, seed: int, cfg: dict, work: Path) -> dict:
@@ -171,9 +165,10 @@ def rendered_trial(preset: str, name: str | None, value, seed: int, cfg: dict, w
         v = value if not isinstance(value, list) else float(np.linalg.norm(value))
         cmd += ["--effect", f"{name}={v}"]
     subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
-    loaded = _trial_run(ds_dir, work)
-    report = diagnose_run(loaded[0], cfg, map_cfg=loaded[1]).report
-    return report, oracle_folder(ds_dir, cfg, work, name, value, seed, loaded)
+    run, map_cfg = _trial_run(ds_dir, work)
+    d = diagnose_run(run, cfg, map_cfg=map_cfg)
+    theta = true_theta(name, value, seed) if name else None
+    return d.report, trial_oracle(run, map_cfg, cfg, name, theta, d.twin_samples)
 
 
 def yaml_with_name(preset: str, name: str, work: Path) -> Path:
@@ -229,8 +224,7 @@ def score(report: dict, name: str | None, value, oracle: dict | None = None) -> 
                    where_expected=EXPECTED_WHERE.get(name), where_ok=report["where"] == EXPECTED_WHERE.get(name))
         # Against the oracle; unscored (None) when the effect shows in no stage or no oracle was run.
         w_or = (oracle or {}).get("where")
-        row.update(where_oracle=w_or if oracle else None,
-                   where_oracle_ok=(report["where"] == w_or) if w_or else None)
+        row.update(where_oracle=w_or, where_oracle_ok=(report["where"] == w_or) if w_or else None)
     return row
 
 
@@ -395,8 +389,8 @@ def add_oracles(pairs: list[str], cfg: dict) -> int:
 
     todo = [(f, t, w) for f, t, w in _saved_trials(pairs) if t["truth"] and t.get("where_oracle") is None]
     for f, t, work in tqdm(todo, desc="where oracles"):
-        ds_dir = work / trial_tag(t["seed"], t["truth"])
-        t["where_oracle"] = oracle_folder(ds_dir, cfg, work, t["truth"], t["value"], t["seed"])
+        run, map_cfg = _trial_run(work / trial_tag(t["seed"], t["truth"]), work)
+        t["where_oracle"] = trial_oracle(run, map_cfg, cfg, t["truth"], true_theta(t["truth"], t["value"], t["seed"]))
         tmp = f.with_suffix(".json.tmp")
         tmp.write_text(json.dumps(t, default=_jsonable))
         tmp.replace(f)

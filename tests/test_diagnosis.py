@@ -53,7 +53,7 @@ def test_control_is_none(base, tmp_path):
 
 @pytest.mark.parametrize("effect,theta", [("lens_distortion", [0.05]),
                                           pytest.param("readout_time_error", [0.15], marks=pytest.mark.heavy)])
-def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta, tmp_path):
+def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta, tmp_path, validate_diagnosis):
     r = _diagnose(base, effect, theta).report
     assert r["verdict"] == effect, (r["verdict"], [(e["name"], e["explained"]) for e in r["effects"][:3]])
     e = next(e for e in r["effects"] if e["name"] == effect)
@@ -75,7 +75,7 @@ def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta, tmp_pa
     saved_dir.mkdir(parents=True)
     (saved_dir / "trial-00000.json").write_text(json.dumps({"truth": effect, "value": theta[0], "seed": 0,
                                                             "report": saved}, default=float))
-    vd = _validate_module()
+    vd = validate_diagnosis
     assert vd.main(["--rescore", str(tmp_path / "saved"), "--out", str(tmp_path / "out")]) == 0
     trials = pd.read_csv(tmp_path / "out" / "trials.csv")
     assert list(trials.truth) == [effect] and trials.top1.all()
@@ -83,21 +83,10 @@ def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta, tmp_pa
         assert (tmp_path / "out" / f).stat().st_size > 0
 
 
-def _validate_module():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "scripts" / "validate_diagnosis.py"
-    spec = importlib.util.spec_from_file_location("validate_diagnosis", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 @pytest.mark.heavy
-def test_quick_validation_runs_end_to_end(tmp_path):
+def test_quick_validation_runs_end_to_end(tmp_path, validate_diagnosis):
     """`make validate-diagnosis-quick` in small: a control and one effect, render-free."""
-    vd = _validate_module()
+    vd = validate_diagnosis
     assert vd.main(["--mode", "synthetic", "--quick", "--effects", "lens_distortion", "--out", str(tmp_path)]) == 0
     trials = pd.read_csv(tmp_path / "trials.csv")
     assert sorted(trials.truth) == ["lens_distortion", "none"]
@@ -119,9 +108,9 @@ def test_time_offset_and_readout_trade_off(base):
     assert ro["held_gain"] > 0.1
 
 
-def test_validation_draws_from_twice_the_detection_floor():
-    vd = _validate_module()
+def test_validation_draws_from_twice_the_detection_floor(validate_diagnosis):
     rng = np.random.default_rng(0)
+    vd = validate_diagnosis
     lo, hi = vd.RANGES["lens_distortion"]
     plain = [vd.draw_magnitude("lens_distortion", rng) for _ in range(200)]
     floored = [vd.draw_magnitude("lens_distortion", rng, {"lens_distortion": 0.05}) for _ in range(200)]
@@ -262,9 +251,17 @@ def test_consistency_problem_subsamples_maps_with_short_tracks(base):
     frames = base.query_ids[0::2]
     full = ConsistencyProblem(base, frames)
     assert len(full.map_point) == n_obs and full.n_points == n_pts
+    track_length = np.bincount(base.obs_point, minlength=n_pts)
+    point_of_obs = {(int(f), float(x), float(y)): int(p)
+                    for f, (x, y), p in zip(base.obs_frame, base.obs_xy, base.obs_point)}
     for cap in (n_obs - 1, n_pts + 1, n_obs // 3):
         sub = ConsistencyProblem(base, frames, max_map_obs=cap)
         assert 0 < sub.n_points <= n_pts and len(sub.map_point) <= n_obs
-        # Whole tracks: every kept point keeps all of its observations.
-        kept_tracks = np.bincount(sub.map_point)
-        assert kept_tracks.sum() == len(sub.map_point)
+        if cap == n_obs // 3:
+            assert len(sub.map_point) < n_obs  # a real subsample
+        # Whole tracks: every kept point keeps all of its observations (found back by frame and pixel).
+        kept = np.bincount(sub.map_point, minlength=sub.n_points)
+        for k in range(sub.n_points):
+            i = int(np.flatnonzero(sub.map_point == k)[0])
+            original = point_of_obs[(int(sub.map_frame[i]), float(sub.map_xy[i, 0]), float(sub.map_xy[i, 1]))]
+            assert kept[k] == track_length[original]

@@ -180,7 +180,7 @@ def test_focal_error(root):
     assert_no_leak(d, base, "focal_error")
 
 
-def test_lever_arm_and_boresight(root):
+def test_lever_arm_and_boresight(root, validate_diagnosis):
     base, tb = render(root, {})
     d1, t1 = render(root, {"lever_arm": 0.25})
     d2, t2 = render(root, {"boresight": 0.02})
@@ -203,8 +203,8 @@ def test_lever_arm_and_boresight(root):
         assert_no_leak(d, base, name)
     # The validation rebuilds the true effect vectors from the seed alone (its where oracle needs
     # them): the diagnosis's parametrisation, declared t = true t + theta and declared R = expm(theta) true R.
-    vd = _validate_module()
     seed = micro_preset().seed
+    vd = validate_diagnosis
     d_lever = vd.true_theta("lever_arm", 0.25, seed)
     np.testing.assert_allclose(np.subtract(t1["meta"]["cam_from_ins_declared"]["t"],
                                            t1["meta"]["cam_from_ins_true"]["t"]), d_lever, atol=1e-12)
@@ -213,16 +213,6 @@ def test_lever_arm_and_boresight(root):
     R_true = quat_to_rotmat(np.array(true["q_wxyz"]))
     np.testing.assert_allclose(so3_exp(a) @ R_true, R_decl, atol=1e-12)
     assert vd.true_theta("focal_error", -0.02, seed).tolist() == [-0.02]
-
-
-def _validate_module():
-    import importlib.util
-
-    path = Path(__file__).resolve().parents[1] / "scripts" / "validate_diagnosis.py"
-    spec = importlib.util.spec_from_file_location("validate_diagnosis", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def test_rs_direction(root):

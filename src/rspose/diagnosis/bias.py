@@ -30,7 +30,7 @@ GPS/INS noise (:func:`bootstrap_ins_noise`) is attenuated far more: the map is
 triangulated with the same noisy poses, and the Gauss-Markov error (2 s
 correlation) is nearly the same for a query and the map frames around it, so
 the localisation follows most of it and the centre scatter about the GPS/INS
-shows 35-60 % of sigma on the rendered trials. The same bootstrap measures
+shows 33-58 % of sigma on the rendered trials. The same bootstrap measures
 it, with two changes: every replicate draws its own error realisation (the
 estimator's response varies from one realisation to the next as much as the
 attenuation itself), and the interval combines the statistical and the
@@ -66,19 +66,8 @@ def bootstrap_correct(fit: Fit, run: RunData, effect: EffectModel, base: World, 
         syn = synthesize_run(run, world, seed=int(seed) + 5000 + 97 * b, map_cfg=map_cfg)
         refits.append(fit_geometric(ConsistencyProblem(syn, fit_frames, seed=seed), effect, base, ds,
                                     loss_scale_px).magnitude)
-    refits = np.asarray(refits, float)
-    r = float(np.mean(refits) / fit.magnitude)
-    note = f"bootstrap refits {np.round(refits, 6).tolist()} at {fit.magnitude:.6g}"
-    if not np.isfinite(r) or abs(r - 1.0) > MAX_CORRECTION:
-        return replace(fit, note=(fit.note + "; " if fit.note else "") + note + ": attenuation out of range, kept")
-    corrected = fit.magnitude / r
-    sd_stat = (fit.interval[1] - fit.interval[0]) / (2 * Z90) / r
-    sd_rep = float(np.std(refits, ddof=1)) / r if len(refits) > 1 else 0.0
-    sd = float(np.sqrt(sd_stat**2 + sd_rep**2 + (corrected - fit.magnitude) ** 2))
-    return replace(fit, theta=np.array([corrected]), magnitude=float(corrected),
-                   interval=(corrected - Z90 * sd, corrected + Z90 * sd),
-                   note=(fit.note + "; " if fit.note else "") + note + f": attenuation {r:.4f}, corrected",
-                   attenuation=r)
+    return _corrected(fit, np.asarray(refits, float), (1.0 - MAX_CORRECTION, 1.0 + MAX_CORRECTION),
+                      correction_as_sd=True, nonnegative=False)
 
 
 def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World, fit_frames: list[int],
@@ -93,17 +82,26 @@ def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World
         world = effect.apply(base, fit.theta, ds, np.random.default_rng(seed + 7 + 31 * b))
         syn = synthesize_run(run, world, seed=int(seed) + 6000 + 97 * b, map_cfg=map_cfg)
         refits.append(fit_ins_noise(syn, fit_frames, twin_scatter_m).magnitude)
-    refits = np.asarray(refits, float)
+    return _corrected(fit, np.asarray(refits, float), INS_NOISE_ATTENUATION, correction_as_sd=False,
+                      nonnegative=True)
+
+
+def _corrected(fit: Fit, refits: np.ndarray, allowed: tuple[float, float], correction_as_sd: bool,
+               nonnegative: bool) -> Fit:
+    """``fit`` divided by its attenuation ``r = mean(refits) / fit``, kept as is (with a note) when
+    ``r`` falls outside ``allowed``. The interval's sd combines the statistical one (scaled by
+    ``1 / r``), the replicates' spread and, with ``correction_as_sd``, the size of the correction."""
     r = float(np.mean(refits) / fit.magnitude)
-    note = f"bootstrap refits {np.round(refits, 5).tolist()} at {fit.magnitude:.5g}"
-    lo_r, hi_r = INS_NOISE_ATTENUATION
-    if not np.isfinite(r) or not lo_r <= r <= hi_r:
-        return replace(fit, note=(fit.note + "; " if fit.note else "") + note + ": attenuation out of range, kept")
+    note = (fit.note + "; " if fit.note else "") + f"bootstrap refits {np.round(refits, 6).tolist()} " \
+        f"at {fit.magnitude:.6g}"
+    if not np.isfinite(r) or not allowed[0] <= r <= allowed[1]:
+        return replace(fit, note=note + ": attenuation out of range, kept")
     corrected = fit.magnitude / r
     sd_stat = (fit.interval[1] - fit.interval[0]) / (2 * Z90) / r
-    sd_rep = float(np.std(refits, ddof=1)) / r
-    sd = float(np.hypot(sd_stat, sd_rep))
+    sd_rep = float(np.std(refits, ddof=1)) / r if len(refits) > 1 else 0.0
+    sd_corr = corrected - fit.magnitude if correction_as_sd else 0.0
+    sd = float(np.sqrt(sd_stat**2 + sd_rep**2 + sd_corr**2))
+    lo = corrected - Z90 * sd
     return replace(fit, theta=np.array([corrected]), magnitude=float(corrected),
-                   interval=(max(0.0, corrected - Z90 * sd), corrected + Z90 * sd),
-                   note=(fit.note + "; " if fit.note else "") + note + f": attenuation {r:.3f}, corrected",
-                   attenuation=r)
+                   interval=(max(0.0, lo) if nonnegative else lo, corrected + Z90 * sd),
+                   note=note + f": attenuation {r:.4f}, corrected", attenuation=r)

@@ -80,6 +80,7 @@ class Diagnosis:
     twin_map_error: Any = None
     real_residuals: dict | None = None
     twin_residuals: dict | None = None
+    twin_samples: list | None = None   # per nominal twin run, its samples per quantity (stats.samples)
 
 
 def real_residual_profile(run: RunData) -> dict:
@@ -203,7 +204,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     report["prediction"] = _prediction(held_real, held_twin[0], report["effects"], report["verdict"])
     report["runtime_s"] = time.perf_counter() - t_start
     return Diagnosis(report, real_table, twin_tables, effect_tables, run.error_px, twins[0].map_error_px,
-                     real_residual_profile(run), twins[0].residuals)
+                     real_residual_profile(run), twins[0].residuals, twin_s)
 
 
 def stage_gaps(real_s: dict, twin_s: list[dict]) -> list[dict]:

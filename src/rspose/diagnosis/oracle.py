@@ -27,14 +27,20 @@ from .stats import frame_table_twin, samples
 from .twin import nominal_world, run_twin
 
 
-def where_oracle(run: RunData, effect: str, theta, cfg: dict | None = None, map_cfg: dict | None = None) -> dict:
-    """``{"where": stage | None, "z_worse": {stage: z}}`` for ``effect`` at parameters ``theta``."""
+def where_oracle(run: RunData, effect: str, theta, cfg: dict | None = None, map_cfg: dict | None = None,
+                 twin_samples: list | None = None) -> dict:
+    """``{"where": stage | None, "z_worse": {stage: z}}`` for ``effect`` at parameters ``theta``.
+
+    ``twin_samples``: the nominal twins' samples of a diagnosis of the same run and config
+    (:attr:`.diagnose.Diagnosis.twin_samples`), which are then not run again."""
     c = {**DEFAULTS, **(cfg or {})}
     ds = run.dataset
     nominal = nominal_world(ds, c["nominal_noise_px"], c["motion_window_s"], c["nominal_noise_dof"])
     nominal.params["image_noise_px_per_grey"] = c["image_noise_px_per_grey"]
-    twins = [run_twin(run, nominal, seed=1000 * (k + 1), map_cfg=map_cfg) for k in range(int(c["n_twin_seeds"]))]
-    twin_s = [samples(frame_table_twin(t.frames), t.map_error_px) for t in twins]
+    twin_s = twin_samples
+    if twin_s is None:
+        twins = [run_twin(run, nominal, seed=1000 * (k + 1), map_cfg=map_cfg) for k in range(int(c["n_twin_seeds"]))]
+        twin_s = [samples(frame_table_twin(t.frames), t.map_error_px) for t in twins]
     world = CATALOGUE[effect].apply(nominal, np.atleast_1d(np.asarray(theta, float)), ds,
                                     np.random.default_rng(c["seed"] + 7))
     tw = run_twin(run, world, seed=1000, map_cfg=map_cfg)

@@ -41,7 +41,7 @@ def add_systematic(effects: list[dict], systematic_rel: dict[str, float]) -> lis
         if c > 0 and np.isfinite(lo) and np.isfinite(hi):
             w = Z90 * c * abs(m)
             lo, hi = m - float(np.hypot(m - lo, w)), m + float(np.hypot(hi - m, w))
-            if CATALOGUE[e["name"]].n_params > 1 or e["name"] in ("ins_noise", "image_noise", "motion_blur"):
+            if CATALOGUE[e["name"]].n_params > 1 or e.get("kind") == "noise":
                 lo = max(lo, 0.0)  # a norm or a standard deviation
         e["interval"] = [lo, hi]
         e["significant"] = bool(e["significant_stat"] and ((lo > 0 and hi > 0) or (lo < 0 and hi < 0)))

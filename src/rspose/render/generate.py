@@ -202,12 +202,11 @@ class World:
         # rig: declared = nominal; true = nominal corrected by the (unknown) errors
         r = P.rig
         self.cam_from_ins_declared = cam_from_ins(r.yaw_deg, r.pitch_deg, r.roll_deg, r.position_in_ins)
-        lever_dir, bore_axis, self.shake_axes = effect_axes(seed, n)
-        self.lever_dir, self.bore_axis = lever_dir, bore_axis
+        self.lever_dir, self.bore_axis, self.shake_axes = effect_axes(seed, n)
         R, t = self.cam_from_ins_declared
         # declared t = true t + M u ; declared R = exp(M [a]) true R
-        t_true = t - float(eff.get("lever_arm", 0.0)) * lever_dir
-        R_true = so3_exp(-float(eff.get("boresight", 0.0)) * bore_axis) @ R
+        t_true = t - float(eff.get("lever_arm", 0.0)) * self.lever_dir
+        R_true = so3_exp(-float(eff.get("boresight", 0.0)) * self.bore_axis) @ R
         self.cam_from_ins_true = (R_true, t_true)
         self.ins_from_cam_true = invert_rigid(*self.cam_from_ins_true)
         self.exposure_s = float(eff.get("motion_blur", 0.0))
