@@ -13,6 +13,7 @@ ambiguity_correlation: 0.7
 seed: 0
 z_consistency: 3.0             # a geometric fit is confirmed when its held-out frame t >= this ...
 min_consistency_gain: 0.01     # ... and it lowers the held-out robust cost by >= this share
+cross_fit: true                # ... both ways: each half's fit tested on the other half, frames pooled (fit.fit_all)
 bootstrap_replicates: 2        # twin runs at a confirmed scalar fit that measure its attenuation (bias.py)
 ins_noise_bootstrap_replicates: 4  # synthesised runs, each with its own GPS/INS error, that measure the ins_noise attenuation
 bootstrap_noise_dof: .inf      # their keypoint noise: Gaussian (reproduces the measured attenuation; t3 does not, see bias.py)

@@ -1,12 +1,17 @@
 # Sim-to-real diagnosis (issue 6).
-.PHONY: diagnose validate-diagnosis validate-diagnosis-quick
+.PHONY: diagnose validate-diagnosis validate-diagnosis-quick measure-floors
 
 diagnose: pipeline-dataset  ## diagnose the sim-to-real gap of DATASET -> reports/<name>/diagnosis.json, .pdf
 	$(PY) -m pipeline.diagnose --dataset $(DATASET) --config $(CONFIG) --workers $(WORKERS) \
 		$(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(foreach s,$(SET),--set $(s))
 
-validate-diagnosis: $(STAMP)  ## validate the diagnosis on rendered datasets with withheld effects
-	$(PY) scripts/validate_diagnosis.py --mode rendered --trials 3 --jobs $(WORKERS)
+validate-diagnosis: $(STAMP)  ## validate the diagnosis on rendered datasets with withheld effects, in [2x floor, max]
+	$(PY) scripts/validate_diagnosis.py --protocol configs/validation.yaml --trials 3 --jobs $(WORKERS)
+
+PRESET ?= diag
+measure-floors: $(STAMP)  ## a validation round uniform in the realistic ranges on PRESET: its detection_floors.csv
+	$(PY) scripts/validate_diagnosis.py --mode rendered --preset $(PRESET) --trials 4 --jobs $(WORKERS) \
+		--out reports/diagnosis_validation/floors_$(PRESET)
 
 validate-diagnosis-quick: $(STAMP)  ## one render-free trial for a few effects
 	$(PY) scripts/validate_diagnosis.py --mode synthetic --quick --out build/diagnosis_validation_quick

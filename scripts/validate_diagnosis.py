@@ -11,6 +11,15 @@ the stage named as ``where``. Outputs in ``--out`` (default
 ``reports/diagnosis_validation``): ``trials.csv``, ``confusion.csv`` and
 ``confusion.pdf``, ``summary.csv``.
 
+``--protocol configs/validation.yaml`` (what ``make validate-diagnosis`` runs) is
+the issue's validation: each effect on the first drive of the protocol on which
+its published detection floor (``configs/detection_floors/<drive>.csv``, the 50 %
+point of its detection curve, :mod:`rspose.diagnosis.floors`) makes it
+validatable, its magnitudes drawn in [2 x floor, max], and the controls on
+every drive used; ``protocol.csv`` says which drive each effect got, and lists
+the effects validatable on none. Without it, magnitudes are uniform in the
+realistic ranges on ``--preset`` (the rounds that measure the floors).
+
 Modes: ``--mode rendered`` renders small datasets with
 ``scripts/make_dataset.py`` (preset ``--preset``, default ``diag``) and runs
 the full pipeline; ``--mode synthetic`` regenerates a render-free synthetic
@@ -81,9 +90,10 @@ EXPECTED_WHERE = {
 
 
 def draw_magnitude(name: str, rng: np.random.Generator, floors: dict | None = None):
-    """A magnitude uniform in the effect's realistic range, or in [2 x floor, max] with ``floors``."""
+    """A magnitude uniform in the effect's realistic range, or in [2 x floor, max] with ``floors``
+    (effect -> floor)."""
     lo, hi = RANGES[name]
-    if floors and name in floors and np.isfinite(floors[name]):
+    if floors and floors.get(name) is not None and np.isfinite(floors[name]):
         lo = max(lo, min(2.0 * floors[name], hi))
     if name == "rs_direction":
         return float(rng.integers(1, 3))
@@ -242,6 +252,77 @@ def _oracle_summary(eff: pd.DataFrame, suffix: str) -> dict:
             f"n_where_oracle{suffix}": int(len(ok))}
 
 
+def load_floors(path: Path) -> pd.DataFrame:
+    """A published detection_floors.csv (``#`` lines are its provenance header)."""
+    return pd.read_csv(path, comment="#")
+
+
+def protocol_plan(protocol: dict, effects: list[str], trials: int, control: bool):
+    """The trials of the validation protocol (``configs/validation.yaml``): each effect on the first
+    drive whose published floors make it validatable (``2 x floor <= max``), its magnitudes drawn in
+    [2 x floor, max]; ``trials`` controls on every drive that validates some effect. Returns
+    ``(plan, placement)``: plan rows ``(preset, effect or None, floor or None)`` and one placement
+    row per effect (its drive or none, and its floor on every drive)."""
+    plan, placement = [], []
+    drives = [(d["preset"], load_floors(ROOT / d["floors"]).set_index("effect")) for d in protocol["drives"]]
+    used = []
+    for name in effects:
+        row = {"effect": name, "drive": None, "realistic_max": RANGES[name][1]}
+        for preset, fl in drives:
+            row[f"floor_{preset}"] = float(fl.detection_floor.get(name, np.nan))
+            if row["drive"] is None and name in fl.index and bool(fl.validatable.get(name, False)):
+                row["drive"] = preset
+        placement.append(row)
+        if row["drive"]:
+            floor = row[f"floor_{row['drive']}"] if CATALOGUE[name].kind != "discrete" else None
+            plan += [(row["drive"], name, floor)] * trials
+            used.append(row["drive"])
+    controls = [(preset, None, None) for preset, _ in drives if preset in used for _ in range(trials if control else 0)]
+    return controls + plan, pd.DataFrame(placement)
+
+
+def measure_floors(eff: pd.DataFrame, cfg: dict) -> pd.DataFrame:
+    """One row per drive and effect of the scored effect trials: its detection floor (rspose.diagnosis.floors),
+    the trials it rests on and whether [2 x floor, max] is a non-empty validation range."""
+    from rspose.diagnosis.floors import detection_floor, validatable
+
+    rows = []
+    eff = eff.assign(drive=eff["drive"].fillna("diag")) if "drive" in eff else eff.assign(drive="diag")
+    for (drive, name), g in eff.groupby(["drive", "truth"]):
+        kind = CATALOGUE[name].kind
+        floor, how = detection_floor(g.true_magnitude, g.correct.astype(bool), g.held_gain, g.held_z,
+                                     scales_as_m2=kind in ("geometric", "discrete"),
+                                     min_gain=cfg["min_consistency_gain"], z_min=cfg["z_consistency"])
+        rows.append({"drive": drive, "effect": name, "detection_floor": floor, "kind": how, "n_trials": int(len(g)),
+                     "n_detected": int(g.correct.astype(bool).sum()),
+                     "validation_from": RANGES[name][0], "validation_to": RANGES[name][1],
+                     "validatable": kind != "discrete" and validatable(floor, RANGES[name][1])
+                     or kind == "discrete"})
+    return pd.DataFrame(rows)
+
+
+def publish_floors(fl: pd.DataFrame, drive: str, sources: list[str], path: Path) -> None:
+    """Write the floors of one drive as a published floors file (configs/detection_floors/): a
+    provenance header, then one row per effect of the catalogue (those without trials on this drive
+    marked "not measured", not validatable)."""
+    fl = fl[fl.drive == drive].set_index("effect")
+    rows = []
+    for name in CATALOGUE:
+        if name in fl.index:
+            rows.append({"drive": drive, "effect": name, **fl.loc[name].drop("drive").to_dict()})
+        else:
+            rows.append({"drive": drive, "effect": name, "detection_floor": np.nan, "kind": "not measured",
+                         "n_trials": 0, "n_detected": 0, "validation_from": RANGES[name][0],
+                         "validation_to": RANGES[name][1], "validatable": False})
+    n = int(fl.n_trials.sum())
+    header = (f"# Detection floors on the {drive} drive (configs/presets/{drive}.yaml), measured by\n"
+              f"# rspose.diagnosis.floors on {n} rendered effect trials of: {' '.join(sources)}.\n"
+              f"# Regenerate: scripts/validate_diagnosis.py --rescore <those folders> --publish-floors "
+              f"{drive}:{path}\n")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(header + pd.DataFrame(rows).to_csv(index=False))
+
+
 def write_outputs(df: pd.DataFrame, out: Path) -> None:
     import matplotlib
 
@@ -310,59 +391,34 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
             summary[f"predictivity_{q}_after"] = float(spearmanr(ok[f"{q}_real"], ok[f"{q}_twin_fitted"])[0])
     pd.DataFrame([summary]).to_csv(out / "summary.csv", index=False)
     if len(eff) and "held_gain" in eff:
-        # Detection floor per effect. Geometric and discrete effects, from the trials by the
-        # small-effect scaling of the held-out evidence: gain and t grow like magnitude^2, so the
-        # magnitude at which both would just reach their thresholds is the larger of
-        # m sqrt(min_gain / gain) and m sqrt(z_min / z), taken from the effect's smallest-magnitude
-        # trial with positive evidence (the scaling holds for small effects only: t saturates at
-        # large ones, where the frames' gains become alike). Motion
-        # and noise effects are detected through the error gap, which has no such scaling: the
-        # smallest detected magnitude is an upper bound of the floor; none detected means the floor
-        # lies above the largest magnitude tried.
-        cfg = _diag_cfg()
-        rows_fl = []
-        for name, g in eff.groupby("truth"):
-            m = g.true_magnitude.abs().to_numpy(float)
-            if CATALOGUE[name].kind in ("geometric", "discrete"):
-                gain = g.held_gain.to_numpy(float)
-                z = g.held_z.to_numpy(float)
-                ok = (gain > 0) & (z > 0)
-                f = np.maximum(m[ok] * np.sqrt(cfg["min_consistency_gain"] / gain[ok]),
-                               m[ok] * np.sqrt(cfg["z_consistency"] / z[ok]))
-                floor, how = (float(f[np.argmin(m[ok])]), "estimate (held-out evidence ~ m^2)") if ok.any() else \
-                    (float(m.max()), "above the largest magnitude tried")
-            else:
-                det = g.correct.to_numpy(bool)
-                floor, how = (float(m[det].min()), "upper bound (smallest detected)") if det.any() else \
-                    (float(m.max()), "above the largest magnitude tried")
-            rows_fl.append({"effect": name, "detection_floor": floor, "kind": how,
-                            "validation_from": RANGES[name][0], "validation_to": RANGES[name][1],
-                            "range_starts_at_2x_floor": bool(RANGES[name][0] >= 2 * floor)
-                            if how.startswith("estimate") else None})
-        fl = pd.DataFrame(rows_fl)
+        # Detection floor per effect: the 50 % point of its detection curve (rspose.diagnosis.floors).
+        fl = measure_floors(eff, _diag_cfg())
         fl.to_csv(out / "detection_floors.csv", index=False)
         print(fl.to_string(index=False))
-        # Top-1 where the trial's magnitude is at least twice its effect's floor (estimates only).
-        est = {r["effect"]: r["detection_floor"] for r in rows_fl if r["kind"].startswith("estimate")}
-        above = eff[[t in est and abs(m) >= 2 * est[t] for t, m in zip(eff.truth, eff.true_magnitude)]]
+        # Top-1 where the trial's magnitude is at least twice its effect's measured floor.
+        est = {(d, e): f for d, e, f in zip(fl.drive, fl.effect, fl.detection_floor)}
+        drives = eff["drive"].fillna("diag") if "drive" in eff else ["diag"] * len(eff)
+        above = eff[[abs(m) >= 2 * est[d, t] for d, t, m in zip(drives, eff.truth, eff.true_magnitude)]]
         summary["top1_above_2x_floor"] = float(above.top1.mean()) if len(above) else np.nan
         summary["correct_above_2x_floor"] = float(above.correct.mean()) if len(above) else np.nan
         summary["n_above_2x_floor"] = int(len(above))
         pd.DataFrame([summary]).to_csv(out / "summary.csv", index=False)
-    per = eff.groupby("truth").agg(top1=("top1", "mean"), rel_error=("rel_error", "median"),
-                                   covered=("covered", "mean"), shrink=("shrink", "median"), n=("top1", "size"))
+    keys = ["drive", "truth"] if "drive" in eff else ["truth"]
+    per = eff.assign(**({"drive": eff["drive"].fillna("diag")} if "drive" in eff else {})).groupby(keys).agg(
+        top1=("top1", "mean"), rel_error=("rel_error", "median"), covered=("covered", "mean"),
+        shrink=("shrink", "median"), n=("top1", "size"))
     per.to_csv(out / "per_effect.csv")
     print(json.dumps(summary, indent=1))
     print(per.to_string())
 
 
 def save_trial(out: Path, name: str | None, value, seed: int, at_2x_floor: bool, rep: dict,
-               oracle: dict | None = None) -> None:
+               oracle: dict | None = None, drive: str = "diag") -> None:
     saved_dir = out / "reports"
     saved_dir.mkdir(parents=True, exist_ok=True)
     (saved_dir / f"trial-{seed:05d}-{name or 'control'}.json").write_text(
-        json.dumps({"truth": name, "value": value, "seed": seed, "at_2x_floor": at_2x_floor, "report": rep,
-                    "where_oracle": oracle}, default=_jsonable))
+        json.dumps({"truth": name, "value": value, "seed": seed, "at_2x_floor": at_2x_floor, "drive": drive,
+                    "report": rep, "where_oracle": oracle}, default=_jsonable))
 
 
 def _saved_trials(pairs: list[str]) -> list[tuple[Path, dict, Path]]:
@@ -398,18 +454,22 @@ def add_oracles(pairs: list[str], cfg: dict) -> int:
     return 0
 
 
-def rediagnose(pairs: list[str], cfg: dict, out: Path) -> int:
-    """Diagnose the saved trials of earlier runs again (same datasets, cached pipeline outputs)."""
+def rediagnose(pairs: list[str], cfg: dict, out: Path, effects: list[str] | None = None) -> int:
+    """Diagnose the saved trials of earlier runs again (same datasets, cached pipeline outputs); with
+    ``effects``, only the trials of those effects ("none" for the controls)."""
     from tqdm import tqdm
 
     rows = []
-    for _, t, work in tqdm(_saved_trials(pairs), desc="re-diagnosed trials"):
+    todo = [(f, t, w) for f, t, w in _saved_trials(pairs) if effects is None or (t["truth"] or "none") in effects]
+    for _, t, work in tqdm(todo, desc="re-diagnosed trials"):
         ds_dir = work / trial_tag(t["seed"], t["truth"])
         rep = diagnose_folder(ds_dir, cfg, work)
         at2 = bool(t.get("at_2x_floor", False))
         oracle = t.get("where_oracle")
-        save_trial(out, t["truth"], t["value"], t["seed"], at2, rep, oracle)
-        rows.append({**score(rep, t["truth"], t["value"], oracle), "seed": t["seed"], "at_2x_floor": at2})
+        drive = t.get("drive", "diag")
+        save_trial(out, t["truth"], t["value"], t["seed"], at2, rep, oracle, drive)
+        rows.append({**score(rep, t["truth"], t["value"], oracle), "seed": t["seed"], "at_2x_floor": at2,
+                     "drive": drive})
     write_outputs(pd.DataFrame(rows), out)
     print(f"[validate-diagnosis] re-diagnosed {len(rows)} saved trials -> {out}")
     return 0
@@ -419,13 +479,19 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mode", choices=["rendered", "synthetic"], default="rendered")
     ap.add_argument("--trials", type=int, default=3, help="trials per effect (default 3)")
-    ap.add_argument("--effects", nargs="*", default=None, help="subset of effects (default: all)")
+    ap.add_argument("--effects", nargs="*", default=None,
+                    help="subset of effects (default: all; with --rediagnose, 'none' selects the controls)")
     ap.add_argument("--no-control", action="store_true")
-    ap.add_argument("--preset", default="diag", help="renderer preset for --mode rendered")
+    ap.add_argument("--protocol", default=None, metavar="YAML",
+                    help="the validation protocol (configs/validation.yaml, what make validate-diagnosis runs): "
+                         "each effect on the first of its drives on which the published floors make it "
+                         "validatable, magnitudes in [2 x floor, max], controls on every drive used")
+    ap.add_argument("--preset", default="diag", help="renderer preset for --mode rendered (without --protocol)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default=str(ROOT / "reports" / "diagnosis_validation"))
     ap.add_argument("--work", default=None, help="work folder for datasets and builds (default: a temp dir)")
     ap.add_argument("--quick", action="store_true", help="one trial for a few effects")
+    ap.add_argument("--dry-run", action="store_true", help="print the planned trials (drive, effect, magnitude) and stop")
     ap.add_argument("--jobs", type=int, default=1,
                     help="rendered trials run at once, each in its own process (default 1)")
     ap.add_argument("--floors", default=None, metavar="CSV",
@@ -434,6 +500,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rescore", nargs="+", default=None, metavar="DIR",
                     help="do not run: re-decide the saved trial reports in DIR/reports/*.json with the current "
                          "configs/diagnosis.yaml and write the outputs to --out")
+    ap.add_argument("--publish-floors", default=None, metavar="DRIVE:CSV",
+                    help="with --rescore: write DRIVE's measured floors as a published floors file "
+                         "(e.g. diag_long:configs/detection_floors/diag_long.csv)")
     ap.add_argument("--rediagnose", nargs="+", default=None, metavar="OUT:WORK",
                     help="do not render: run the current diagnosis again on the saved trials of an earlier run "
                          "(its --out OUT and --work WORK, whose datasets and cached pipeline outputs are reused; "
@@ -456,27 +525,50 @@ def main(argv=None) -> int:
         for t in saved:
             rep = decide(t["report"], cfg)
             rows.append({**score(rep, t["truth"], t["value"], t.get("where_oracle")), "seed": t["seed"],
-                         "set": t["set"],
+                         "set": t["set"], "drive": t.get("drive", "diag"),
                          "at_2x_floor": bool(t.get("at_2x_floor", False))})
         write_outputs(pd.DataFrame(rows), Path(args.out))
         print(f"[validate-diagnosis] re-decided {len(rows)} saved trials -> {args.out}")
+        if args.publish_floors:
+            drive, _, path = args.publish_floors.partition(":")
+            publish_floors(pd.read_csv(Path(args.out) / "detection_floors.csv"), drive,
+                           [str(Path(d)) for d in args.rescore], Path(path))
+            print(f"[validate-diagnosis] published the {drive} floors -> {path}")
         return 0
     if args.rediagnose:
-        return rediagnose(args.rediagnose, cfg, Path(args.out))
+        return rediagnose(args.rediagnose, cfg, Path(args.out), args.effects)
     if args.oracle:
         return add_oracles(args.oracle, cfg)
-    floors = None
-    if args.floors:
-        fl = pd.read_csv(args.floors)
-        floors = {e: float(f) for e, f in zip(fl.effect, fl.detection_floor) if CATALOGUE[e].kind != "discrete"}
-        skipped = [e for e in effects if e in floors and 2 * floors[e] > RANGES[e][1]]
-        if skipped:
-            print(f"[validate-diagnosis] not validatable (2 x floor above the realistic maximum): {skipped}")
-        effects = [e for e in effects if e not in skipped]
     rng = np.random.default_rng(args.seed)
-    plan = [(None, None)] * (0 if args.no_control else trials) + [(e, None) for e in effects for _ in range(trials)]
     work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="rspose-validate-"))
     work.mkdir(parents=True, exist_ok=True)
+    out = Path(args.out)
+    # The plan: (drive preset, effect or None, floor or None, drawn in [2 x floor, max]?) per trial.
+    if args.protocol:
+        import yaml
+
+        if args.mode != "rendered" or args.floors:
+            ap.error("--protocol runs rendered trials and takes its floors from the protocol")
+        proto = yaml.safe_load(Path(args.protocol).read_text())
+        plan, placement = protocol_plan(proto, effects, trials, not args.no_control)
+        out.mkdir(parents=True, exist_ok=True)
+        placement.to_csv(out / "protocol.csv", index=False)
+        print(placement.to_string(index=False))
+        skipped = placement[placement.drive.isna()].effect.tolist()
+        if skipped:
+            print(f"[validate-diagnosis] validatable on no drive (2 x floor above the realistic maximum): {skipped}")
+        plan = [(preset, name, floor, name is not None) for preset, name, floor in plan]
+    else:
+        floors = {}
+        if args.floors:
+            fl = load_floors(Path(args.floors))
+            floors = {e: float(f) for e, f in zip(fl.effect, fl.detection_floor) if CATALOGUE[e].kind != "discrete"}
+            skipped = [e for e in effects if e in floors and 2 * floors[e] > RANGES[e][1]]
+            if skipped:
+                print(f"[validate-diagnosis] not validatable (2 x floor above the realistic maximum): {skipped}")
+            effects = [e for e in effects if e not in skipped]
+        plan = [(args.preset, None, None, False)] * (0 if args.no_control else trials) + \
+            [(args.preset, e, floors.get(e), bool(args.floors)) for e in effects for _ in range(trials)]
     base = None
     if args.mode == "synthetic":
         from rspose.diagnosis.synthetic import make_synthetic_run
@@ -486,36 +578,41 @@ def main(argv=None) -> int:
 
     # Magnitudes and seeds are drawn up front, in plan order: the same trials whatever --jobs.
     trials_todo = []
-    for k, (name, _) in enumerate(plan):
-        value = draw_magnitude(name, rng, floors) if name else None
-        trials_todo.append((name, value, args.seed * 1000 + k))
+    for k, (preset, name, floor, at2) in enumerate(plan):
+        value = draw_magnitude(name, rng, {name: floor}) if name else None
+        trials_todo.append((preset, name, value, args.seed * 1000 + k, at2))
+    if args.dry_run:
+        for preset, name, value, seed, at2 in trials_todo:
+            mag = float(np.linalg.norm(value)) if isinstance(value, list) else value
+            print(f"seed {seed:6d}  drive {preset:10s}  {name or 'control':20s}  "
+                  f"{'' if mag is None else f'{mag:.4g}'}{'  [2 x floor, max]' if at2 else ''}")
+        return 0
     rows = []
     t0 = time.perf_counter()
 
-    def finish(name, value, seed, result):
+    def finish(preset, name, value, seed, at2, result):
         rep, oracle = result
         row = score(rep, name, value, oracle)
-        row["seed"] = seed
-        row["at_2x_floor"] = bool(floors) and name is not None  # drawn in the [2 x floor, max] round
+        row.update(seed=seed, at_2x_floor=at2, drive=preset)  # at_2x_floor: drawn in [2 x floor, max]
         rows.append(row)
-        save_trial(Path(args.out), name, value, seed, row["at_2x_floor"], rep, oracle)
+        save_trial(out, name, value, seed, at2, rep, oracle, preset)
 
     if args.jobs > 1 and args.mode == "rendered":
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            futures = {pool.submit(rendered_trial, args.preset, name, value, seed, cfg, work): (name, value, seed)
-                       for name, value, seed in trials_todo}
+            futures = {pool.submit(rendered_trial, preset, name, value, seed, cfg, work): (preset, name, value, seed, at2)
+                       for preset, name, value, seed, at2 in trials_todo}
             for fut in tqdm(as_completed(futures), total=len(futures), desc="validation trials"):
                 finish(*futures[fut], fut.result())
         rows.sort(key=lambda r: r["seed"])
     else:
-        for name, value, seed in tqdm(trials_todo, desc="validation trials"):
+        for preset, name, value, seed, at2 in tqdm(trials_todo, desc="validation trials"):
             result = synthetic_trial(base, name, value, seed, cfg) if args.mode == "synthetic" else \
-                rendered_trial(args.preset, name, value, seed, cfg, work)
-            finish(name, value, seed, result)
+                rendered_trial(preset, name, value, seed, cfg, work)
+            finish(preset, name, value, seed, at2, result)
     df = pd.DataFrame(rows)
-    write_outputs(df, Path(args.out))
+    write_outputs(df, out)
     print(f"[validate-diagnosis] {len(df)} trials in {time.perf_counter() - t0:.0f} s ({args.mode}) -> {args.out}")
     return 0
 

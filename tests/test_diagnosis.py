@@ -265,3 +265,47 @@ def test_consistency_problem_subsamples_maps_with_short_tracks(base):
             i = int(np.flatnonzero(sub.map_point == k)[0])
             original = point_of_obs[(int(sub.map_frame[i]), float(sub.map_xy[i, 0]), float(sub.map_xy[i, 1]))]
             assert kept[k] == track_length[original]
+
+
+def test_consistency_test_pools_per_frame_gains():
+    from rspose.diagnosis.fit import consistency_test
+
+    c0 = np.array([10.0, 20.0, 40.0, 10.0])
+    c1 = np.array([9.0, 18.0, 38.0, 9.5])
+    g = (c0 - c1) / c0
+    gain, t = consistency_test(c0, c1)
+    assert gain == pytest.approx((c0 - c1).sum() / c0.sum())
+    assert t == pytest.approx(g.mean() / (g.std(ddof=1) / 2.0))
+    assert np.isnan(consistency_test(c0[:1], c1[:1])[1])
+
+
+@pytest.mark.heavy
+def test_held_out_evidence_is_cross_fitted_over_both_halves(base):
+    """Each half's fit is tested on the other half and the frame costs of both folds are pooled:
+    the held-out t of a real effect rests on every query frame, each scored by a fit that did not
+    see it; with cross_fit off only the fit half's fit is tested (on the held-out half)."""
+    from rspose.diagnosis import fit as F
+    from rspose.diagnosis.diagnose import DEFAULTS
+
+    world = CATALOGUE["lens_distortion"].apply(ins_world(base.dataset, NOISE), np.array([0.05]), base.dataset,
+                                               np.random.default_rng(5))
+    run = synthesize_run(base, world, seed=3)
+    q = sorted(run.queries)
+    a, b = q[0::2], q[1::2]
+    cfg = {**DEFAULTS, **CFG}
+    stats = {"residual_sigma_px": NOISE, "centre_scatter_m": 0.0}
+    eff = CATALOGUE["lens_distortion"]
+    bw = ins_world(run.dataset, NOISE, float("inf"))
+    pa, pb = F.ConsistencyProblem(run, a), F.ConsistencyProblem(run, b)
+    fa, fb = (F.fit_geometric(p, eff, bw, run.dataset, 1.0) for p in (pa, pb))
+    ca, cb = F.frame_costs(pb, eff, bw, run.dataset, fa.theta, 1.0), F.frame_costs(pa, eff, bw, run.dataset, fb.theta, 1.0)
+    pooled = F.consistency_test(np.concatenate([ca[0], cb[0]]), np.concatenate([ca[1], cb[1]]))
+    one_fold = F.consistency_test(*ca)
+
+    fits = F.fit_all(run, a, cfg, stats, b)
+    k1 = fits["lens_distortion"]
+    assert (k1.held_gain, k1.held_z) == pytest.approx(pooled)
+    assert k1.held_folds == pytest.approx((one_fold[1], F.consistency_test(*cb)[1]))
+    assert min(k1.held_folds) >= 3.0 and k1.held_z >= 3.0 and k1.held_gain >= 0.01
+    single = F.fit_all(run, a, {**cfg, "cross_fit": False}, stats, b)["lens_distortion"]
+    assert (single.held_gain, single.held_z) == pytest.approx(one_fold) and single.held_folds is None

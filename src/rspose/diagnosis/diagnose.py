@@ -10,7 +10,8 @@
 3. **Which**: every effect is fitted on the *fit* half of the query frames
    (even positions in frame order, :mod:`.fit`); a geometric or discrete fit is
    tested on the *held-out* half (robust consistency cost of its observations,
-   :func:`.fit.held_out_consistency`); each effect is added to the twin at its
+   :func:`.fit.consistency_test`), cross-fitted: the fit of the held-out half is
+   tested on the fit half too and the frames of both folds are pooled; each effect is added to the twin at its
    fitted magnitude (common random numbers: the same noise as the nominal twin)
    and the gap of the ground-truth errors is measured on the held-out half
    before and after. A scalar geometric fit the held-out half confirms is first
@@ -61,6 +62,7 @@ DEFAULTS: dict[str, Any] = {
     "ambiguity_correlation": 0.7,
     "z_consistency": 3.0,
     "min_consistency_gain": 0.01,
+    "cross_fit": True,
     "min_magnitude": {},
     "bootstrap_replicates": 2,
     "bootstrap_noise_dof": float("inf"),
@@ -178,6 +180,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
             "explained_errors": float(np.clip(explained, -1.0, 1.0)) if np.isfinite(explained) else -1.0,
             "gap_before": gap_before, "gap_after": after, "cost_ratio": fit.cost_ratio, "note": fit.note,
             "held_gain": _finite_or_none(fit.held_gain), "held_z": _finite_or_none(fit.held_z),
+            "held_z_folds": [_finite_or_none(z) for z in fit.held_folds] if fit.held_folds else None,
             "attenuation": fit.attenuation,
             "identifiable": fit.identifiable(CATALOGUE[name].realistic_range[1]),
             "significant": fit.significant(),

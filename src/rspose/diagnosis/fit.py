@@ -58,6 +58,7 @@ class Fit:
     at_bound: bool = False               # the fit stopped at the search bound (a model mismatch)
     held_gain: float = float("nan")      # held-out robust cost reduction, relative (geometric, discrete)
     held_z: float = float("nan")         # ... its frame-level t statistic
+    held_folds: tuple | None = None      # the t of each cross-fitting fold alone (fit half -> held half, reverse)
     attenuation: float = 1.0             # bootstrap attenuation removed from the magnitude (:mod:`.bias`)
 
     def identifiable(self, realistic_max: float) -> bool:
@@ -236,31 +237,43 @@ def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: World,
                note="fit at the search bound" if at_bound else "")
 
 
-def held_out_consistency(problem: ConsistencyProblem, effect: EffectModel, base: World, ds, theta,
-                         loss_scale_px: float, rng_seed: int = 0) -> tuple[float, float]:
-    """Held-out test of a fit: the robust cost of the *held-out* query observations (the map
-    re-triangulated in each world) at ``theta`` against the declared model (``theta = 0``).
-
-    Per held-out frame ``f``: ``d_f = C_f(0) - C_f(theta)``, ``g_f = d_f / C_f(0)``. Returns
-    the relative gain ``sum d_f / sum C_f(0)`` and the t statistic ``mean(g) / (sd(g) / sqrt(n))``
-    over the frames (observations of one frame are not independent; frames nearly are). A fit that
-    only absorbs the noise of the fit half gains nothing here."""
-    frames = np.asarray(problem.frames)
-    if len(frames) < 2 or problem.n_points == 0:
-        return float("nan"), float("nan")
+def frame_costs(problem: ConsistencyProblem, effect: EffectModel, base: World, ds, theta,
+                loss_scale_px: float, rng_seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame ``f`` of ``problem``: the robust cost ``C_f(0)`` of its query observations (the map
+    re-triangulated in each world) under the declared model and ``C_f(theta)`` under the fit."""
     zero = np.zeros(effect.n_params) if effect.kind != "discrete" else np.array([0.0])
     out = []
     for th in (zero, np.asarray(theta, float)):
         w = effect.apply(base, th, ds, np.random.default_rng(rng_seed))
         r, fr = problem.residuals(w)
         c = _robust_cost(r, loss_scale_px)
-        out.append(np.array([c[fr == f].sum() for f in frames]))
-    c0, c1 = out
+        out.append(np.array([c[fr == f].sum() for f in problem.frames]))
+    return out[0], out[1]
+
+
+def consistency_test(c0: np.ndarray, c1: np.ndarray) -> tuple[float, float]:
+    """Held-out evidence from per-frame costs before (``c0``) and after (``c1``) the fit:
+    ``d_f = c0_f - c1_f``, ``g_f = d_f / c0_f``; the relative gain ``sum d_f / sum c0_f`` and the
+    t statistic ``mean(g) / (sd(g) / sqrt(n))`` over the frames (observations of one frame are not
+    independent; frames nearly are). NaN with fewer than two frames."""
+    c0, c1 = np.asarray(c0, float), np.asarray(c1, float)
+    if len(c0) < 2:
+        return float("nan"), float("nan")
     gain = float((c0 - c1).sum() / max(c0.sum(), 1e-300))
     g = (c0 - c1) / np.maximum(c0, 1e-300)      # per-frame relative gains: comparable across frames
     sd = float(np.std(g, ddof=1))
     z = float(np.mean(g) / (sd / np.sqrt(len(g)))) if sd > 0 else (np.inf if np.mean(g) > 0 else 0.0)
     return gain, z
+
+
+def held_out_consistency(problem: ConsistencyProblem, effect: EffectModel, base: World, ds, theta,
+                         loss_scale_px: float, rng_seed: int = 0) -> tuple[float, float]:
+    """Held-out test of a fit made on other frames: :func:`consistency_test` of the frame costs of
+    ``problem``'s (held-out) frames. A fit that only absorbs the noise of its own frames gains nothing
+    here."""
+    if len(problem.frames) < 2 or problem.n_points == 0:
+        return float("nan"), float("nan")
+    return consistency_test(*frame_costs(problem, effect, base, ds, theta, loss_scale_px, rng_seed))
 
 
 def correlation(a: Fit, b: Fit) -> float | None:
@@ -426,12 +439,18 @@ def fit_ins_noise(run: RunData, frames: list[int], twin_scatter_m: float) -> Fit
 
 def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict,
             held_frames: list[int] | None = None) -> dict[str, Fit]:
-    """Fit every effect of the catalogue on the fit frames; geometric and discrete fits are
-    tested on ``held_frames`` (:func:`held_out_consistency`) when given."""
+    """Fit every effect of the catalogue on the fit frames. With ``held_frames``, geometric and
+    discrete fits get held-out evidence (``held_gain``, ``held_z``): two-fold cross-fitting, the
+    fit of each half tested on the other half's frames (:func:`frame_costs`) and the per-frame
+    costs of both folds pooled in one :func:`consistency_test`. Every frame's gain is measured by a
+    fit that did not see it, and the test has all query frames behind it, not half. The reported
+    magnitude and interval are those of the fit-half fit (whose gap shrink is measured on the
+    held-out half). ``cross_fit: false`` tests the fit-half fit on the held-out half only."""
     ds = run.dataset
     base = ins_world(ds, cfg["nominal_noise_px"], cfg.get("nominal_noise_dof", float("inf")))
     prob = ConsistencyProblem(run, fit_frames, seed=cfg.get("seed", 0))
     held = ConsistencyProblem(run, held_frames, seed=cfg.get("seed", 0)) if held_frames else None
+    cross = bool(cfg.get("cross_fit", True))
     fits: dict[str, Fit] = {}
     for name, eff in CATALOGUE.items():
         if eff.kind == "geometric":
@@ -453,7 +472,14 @@ def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict,
             fits[name] = fit_motion_blur(run, fit_frames)
         elif name == "ins_noise":
             fits[name] = fit_ins_noise(run, fit_frames, twin_stats["centre_scatter_m"])
-        if held is not None and eff.kind in ("geometric", "discrete") and not fits[name].note.startswith("global"):
-            fits[name].held_gain, fits[name].held_z = held_out_consistency(held, eff, base, ds, fits[name].theta,
-                                                                           cfg["loss_scale_px"])
+        if held is None or eff.kind not in ("geometric", "discrete") or len(held.frames) < 2 or held.n_points == 0:
+            continue
+        c0, c1 = frame_costs(held, eff, base, ds, fits[name].theta, cfg["loss_scale_px"])
+        if cross and len(prob.frames) >= 2 and prob.n_points > 0:
+            other = fit_geometric(held, eff, base, ds, cfg["loss_scale_px"]) if eff.kind == "geometric" else \
+                fit_discrete(held, eff, base, ds, cfg["loss_scale_px"])
+            d0, d1 = frame_costs(prob, eff, base, ds, other.theta, cfg["loss_scale_px"])
+            fits[name].held_folds = (consistency_test(c0, c1)[1], consistency_test(d0, d1)[1])
+            c0, c1 = np.concatenate([c0, d0]), np.concatenate([c1, d1])
+        fits[name].held_gain, fits[name].held_z = consistency_test(c0, c1)
     return fits

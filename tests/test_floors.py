@@ -1,0 +1,89 @@
+"""Detection floors (rspose.diagnosis.floors) and the validation protocol built on them."""
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from rspose.diagnosis.floors import KINDS, detection_floor, step_floor, validatable
+
+
+def test_step_floor_is_the_cut_with_fewest_misclassified_trials():
+    m = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    det = np.array([False, False, True, False, True, True])
+    # cuts between 2|3 and 4|5 both misclassify one trial; the smaller one is taken
+    c, side = step_floor(m, det)
+    assert side == 0 and c == pytest.approx(np.sqrt(6.0))
+    # order and sign of the magnitudes do not matter
+    perm = np.random.default_rng(1).permutation(6)
+    assert step_floor(-m[perm], det[perm]) == (c, side)
+
+
+def test_step_floor_recovers_the_50_percent_point_of_a_detection_curve():
+    """30 trials drawn log-uniformly over a decade around m50, detected with probability
+    logistic(ln(m / m50) / 0.15): 10 % to 90 % over m50 x [0.72, 1.39], so the cut is uncertain by
+    about that much; over 200 seeded problems it is unbiased and mostly well inside it."""
+    rng = np.random.default_rng(7)
+    rel = []
+    for _ in range(200):
+        m50 = 10 ** rng.uniform(-2, 0)
+        m = m50 * 10 ** rng.uniform(-0.5, 0.5, size=30)
+        p = 1 / (1 + np.exp(-(np.log(m / m50)) / 0.15))
+        floor, kind = detection_floor(m, rng.random(30) < p)
+        assert kind == KINDS[0]
+        rel.append(np.log(floor / m50))
+    rel = np.array(rel)
+    assert abs(rel.mean()) < 0.06
+    assert np.median(np.abs(rel)) < 0.15
+    assert (np.abs(rel) <= 0.35).mean() >= 0.9
+
+
+def test_floor_when_every_or_no_trial_is_detected():
+    m = np.array([0.02, 0.05, 0.1])
+    # all detected, evidence ~ m^2: from the smallest trial, gain 4x the threshold and t 3x -> m / 2
+    f, kind = detection_floor(m, [True] * 3, gain=[0.04, 0.5, 0.9], z=[9.0, 20, 40], scales_as_m2=True,
+                              min_gain=0.01, z_min=3.0)
+    assert kind == KINDS[1] and f == pytest.approx(0.02 * max(np.sqrt(0.25), np.sqrt(1 / 3)))
+    # ... never above the smallest magnitude tried
+    f, _ = detection_floor(m, [True] * 3, gain=[0.001, 0.5, 0.9], z=[9.0, 20, 40], scales_as_m2=True)
+    assert f == pytest.approx(0.02)
+    # all detected, no scaling law: an upper bound
+    assert detection_floor(m, [True] * 3) == (0.02, KINDS[2])
+    # none detected: above the largest magnitude tried
+    assert detection_floor(m, [False] * 3) == (0.1, KINDS[3])
+    assert validatable(0.05, 0.1) and not validatable(0.051, 0.1) and not validatable(np.nan, 1.0)
+
+
+def test_protocol_puts_each_effect_on_its_first_validatable_drive(tmp_path, validate_diagnosis):
+    vd = validate_diagnosis
+    short = pd.DataFrame({"effect": ["boresight", "lever_arm", "focal_error"],
+                          "detection_floor": [0.003, 0.17, 0.04], "validatable": [True, False, False]})
+    long_ = pd.DataFrame({"effect": ["boresight", "lever_arm", "focal_error"],
+                          "detection_floor": [0.002, 0.05, 0.03], "validatable": [True, True, False]})
+    (tmp_path / "s.csv").write_text("# provenance line\n" + short.to_csv(index=False))
+    long_.to_csv(tmp_path / "l.csv", index=False)
+    proto = {"drives": [{"preset": "diag", "floors": str(tmp_path / "s.csv")},
+                        {"preset": "diag_long", "floors": str(tmp_path / "l.csv")}]}
+    plan, placement = vd.protocol_plan(proto, ["boresight", "lever_arm", "focal_error"], 2, True)
+    where = placement.set_index("effect").drive.to_dict()
+    assert where["boresight"] == "diag" and where["lever_arm"] == "diag_long" and pd.isna(where["focal_error"])
+    assert plan.count(("diag", None, None)) == 2 and plan.count(("diag_long", None, None)) == 2
+    assert plan.count(("diag", "boresight", 0.003)) == 2 and plan.count(("diag_long", "lever_arm", 0.05)) == 2
+    assert len(plan) == 8
+    # the drawn magnitudes lie in [2 x floor, max]
+    rng = np.random.default_rng(0)
+    mags = [np.linalg.norm(vd.draw_magnitude("lever_arm", rng, {"lever_arm": 0.05})) for _ in range(100)]
+    assert min(mags) >= 0.1 and max(mags) <= vd.RANGES["lever_arm"][1]
+
+
+def test_published_protocol_floors_are_consistent(validate_diagnosis):
+    """configs/validation.yaml: every drive's floors file covers the catalogue, and an effect is marked
+    validatable exactly when twice its floor is within its realistic range."""
+    vd = validate_diagnosis
+    proto = yaml.safe_load((vd.ROOT / "configs" / "validation.yaml").read_text())
+    for d in proto["drives"]:
+        fl = vd.load_floors(vd.ROOT / d["floors"]).set_index("effect")
+        assert set(fl.index) == set(vd.CATALOGUE)
+        for name, row in fl.iterrows():
+            if vd.CATALOGUE[name].kind != "discrete":
+                assert bool(row.validatable) == validatable(row.detection_floor, vd.RANGES[name][1]), name
