@@ -7,3 +7,5 @@
 drives:
   - preset: diag        # 24 frames, ~6 s, one turn, 6 held-out queries
     floors: configs/detection_floors/diag.csv
+  - preset: diag_long   # 48 frames, ~14 s, two turns, 12 held-out queries
+    floors: configs/detection_floors/diag_long.csv

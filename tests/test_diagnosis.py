@@ -138,9 +138,31 @@ def test_bootstrap_removes_the_fit_attenuation(base):
     assert abs(fixed.magnitude - k1) < 0.5 * abs(raw.magnitude - k1)
     assert fixed.interval[0] <= k1 <= fixed.interval[1]
     assert fixed.interval[1] - fixed.interval[0] >= raw.interval[1] - raw.interval[0]
-    # Vector effects are left as fitted (the norm of a noisy 3-vector is biased up).
-    vec = fit_geometric(ConsistencyProblem(run, frames), CATALOGUE["boresight"], ins_world(ds, NOISE), ds, 1.0)
-    assert bootstrap_correct(vec, run, CATALOGUE["boresight"], ins_world(ds, NOISE), frames, 1.0) is vec
+
+
+
+@pytest.mark.heavy
+def test_bootstrap_corrects_a_vector_fit_along_its_direction(base):
+    """A boresight fit is attenuated too; the bootstrap measures the attenuation by projecting the
+    refits on the fitted direction (not by their norms, which noise biases up) and scales the whole
+    vector: same direction, norm closer to the truth, interval covering it."""
+    from rspose.diagnosis.bias import bootstrap_correct
+    from rspose.diagnosis.fit import ConsistencyProblem, fit_geometric
+
+    eff = CATALOGUE["boresight"]
+    ds = base.dataset
+    truth = 0.012 * np.array([0.36, -0.48, 0.8])
+    run = synthesize_run(base, eff.apply(ins_world(ds, NOISE), truth, ds, np.random.default_rng(5)), seed=4)
+    frames = run.query_ids[0::2]
+    raw = fit_geometric(ConsistencyProblem(run, frames), eff, ins_world(ds, NOISE), ds, 1.0)
+    fixed = bootstrap_correct(raw, run, eff, ins_world(ds, NOISE), frames, 1.0, replicates=2)
+    m = np.linalg.norm(truth)
+    assert raw.magnitude < m, "the raw fit is attenuated"
+    assert 0.75 <= fixed.attenuation < 1.0
+    assert fixed.theta == pytest.approx(raw.theta / fixed.attenuation)
+    assert fixed.magnitude == pytest.approx(np.linalg.norm(fixed.theta))
+    assert abs(fixed.magnitude - m) < 0.5 * abs(raw.magnitude - m)
+    assert fixed.interval[0] <= m <= fixed.interval[1]
 
 
 def test_twin_keypoint_noise_is_heavy_tailed_with_the_requested_rms():

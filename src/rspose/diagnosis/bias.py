@@ -1,4 +1,4 @@
-"""Parametric-bootstrap bias correction of a scalar geometric fit.
+"""Parametric-bootstrap bias correction of a geometric fit.
 
 The consistency fit (:func:`.fit.fit_geometric`) is attenuated: the map it
 re-triangulates is made from noisy observations, so part of an effect is
@@ -22,9 +22,12 @@ fit (scaled by ``1 / r``), the replicates' spread, and a systematic term
 equal to the correction itself, ``|theta_corrected - theta_hat|``: the twin's
 noise model is not the real detector's (real keypoint errors are heavy-tailed, and
 their effect on the attenuation is not modelled), so the correction is trusted to
-within its own size. Vector effects (lever arm, boresight) are left as
-fitted: the norm of a noisy 3-vector is biased *up* by the noise, which two
-replicates cannot separate from the attenuation.
+within its own size. Vector effects (lever arm, boresight) are corrected the
+same way along the fitted direction ``u = theta_hat / |theta_hat|``: each
+refit counts by its projection ``theta*_b . u``, not its norm (the norm of a
+noisy 3-vector is biased *up* by the noise, the projection is not), and
+``theta_corrected = theta_hat / r`` scales the whole vector. The boresight
+fits of the rendered rounds were 6-24 % low before this.
 
 GPS/INS noise (:func:`bootstrap_ins_noise`) is attenuated far more: the map is
 triangulated with the same noisy poses, and the Gauss-Markov error (2 s
@@ -57,17 +60,21 @@ def bootstrap_correct(fit: Fit, run: RunData, effect: EffectModel, base: World, 
                       loss_scale_px: float, map_cfg: dict | None = None, replicates: int = 2,
                       seed: int = 0) -> Fit:
     """``fit`` with its attenuation removed and its interval widened (see the module docstring)."""
-    if effect.n_params != 1 or effect.kind != "geometric" or fit.magnitude == 0 or replicates < 1:
+    if effect.kind != "geometric" or fit.magnitude == 0 or replicates < 1:
         return fit
     ds = run.dataset
     world = effect.apply(base, fit.theta, ds, np.random.default_rng(seed + 7))
+    theta = np.atleast_1d(np.asarray(fit.theta, float))
+    # Scalar: the signed refit. Vector: its projection on the fitted direction, so that r = refit / fit
+    # is the attenuation along theta (fit.magnitude = |theta| then).
+    u = theta / np.linalg.norm(theta) if effect.n_params > 1 else np.ones(1)
     refits = []
     for b in range(replicates):
         syn = synthesize_run(run, world, seed=int(seed) + 5000 + 97 * b, map_cfg=map_cfg)
-        refits.append(fit_geometric(ConsistencyProblem(syn, fit_frames, seed=seed), effect, base, ds,
-                                    loss_scale_px).magnitude)
+        refit = fit_geometric(ConsistencyProblem(syn, fit_frames, seed=seed), effect, base, ds, loss_scale_px)
+        refits.append(float(np.atleast_1d(refit.theta) @ u) if effect.n_params > 1 else refit.magnitude)
     return _corrected(fit, np.asarray(refits, float), (1.0 - MAX_CORRECTION, 1.0 + MAX_CORRECTION),
-                      correction_as_sd=True, nonnegative=False)
+                      correction_as_sd=True, nonnegative=effect.n_params > 1)
 
 
 def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World, fit_frames: list[int],
@@ -102,6 +109,6 @@ def _corrected(fit: Fit, refits: np.ndarray, allowed: tuple[float, float], corre
     sd_corr = corrected - fit.magnitude if correction_as_sd else 0.0
     sd = float(np.sqrt(sd_stat**2 + sd_rep**2 + sd_corr**2))
     lo = corrected - Z90 * sd
-    return replace(fit, theta=np.array([corrected]), magnitude=float(corrected),
+    return replace(fit, theta=np.atleast_1d(np.asarray(fit.theta, float)) / r, magnitude=float(corrected),
                    interval=(max(0.0, lo) if nonnegative else lo, corrected + Z90 * sd),
                    note=note + f": attenuation {r:.4f}, corrected", attenuation=r)

@@ -14,7 +14,7 @@
    tested on the fit half too and the frames of both folds are pooled; each effect is added to the twin at its
    fitted magnitude (common random numbers: the same noise as the nominal twin)
    and the gap of the ground-truth errors is measured on the held-out half
-   before and after. A scalar geometric fit the held-out half confirms is first
+   before and after. A geometric fit the held-out test confirms is first
    freed of its attenuation by a parametric bootstrap (:mod:`.bias`), which also
    widens its interval by the size of the correction; a significant ``ins_noise``
    fit is freed of its (much larger) attenuation the same way. Every interval
@@ -116,6 +116,14 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     nominal = nominal_world(ds, c["nominal_noise_px"], c["motion_window_s"], c["nominal_noise_dof"])
     nominal.params["image_noise_px_per_grey"] = c["image_noise_px_per_grey"]
     say = progress or (lambda msg: None)
+    timings: dict[str, float] = {}
+    t_phase = [time.perf_counter()]
+
+    def phase(name: str) -> None:
+        """Wall time since the previous phase ended, into ``report["timings_s"]``."""
+        now = time.perf_counter()
+        timings[name] = timings.get(name, 0.0) + now - t_phase[0]
+        t_phase[0] = now
 
     # 1. Twins of the nominal world.
     twins = []
@@ -127,6 +135,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     real_s = samples(real_table, run.error_px)
     twin_s = [samples(tt, t.map_error_px) for tt, t in zip(twin_tables, twins)]
 
+    phase("nominal_twins")
     # 2. Where.
     stages = stage_gaps(real_s, twin_s)
 
@@ -138,6 +147,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
         "twin": _medians(twin_tables[0]),
         "real": _medians(real_table),
     }
+    phase("hybrid")
 
     # 3. Which.
     held_real = samples(real_table, run.error_px, held_frames)
@@ -148,7 +158,8 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     say("fitting effects")
     twin_stats = _twin_stats_for_fits(run, twins[0].frames, fit_frames)
     fits = fit_all(run, fit_frames, c, twin_stats, held_frames)
-    # Bias correction of the scalar geometric fits the held-out half confirms (the candidates).
+    phase("fits")
+    # Bias correction of the geometric fits the held-out test confirms (the candidates).
     for name, fit in fits.items():
         if _confirmed(fit, c) and fit.significant() and not fit.at_bound:
             say(f"bootstrap bias of {name}")
@@ -163,6 +174,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
                                              twin_stats["centre_scatter_m"], map_cfg=map_cfg,
                                              replicates=int(c["ins_noise_bootstrap_replicates"]),
                                              seed=int(c["seed"]))
+    phase("bootstraps")
     effects = []
     effect_tables = {}
     for name, fit in fits.items():
@@ -205,6 +217,8 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     }
     decide(report, c)
     report["prediction"] = _prediction(held_real, held_twin[0], report["effects"], report["verdict"])
+    phase("effect_twins_and_report")
+    report["timings_s"] = timings
     report["runtime_s"] = time.perf_counter() - t_start
     return Diagnosis(report, real_table, twin_tables, effect_tables, run.error_px, twins[0].map_error_px,
                      real_residual_profile(run), twins[0].residuals, twin_s)

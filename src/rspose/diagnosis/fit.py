@@ -157,12 +157,17 @@ def _fd_jacobian(fun, theta, step, r=None):
     return np.stack(cols, axis=1)
 
 
-def _irls_gauss_newton(fun, x0, step, bound, scale, iterations: int = 12):
-    """Minimise sum rho(r_i(theta)) (Cauchy) by iteratively reweighted Gauss-Newton with a backtracking step."""
+def _irls_gauss_newton(fun, x0, step, bound, scale, iterations: int = 12, rtol: float = 1e-6):
+    """Minimise sum rho(r_i(theta)) (Cauchy) by iteratively reweighted Gauss-Newton with a backtracking step.
+
+    Stops when a step lowers the cost by less than ``rtol`` of it: the fits converge in about three
+    steps, and the later ones moved the cost by 1e-7 of itself (``theta`` by far less than its sd) at
+    the price of half the residual evaluations."""
     theta = np.asarray(x0, dtype=float).copy()
     r = fun(theta)
     cost = float(_robust_cost(r, scale).sum())
     for _ in range(iterations):
+        cost_before = cost
         J = _fd_jacobian(fun, theta, step)
         w = 1.0 / (1.0 + (r / scale) ** 2)
         H = (J * w[:, None]).T @ J
@@ -180,7 +185,7 @@ def _irls_gauss_newton(fun, x0, step, bound, scale, iterations: int = 12):
                 theta, r, cost, improved = cand, rc, cc, True
                 break
             delta *= 0.5
-        if not improved or np.max(np.abs(delta)) < 1e-4 * step:
+        if not improved or np.max(np.abs(delta)) < 1e-4 * step or cost_before - cost < rtol * cost_before:
             break
     return theta
 
