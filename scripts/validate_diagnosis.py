@@ -296,8 +296,7 @@ def measure_floors(eff: pd.DataFrame, cfg: dict) -> pd.DataFrame:
         rows.append({"drive": drive, "effect": name, "detection_floor": floor, "kind": how, "n_trials": int(len(g)),
                      "n_detected": int(g.correct.astype(bool).sum()),
                      "validation_from": RANGES[name][0], "validation_to": RANGES[name][1],
-                     "validatable": kind != "discrete" and validatable(floor, RANGES[name][1])
-                     or kind == "discrete"})
+                     "validatable": kind == "discrete" or validatable(floor, RANGES[name][1])})
     return pd.DataFrame(rows)
 
 
