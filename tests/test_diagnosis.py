@@ -234,7 +234,7 @@ def test_where_oracle_names_the_first_stage_a_known_effect_reaches(base):
 def test_ins_noise_bootstrap_undoes_the_map_absorbing_the_gps_ins_error(base):
     """The map is triangulated with the same noisy GPS/INS poses, so the localised centres follow part
     of the error and the raw scatter fit is low; the bootstrap (each replicate with its own error
-    realisation) measures that attenuation and removes it. The estimator is noisy (six fit frames
+    realisation) measures the response of the fit to sigma and inverts it at the raw fit. The estimator is noisy (six fit frames
     over 5.5 s against a 2 s correlation), so the test is over six seeded realisations: the corrected
     fits are closer to sigma on average and their intervals cover it."""
     from rspose.diagnosis.bias import bootstrap_ins_noise
@@ -257,7 +257,11 @@ def test_ins_noise_bootstrap_undoes_the_map_absorbing_the_gps_ins_error(base):
             fixed_err.append(abs(fixed.magnitude - sigma))
             covered += fixed.interval[0] <= sigma <= fixed.interval[1]
             atts.append(fixed.attenuation)
-    assert np.mean(fixed_err) < 0.9 * np.mean(raw_err), (raw_err, fixed_err)
+            if raw.significant():   # presence is tested on the raw statistic, not the corrected interval
+                assert fixed.significant() and fixed.detection_interval == raw.interval
+    # The raw fits are 23-68 % low; the corrected ones within 25 % in the median trial.
+    assert np.median(fixed_err) < 0.6 * np.median(raw_err), (raw_err, fixed_err)
+    assert np.median(np.array(fixed_err) / np.repeat([0.05, 0.1], 3)) <= 0.25, fixed_err
     assert covered >= 5, covered
     assert min(atts) < 0.8 and max(atts) <= 1.25
     # Too few replicates to measure a spread: left alone.
@@ -331,3 +335,21 @@ def test_held_out_evidence_is_cross_fitted_over_both_halves(base):
     assert min(k1.held_folds) >= 3.0 and k1.held_z >= 3.0 and k1.held_gain >= 0.01
     single = F.fit_all(run, a, {**cfg, "cross_fit": False}, stats, b)["lens_distortion"]
     assert (single.held_gain, single.held_z) == pytest.approx(one_fold) and single.held_folds is None
+
+
+def test_inverse_response_inverts_the_median_curve():
+    """``g`` through (0, 0) and the medians of the refits, made non-decreasing, inverted exactly where
+    it was evaluated, continued with its last rising segment above, capped at ``upper``."""
+    from rspose.diagnosis.bias import inverse_response
+
+    curve = {1.0: np.array([0.40, 0.45, 0.90]), 2.0: np.array([1.0, 1.1, 1.2]), 3.0: np.array([1.0, 1.05, 2.0])}
+    # medians 0.45, 1.1, 1.05 -> running maximum 0.45, 1.1, 1.1
+    assert inverse_response(curve, 0.45, 10.0) == pytest.approx(1.0, abs=1e-12)
+    assert inverse_response(curve, 0.9, 10.0) == pytest.approx(1.0 + 0.45 / 0.65, abs=1e-12)
+    assert inverse_response(curve, 0.2, 10.0) == pytest.approx(0.2 / 0.45, abs=1e-12)
+    # Above the evaluated range: the last rising segment (1 -> 2) continued from sigma = 3.
+    assert inverse_response(curve, 1.75, 10.0) == pytest.approx(3.0 + 0.65 / 0.65, abs=1e-12)
+    assert inverse_response(curve, 100.0, 10.0) == 10.0
+    assert inverse_response(curve, 0.0, 10.0) == 0.0
+    flat = {1.0: np.zeros(3)}
+    assert inverse_response(flat, 0.1, 7.0) == 7.0

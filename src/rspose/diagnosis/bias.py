@@ -33,12 +33,26 @@ GPS/INS noise (:func:`bootstrap_ins_noise`) is attenuated far more: the map is
 triangulated with the same noisy poses, and the Gauss-Markov error (2 s
 correlation) is nearly the same for a query and the map frames around it, so
 the localisation follows most of it and the centre scatter about the GPS/INS
-shows 33-58 % of sigma on the rendered trials. The same bootstrap measures
-it, with two changes: every replicate draws its own error realisation (the
-estimator's response varies from one realisation to the next as much as the
-attenuation itself), and the interval combines the statistical and the
-replicates' standard deviations only (the attenuation is the map's, which the
-twin reproduces, not a noise-model mismatch).
+shows 34-59 % of sigma on the rendered trials. The attenuation also depends on
+sigma itself (the twin's own scatter is subtracted, and at small sigma it
+dominates): measured on 12 rendered trials (mean refit of 4 realisations), the
+response ``g(sigma)`` was 0.27-0.67 sigma at half the truth (once 0.03),
+0.35-0.57 sigma at the truth and 0.37-0.99 sigma at twice it (once each 3.5
+and 3.0: a replicate with a failed localisation; hence medians below). A ratio measured at the (attenuated) fit itself is
+therefore too small and over-corrects (the rendered rounds fitted 1.4-2.9x the
+truth that way). So the bootstrap solves ``g(sigma) = theta_hat`` instead
+(:func:`inverse_response`: ``g`` piecewise linear through the origin and the
+evaluated medians): ``g`` is evaluated at ``theta_hat``, at ``theta_hat / r``
+and then at the current root, up to ``evaluations`` times, every evaluation with
+the same ``replicates`` error realisations (scaled to its sigma) and keypoint
+noise (common random numbers: the estimator's response varies from one
+realisation to the next as much as the attenuation itself, the curve through
+the medians does not). The 90 % interval inverts the response too: it is
+``[g^-1(theta_hat - Z90 sd), g^-1(theta_hat + Z90 sd)]`` with ``sd`` the spread
+of a fit at the root: the fit's own chi-square sd and the replicates' sd at the
+evaluated sigma nearest the root, in quadrature (two estimates of one spread,
+added to be safe: with their mean instead, 7 of the first 10 rendered trials'
+intervals covered the truth).
 """
 
 from __future__ import annotations
@@ -79,18 +93,67 @@ def bootstrap_correct(fit: Fit, run: RunData, effect: EffectModel, base: World, 
 
 def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World, fit_frames: list[int],
                         twin_scatter_m: float, map_cfg: dict | None = None, replicates: int = 4,
-                        seed: int = 0) -> Fit:
-    """The ``ins_noise`` fit with its attenuation removed (see the module docstring)."""
+                        seed: int = 0, evaluations: int = 4) -> Fit:
+    """The ``ins_noise`` fit with its attenuation removed: the sigma whose median refit equals the
+    fit, and its interval by inverting the response (see the module docstring)."""
     if effect.name != "ins_noise" or fit.magnitude <= 0 or replicates < 2:
         return fit
     ds = run.dataset
-    refits = []
-    for b in range(replicates):
-        world = effect.apply(base, fit.theta, ds, np.random.default_rng(seed + 7 + 31 * b))
-        syn = synthesize_run(run, world, seed=int(seed) + 6000 + 97 * b, map_cfg=map_cfg)
-        refits.append(fit_ins_noise(syn, fit_frames, twin_scatter_m).magnitude)
-    return _corrected(fit, np.asarray(refits, float), INS_NOISE_ATTENUATION, correction_as_sd=False,
-                      nonnegative=True)
+    theta_hat = fit.magnitude
+    lo_r, hi_r = INS_NOISE_ATTENUATION
+    upper = theta_hat / lo_r
+
+    def refits_at(sigma: float) -> np.ndarray:
+        """Refits of ``replicates`` runs synthesised at ``sigma``: per replicate the same error pattern
+        (scaled to sigma) and keypoint noise at every sigma (common random numbers)."""
+        out = []
+        for b in range(replicates):
+            world = effect.apply(base, np.array([sigma]), ds, np.random.default_rng(seed + 7 + 31 * b))
+            syn = synthesize_run(run, world, seed=int(seed) + 6000 + 97 * b, map_cfg=map_cfg)
+            out.append(fit_ins_noise(syn, fit_frames, twin_scatter_m).magnitude)
+        return np.asarray(out, float)
+
+    curve = {theta_hat: refits_at(theta_hat)}
+    r0 = float(np.median(curve[theta_hat]) / theta_hat)
+    nxt = theta_hat / float(np.clip(r0, lo_r, hi_r)) if np.isfinite(r0) else upper
+    for _ in range(max(int(evaluations), 2) - 1):
+        if min(abs(nxt / s - 1.0) for s in curve) < 0.02:
+            break
+        curve[nxt] = refits_at(nxt)
+        nxt = float(inverse_response(curve, theta_hat, upper))
+    note = (fit.note + "; " if fit.note else "") + "bootstrap median refits " + ", ".join(
+        f"{np.median(y):.6g} at {s:.6g}" for s, y in sorted(curve.items()))
+    sigma = float(inverse_response(curve, theta_hat, upper))
+    if not theta_hat / hi_r <= sigma < upper:
+        return replace(fit, note=note + ": attenuation out of range, kept")
+    near = curve[min(curve, key=lambda s: abs(s - sigma))]
+    sd = float(np.sqrt((fit.interval[1] - fit.interval[0]) ** 2 / (2 * Z90) ** 2 + np.var(near, ddof=1)))
+    lo, hi = (float(inverse_response(curve, theta_hat + k * Z90 * sd, np.inf)) for k in (-1, 1))
+    r = theta_hat / sigma
+    return replace(fit, theta=np.array([sigma]), magnitude=sigma, interval=(max(0.0, lo), hi),
+                   note=note + f": attenuation {r:.4f}, corrected", attenuation=r,
+                   detection_interval=tuple(fit.interval))
+
+
+def inverse_response(curve: dict[float, np.ndarray], target: float, upper: float) -> float:
+    """The sigma at which the median refit ``g(sigma)`` of ``curve`` ({sigma: refits}) equals ``target``.
+
+    ``g`` is piecewise linear through ``(0, 0)`` and the evaluated medians, made non-decreasing
+    (running maximum); above the largest evaluated sigma it continues with its last rising segment.
+    The result is at most ``upper`` (and 0 for a target <= 0)."""
+    s = np.concatenate([[0.0], sorted(curve)])
+    g = np.maximum.accumulate(np.concatenate([[0.0], [float(np.median(curve[k])) for k in sorted(curve)]]))
+    if target <= 0:
+        return 0.0
+    if target <= g[-1]:
+        i = int(np.searchsorted(g, target))          # first g >= target (g[0] = 0 < target)
+        return float(s[i - 1] + (target - g[i - 1]) * (s[i] - s[i - 1]) / (g[i] - g[i - 1]))
+    rising = np.flatnonzero(np.diff(g) > 0)
+    if len(rising) == 0:
+        return float(upper)
+    j = rising[-1]
+    slope = (g[j + 1] - g[j]) / (s[j + 1] - s[j])
+    return float(min(s[-1] + (target - g[-1]) / slope, upper))
 
 
 def _corrected(fit: Fit, refits: np.ndarray, allowed: tuple[float, float], correction_as_sd: bool,

@@ -17,7 +17,9 @@
    before and after. A geometric fit the held-out test confirms is first
    freed of its attenuation by a parametric bootstrap (:mod:`.bias`), which also
    widens its interval by the size of the correction; a significant ``ins_noise``
-   fit is freed of its (much larger) attenuation the same way. Every interval
+   fit is freed of its (much larger, sigma-dependent) attenuation by inverting
+   its bootstrapped response to sigma (:func:`.bias.bootstrap_ins_noise`; its
+   significance stays that of the raw scatter statistic). Every interval
    gets a relative systematic term (:mod:`.systematic`). The verdict (:func:`decide`): ``none`` when neither gap
    component (errors, consistency) is real; else the candidate (identifiable,
    non-zero, above its reporting floor, and for a geometric fit confirmed on the
@@ -194,6 +196,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
             "held_gain": _finite_or_none(fit.held_gain), "held_z": _finite_or_none(fit.held_z),
             "held_z_folds": [_finite_or_none(z) for z in fit.held_folds] if fit.held_folds else None,
             "attenuation": fit.attenuation,
+            "detection_interval": list(fit.detection_interval) if fit.detection_interval else None,
             "identifiable": fit.identifiable(CATALOGUE[name].realistic_range[1]),
             "significant": fit.significant(),
             "kind": CATALOGUE[name].kind,

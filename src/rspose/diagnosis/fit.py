@@ -60,6 +60,7 @@ class Fit:
     held_z: float = float("nan")         # ... its frame-level t statistic
     held_folds: tuple | None = None      # the t of each cross-fitting fold alone (fit half -> held half, reverse)
     attenuation: float = 1.0             # bootstrap attenuation removed from the magnitude (:mod:`.bias`)
+    detection_interval: tuple | None = None  # the raw statistic's interval, when the magnitude's is an inverted response
 
     def identifiable(self, realistic_max: float) -> bool:
         """The data pin the magnitude down: a finite 90 % interval no wider than twice the realistic
@@ -68,8 +69,10 @@ class Fit:
         return bool(np.isfinite(lo) and np.isfinite(hi) and (hi - lo) <= 2.0 * realistic_max and not self.at_bound)
 
     def significant(self) -> bool:
-        """The 90 % interval excludes zero."""
-        lo, hi = self.interval
+        """The 90 % interval excludes zero: that of the raw statistic when there is one
+        (``detection_interval``: presence is tested on the statistic; the bias-corrected magnitude's
+        interval maps the statistic's spread through a response that is flat near zero)."""
+        lo, hi = self.detection_interval or self.interval
         return bool((lo > 0 and hi > 0) or (lo < 0 and hi < 0))
 
 

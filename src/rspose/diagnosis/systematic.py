@@ -29,7 +29,8 @@ from .fit import Z90
 
 def add_systematic(effects: list[dict], systematic_rel: dict[str, float]) -> list[dict]:
     """In place (also returned): each effect's ``interval`` widened by its kind's systematic, and its
-    ``significant`` / ``identifiable`` flags re-derived from the widened interval."""
+    ``significant`` / ``identifiable`` flags re-derived from the widened interval (``significant`` as
+    it was when the interval is not widened: it may come from a detection interval, :class:`.fit.Fit`)."""
     for e in effects:
         if "interval_stat" not in e:
             e["interval_stat"] = list(e["interval"])
@@ -38,13 +39,15 @@ def add_systematic(effects: list[dict], systematic_rel: dict[str, float]) -> lis
         c = float(systematic_rel.get(e.get("kind", ""), 0.0))
         m = float(e["magnitude"])
         lo, hi = (float(x) for x in e["interval_stat"])
+        significant = bool(e["significant_stat"])
         if c > 0 and np.isfinite(lo) and np.isfinite(hi):
             w = Z90 * c * abs(m)
             lo, hi = m - float(np.hypot(m - lo, w)), m + float(np.hypot(hi - m, w))
             if CATALOGUE[e["name"]].n_params > 1 or e.get("kind") == "noise":
                 lo = max(lo, 0.0)  # a norm or a standard deviation
+            significant = significant and ((lo > 0 and hi > 0) or (lo < 0 and hi < 0))
         e["interval"] = [lo, hi]
-        e["significant"] = bool(e["significant_stat"] and ((lo > 0 and hi > 0) or (lo < 0 and hi < 0)))
+        e["significant"] = significant
         e["identifiable"] = bool(e["identifiable_stat"] and np.isfinite(lo) and np.isfinite(hi)
                                  and (hi - lo) <= 2.0 * CATALOGUE[e["name"]].realistic_range[1])
     return effects
