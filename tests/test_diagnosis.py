@@ -353,3 +353,29 @@ def test_inverse_response_inverts_the_median_curve():
     assert inverse_response(curve, 0.0, 10.0) == 0.0
     flat = {1.0: np.zeros(3)}
     assert inverse_response(flat, 0.1, 7.0) == 7.0
+
+
+def test_extra_rate_turns_the_camera_about_its_rate_centre():
+    """``X_cam <- E (X_cam - c) + c`` with ``E = expm([w] (s - s_mid))``: the point at ``c`` stays put,
+    every other point turns rigidly about it; without ``c`` the camera turns about its own centre."""
+    from rspose.diagnosis.motion import FrameMotion
+    from rspose.geometry import so3_exp
+    from rspose.model import RSPose
+
+    rng = np.random.default_rng(3)
+    base = RSPose(so3_exp(rng.normal(size=3)), rng.normal(size=3))
+    w, c, s_mid = np.array([0.3, -0.2, 0.5]), np.array([0.0, 0.47, -0.32]), 0.036
+    s = np.array([0.0, 0.02, 0.036, 0.07])
+    R0, t0 = base.cam_from_world(s)
+    X = rng.normal(size=3) * 5
+    Xc_world = np.linalg.solve(R0[0], c - t0[0])  # the world point at c in the (static) base camera
+    about_c = FrameMotion(base, s_mid=s_mid, extra_rate=w, rate_centre=c)
+    R, t = about_c.cam_from_world(s)
+    np.testing.assert_allclose(np.einsum("nij,j->ni", R, Xc_world) + t, np.tile(c, (4, 1)), atol=1e-12)
+    for k in range(4):
+        E = so3_exp(w * (s[k] - s_mid))
+        np.testing.assert_allclose(R[k] @ X + t[k], E @ (R0[k] @ X + t0[k] - c) + c, atol=1e-12)
+    own = FrameMotion(base, s_mid=s_mid, extra_rate=w)
+    R2, t2 = own.cam_from_world(s)
+    centres = -np.einsum("nji,nj->ni", R2, t2)
+    np.testing.assert_allclose(centres, -np.einsum("nji,nj->ni", R0, t0), atol=1e-12)

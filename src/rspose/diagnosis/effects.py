@@ -19,7 +19,10 @@ motion or camera is changed:
   orientation axis); the true motion is the reported one minus that error.
 * ``angular_velocity`` M rad/s: each frame turns at an extra constant rate M
   about a random axis during its readout (recorded by the INS in the real
-  data, absent from the twin's constant-velocity motion).
+  data, absent from the twin's constant-velocity motion). A shake turns the
+  vehicle, so the camera turns about the GPS/INS origin and its centre moves
+  at ``w x`` its offset from it (0.57 m on the rendered rig: 0.8 km/h at
+  0.4 rad/s, which the solver reads as speed).
 * ``acceleration`` M m/s^2: an extra acceleration M along the body x axis
   during the readout.
 * ``image_noise`` g grey levels: keypoint noise ``sqrt(sigma0^2 + (k g)^2)``
@@ -181,11 +184,12 @@ def _random_unit(rng):
 
 def _angular(world, th, ds, rng):
     M = float(th[0])
+    centre = np.asarray(ds.cam_from_ins[1], float)   # the GPS/INS origin in camera coordinates
     new_true, new_rep = {}, {}
     for f in sorted(world.true_motion):
         rate = M * _random_unit(rng)
-        new_true[f] = world.true_motion[f].shifted(extra_rate=rate)
-        new_rep[f] = world.reported_motion[f].shifted(extra_rate=rate)  # the INS records it
+        new_true[f] = world.true_motion[f].shifted(extra_rate=rate, rate_centre=centre)
+        new_rep[f] = world.reported_motion[f].shifted(extra_rate=rate, rate_centre=centre)  # the INS records it
     return world.with_changes(true_motion=new_true, reported_motion=new_rep)
 
 

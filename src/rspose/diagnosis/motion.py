@@ -6,8 +6,12 @@ for one image. The twin's nominal motion is the paper's model, an
 data the base is the interpolated GPS/INS (a callable ``s -> (R, t)``);
 effects perturb either:
 
-* ``extra_rate`` (3,) rad/s, body axis: an extra rotation
-  ``expm([extra_rate] (s - s_mid))`` of the camera about its own centre;
+* ``extra_rate`` (3,) rad/s, camera axes: an extra rotation
+  ``E = expm([extra_rate] (s - s_mid))`` of the camera about its own centre,
+  or with ``rate_centre`` ``c`` (3,), a point in camera coordinates, about
+  that point: ``X_cam <- E (X_cam - c) + c`` (a shake of the vehicle turns the
+  camera about the GPS/INS origin, ``c`` = the translation of
+  ``cam_from_ins``, so the camera centre moves too);
 * ``extra_accel`` (3,) m/s^2, camera frame: an extra displacement of the centre
   ``0.5 a (s - s_mid)^2`` (expressed in the camera frame of ``s_mid``);
 * ``left`` (R, t): a rigid transform applied on the left,
@@ -37,6 +41,7 @@ class FrameMotion:
     base: RSPose | Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
     s_mid: float = 0.0
     extra_rate: np.ndarray | None = None
+    rate_centre: np.ndarray | None = None
     extra_accel: np.ndarray | None = None
     left: tuple[np.ndarray, np.ndarray] | None = None
     time_shift: float = 0.0
@@ -51,7 +56,11 @@ class FrameMotion:
         if self.extra_rate is not None and np.any(self.extra_rate):
             E = so3_exp(tau[:, None] * self.extra_rate[None, :])
             R = E @ R
-            t = np.einsum("nij,nj->ni", E, t)
+            if self.rate_centre is None:
+                t = np.einsum("nij,nj->ni", E, t)
+            else:
+                c = np.asarray(self.rate_centre, float)
+                t = np.einsum("nij,nj->ni", E, t - c) + c
         if self.left is not None:
             Rl, tl = self.left
             R = Rl @ R
@@ -59,7 +68,8 @@ class FrameMotion:
         return R, t
 
     def shifted(self, **changes) -> "FrameMotion":
-        d = dict(base=self.base, s_mid=self.s_mid, extra_rate=self.extra_rate, extra_accel=self.extra_accel,
+        d = dict(base=self.base, s_mid=self.s_mid, extra_rate=self.extra_rate, rate_centre=self.rate_centre,
+                 extra_accel=self.extra_accel,
                  left=self.left, time_shift=self.time_shift)
         d.update(changes)
         return FrameMotion(**d)
