@@ -287,7 +287,7 @@ def measure_floors(eff: pd.DataFrame, cfg: dict) -> pd.DataFrame:
     from rspose.diagnosis.floors import detection_floor, validatable
 
     rows = []
-    eff = eff.assign(drive=eff["drive"].fillna("diag")) if "drive" in eff else eff.assign(drive="diag")
+    eff = with_drive(eff)
     for (drive, name), g in eff.groupby(["drive", "truth"]):
         kind = CATALOGUE[name].kind
         floor, how = detection_floor(g.true_magnitude, g.correct.astype(bool), g.held_gain, g.held_z,
@@ -322,12 +322,18 @@ def publish_floors(fl: pd.DataFrame, drive: str, sources: list[str], path: Path)
     path.write_text(header + pd.DataFrame(rows).to_csv(index=False))
 
 
+def with_drive(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with a ``drive`` on every row: trials saved before drives existed ran on ``diag``."""
+    return df.assign(drive=df["drive"].fillna("diag") if "drive" in df else "diag")
+
+
 def write_outputs(df: pd.DataFrame, out: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    df = with_drive(df)
     out.mkdir(parents=True, exist_ok=True)
     df.to_csv(out / "trials.csv", index=False)
     labels = ["none"] + list(CATALOGUE) + ["unexplained"]
@@ -396,14 +402,12 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
         print(fl.to_string(index=False))
         # Top-1 where the trial's magnitude is at least twice its effect's measured floor.
         est = {(d, e): f for d, e, f in zip(fl.drive, fl.effect, fl.detection_floor)}
-        drives = eff["drive"].fillna("diag") if "drive" in eff else ["diag"] * len(eff)
-        above = eff[[abs(m) >= 2 * est[d, t] for d, t, m in zip(drives, eff.truth, eff.true_magnitude)]]
+        above = eff[[abs(m) >= 2 * est[d, t] for d, t, m in zip(eff.drive, eff.truth, eff.true_magnitude)]]
         summary["top1_above_2x_floor"] = float(above.top1.mean()) if len(above) else np.nan
         summary["correct_above_2x_floor"] = float(above.correct.mean()) if len(above) else np.nan
         summary["n_above_2x_floor"] = int(len(above))
         pd.DataFrame([summary]).to_csv(out / "summary.csv", index=False)
-    keys = ["drive", "truth"] if "drive" in eff else ["truth"]
-    per = eff.assign(**({"drive": eff["drive"].fillna("diag")} if "drive" in eff else {})).groupby(keys).agg(
+    per = eff.groupby(["drive", "truth"]).agg(
         top1=("top1", "mean"), rel_error=("rel_error", "median"), covered=("covered", "mean"),
         shrink=("shrink", "median"), n=("top1", "size"))
     per.to_csv(out / "per_effect.csv")
