@@ -379,3 +379,34 @@ def test_extra_rate_turns_the_camera_about_its_rate_centre():
     R2, t2 = own.cam_from_world(s)
     centres = -np.einsum("nji,nj->ni", R2, t2)
     np.testing.assert_allclose(centres, -np.einsum("nji,nj->ni", R0, t0), atol=1e-12)
+
+
+def _effect_entry(name, kind, magnitude, explained_errors, held_gain=None, held_z=None):
+    return {"name": name, "kind": kind, "magnitude": magnitude, "interval": [0.5 * magnitude, 1.5 * magnitude],
+            "explained_errors": explained_errors, "held_gain": held_gain, "held_z": held_z,
+            "identifiable": True, "significant": True, "attenuation": 1.0}
+
+
+@pytest.mark.parametrize("error_gap", [True, False])
+def test_noise_effects_are_scored_on_the_gap_they_can_explain(error_gap):
+    """A noise effect has no held-out consistency test: it is scored on the errors alone. GPS/INS noise
+    lets a focal-error fit lower the held-out cost (confirmed), and averaging the noise's share with a
+    consistency share of 0 would name the focal error; with only a consistency gap the noise explains 0."""
+    z = 10.0 if error_gap else 0.5
+    report = {
+        "effects": [_effect_entry("ins_noise", "noise", 0.09, 0.9),
+                    _effect_entry("focal_error", "geometric", 0.04, 0.4, held_gain=0.08, held_z=4.6)],
+        "stages": [{"stage": "ground_truth", "gap": {"dt_m": {"z": z, "shift": 0.5}}}],
+        "gap": {"before": 0.6 if error_gap else 0.1, "floor": 0.12},
+        "fit_correlations": {"ins_noise": {"focal_error": None}, "focal_error": {"ins_noise": None}},
+    }
+    r = decide(report, {**CFG, "min_magnitude": {}})
+    by = {e["name"]: e for e in r["effects"]}
+    assert r["gap"]["consistency_real"] and r["gap"]["errors_real"] == error_gap
+    if error_gap:
+        assert by["ins_noise"]["explained"] == pytest.approx(0.9)
+        assert by["focal_error"]["explained"] == pytest.approx(0.7)
+        assert r["verdict"] == "ins_noise"
+    else:
+        assert by["ins_noise"]["explained"] == 0.0
+        assert r["verdict"] == "focal_error"

@@ -265,8 +265,14 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     shows a gap (``z_threshold``); *consistency* is real when some geometric or discrete fit,
     tested on the held-out frames, reduces their robust cost by >= ``min_consistency_gain`` with a
     frame-level t >= ``z_consistency`` (the fit is *confirmed*). Each effect's ``explained`` is the
-    mean, over the real components, of its share of that component: ``1 - gap_after / gap_before``
-    for the errors, its held-out gain over the best gain for the consistency. Candidates are the
+    mean, over the real components it can address, of its share of that component:
+    ``1 - gap_after / gap_before`` for the errors, its held-out gain over the best gain for the
+    consistency. A noise or per-frame effect has no held-out consistency test (it is not a
+    deterministic correction of the observations), so its share is that of the errors alone; were
+    it averaged with a consistency share of 0, it could never explain more than half of a gap that
+    has both components, and any geometric fit the noise lets the held-out test confirm (a focal
+    error absorbing GPS/INS noise along the viewing direction) would outrank it. With only a
+    consistency gap it explains 0. Candidates are the
     effects the data pin down (identifiable), find non-zero (significant) and at or above their
     reporting floor ``min_magnitude`` (compared with the raw fit, before any bias correction: the
     floors are on the statistic clean runs were calibrated on); a geometric or discrete fit must
@@ -288,8 +294,13 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
                     default=0.0)
     for e in effects:
         e["explained_consistency"] = (max(e["held_gain"] or 0.0, 0.0) / best_gain) if best_gain > 0 else 0.0
-        parts = ([e["explained_errors"]] if error_gap else []) + ([e["explained_consistency"]] if consistency_gap else [])
-        e["explained"] = float(np.mean(parts)) if parts else e["explained_errors"]
+        testable = e["kind"] in ("geometric", "discrete")
+        parts = ([e["explained_errors"]] if error_gap else []) + (
+            [e["explained_consistency"]] if consistency_gap and testable else [])
+        if parts:
+            e["explained"] = float(np.mean(parts))
+        else:   # no real gap at all (verdict none), or only a consistency gap, which it cannot address
+            e["explained"] = 0.0 if consistency_gap else e["explained_errors"]
         # The reporting floors were calibrated on the raw fits of clean runs: compare the raw fit
         # (before the bootstrap's bias correction), not the corrected magnitude.
         raw = abs(e["magnitude"]) * float(e.get("attenuation") or 1.0)
