@@ -554,8 +554,9 @@ def main(argv=None) -> int:
             ap.error("--protocol runs rendered trials and takes its floors from the protocol")
         proto = yaml.safe_load(Path(args.protocol).read_text())
         plan, placement = protocol_plan(proto, effects, trials, not args.no_control)
-        out.mkdir(parents=True, exist_ok=True)
-        placement.to_csv(out / "protocol.csv", index=False)
+        if not args.dry_run:   # a dry run prints the plan and writes nothing
+            out.mkdir(parents=True, exist_ok=True)
+            placement.to_csv(out / "protocol.csv", index=False)
         print(placement.to_string(index=False))
         skipped = placement[placement.drive.isna()].effect.tolist()
         if skipped:

@@ -1,5 +1,7 @@
 """Detection floors (rspose.diagnosis.floors) and the validation protocol built on them."""
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -87,3 +89,14 @@ def test_published_protocol_floors_are_consistent(validate_diagnosis):
         for name, row in fl.iterrows():
             if vd.CATALOGUE[name].kind != "discrete":
                 assert bool(row.validatable) == validatable(row.detection_floor, vd.RANGES[name][1]), name
+
+
+def test_protocol_dry_run_prints_the_plan_and_writes_nothing(tmp_path, validate_diagnosis, capsys):
+    out = tmp_path / "out"
+    root = Path(validate_diagnosis.ROOT)
+    assert validate_diagnosis.main(["--protocol", str(root / "configs" / "validation.yaml"), "--trials", "1",
+                                    "--seed", "5", "--dry-run", "--out", str(out),
+                                    "--work", str(tmp_path / "work")]) == 0
+    printed = capsys.readouterr().out
+    assert "seed   5000  drive" in printed and "lever_arm" in printed
+    assert not out.exists()
