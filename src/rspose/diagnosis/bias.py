@@ -38,9 +38,10 @@ sigma itself (the twin's own scatter is subtracted, and at small sigma it
 dominates): measured on 12 rendered trials (mean refit of 4 realisations), the
 response ``g(sigma)`` was 0.27-0.67 sigma at half the truth (once 0.03),
 0.35-0.57 sigma at the truth and 0.37-0.99 sigma at twice it (once each 3.5
-and 3.0: a replicate with a failed localisation; hence medians below). A ratio measured at the (attenuated) fit itself is
-therefore too small and over-corrects (the rendered rounds fitted 1.4-2.9x the
-truth that way). So the bootstrap solves ``g(sigma) = theta_hat`` instead
+and 3.0: a replicate with a failed localisation; hence medians below). A ratio
+measured at the (attenuated) fit itself is therefore too small and
+over-corrects (the rendered protocol rounds fitted up to 2.9x the truth that
+way). So the bootstrap solves ``g(sigma) = theta_hat`` instead
 (:func:`inverse_response`: ``g`` piecewise linear through the origin and the
 evaluated medians): ``g`` is evaluated at ``theta_hat``, at ``theta_hat / r``
 and then at the current root, up to ``evaluations`` times, every evaluation with
@@ -51,8 +52,8 @@ the medians does not). The 90 % interval inverts the response too: it is
 ``[g^-1(theta_hat - Z90 sd), g^-1(theta_hat + Z90 sd)]`` with ``sd`` the spread
 of a fit at the root: the fit's own chi-square sd and the replicates' sd at the
 evaluated sigma nearest the root, in quadrature (two estimates of one spread,
-added to be safe: with their mean instead, 7 of the first 10 rendered trials'
-intervals covered the truth).
+added to be safe: with their mean instead, 9 of those 12 rendered trials'
+intervals covered the truth, with the sum 12).
 """
 
 from __future__ import annotations

@@ -21,8 +21,8 @@ motion or camera is changed:
   about a random axis during its readout (recorded by the INS in the real
   data, absent from the twin's constant-velocity motion). A shake turns the
   vehicle, so the camera turns about the GPS/INS origin and its centre moves
-  at ``w x`` its offset from it (0.57 m on the rendered rig: 0.8 km/h at
-  0.4 rad/s, which the solver reads as speed).
+  at ``w x`` its offset from it (0.57 m on the rendered rig: up to 0.8 km/h
+  at 0.4 rad/s, part of the camera's speed over the readout).
 * ``acceleration`` M m/s^2: an extra acceleration M along the body x axis
   during the readout.
 * ``image_noise`` g grey levels: keypoint noise ``sqrt(sigma0^2 + (k g)^2)``

@@ -69,8 +69,7 @@ class FrameMotion:
 
     def shifted(self, **changes) -> "FrameMotion":
         d = dict(base=self.base, s_mid=self.s_mid, extra_rate=self.extra_rate, rate_centre=self.rate_centre,
-                 extra_accel=self.extra_accel,
-                 left=self.left, time_shift=self.time_shift)
+                 extra_accel=self.extra_accel, left=self.left, time_shift=self.time_shift)
         d.update(changes)
         return FrameMotion(**d)
 
