@@ -100,3 +100,17 @@ def test_protocol_dry_run_prints_the_plan_and_writes_nothing(tmp_path, validate_
     printed = capsys.readouterr().out
     assert "seed   5000  drive" in printed and "lever_arm" in printed
     assert not out.exists()
+
+
+def test_ins_noise_response_script_needs_saved_ins_noise_trials(tmp_path):
+    """``scripts/ins_noise_response.py`` answers --help, and refuses runs that hold no INS-noise trial."""
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "ins_noise_response.py"
+    r = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "OUT:WORK" in r.stdout
+    (tmp_path / "out" / "reports").mkdir(parents=True)
+    r = subprocess.run([sys.executable, str(script), f"{tmp_path / 'out'}:{tmp_path / 'work'}"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "no saved ins_noise trials" in r.stderr
