@@ -61,11 +61,11 @@ def main(argv=None) -> int:
 
     from validate_diagnosis import _saved_trials, _trial_run, trial_tag
 
-    from rspose.diagnosis.bias import bootstrap_ins_noise
+    from rspose.diagnosis.bias import bootstrap_ins_noise, ins_noise_refits
     from rspose.diagnosis.diagnose import DEFAULTS, _twin_stats_for_fits
     from rspose.diagnosis.effects import CATALOGUE
     from rspose.diagnosis.fit import fit_ins_noise
-    from rspose.diagnosis.twin import ins_world, nominal_world, run_twin, synthesize_run
+    from rspose.diagnosis.twin import ins_world, nominal_world, run_twin
 
     c, eff = DEFAULTS, CATALOGUE["ins_noise"]
     trials = [(f, t, w) for f, t, w in _saved_trials(args.pairs) if t["truth"] == "ins_noise"]
@@ -83,14 +83,9 @@ def main(argv=None) -> int:
         tt = twin.frames[twin.frames.frame_id.isin(fit_frames) & (twin.frames.method == "rs_refined")]
         mean_sig, med_sig = scatter_sigmas(run, fit_frames, tt.dt_m.dropna().to_numpy())
         base = ins_world(ds, c["nominal_noise_px"], c["bootstrap_noise_dof"])
-        curve = {}
-        for m in args.multiples:
-            refits = []
-            for b in range(args.replicates):
-                world = eff.apply(base, np.array([m * truth]), ds, np.random.default_rng(7 + 31 * b))
-                syn = synthesize_run(run, world, seed=6000 + 97 * b, map_cfg=map_cfg)
-                refits.append(fit_ins_noise(syn, fit_frames, stats["centre_scatter_m"]).magnitude)
-            curve[m] = float(np.mean(refits)) / (m * truth)
+        curve = {m: float(np.mean(ins_noise_refits(run, eff, base, fit_frames, stats["centre_scatter_m"], m * truth,
+                                                   args.replicates, 0, map_cfg))) / (m * truth)
+                 for m in args.multiples}
         raw = fit_ins_noise(run, fit_frames, stats["centre_scatter_m"])
         fixed = bootstrap_ins_noise(raw, run, eff, base, fit_frames, stats["centre_scatter_m"], map_cfg=map_cfg,
                                     replicates=int(c["ins_noise_bootstrap_replicates"]), seed=int(c["seed"]))

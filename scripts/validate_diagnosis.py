@@ -282,12 +282,12 @@ def protocol_plan(protocol: dict, effects: list[str], trials: int, control: bool
 
 
 def measure_floors(eff: pd.DataFrame, cfg: dict) -> pd.DataFrame:
-    """One row per drive and effect of the scored effect trials: its detection floor (rspose.diagnosis.floors),
-    the trials it rests on and whether [2 x floor, max] is a non-empty validation range."""
+    """One row per drive and effect of the scored effect trials (with a ``drive`` on every row, as
+    :func:`write_outputs` gives them): its detection floor (rspose.diagnosis.floors), the trials it
+    rests on and whether [2 x floor, max] is a non-empty validation range."""
     from rspose.diagnosis.floors import detection_floor, validatable
 
     rows = []
-    eff = with_drive(eff)
     for (drive, name), g in eff.groupby(["drive", "truth"]):
         kind = CATALOGUE[name].kind
         floor, how = detection_floor(g.true_magnitude, g.correct.astype(bool), g.held_gain, g.held_z,

@@ -68,7 +68,7 @@ from .rundata import RunData
 from .twin import World, synthesize_run
 
 MAX_CORRECTION = 0.25   # an attenuation outside [1 - this, 1 + this] is a model mismatch: keep the fit
-INS_NOISE_ATTENUATION = (0.15, 1.25)   # the range of plausible ins_noise attenuations (else keep the fit)
+INS_NOISE_ATTENUATION = (0.15, 1.25)   # plausible ins_noise attenuations: bound the root (else keep the fit)
 
 
 def bootstrap_correct(fit: Fit, run: RunData, effect: EffectModel, base: World, fit_frames: list[int],
@@ -88,8 +88,7 @@ def bootstrap_correct(fit: Fit, run: RunData, effect: EffectModel, base: World, 
         syn = synthesize_run(run, world, seed=int(seed) + 5000 + 97 * b, map_cfg=map_cfg)
         refit = fit_geometric(ConsistencyProblem(syn, fit_frames, seed=seed), effect, base, ds, loss_scale_px)
         refits.append(float(np.atleast_1d(refit.theta) @ u) if effect.n_params > 1 else refit.magnitude)
-    return _corrected(fit, np.asarray(refits, float), (1.0 - MAX_CORRECTION, 1.0 + MAX_CORRECTION),
-                      correction_as_sd=True, nonnegative=effect.n_params > 1)
+    return _corrected(fit, np.asarray(refits, float), nonnegative=effect.n_params > 1)
 
 
 def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World, fit_frames: list[int],
@@ -99,20 +98,12 @@ def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World
     fit, and its interval by inverting the response (see the module docstring)."""
     if effect.name != "ins_noise" or fit.magnitude <= 0 or replicates < 2:
         return fit
-    ds = run.dataset
     theta_hat = fit.magnitude
     lo_r, hi_r = INS_NOISE_ATTENUATION
     upper = theta_hat / lo_r
 
     def refits_at(sigma: float) -> np.ndarray:
-        """Refits of ``replicates`` runs synthesised at ``sigma``: per replicate the same error pattern
-        (scaled to sigma) and keypoint noise at every sigma (common random numbers)."""
-        out = []
-        for b in range(replicates):
-            world = effect.apply(base, np.array([sigma]), ds, np.random.default_rng(seed + 7 + 31 * b))
-            syn = synthesize_run(run, world, seed=int(seed) + 6000 + 97 * b, map_cfg=map_cfg)
-            out.append(fit_ins_noise(syn, fit_frames, twin_scatter_m).magnitude)
-        return np.asarray(out, float)
+        return ins_noise_refits(run, effect, base, fit_frames, twin_scatter_m, sigma, replicates, seed, map_cfg)
 
     curve = {theta_hat: refits_at(theta_hat)}
     r0 = float(np.median(curve[theta_hat]) / theta_hat)
@@ -136,6 +127,19 @@ def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World
                    detection_interval=tuple(fit.interval))
 
 
+def ins_noise_refits(run: RunData, effect: EffectModel, base: World, fit_frames: list[int], twin_scatter_m: float,
+                     sigma: float, replicates: int = 4, seed: int = 0, map_cfg: dict | None = None) -> np.ndarray:
+    """The ``ins_noise`` fits of ``replicates`` runs synthesised with GPS/INS noise ``sigma``: replicate
+    ``b`` has the same error pattern (scaled to sigma) and keypoint noise at every sigma (common
+    random numbers, so that the response to sigma is smooth)."""
+    out = []
+    for b in range(replicates):
+        world = effect.apply(base, np.array([sigma]), run.dataset, np.random.default_rng(seed + 7 + 31 * b))
+        syn = synthesize_run(run, world, seed=int(seed) + 6000 + 97 * b, map_cfg=map_cfg)
+        out.append(fit_ins_noise(syn, fit_frames, twin_scatter_m).magnitude)
+    return np.asarray(out, float)
+
+
 def inverse_response(curve: dict[float, np.ndarray], target: float, upper: float) -> float:
     """The sigma at which the median refit ``g(sigma)`` of ``curve`` ({sigma: refits}) equals ``target``.
 
@@ -157,20 +161,19 @@ def inverse_response(curve: dict[float, np.ndarray], target: float, upper: float
     return float(min(s[-1] + (target - g[-1]) / slope, upper))
 
 
-def _corrected(fit: Fit, refits: np.ndarray, allowed: tuple[float, float], correction_as_sd: bool,
-               nonnegative: bool) -> Fit:
+def _corrected(fit: Fit, refits: np.ndarray, nonnegative: bool) -> Fit:
     """``fit`` divided by its attenuation ``r = mean(refits) / fit``, kept as is (with a note) when
-    ``r`` falls outside ``allowed``. The interval's sd combines the statistical one (scaled by
-    ``1 / r``), the replicates' spread and, with ``correction_as_sd``, the size of the correction."""
+    ``r`` is off 1 by more than ``MAX_CORRECTION``. The interval's sd combines the statistical one
+    (scaled by ``1 / r``), the replicates' spread and the size of the correction."""
     r = float(np.mean(refits) / fit.magnitude)
     note = (fit.note + "; " if fit.note else "") + f"bootstrap refits {np.round(refits, 6).tolist()} " \
         f"at {fit.magnitude:.6g}"
-    if not np.isfinite(r) or not allowed[0] <= r <= allowed[1]:
+    if not np.isfinite(r) or not 1.0 - MAX_CORRECTION <= r <= 1.0 + MAX_CORRECTION:
         return replace(fit, note=note + ": attenuation out of range, kept")
     corrected = fit.magnitude / r
     sd_stat = (fit.interval[1] - fit.interval[0]) / (2 * Z90) / r
     sd_rep = float(np.std(refits, ddof=1)) / r if len(refits) > 1 else 0.0
-    sd_corr = corrected - fit.magnitude if correction_as_sd else 0.0
+    sd_corr = corrected - fit.magnitude
     sd = float(np.sqrt(sd_stat**2 + sd_rep**2 + sd_corr**2))
     lo = corrected - Z90 * sd
     return replace(fit, theta=np.atleast_1d(np.asarray(fit.theta, float)) / r, magnitude=float(corrected),
