@@ -15,7 +15,8 @@ z_consistency: 3.0             # a geometric fit is confirmed when its held-out 
 min_consistency_gain: 0.01     # ... and it lowers the held-out robust cost by >= this share
 cross_fit: true                # ... both ways: each half's fit tested on the other half, frames pooled (fit.fit_all)
 bootstrap_replicates: 2        # twin runs at a confirmed scalar fit that measure its attenuation (bias.py)
-ins_noise_bootstrap_replicates: 4  # synthesised runs, each with its own GPS/INS error, that measure the ins_noise attenuation
+ins_noise_bootstrap_replicates: 8  # synthesised runs, each with its own GPS/INS error, that measure the ins_noise attenuation
+                                   #   (8, not 4: the response's median is half as noisy; README, "Bias correction")
 bootstrap_noise_dof: .inf      # their keypoint noise: Gaussian (reproduces the measured attenuation; t3 does not, see bias.py)
 systematic_rel:                # relative systematic sd added to the 90 % intervals, per effect kind (systematic.py;
   geometric: 0.03              #   calibrated on the session-3 trials build/val_T1, val_T2, tested on others: README)

@@ -231,38 +231,58 @@ def test_where_oracle_names_the_first_stage_a_known_effect_reaches(base):
     assert hit["where"] == next(s for s in order if hit["z_worse"][s] >= 3.0)
 
 
+def test_clipped_sigma_3d_is_the_gaussian_sigma_and_drops_badly_localised_frames():
+    """sigma^2 = mean(|d|^2) / 3 over the frames with |d|^2 <= 9 median(|d|^2): for isotropic Gaussian
+    deviations it is the mean-of-squares estimate (unbiased, its spread 0.408 / sqrt(n)), while one
+    frame localised 20 sigma off in six, which multiplies the plain mean of squares several times,
+    is dropped."""
+    from rspose.diagnosis.fit import clipped_sigma_3d
+
+    rng = np.random.default_rng(5)
+    ests = [clipped_sigma_3d(np.sum((0.07 * rng.standard_normal((400, 3))) ** 2, axis=1)) for _ in range(50)]
+    assert np.mean(ests) == pytest.approx(0.07, rel=0.01)
+    assert np.std(ests) / 0.07 == pytest.approx(0.408 / np.sqrt(400), rel=0.3)
+    d2 = np.sum((0.07 * rng.standard_normal((6, 3))) ** 2, axis=1)
+    assert clipped_sigma_3d(d2) == pytest.approx(np.sqrt(np.mean(d2) / 3), rel=1e-12)  # nothing to drop
+    bad = d2.copy()
+    bad[0] = 3 * (20 * 0.07) ** 2
+    assert clipped_sigma_3d(bad) == pytest.approx(np.sqrt(np.mean(d2[1:]) / 3), rel=1e-12)
+    assert np.sqrt(np.mean(bad) / 3) > 4 * np.sqrt(np.mean(d2) / 3)
+    assert clipped_sigma_3d(np.array([np.nan, np.inf])) == 0.0
+
+
 def test_ins_noise_bootstrap_undoes_the_map_absorbing_the_gps_ins_error(base):
     """The map is triangulated with the same noisy GPS/INS poses, so the localised centres follow part
     of the error and the raw scatter fit is low; the bootstrap (each replicate with its own error
     realisation) measures the response of the fit to sigma and inverts it at the raw fit. The estimator is noisy (six fit frames
     over 5.5 s against a 2 s correlation), so the test is over six seeded realisations: the corrected
-    fits are closer to sigma on average and their intervals cover it."""
+    fits are unbiased on average where the raw ones are far too low, and their intervals cover sigma."""
     from rspose.diagnosis.bias import bootstrap_ins_noise
-    from rspose.diagnosis.fit import centre_errors, fit_ins_noise
+    from rspose.diagnosis.fit import centre_errors, clipped_sigma_3d, fit_ins_noise
 
     eff = CATALOGUE["ins_noise"]
     ds = base.dataset
     clean = synthesize_run(base, ins_world(ds, NOISE), seed=4)
     frames = clean.query_ids[0::2]
-    e0 = centre_errors(clean, frames)
-    scatter = float(np.sqrt(np.mean(np.sum(e0**2, axis=1)) / 3.0))
-    raw_err, fixed_err, covered, atts = [], [], 0, []
+    scatter = clipped_sigma_3d(np.sum(centre_errors(clean, frames) ** 2, axis=1))   # the fit's statistic
+    raw_log, fixed_log, covered, atts = [], [], 0, []
     for sigma in (0.05, 0.1):
         for k in range(3):
             world = eff.apply(ins_world(ds, NOISE), np.array([sigma]), ds, np.random.default_rng(11 + k))
             run = synthesize_run(base, world, seed=4)
             raw = fit_ins_noise(run, frames, scatter)
-            fixed = bootstrap_ins_noise(raw, run, eff, ins_world(ds, NOISE), frames, scatter, replicates=4)
-            raw_err.append(abs(raw.magnitude - sigma))
-            fixed_err.append(abs(fixed.magnitude - sigma))
+            fixed = bootstrap_ins_noise(raw, run, eff, ins_world(ds, NOISE), frames, scatter, replicates=8)
+            raw_log.append(np.log(raw.magnitude / sigma))
+            fixed_log.append(np.log(fixed.magnitude / sigma))
             covered += fixed.interval[0] <= sigma <= fixed.interval[1]
             atts.append(fixed.attenuation)
             if raw.significant():   # presence is tested on the raw statistic, not the corrected interval
                 assert fixed.significant() and fixed.detection_interval == raw.interval
-    # The raw fits are 23-68 % low; the corrected ones within 25 % in the median trial.
-    assert np.median(fixed_err) < 0.6 * np.median(raw_err), (raw_err, fixed_err)
-    assert np.median(np.array(fixed_err) / np.repeat([0.05, 0.1], 3)) <= 0.25, fixed_err
-    assert covered >= 5, covered
+    # The raw fits are 23-66 % low (mean log ratio -0.57). One realisation of six fit frames scatters
+    # by about 30 %, so the test is on the bias over the six: the correction removes most of it.
+    assert np.mean(raw_log) < -0.3, raw_log
+    assert abs(np.mean(fixed_log)) < 0.5 * abs(np.mean(raw_log)), (raw_log, fixed_log)
+    assert covered >= 4, covered
     assert min(atts) < 0.8 and max(atts) <= 1.25
     # Too few replicates to measure a spread: left alone.
     assert bootstrap_ins_noise(raw, run, eff, ins_world(ds, NOISE), frames, scatter, replicates=1) is raw

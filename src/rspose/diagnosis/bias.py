@@ -49,11 +49,15 @@ the same ``replicates`` error realisations (scaled to its sigma) and keypoint
 noise (common random numbers: the estimator's response varies from one
 realisation to the next as much as the attenuation itself, the curve through
 the medians does not). The 90 % interval inverts the response too: it is
-``[g^-1(theta_hat - Z90 sd), g^-1(theta_hat + Z90 sd)]`` with ``sd`` the spread
-of a fit at the root: the fit's own chi-square sd and the replicates' sd at the
-evaluated sigma nearest the root, in quadrature (two estimates of one spread,
-added to be safe: with their mean instead, 9 of those 12 rendered trials'
-intervals covered the truth, with the sum 12).
+``[g^-1(theta_hat - q sd), g^-1(theta_hat + q sd)]``, where ``sd`` is the spread
+of a fit at the root, measured by the replicates at the evaluated sigma nearest
+it, times ``sqrt(1 + pi / (2 B))`` for the uncertainty of ``g`` itself (a median
+of ``B`` refits), and ``q`` the 95 % Student-t quantile with ``B - 1`` degrees
+of freedom (``sd`` is estimated from ``B`` refits: 1.89 for the B = 8 in use). The fit's
+own chi-square interval (``n / 4`` effective frames) is not used here: on 26
+rendered trials the raw fit's spread about its attenuated truth was 0.19 of
+it, where that interval assumes 0.5, and adding it in quadrature made the
+intervals +-75-90 % wide while the errors were 17-20 % (median).
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+from scipy.stats import t as student_t
 
 from .effects import EffectModel
 from .fit import Z90, ConsistencyProblem, Fit, fit_geometric, fit_ins_noise
@@ -92,7 +97,7 @@ def bootstrap_correct(fit: Fit, run: RunData, effect: EffectModel, base: World, 
 
 
 def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World, fit_frames: list[int],
-                        twin_scatter_m: float, map_cfg: dict | None = None, replicates: int = 4,
+                        twin_scatter_m: float, map_cfg: dict | None = None, replicates: int = 8,
                         seed: int = 0, evaluations: int = 4) -> Fit:
     """The ``ins_noise`` fit with its attenuation removed: the sigma whose median refit equals the
     fit, and its interval by inverting the response (see the module docstring)."""
@@ -119,8 +124,10 @@ def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World
     if not theta_hat / hi_r <= sigma < upper:
         return replace(fit, note=note + ": attenuation out of range, kept")
     near = curve[min(curve, key=lambda s: abs(s - sigma))]
-    sd = float(np.sqrt((fit.interval[1] - fit.interval[0]) ** 2 / (2 * Z90) ** 2 + np.var(near, ddof=1)))
-    lo, hi = (float(inverse_response(curve, theta_hat + k * Z90 * sd, np.inf)) for k in (-1, 1))
+    b = len(near)
+    sd = float(np.std(near, ddof=1) * np.sqrt(1.0 + np.pi / (2 * b)))
+    q = float(student_t.ppf(0.95, b - 1))
+    lo, hi = (float(inverse_response(curve, theta_hat + k * q * sd, np.inf)) for k in (-1, 1))
     r = theta_hat / sigma
     return replace(fit, theta=np.array([sigma]), magnitude=sigma, interval=(max(0.0, lo), hi),
                    note=note + f": attenuation {r:.4f}, corrected", attenuation=r,

@@ -36,7 +36,7 @@ Reads only the dataset folder and the pipeline's outputs.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -44,7 +44,7 @@ import numpy as np
 from . import gap as G
 from .bias import bootstrap_correct, bootstrap_ins_noise
 from .effects import CATALOGUE
-from .fit import correlation, fit_all
+from .fit import correlation, fit_all, clipped_sigma_3d
 from .rundata import RunData
 from .systematic import add_systematic
 from .stats import GAP_QUANTITIES, STAGES, frame_table_real, frame_table_twin, samples
@@ -68,7 +68,7 @@ DEFAULTS: dict[str, Any] = {
     "min_magnitude": {},
     "bootstrap_replicates": 2,
     "bootstrap_noise_dof": float("inf"),
-    "ins_noise_bootstrap_replicates": 4,
+    "ins_noise_bootstrap_replicates": 8,
     "systematic_rel": {"geometric": 0.03, "per_frame": 0.04},
     "seed": 0,
 }
@@ -103,8 +103,7 @@ def _twin_stats_for_fits(run: RunData, twin_frames, fit_frames) -> dict:
     """Twin-side calibrations the noise fits need: residual sigma at nominal noise, centre scatter."""
     t = twin_frames[twin_frames.frame_id.isin(fit_frames) & (twin_frames.method == "rs_refined")]
     sig = float(np.nanmedian(t.residual_px) / np.sqrt(2.0)) if len(t) else np.nan
-    dt = t.dt_m.to_numpy(float)
-    scatter = float(np.sqrt(np.nanmean(dt**2) / 3.0)) if len(dt) else 0.0
+    scatter = clipped_sigma_3d(t.dt_m.to_numpy(float) ** 2)   # the statistic of fit_ins_noise
     return {"residual_sigma_px": sig, "centre_scatter_m": scatter}
 
 
@@ -170,6 +169,11 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
                                            map_cfg=map_cfg,
                                            replicates=int(c["bootstrap_replicates"]), seed=int(c["seed"]))
         elif name == "ins_noise" and fit.significant() and int(c["ins_noise_bootstrap_replicates"]) >= 2:
+            if fit.magnitude < float(c["min_magnitude"].get(name, 0.0)):
+                # Not a candidate whatever its correction (the floor compares the raw fit): save the runs.
+                fits[name] = replace(fit, note=(fit.note + "; " if fit.note else "")
+                                     + "raw fit under the reporting floor: not bias-corrected")
+                continue
             say("bootstrap attenuation of ins_noise")
             base = ins_world(ds, c["nominal_noise_px"], c["bootstrap_noise_dof"])
             fits[name] = bootstrap_ins_noise(fit, run, CATALOGUE[name], base, fit_frames,

@@ -431,18 +431,40 @@ def centre_errors(run: RunData, frames: list[int], method: str = "rs_refined") -
     return np.asarray(out).reshape(-1, 3)
 
 
+OUTLIER_FACTOR = 9.0   # a frame whose |d|^2 exceeds this x median(|d|^2) is rejected (Gaussian: p = 1e-4)
+
+
+def clipped_sigma_3d(sq_norms: np.ndarray, factor: float = OUTLIER_FACTOR) -> float:
+    """Per-axis sigma of isotropic 3-D Gaussian deviations from their squared norms ``|d|^2``:
+    ``sigma^2 = mean(|d|^2) / 3`` over the frames with ``|d|^2 <= factor * median(|d|^2)``.
+
+    For Gaussian deviations the cut is at chi2_3 > 21.3 (9 x its median 2.366), which rejects one
+    frame in 10^4, so the statistic keeps the efficiency of the mean of squares; a frame localised
+    many sigma off, which would dominate that mean, is dropped."""
+    x = np.asarray(sq_norms, float)
+    x = x[np.isfinite(x)]
+    if not len(x):
+        return 0.0
+    keep = x <= factor * np.median(x)
+    return float(np.sqrt(np.mean(x[keep]) / 3.0))
+
+
 def fit_ins_noise(run: RunData, frames: list[int], twin_scatter_m: float) -> Fit:
+    """GPS/INS noise as the centre scatter in excess of the twin's:
+    ``sigma = sqrt(max(s_real^2 - s_twin^2, 0))``, with ``s_real`` the :func:`clipped_sigma_3d` of the
+    refined centres' deviations from their median (``twin_scatter_m`` must be the same statistic).
+
+    The raw statistic, attenuated (the map absorbs most of the error): :func:`.bias.bootstrap_ins_noise`
+    corrects it. Interval: chi-square-like with ``n / 4`` effective samples (2 s correlation)."""
     e = centre_errors(run, frames)
     if len(e) < 3:
         return Fit("ins_noise", np.array([0.0]), 0.0, (0.0, 0.0), note="too few localised frames")
     dev = e - np.median(e, axis=0)
-    var = float(np.mean(np.sum(dev**2, axis=1)) / 3.0)
-    sig = float(np.sqrt(max(var - twin_scatter_m**2, 0.0)))
-    # Few effective samples (2 s correlation): chi-square-like interval from the number of frames / 4.
+    s_real = clipped_sigma_3d(np.sum(dev**2, axis=1))
+    sig = float(np.sqrt(max(s_real**2 - twin_scatter_m**2, 0.0)))
     n_eff = max(len(e) / 4.0, 2.0)
-    lo = sig * max(0.0, 1 - Z90 / np.sqrt(2 * n_eff))
-    hi = sig * (1 + Z90 / np.sqrt(2 * n_eff))
-    return Fit("ins_noise", np.array([sig]), sig, (lo, hi))
+    half = Z90 / np.sqrt(2 * n_eff)
+    return Fit("ins_noise", np.array([sig]), sig, (sig * max(0.0, 1 - half), sig * (1 + half)))
 
 
 def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict,
