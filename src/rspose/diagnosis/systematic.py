@@ -13,8 +13,11 @@ interval therefore gets a relative systematic standard deviation
     lo' = m - sqrt((m - lo)^2 + (z90 c m)^2),   hi' = m + sqrt((hi - m)^2 + (z90 c m)^2).
 
 ``c_kind`` (``systematic_rel`` in configs/diagnosis.yaml, per effect kind)
-was calibrated on a calibration set of validation trials and tested on
-others (README, "Interval coverage"). Noise and discrete effects get none.
+is calibrated on validation trials and tested on fresh ones (README,
+"Interval coverage"): for geometric effects 0.02, the value (in steps of
+0.25 %) whose coverage on the 48 geometric trials of protocol rounds 1-3 is
+nearest the band's centre, 90 % (43/48; 0.03, the first calibration, gave
+46/48). Noise and discrete effects get none.
 The statistical interval is kept as ``interval_stat``; the function is
 idempotent, so saved reports can be re-decided with another ``c``.
 """
