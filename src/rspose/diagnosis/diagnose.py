@@ -69,7 +69,7 @@ DEFAULTS: dict[str, Any] = {
     "bootstrap_replicates": 2,
     "bootstrap_noise_dof": float("inf"),
     "ins_noise_bootstrap_replicates": 8,
-    "systematic_rel": {"geometric": 0.02, "per_frame": 0.04},
+    "systematic_rel": {"geometric": 0.03, "per_frame": 0.04},
     "seed": 0,
 }
 

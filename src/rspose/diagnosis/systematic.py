@@ -14,12 +14,12 @@ interval therefore gets a relative systematic standard deviation
 
 ``c_kind`` (``systematic_rel`` in configs/diagnosis.yaml, per effect kind)
 is calibrated on validation trials and tested on fresh ones (README,
-"Interval coverage"): for geometric effects 0.02, the value (in steps of
-0.25 %) whose coverage on the 48 geometric trials of protocol rounds 1-3 is
-nearest the band's centre, 90 % (43/48; 0.03, the first calibration, gave
-46/48). Noise and discrete effects get none.
-The statistical interval is kept as ``interval_stat``; the function is
-idempotent, so saved reports can be re-decided with another ``c``.
+"Interval coverage"). For geometric effects it is 0.03: the smallest value
+at which the first calibration set (val_T1, val_T2) was covered in 80 %. A
+re-calibration to 0.02 on protocol rounds 1-3 (the value nearest 90 % there)
+did not hold on the fresh round 4 (13/18 covered with either), and over
+the 66 geometric trials of rounds 1-4, 0.025 and 0.03 are the values (in
+steps of 0.5 %) nearest 90 % (59/66 each). Noise and discrete effects get none.
 """
 
 from __future__ import annotations
