@@ -18,8 +18,16 @@ bootstrap_replicates: 2        # twin runs at a confirmed scalar fit that measur
 ins_noise_bootstrap_replicates: 8  # synthesised runs, each with its own GPS/INS error, that measure the ins_noise attenuation
                                    #   (8, not 4: the response's median is half as noisy; README, "Bias correction")
 bootstrap_noise_dof: .inf      # their keypoint noise: Gaussian (reproduces the measured attenuation; t3 does not, see bias.py)
-systematic_rel:                # relative systematic sd added to the 90 % intervals, per effect kind (systematic.py;
-  geometric: 0.03              #   calibrated on val_T1/T2; nearest 90 % coverage over the 66 geometric trials of rounds 1-4: README)
+# Calibrated on the 48 geometric trials of protocol rounds 1-3 with scripts/calibrate_intervals.py (README,
+# "Interval coverage"); protocol round 5 is their fresh test.
+residual_attenuation:          # fit / truth that the bootstrap leaves, per effect: reported magnitude = fit / this
+  boresight: 0.9201
+  focal_error: 0.9689
+  ins_time_offset: 0.9888
+  lens_distortion: 1.0090
+  readout_time_error: 0.9668
+systematic_rel:                # relative systematic sd added to the 90 % intervals, per effect kind (systematic.py):
+  geometric: 0.0175            #   with the factors above, the value nearest 90 % coverage on rounds 1-3
   per_frame: 0.04
 # Reporting floors: a fitted magnitude below its floor is not a candidate for the verdict
 # (set from control runs: the largest magnitude a clean run fits, with a margin; see README).

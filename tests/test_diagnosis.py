@@ -215,6 +215,34 @@ def test_systematic_term_widens_the_fitted_intervals_by_kind():
     assert es[0]["interval"] == [0.019, 0.0205] and es[3]["significant"]
 
 
+def test_residual_attenuation_divides_the_magnitude_and_interval_before_the_systematic_term():
+    """magnitude = magnitude_fit / r, the statistical interval likewise, then the systematic term on
+    the calibrated magnitude; idempotent (re-deciding does not divide twice), r = 1 for effects
+    without a factor, and a non-positive factor is refused."""
+    from rspose.diagnosis.fit import Z90
+    from rspose.diagnosis.systematic import add_systematic
+
+    def entry():
+        return [{"name": "boresight", "kind": "geometric", "magnitude": 0.009, "interval": [0.008, 0.010],
+                 "significant": True, "identifiable": True},
+                {"name": "focal_error", "kind": "geometric", "magnitude": -0.02, "interval": [-0.021, -0.019],
+                 "significant": True, "identifiable": True}]
+
+    es = add_systematic(entry(), {"geometric": 0.0}, {"boresight": 0.9})
+    assert es[0]["magnitude"] == pytest.approx(0.01) and es[0]["magnitude_fit"] == 0.009
+    assert es[0]["interval"] == pytest.approx([0.008 / 0.9, 0.010 / 0.9])
+    assert es[1]["magnitude"] == -0.02 and es[1]["residual_attenuation"] == 1.0
+    again = add_systematic(es, {"geometric": 0.0}, {"boresight": 0.9})
+    assert again[0]["magnitude"] == pytest.approx(0.01)
+    wide = add_systematic(entry(), {"geometric": 0.05}, {"boresight": 0.9})[0]
+    half = np.hypot(0.001 / 0.9, Z90 * 0.05 * 0.01)
+    assert wide["interval"] == pytest.approx([0.01 - half, 0.01 + half])
+    # Re-deciding without factors restores the fit's own magnitude.
+    assert add_systematic(es, {"geometric": 0.0})[0]["magnitude"] == 0.009
+    with pytest.raises(ValueError, match="residual attenuation"):
+        add_systematic(entry(), {}, {"boresight": 0.0})
+
+
 def test_where_oracle_names_the_first_stage_a_known_effect_reaches(base):
     """The oracle runs the twin with the true effect and the nominal twin with the same random
     numbers: with a zero effect the two runs are identical (no stage, z = 0 everywhere); a 30 ms

@@ -70,6 +70,7 @@ DEFAULTS: dict[str, Any] = {
     "bootstrap_noise_dof": float("inf"),
     "ins_noise_bootstrap_replicates": 8,
     "systematic_rel": {"geometric": 0.03, "per_frame": 0.04},
+    "residual_attenuation": {},
     "seed": 0,
 }
 
@@ -280,13 +281,14 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     effects the data pin down (identifiable), find non-zero (significant) and at or above their
     reporting floor ``min_magnitude`` (compared with the raw fit, before any bias correction: the
     floors are on the statistic clean runs were calibrated on); a geometric or discrete fit must
-    also be confirmed. Before all this the intervals get their systematic term
-    (:func:`.systematic.add_systematic`, ``systematic_rel``), which also re-derives
-    ``significant`` and ``identifiable``.
+    also be confirmed. Before all this the magnitudes are divided by their residual attenuation
+    and the intervals get their systematic term (:func:`.systematic.add_systematic`,
+    ``residual_attenuation``, ``systematic_rel``), which also re-derives ``significant`` and
+    ``identifiable``.
     """
     c = {**DEFAULTS, **(cfg or {})}
     effects, stages, gap = report["effects"], report["stages"], report["gap"]
-    add_systematic(effects, c["systematic_rel"])
+    add_systematic(effects, c["systematic_rel"], c["residual_attenuation"])
     for s in stages:
         s["z_worse"] = z_worse(s)
     error_gap = bool(gap["before"] >= c["gap_factor"] * gap["floor"]) and any(
@@ -307,7 +309,7 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
             e["explained"] = 0.0 if consistency_gap else e["explained_errors"]
         # The reporting floors were calibrated on the raw fits of clean runs: compare the raw fit
         # (before the bootstrap's bias correction), not the corrected magnitude.
-        raw = abs(e["magnitude"]) * float(e.get("attenuation") or 1.0)
+        raw = abs(e.get("magnitude_fit", e["magnitude"])) * float(e.get("attenuation") or 1.0)
         e["above_floor"] = bool(raw >= float(c["min_magnitude"].get(e["name"], 0.0)))
         e["confirmed"] = e["name"] in confirmed
     effects.sort(key=lambda e: -e["explained"])

@@ -1,25 +1,35 @@
-"""A systematic term in the 90 % intervals of the fitted magnitudes.
+"""Calibration of the fitted magnitudes and their 90 % intervals on rendered trials.
 
 The statistical interval of a fit (sandwich covariance, frame bootstrap,
 parametric-bootstrap correction) assumes the twin's forward model is exact.
-On rendered trials with a known truth it is not quite: consistency fits come
-out 2-5 % low beyond the bootstrap's correction (the map they re-triangulate
-is the real map, built under the wrong hypothesis), and the per-frame motion
-fits read off the GPS/INS are 4-6 % low (the rate in excess of the +-window
-rate depends on the shake's time profile, which the data do not give). Each
-interval therefore gets a relative systematic standard deviation
-``c_kind |m|`` added in quadrature to each side:
+On rendered trials with a known truth it is not quite. Two corrections,
+both calibrated on validation trials and tested on fresh ones (README,
+"Interval coverage"; ``scripts/calibrate_intervals.py``):
+
+* a **residual attenuation** ``r`` per effect (``residual_attenuation``):
+  the consistency fits come out low by a consistent share even after the
+  bootstrap (the map they re-triangulate is the real map, built under the
+  wrong hypothesis, and the twin does not reproduce all of that), 3-8 % for
+  boresight, focal and readout error over protocol rounds 1-3. The reported
+  magnitude and statistical interval are the fit's divided by
+  ``r = exp(mean log(fit / truth))`` of the calibration trials (effects with
+  fewer than 9 calibration trials keep 1). This is a property of the
+  estimator on our renders; on real data it is an assumption.
+* a relative **systematic** sd ``c_kind |m|`` (``systematic_rel``, per effect
+  kind) added in quadrature to each side:
 
     lo' = m - sqrt((m - lo)^2 + (z90 c m)^2),   hi' = m + sqrt((hi - m)^2 + (z90 c m)^2).
 
-``c_kind`` (``systematic_rel`` in configs/diagnosis.yaml, per effect kind)
-is calibrated on validation trials and tested on fresh ones (README,
-"Interval coverage"). For geometric effects it is 0.03: the smallest value
-at which the first calibration set (val_T1, val_T2) was covered in 80 %. A
-re-calibration to 0.02 on protocol rounds 1-3 (the value nearest 90 % there)
-did not hold on the fresh round 4 (13/18 covered with either), and over
-the 66 geometric trials of rounds 1-4, 0.025 and 0.03 are the values (in
-steps of 0.5 %) nearest 90 % (59/66 each). Noise and discrete effects get none.
+  With the factors above, the geometric ``c`` is 0.0175, the value (in steps
+  of 0.25 %) whose coverage on the 48 geometric trials of rounds 1-3 is
+  nearest 90 %. Without them the first calibration (val_T1, val_T2) gave
+  0.03, which stays the code default; the per-frame motion fits read off the
+  GPS/INS (4-6 % low: the rate in excess of the +-window rate depends on the
+  shake's time profile) have 0.04. Noise and discrete effects get none.
+
+The fit's magnitude and statistical interval are kept as ``magnitude_fit`` and
+``interval_stat``; the function is idempotent, so saved reports can be
+re-decided with other factors.
 """
 
 from __future__ import annotations
@@ -30,18 +40,29 @@ from .effects import CATALOGUE
 from .fit import Z90
 
 
-def add_systematic(effects: list[dict], systematic_rel: dict[str, float]) -> list[dict]:
-    """In place (also returned): each effect's ``interval`` widened by its kind's systematic, and its
-    ``significant`` / ``identifiable`` flags re-derived from the widened interval (``significant`` as
-    it was when the interval is not widened: it may come from a detection interval, :class:`.fit.Fit`)."""
+def add_systematic(effects: list[dict], systematic_rel: dict[str, float],
+                   residual_attenuation: dict[str, float] | None = None) -> list[dict]:
+    """In place (also returned): each effect's ``magnitude`` and statistical interval divided by its
+    residual attenuation ``r`` (``magnitude = magnitude_fit / r``; 1 for effects without one), the
+    ``interval`` then widened by its kind's systematic, and the ``significant`` / ``identifiable``
+    flags re-derived from the widened interval (``significant`` as it was when the interval is not
+    widened: it may come from a detection interval, :class:`.fit.Fit`). The fit's own magnitude is
+    kept as ``magnitude_fit``."""
     for e in effects:
         if "interval_stat" not in e:
             e["interval_stat"] = list(e["interval"])
             e["significant_stat"] = e.get("significant", True)
             e["identifiable_stat"] = e.get("identifiable", True)
+        if "magnitude_fit" not in e:
+            e["magnitude_fit"] = e["magnitude"]
+        r = float((residual_attenuation or {}).get(e["name"], 1.0))
+        if not r > 0:
+            raise ValueError(f"residual attenuation of {e['name']} must be > 0, got {r}")
+        e["residual_attenuation"] = r
         c = float(systematic_rel.get(e.get("kind", ""), 0.0))
-        m = float(e["magnitude"])
-        lo, hi = (float(x) for x in e["interval_stat"])
+        m = float(e["magnitude_fit"]) / r
+        e["magnitude"] = m
+        lo, hi = (float(x) / r for x in e["interval_stat"])
         significant = bool(e["significant_stat"])
         if c > 0 and np.isfinite(lo) and np.isfinite(hi):
             w = Z90 * c * abs(m)
