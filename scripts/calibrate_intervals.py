@@ -52,8 +52,7 @@ def geometric_trials(dirs: list[str], seed_prefix: str | None = None) -> list[di
             mag = float(np.linalg.norm(t["value"])) if isinstance(t["value"], list) else float(t["value"])
             e = next(e for e in t["report"]["effects"] if e["name"] == name)
             e = copy.deepcopy(e)
-            e.setdefault("magnitude_fit", e["magnitude"])
-            e.setdefault("interval_stat", e["interval"])
+            e.setdefault("magnitude_fit", e["magnitude"])   # reports older than the calibration
             out.append({"name": name, "truth": mag, "effect": e})
     return out
 
@@ -86,11 +85,12 @@ def main(argv=None) -> int:
     print(f"calibration: {len(cal)} geometric trials; test: {len(test)}")
     for name in sorted({t["name"] for t in cal}):
         lr = [np.log(abs(t["effect"]["magnitude_fit"]) / abs(t["truth"])) for t in cal if t["name"] == name]
+        # the statistical interval: interval_stat, or interval in reports older than the systematic term
         r = float(np.exp(np.mean(lr)))
         use = len(lr) >= args.min_trials
         if use:
             factors[name] = r
-        print(f"  {name:20s} n={len(lr):2d}  residual attenuation {r:.4f} (sd of log {np.std(lr, ddof=1):.3f})"
+        print(f"  {name:20s} n={len(lr):2d}  residual attenuation {r:.4f} (sd of log {np.std(lr, ddof=1) if len(lr) > 1 else np.nan:.3f})"
               f"{'' if use else '  -- too few trials, not used'}")
     print("residual_attenuation:", json.dumps({k: round(v, 4) for k, v in factors.items()}))
     best = None

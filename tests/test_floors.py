@@ -114,3 +114,38 @@ def test_ins_noise_response_script_needs_saved_ins_noise_trials(tmp_path):
     r = subprocess.run([sys.executable, str(script), f"{tmp_path / 'out'}:{tmp_path / 'work'}"],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "no saved ins_noise trials" in r.stderr
+
+
+def test_calibrate_intervals_measures_the_residual_attenuation_of_saved_trials(tmp_path, capsys):
+    """Nine saved boresight trials whose fits are 10 % low with +-1 % statistical intervals: the script
+    finds the factor 0.9 (a geometric mean), the factors make all nine intervals cover the truth where
+    none did, and an effect with too few trials gets no factor."""
+    import importlib.util
+    import json
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "calibrate_intervals.py"
+    spec = importlib.util.spec_from_file_location("calibrate_intervals", script)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    rep = tmp_path / "run" / "reports"
+    rep.mkdir(parents=True)
+    rng = np.random.default_rng(2)
+    for k, truth in enumerate(rng.uniform(0.005, 0.02, 9)):
+        fit = 0.9 * truth * (1 + 0.002 * (k - 4))
+        e = {"name": "boresight", "kind": "geometric", "magnitude": fit, "interval": [0.99 * fit, 1.01 * fit],
+             "interval_stat": [0.99 * fit, 1.01 * fit], "significant": True, "identifiable": True,
+             "significant_stat": True, "identifiable_stat": True}
+        (rep / f"trial-{k:05d}-boresight.json").write_text(json.dumps(
+            {"truth": "boresight", "value": [0.0, 0.0, truth], "seed": k, "report": {"effects": [e]}}))
+    e = {"name": "focal_error", "kind": "geometric", "magnitude": 0.02, "interval": [0.019, 0.021],
+         "significant": True, "identifiable": True}
+    (rep / "trial-00100-focal_error.json").write_text(json.dumps(
+        {"truth": "focal_error", "value": 0.023, "seed": 100, "report": {"effects": [e]}}))
+    (rep / "trial-00101-control.json").write_text(json.dumps({"truth": None, "value": None, "seed": 101,
+                                                              "report": {"effects": []}}))
+    assert mod.main(["--calibration", str(tmp_path / "run"), "--grid", "0"]) == 0
+    out = capsys.readouterr().out
+    assert '"boresight": 0.9' in out and "focal_error" in out and "too few trials, not used" in out
+    assert "no factors: cal 0/10" in out and "factors: cal 9/10" in out
+    with pytest.raises(SystemExit, match="no saved trial reports"):
+        mod.main(["--calibration", str(tmp_path / "empty")])
