@@ -44,7 +44,7 @@ import numpy as np
 from . import gap as G
 from .bias import bootstrap_correct, bootstrap_ins_noise
 from .effects import CATALOGUE
-from .fit import correlation, fit_all, clipped_sigma_3d
+from .fit import clipped_sigma_3d, correlation, fit_all
 from .rundata import RunData
 from .systematic import add_systematic
 from .stats import GAP_QUANTITIES, STAGES, frame_table_real, frame_table_twin, samples

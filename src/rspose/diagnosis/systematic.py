@@ -47,7 +47,8 @@ def add_systematic(effects: list[dict], systematic_rel: dict[str, float],
     ``interval`` then widened by its kind's systematic, and the ``significant`` / ``identifiable``
     flags re-derived from the widened interval (``significant`` as it was when the interval is not
     widened: it may come from a detection interval, :class:`.fit.Fit`). The fit's own magnitude is
-    kept as ``magnitude_fit``."""
+    kept as ``magnitude_fit``; ``theta`` (the fit's parameters, which the effect twin used) is left
+    as it is."""
     for e in effects:
         if "interval_stat" not in e:
             e["interval_stat"] = list(e["interval"])
