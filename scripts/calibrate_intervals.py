@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 
-def geometric_trials(dirs: list[str], seed_prefix: str | None = None) -> list[dict]:
+def geometric_trials(dirs: list[str]) -> list[dict]:
     """(name, truth magnitude, effect entry) of the saved geometric-effect trials in ``dirs``."""
     from rspose.diagnosis.effects import CATALOGUE
 
@@ -46,8 +46,6 @@ def geometric_trials(dirs: list[str], seed_prefix: str | None = None) -> list[di
             t = json.loads(f.read_text())
             name = t["truth"]
             if not name or CATALOGUE[name].kind != "geometric":
-                continue
-            if seed_prefix and not f.name.startswith(f"trial-{seed_prefix}"):
                 continue
             mag = float(np.linalg.norm(t["value"])) if isinstance(t["value"], list) else float(t["value"])
             e = next(e for e in t["report"]["effects"] if e["name"] == name)

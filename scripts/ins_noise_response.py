@@ -44,9 +44,6 @@ sys.path.insert(0, str(ROOT / "src"))
 sys.path.insert(0, str(ROOT))
 
 CHI2_3_MEDIAN = float(chi2.median(3))
-
-
-
 STATISTICS = ("clipped", "mean", "median")
 
 
@@ -74,7 +71,7 @@ def main(argv=None) -> int:
                     help="replicates of the corrected fit's bootstrap (default: ins_noise_bootstrap_replicates "
                          "of the diagnosis config)")
     ap.add_argument("--controls", action="store_true",
-                    help="the control trials' raw fits by both statistics instead (the reporting floor)")
+                    help="the control trials' raw fits by the three statistics instead (the reporting floor)")
     args = ap.parse_args(argv)
 
     from validate_diagnosis import _saved_trials, _trial_run, trial_tag

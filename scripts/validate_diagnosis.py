@@ -226,10 +226,10 @@ def score(report: dict, name: str | None, value, oracle: dict | None = None) -> 
     if name:
         mag = float(np.linalg.norm(value)) if isinstance(value, list) else float(value)
         e = next(e for e in report["effects"] if e["name"] == name)
+        stat = e.get("interval_stat") or e["interval"]
         row.update(true_magnitude=mag, fitted=e["magnitude"], interval_lo=e["interval"][0], interval_hi=e["interval"][1],
                    fitted_uncalibrated=e.get("magnitude_fit", e["magnitude"]),
-                   interval_stat_lo=(e.get("interval_stat") or e["interval"])[0],
-                   interval_stat_hi=(e.get("interval_stat") or e["interval"])[1],
+                   interval_stat_lo=stat[0], interval_stat_hi=stat[1],
                    rel_error=abs(e["magnitude"] - mag) / abs(mag) if mag else np.nan,
                    covered=e["interval"][0] <= mag <= e["interval"][1],
                    held_gain=e.get("held_gain"), held_z=e.get("held_z"), explained=e.get("explained"),

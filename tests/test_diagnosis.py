@@ -306,7 +306,7 @@ def test_ins_noise_bootstrap_undoes_the_map_absorbing_the_gps_ins_error(base):
             atts.append(fixed.attenuation)
             if raw.significant():   # presence is tested on the raw statistic, not the corrected interval
                 assert fixed.significant() and fixed.detection_interval == raw.interval
-    # The raw fits are 23-66 % low (mean log ratio -0.57). One realisation of six fit frames scatters
+    # The raw fits are 25-66 % low (mean log ratio -0.57). One realisation of six fit frames scatters
     # by about 30 %, so the test is on the bias over the six: the correction removes most of it.
     assert np.mean(raw_log) < -0.3, raw_log
     assert abs(np.mean(fixed_log)) < 0.5 * abs(np.mean(raw_log)), (raw_log, fixed_log)

@@ -116,17 +116,14 @@ def test_ins_noise_response_script_needs_saved_ins_noise_trials(tmp_path):
     assert r.returncode == 2 and "no saved ins_noise trials" in r.stderr
 
 
-def test_calibrate_intervals_measures_the_residual_attenuation_of_saved_trials(tmp_path, capsys):
+def test_calibrate_intervals_measures_the_residual_attenuation_of_saved_trials(tmp_path, capsys,
+                                                                              calibrate_intervals):
     """Nine saved boresight trials whose fits are 10 % low with +-1 % statistical intervals: the script
     finds the factor 0.9 (a geometric mean), the factors make all nine intervals cover the truth where
     none did, and an effect with too few trials gets no factor."""
-    import importlib.util
     import json
 
-    script = Path(__file__).resolve().parents[1] / "scripts" / "calibrate_intervals.py"
-    spec = importlib.util.spec_from_file_location("calibrate_intervals", script)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = calibrate_intervals
     rep = tmp_path / "run" / "reports"
     rep.mkdir(parents=True)
     rng = np.random.default_rng(2)
