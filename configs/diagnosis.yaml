@@ -1,12 +1,18 @@
 # Sim-to-real diagnosis (make diagnose). See src/rspose/diagnosis/diagnose.py for the method.
 nominal_noise_px: 0.23         # keypoint noise of the twin (pycolmap SIFT on clean renders; a detector property)
 nominal_noise_dof: 3            # its Student-t degrees of freedom: SIFT errors are heavy-tailed (twin.py; calibrated on clean renders)
-image_noise_px_per_grey: 0.05  # keypoint noise added per grey level of sensor noise (detector constant)
+# Keypoint noise (px per axis) added by g grey levels of extra sensor noise: f(g) = k (g/10)^p, measured
+# through the pipeline with the fit's own statistic on four diag drives (seeds 501-504, g = 0-30):
+# scripts/measure_detector_noise.py --through-pipeline build/noisecal --seeds 501 502 503 504 --levels 0 5 10 18 30
+image_noise_px_at_10_grey: 0.314  # k
+image_noise_exponent: 0.355       # p
+image_noise_calibration_log_sd: 0.089  # sd of log f about the law between those drives (widens the interval)
 motion_window_s: 0.1           # the twin's constant-velocity motion: INS rates over +-window around mid-readout
 loss_scale_px: 1.0             # Cauchy scale of the consistency fit
 n_twin_seeds: 3                # twin runs of the nominal world (noise floor = their spread)
 z_threshold: 3.0               # a stage has a gap when distance / floor >= this
 gap_factor: 2.0                # the gap is real when the held-out gap >= gap_factor x its noise floor
+residual_gap_factor: 3.0       # only when no other gap component is real: the refined residuals alone, >= this x their floor
 min_explained: 0.5             # an effect must explain >= this share of the gap to be the verdict
 ambiguity_margin: 0.15         # effects within this share of the best are candidates for 'ambiguous'
 ambiguity_correlation: 0.7

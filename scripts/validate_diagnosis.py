@@ -303,11 +303,30 @@ def measure_floors(eff: pd.DataFrame, cfg: dict) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def publish_floors(fl: pd.DataFrame, drive: str, sources: list[str], path: Path) -> None:
+def publish_floors(fl: pd.DataFrame, drive: str, sources: list[str], path: Path,
+                   effects: list[str] | None = None) -> None:
     """Write the floors of one drive as a published floors file (configs/detection_floors/): a
     provenance header, then one row per effect of the catalogue (those without trials on this drive
-    marked "not measured", not validatable)."""
+    marked "not measured", not validatable). With ``effects``, only their rows of the existing file
+    are replaced, and a header line says on which trials they were re-measured."""
     fl = fl[fl.drive == drive].set_index("effect")
+    if effects:
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: --effects updates rows of an existing floors file")
+        missing = [e for e in effects if e not in fl.index]
+        if missing:
+            raise ValueError(f"no trials of {missing} on {drive} in {' '.join(sources)}")
+        lines = path.read_text().splitlines()
+        header = [ln for ln in lines if ln.startswith("#")]
+        old = load_floors(path).set_index("effect")
+        for name in effects:
+            old.loc[name] = {**fl.loc[name].drop("drive").to_dict(), "drive": drive}
+        n = int(fl.loc[effects].n_trials.sum())
+        header.append(f"# {', '.join(effects)}: re-measured on {n} trials of {' '.join(sources)} "
+                      f"(--publish-floors {drive}:{path} --effects {' '.join(effects)}).")
+        out = old.reset_index()[["drive", "effect"] + [c for c in old.columns if c != "drive"]]
+        path.write_text("\n".join(header) + "\n" + out.to_csv(index=False))
+        return
     rows = []
     for name in CATALOGUE:
         if name in fl.index:
@@ -508,7 +527,8 @@ def main(argv=None) -> int:
                          "configs/diagnosis.yaml and write the outputs to --out")
     ap.add_argument("--publish-floors", default=None, metavar="DRIVE:CSV",
                     help="with --rescore: write DRIVE's measured floors as a published floors file "
-                         "(e.g. diag_long:configs/detection_floors/diag_long.csv)")
+                         "(e.g. diag_long:configs/detection_floors/diag_long.csv); with --effects, replace "
+                         "only those effects' rows of the existing file")
     ap.add_argument("--rediagnose", nargs="+", default=None, metavar="OUT:WORK",
                     help="do not render: run the current diagnosis again on the saved trials of an earlier run "
                          "(its --out OUT and --work WORK, whose datasets and cached pipeline outputs are reused; "
@@ -538,7 +558,7 @@ def main(argv=None) -> int:
         if args.publish_floors:
             drive, _, path = args.publish_floors.partition(":")
             publish_floors(pd.read_csv(Path(args.out) / "detection_floors.csv"), drive,
-                           [str(Path(d)) for d in args.rescore], Path(path))
+                           [str(Path(d)) for d in args.rescore], Path(path), args.effects)
             print(f"[validate-diagnosis] published the {drive} floors -> {path}")
         return 0
     if args.rediagnose:

@@ -316,6 +316,34 @@ def test_ins_noise_bootstrap_undoes_the_map_absorbing_the_gps_ins_error(base):
     assert bootstrap_ins_noise(raw, run, eff, ins_world(ds, NOISE), frames, scatter, replicates=1) is raw
 
 
+def test_image_noise_fit_inverts_the_detector_response(base):
+    """The twin adds ``f(g) = k (g/10)^p`` px of Gaussian keypoint noise; the fit reads g back from the
+    ratio of per-frame RMS residuals (real over nominal twin), within its interval; a clean run fits
+    (near) zero. Three realisations, each with its own twin."""
+    from rspose.diagnosis.effects import image_noise_grey, image_noise_px
+    from rspose.diagnosis.fit import fit_image_noise
+    from rspose.diagnosis.stats import _residual_rms
+
+    assert image_noise_grey(image_noise_px(17.0)) == pytest.approx(17.0, rel=1e-12)
+    assert image_noise_px(10.0) == pytest.approx(0.314) and image_noise_px(0.0) == 0.0
+    g_true = 15.0
+    world = ins_world(base.dataset, NOISE)
+    noisy = CATALOGUE["image_noise"].apply(world, np.array([g_true]), base.dataset, np.random.default_rng(0))
+    assert noisy.extra_noise_px == pytest.approx(image_noise_px(g_true)) and noisy.noise_px == NOISE
+    frames = sorted(base.queries)
+    covered, fits, clean = 0, [], []
+    for seed in (3, 4, 5):
+        twin = synthesize_run(base, world, seed=100 + seed)
+        twin_rms = np.array([_residual_rms(twin, f, "rs_refined") for f in frames])
+        fit = fit_image_noise(synthesize_run(base, noisy, seed=seed), frames, twin_rms, NOISE)
+        fits.append(fit.magnitude)
+        covered += fit.interval[0] <= g_true <= fit.interval[1]
+        clean.append(fit_image_noise(synthesize_run(base, world, seed=seed), frames, twin_rms, NOISE).magnitude)
+    assert abs(np.median(fits) / g_true - 1.0) < 0.25, fits
+    assert covered >= 2, fits
+    assert max(clean) < 0.3 * g_true, clean
+
+
 def test_consistency_problem_subsamples_maps_with_short_tracks(base):
     """Big maps are subsampled by whole tracks; with a mean track length that is short or not an
     integer the requested number of points can exceed the map's, which must not fail."""
@@ -367,7 +395,7 @@ def test_held_out_evidence_is_cross_fitted_over_both_halves(base):
     q = sorted(run.queries)
     a, b = q[0::2], q[1::2]
     cfg = {**DEFAULTS, **CFG}
-    stats = {"residual_sigma_px": NOISE, "centre_scatter_m": 0.0}
+    stats = {"residual_rms_px": np.full(len(a), NOISE * np.sqrt(2.0)), "centre_scatter_m": 0.0}
     eff = CATALOGUE["lens_distortion"]
     bw = ins_world(run.dataset, NOISE, float("inf"))
     pa, pb = F.ConsistencyProblem(run, a), F.ConsistencyProblem(run, b)
@@ -458,3 +486,45 @@ def test_noise_effects_are_scored_on_the_gap_they_can_explain(error_gap):
     else:
         assert by["ins_noise"]["explained"] == 0.0
         assert r["verdict"] == "focal_error"
+
+
+@pytest.mark.parametrize("residual_z", [5.0, 1.5])
+def test_residual_gap_counts_only_when_no_other_component_is_real(residual_z):
+    """Extra keypoint noise may leave the pose errors of a few held-out frames within their coarse
+    floor and show only in the residuals. With neither the errors nor the consistency component real,
+    residuals worse than the twin's by >= residual_gap_factor x their floor make a gap, and each effect
+    explains its share of the residual distance; under that factor the verdict stays none. With a real
+    error gap the residual component is ignored."""
+    floor = 0.05
+    report = {
+        "effects": [_effect_entry("image_noise", "noise", 12.0, 0.1), _effect_entry("ins_noise", "noise", 0.03, 0.3),
+                    _effect_entry("lens_distortion", "geometric", 0.01, 0.0, held_gain=0.001, held_z=0.4)],
+        "stages": [{"stage": "refinement", "gap": {"residual_refined_px": {"z": residual_z, "shift": residual_z * floor}}}],
+        "gap": {"before": 0.1, "floor": 0.12,
+                "residuals": {"quantity": "residual_refined_px", "before": residual_z * floor,
+                              "shift": residual_z * floor, "floor": floor}},
+        "fit_correlations": {},
+    }
+    for e, after in zip(report["effects"], (0.02, 0.15, 0.24)):
+        e["residual_after"] = after * residual_z / 5.0
+    r = decide(json.loads(json.dumps(report)), {**CFG, "min_magnitude": {}})
+    by = {e["name"]: e for e in r["effects"]}
+    assert not r["gap"]["errors_real"] and not r["gap"]["consistency_real"]
+    if residual_z >= 3.0:
+        assert r["gap"]["residuals_real"] and r["verdict"] == "image_noise" and r["where"] == "refinement"
+        assert by["image_noise"]["explained"] == pytest.approx(1 - 0.02 / 0.25)
+        assert by["ins_noise"]["explained"] == pytest.approx(1 - 0.15 / 0.25)
+        assert not by["lens_distortion"]["confirmed"]
+    else:
+        assert not r["gap"]["residuals_real"] and r["verdict"] == "none"
+    # Residuals *better* than the twin's are no gap.
+    better = json.loads(json.dumps(report))
+    better["gap"]["residuals"]["shift"] = -better["gap"]["residuals"]["shift"]
+    assert decide(better, {**CFG, "min_magnitude": {}})["verdict"] == "none"
+    # A real error gap: the effects are scored on it, the residual component is ignored.
+    errs = json.loads(json.dumps(report))
+    errs["gap"]["before"] = 0.6
+    errs["stages"].append({"stage": "ground_truth", "gap": {"dt_m": {"z": 8.0, "shift": 0.4}}})
+    r = decide(errs, {**CFG, "min_magnitude": {}})
+    assert r["gap"]["errors_real"] and not r["gap"]["residuals_real"]
+    assert {e["name"]: e["explained"] for e in r["effects"]}["ins_noise"] == pytest.approx(0.3)

@@ -91,6 +91,28 @@ def test_published_protocol_floors_are_consistent(validate_diagnosis):
                 assert bool(row.validatable) == validatable(row.detection_floor, vd.RANGES[name][1]), name
 
 
+def test_publishing_the_floors_of_some_effects_keeps_the_other_rows(tmp_path, validate_diagnosis):
+    """--publish-floors DRIVE:CSV --effects E...: only E's rows are replaced; the header keeps its
+    provenance and gains a line naming the new trials; an effect without trials is refused."""
+    vd = validate_diagnosis
+    path = tmp_path / "diag.csv"
+    vd.publish_floors(pd.DataFrame([{"drive": "diag", "effect": "boresight", "detection_floor": 0.002,
+                                     "kind": "k", "n_trials": 3, "n_detected": 3, "validation_from": 0.002,
+                                     "validation_to": 0.02, "validatable": True}]), "diag", ["old_round"], path)
+    new = pd.DataFrame([{"drive": "diag", "effect": "image_noise", "detection_floor": 5.6, "kind": "upper bound",
+                         "n_trials": 8, "n_detected": 8, "validation_from": 4.0, "validation_to": 30.0,
+                         "validatable": True}])
+    vd.publish_floors(new, "diag", ["new_round"], path, ["image_noise"])
+    text = path.read_text()
+    assert "old_round" in text and "image_noise: re-measured on 8 trials of new_round" in text
+    fl = vd.load_floors(path).set_index("effect")
+    assert set(fl.index) == set(vd.CATALOGUE)
+    assert fl.loc["boresight", "detection_floor"] == 0.002 and fl.loc["image_noise", "detection_floor"] == 5.6
+    assert bool(fl.loc["image_noise", "validatable"]) and fl.loc["lever_arm", "kind"] == "not measured"
+    with pytest.raises(ValueError, match="focal_error"):
+        vd.publish_floors(new, "diag", ["new_round"], path, ["focal_error"])
+
+
 def test_protocol_dry_run_prints_the_plan_and_writes_nothing(tmp_path, validate_diagnosis, capsys):
     out = tmp_path / "out"
     root = Path(validate_diagnosis.ROOT)

@@ -47,13 +47,15 @@ from .effects import CATALOGUE
 from .fit import clipped_sigma_3d, correlation, fit_all
 from .rundata import RunData
 from .systematic import add_systematic
-from .stats import GAP_QUANTITIES, STAGES, frame_table_real, frame_table_twin, samples
+from .stats import GAP_QUANTITIES, RESIDUAL_QUANTITY, STAGES, frame_table_real, frame_table_twin, samples
 from .twin import ins_world, merge_profiles, nominal_world, residual_profile, run_twin
 
 DEFAULTS: dict[str, Any] = {
     "nominal_noise_px": 0.23,
     "nominal_noise_dof": 3.0,
-    "image_noise_px_per_grey": 0.05,
+    "image_noise_px_at_10_grey": 0.314,
+    "image_noise_exponent": 0.355,
+    "image_noise_calibration_log_sd": 0.089,
     "motion_window_s": 0.1,
     "loss_scale_px": 1.0,
     "n_twin_seeds": 3,
@@ -64,6 +66,7 @@ DEFAULTS: dict[str, Any] = {
     "ambiguity_correlation": 0.7,
     "z_consistency": 3.0,
     "min_consistency_gain": 0.01,
+    "residual_gap_factor": 3.0,
     "cross_fit": True,
     "min_magnitude": {},
     "bootstrap_replicates": 2,
@@ -101,11 +104,10 @@ def real_residual_profile(run: RunData) -> dict:
 
 
 def _twin_stats_for_fits(run: RunData, twin_frames, fit_frames) -> dict:
-    """Twin-side calibrations the noise fits need: residual sigma at nominal noise, centre scatter."""
+    """Twin-side calibrations the noise fits need: per-frame RMS residuals at nominal noise, centre scatter."""
     t = twin_frames[twin_frames.frame_id.isin(fit_frames) & (twin_frames.method == "rs_refined")]
-    sig = float(np.nanmedian(t.residual_px) / np.sqrt(2.0)) if len(t) else np.nan
     scatter = clipped_sigma_3d(t.dt_m.to_numpy(float) ** 2)   # the statistic of fit_ins_noise
-    return {"residual_sigma_px": sig, "centre_scatter_m": scatter}
+    return {"residual_rms_px": t.residual_px.to_numpy(float), "centre_scatter_m": scatter}
 
 
 def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = None,
@@ -116,7 +118,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     q = run.query_ids
     fit_frames, held_frames = q[0::2], q[1::2]
     nominal = nominal_world(ds, c["nominal_noise_px"], c["motion_window_s"], c["nominal_noise_dof"])
-    nominal.params["image_noise_px_per_grey"] = c["image_noise_px_per_grey"]
+    nominal.params.update({k: c[k] for k in ("image_noise_px_at_10_grey", "image_noise_exponent")})
     say = progress or (lambda msg: None)
     timings: dict[str, float] = {}
     t_phase = [time.perf_counter()]
@@ -157,6 +159,10 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     gap_quantities = [qn for qn in GAP_QUANTITIES if np.isfinite(held_real[qn]).any()]
     gap_before = G.rms([G.distance(qn, held_real[qn], held_twin[0][qn]) for qn in gap_quantities])
     gap_floor = G.rms([G.floor(qn, [t[qn] for t in held_twin]) for qn in gap_quantities])
+    rq = RESIDUAL_QUANTITY
+    residual_gap = {"quantity": rq, "before": G.distance(rq, held_real[rq], held_twin[0][rq]),
+                    "shift": G.signed_shift(rq, held_real[rq], held_twin[0][rq]),
+                    "floor": G.floor(rq, [t[rq] for t in held_twin])}
     say("fitting effects")
     twin_stats = _twin_stats_for_fits(run, twins[0].frames, fit_frames)
     fits = fit_all(run, fit_frames, c, twin_stats, held_frames)
@@ -192,12 +198,14 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
         effect_tables[name] = tt
         hs = samples(tt, tw.map_error_px, held_frames)
         after = G.rms([G.distance(qn, held_real[qn], hs[qn]) for qn in gap_quantities])
+        residual_after = G.distance(rq, held_real[rq], hs[rq])
         explained = 1.0 - after / gap_before if gap_before > 0 else 0.0
         effects.append({
             "name": name, "magnitude": fit.magnitude, "interval": [float(fit.interval[0]), float(fit.interval[1])],
             "theta": [float(x) for x in np.atleast_1d(fit.theta)],
             "explained_errors": float(np.clip(explained, -1.0, 1.0)) if np.isfinite(explained) else -1.0,
-            "gap_before": gap_before, "gap_after": after, "cost_ratio": fit.cost_ratio, "note": fit.note,
+            "gap_before": gap_before, "gap_after": after, "residual_after": _finite_or_none(residual_after),
+            "cost_ratio": fit.cost_ratio, "note": fit.note,
             "held_gain": _finite_or_none(fit.held_gain), "held_z": _finite_or_none(fit.held_z),
             "held_z_folds": [_finite_or_none(z) for z in fit.held_folds] if fit.held_folds else None,
             "attenuation": fit.attenuation,
@@ -216,9 +224,11 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
         "fit_correlations": fit_correlations,
         "stages": stages,
         "gap": {"before": gap_before, "floor": gap_floor, "quantities": gap_quantities,
+                "residuals": {k: (_finite_or_none(v) if k != "quantity" else v) for k, v in residual_gap.items()},
                 "definition": "errors: RMS over quantities of |median(log10 real) - median(log10 twin)|, decades, "
                               "held-out half of the query frames; consistency: held-out robust cost reduction of "
-                              "the best confirmed geometric fit"},
+                              "the best confirmed geometric fit; residuals (only when neither is real): the "
+                              "distance of the refined inlier residuals alone"},
         "hybrids": hybrids,
         "split": {"fit_frames": fit_frames, "held_out_frames": held_frames},
         "config": c,
@@ -277,7 +287,13 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     it averaged with a consistency share of 0, it could never explain more than half of a gap that
     has both components, and any geometric fit the noise lets the held-out test confirm (a focal
     error absorbing GPS/INS noise along the viewing direction) would outrank it. With only a
-    consistency gap it explains 0. Candidates are the
+    consistency gap it explains 0. A third component, *residuals*, counts only when neither of the
+    others is real: the held-out refined inlier residuals are worse than the twin's by >=
+    ``residual_gap_factor`` x their noise floor. The errors component pools the pose errors of a
+    few held-out frames, whose floors are coarse; extra keypoint noise shows first and most
+    precisely in the residuals of thousands of observations. Every effect's share is then
+    ``1 - residual_after / residual_before``; only noise and per-frame effects can be candidates,
+    since no geometric fit is confirmed. Candidates are the
     effects the data pin down (identifiable), find non-zero (significant) and at or above their
     reporting floor ``min_magnitude`` (compared with the raw fit, before any bias correction: the
     floors are on the statistic clean runs were calibrated on); a geometric or discrete fit must
@@ -293,9 +309,13 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
         s["z_worse"] = z_worse(s)
     error_gap = bool(gap["before"] >= c["gap_factor"] * gap["floor"]) and any(
         s["z_worse"] >= c["z_threshold"] for s in stages)
+    res = gap.get("residuals") or {}
     confirmed = {e["name"] for e in effects if e["kind"] in ("geometric", "discrete") and e["held_z"] is not None
                  and e["held_z"] >= c["z_consistency"] and e["held_gain"] >= c["min_consistency_gain"]}
     consistency_gap = bool(confirmed)
+    residual_gap = bool(not error_gap and not consistency_gap and res.get("before") is not None
+                        and res.get("floor") and (res.get("shift") or 0.0) > 0
+                        and res["before"] >= c["residual_gap_factor"] * res["floor"])
     best_gain = max([e["held_gain"] for e in effects if e["held_gain"] is not None and e["held_gain"] > 0],
                     default=0.0)
     for e in effects:
@@ -303,7 +323,10 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
         testable = e["kind"] in ("geometric", "discrete")
         parts = ([e["explained_errors"]] if error_gap else []) + (
             [e["explained_consistency"]] if consistency_gap and testable else [])
-        if parts:
+        if residual_gap:
+            after = e.get("residual_after")
+            e["explained"] = float(np.clip(1.0 - after / res["before"], -1.0, 1.0)) if after is not None else -1.0
+        elif parts:
             e["explained"] = float(np.mean(parts))
         else:   # no real gap at all (verdict none), or only a consistency gap, which it cannot address
             e["explained"] = 0.0 if consistency_gap else e["explained_errors"]
@@ -313,7 +336,7 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
         e["above_floor"] = bool(raw >= float(c["min_magnitude"].get(e["name"], 0.0)))
         e["confirmed"] = e["name"] in confirmed
     effects.sort(key=lambda e: -e["explained"])
-    any_gap = error_gap or consistency_gap
+    any_gap = error_gap or consistency_gap or residual_gap
     candidates = [e for e in effects if e["identifiable"] and e["significant"] and e["above_floor"]
                   and (e["kind"] not in ("geometric", "discrete") or e["confirmed"])]
     if not any_gap:
@@ -337,7 +360,7 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     where = first_gap_stage(stages, c["z_threshold"])
     report.update(verdict=verdict, ambiguous=ambiguous, ambiguity_correlations=correlations,
                   where=(where or max(stages, key=lambda st: st["z_worse"])["stage"]) if any_gap else "none")
-    gap.update(errors_real=error_gap, consistency_real=consistency_gap)
+    gap.update(errors_real=error_gap, consistency_real=consistency_gap, residuals_real=residual_gap)
     return report
 
 

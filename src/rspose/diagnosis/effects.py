@@ -25,8 +25,11 @@ motion or camera is changed:
   at 0.4 rad/s, part of the camera's speed over the readout).
 * ``acceleration`` M m/s^2: an extra acceleration M along the body x axis
   during the readout.
-* ``image_noise`` g grey levels: keypoint noise ``sqrt(sigma0^2 + (k g)^2)``
-  px with ``k = image_noise_px_per_grey`` (a detector constant).
+* ``image_noise`` g grey levels: extra isotropic Gaussian keypoint noise of
+  ``f(g) = k (g / 10)^p`` px per axis on top of the nominal noise
+  (:func:`image_noise_px`; ``k = image_noise_px_at_10_grey``,
+  ``p = image_noise_exponent``: a property of the detector, measured by
+  ``scripts/measure_detector_noise.py``).
 * ``motion_blur`` tau s: extra keypoint noise along the image motion, std
   ``|flow| tau / sqrt(12)`` (a box blur of that length).
 * ``rs_direction`` 1 | 2: declared direction is the opposite (1) or the other
@@ -201,13 +204,31 @@ def _acceleration(world, th, ds, rng):
     return world.with_changes(true_motion=new_true, reported_motion=new_rep)
 
 
-DEFAULT_PX_PER_GREY = 0.05
+# The keypoint response to extra sensor noise, through the pipeline and the fit's statistic
+# (scripts/measure_detector_noise.py --through-pipeline, four diag drives; configs/diagnosis.yaml).
+DEFAULT_PX_AT_10_GREY = 0.314
+DEFAULT_EXPONENT = 0.355
+
+
+def image_noise_px(grey, params: dict | None = None):
+    """Keypoint noise (px per axis) added by ``grey`` levels of extra sensor noise:
+    ``f(g) = k (g / 10)^p``."""
+    p = params or {}
+    k = float(p.get("image_noise_px_at_10_grey", DEFAULT_PX_AT_10_GREY))
+    e = float(p.get("image_noise_exponent", DEFAULT_EXPONENT))
+    return k * (np.abs(np.asarray(grey, float)) / 10.0) ** e
+
+
+def image_noise_grey(px, params: dict | None = None):
+    """Inverse of :func:`image_noise_px`: the grey levels that add ``px`` of keypoint noise."""
+    p = params or {}
+    k = float(p.get("image_noise_px_at_10_grey", DEFAULT_PX_AT_10_GREY))
+    e = float(p.get("image_noise_exponent", DEFAULT_EXPONENT))
+    return 10.0 * (np.maximum(np.asarray(px, float), 0.0) / k) ** (1.0 / e)
 
 
 def _image_noise(world, th, ds, rng):
-    g = abs(float(th[0]))
-    k = float(world.params.get("image_noise_px_per_grey", DEFAULT_PX_PER_GREY))
-    return world.with_changes(noise_px=float(np.hypot(world.noise_px, k * g)))
+    return world.with_changes(extra_noise_px=float(image_noise_px(float(th[0]), world.params)))
 
 
 def _blur(world, th, ds, rng):

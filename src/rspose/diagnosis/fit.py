@@ -23,8 +23,12 @@ the GPS/INS: per frame, the rate (or acceleration) over the readout minus the
 constant-velocity rate of a +-window fit; the magnitude is their RMS, the
 interval a bootstrap over frames.
 
-Noise effects: ``image_noise`` from the spread of the refined inlier residuals
-against the nominal keypoint noise; ``motion_blur`` from the excess of the
+Noise effects: ``image_noise`` from the ratio rho of the median per-frame RMS
+refined inlier residual, real over twin (nominal noise): independent noises add
+in quadrature in the mean square, so the extra keypoint noise is
+``f = sigma0 sqrt(rho^2 - 1)`` px per axis (``sigma0 = nominal_noise_px``) and
+the magnitude the detector response's inverse of ``f``
+(:func:`.effects.image_noise_grey`); ``motion_blur`` from the excess of the
 residual variance along the image motion over the variance across it;
 ``ins_noise`` from the scatter of the refined camera centres around the
 GPS/INS (about their mean, which a lever arm would shift), net of the twin's
@@ -39,8 +43,9 @@ import numpy as np
 
 from ..geometry import so3_log
 from ..pipeline.triangulation import triangulate
-from .effects import CATALOGUE, EffectModel
+from .effects import CATALOGUE, DEFAULT_EXPONENT as DEFAULT_IMAGE_NOISE_EXPONENT, EffectModel
 from .rundata import METHODS, RunData
+from .stats import _residual_rms
 from .twin import World, ins_world, smooth_motion
 
 Z90 = 1.6448536269514722
@@ -379,19 +384,43 @@ def robust_sigma(r: np.ndarray) -> float:
     return float(1.4826 * np.median(np.abs(r - np.median(r)))) if len(r) else np.nan
 
 
-def fit_image_noise(run: RunData, frames: list[int], twin_sigma: float, nominal_px: float,
-                    px_per_grey: float) -> Fit:
-    r, _ = inlier_residuals(run, frames)
-    sig = robust_sigma(r)
-    # The twin's residual sigma at nominal noise calibrates the refinement's shrinkage factor.
-    scale = nominal_px / twin_sigma if twin_sigma > 0 else 1.0
-    sig_px = sig * scale
-    g = float(np.sqrt(max(sig_px**2 - nominal_px**2, 0.0)) / px_per_grey)
-    n = max(len(r), 2)
-    rel = 1.0 / np.sqrt(2 * n) * 3.0    # MAD efficiency and frame clustering (x3)
-    lo = float(np.sqrt(max((sig_px * (1 - Z90 * rel)) ** 2 - nominal_px**2, 0.0)) / px_per_grey)
-    hi = float(np.sqrt(max((sig_px * (1 + Z90 * rel)) ** 2 - nominal_px**2, 0.0)) / px_per_grey)
-    return Fit("image_noise", np.array([g]), g, (lo, hi), note=f"residual sigma {sig_px:.3f} px")
+def fit_image_noise(run: RunData, frames: list[int], twin_rms_px: np.ndarray, nominal_px: float,
+                    params: dict | None = None, n_boot: int = 400) -> Fit:
+    """Extra sensor noise (grey levels) from the per-frame RMS refined inlier residuals of the real
+    run on ``frames`` against the twin's (``twin_rms_px``, nominal noise; see the module docstring).
+
+    Presence is tested on the 5-95 % bootstrap interval over the real and the twin frames
+    (``detection_interval``). The reported interval adds, in log space, the drive-to-drive scatter
+    of the detector response about its power law (``image_noise_calibration_log_sd``, sd of log f,
+    which is ``1 / p`` times larger in log g): a flat response (p ~ 0.35) turns a 9 % scatter in
+    the residuals into 25 % in grey levels."""
+    from .effects import image_noise_grey
+
+    real = np.array([_residual_rms(run, f, "rs_refined") for f in frames], float)
+    real = real[np.isfinite(real)]
+    twin = np.asarray(twin_rms_px, float)
+    twin = twin[np.isfinite(twin)]
+    if len(real) < 2 or len(twin) < 2:
+        return Fit("image_noise", np.array([0.0]), 0.0, (0.0, 0.0), note="too few localised frames")
+
+    def grey(r, t):
+        rho = np.median(r) / np.median(t)
+        return float(image_noise_grey(nominal_px * np.sqrt(max(rho**2 - 1.0, 0.0)), params))
+
+    g = grey(real, twin)
+    rng = np.random.default_rng(0)
+    bs = np.array([grey(rng.choice(real, len(real)), rng.choice(twin, len(twin))) for _ in range(n_boot)])
+    lo, hi = float(np.quantile(bs, 0.05)), float(np.quantile(bs, 0.95))
+    rho = float(np.median(real) / np.median(twin))
+    note = f"residual RMS ratio real/twin {rho:.3f}"
+    if g <= 0 or lo <= 0:
+        return Fit("image_noise", np.array([g]), g, (0.0, hi), note=note, detection_interval=(lo, hi))
+    p = params or {}
+    cal = Z90 * float(p.get("image_noise_calibration_log_sd", 0.0)) / float(
+        p.get("image_noise_exponent", DEFAULT_IMAGE_NOISE_EXPONENT))
+    wide = (g * np.exp(-np.hypot(np.log(g / lo), cal)), g * np.exp(np.hypot(np.log(hi / g), cal)))
+    return Fit("image_noise", np.array([g]), g, (float(wide[0]), float(wide[1])), note=note,
+               detection_interval=(lo, hi))
 
 
 def fit_motion_blur(run: RunData, frames: list[int]) -> Fit:
@@ -496,8 +525,8 @@ def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict,
         elif eff.kind == "per_frame":
             fits[name] = fit_per_frame(name, ds, fit_frames, cfg["motion_window_s"])
         elif name == "image_noise":
-            fits[name] = fit_image_noise(run, fit_frames, twin_stats["residual_sigma_px"], cfg["nominal_noise_px"],
-                                         cfg["image_noise_px_per_grey"])
+            fits[name] = fit_image_noise(run, fit_frames, twin_stats["residual_rms_px"], cfg["nominal_noise_px"],
+                                         cfg)
         elif name == "motion_blur":
             fits[name] = fit_motion_blur(run, fit_frames)
         elif name == "ins_noise":

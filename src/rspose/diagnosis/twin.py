@@ -50,6 +50,8 @@ class World:
     noise_dof: float = float("inf")   # Student-t degrees of freedom of the keypoint noise (inf: Gaussian)
     # Extra noise along the image motion direction: sigma = blur_px_per_px_s * |image velocity (px/s)|.
     blur_s: float = 0.0
+    # Extra isotropic Gaussian keypoint noise, px per axis (the image_noise effect), independent of noise_px.
+    extra_noise_px: float = 0.0
     label: str = "nominal"
     params: dict = field(default_factory=dict)
 
@@ -120,6 +122,8 @@ def _noisy_projection(world: World, motion: FrameMotion, X: np.ndarray, rng: np.
         direction = np.where(speed > 0, flow / np.maximum(speed, 1e-12), 0.0)
         # Box blur of length L = |flow| * exposure has standard deviation L / sqrt(12).
         noise = noise + direction * (speed * world.blur_s / np.sqrt(12.0)) * rng.normal(size=(len(X), 1))
+    if world.extra_noise_px > 0:
+        noise = noise + world.extra_noise_px * rng.normal(size=(len(X), 2))
     return xy + noise
 
 
