@@ -217,7 +217,8 @@ def score(report: dict, name: str | None, value, oracle: dict | None = None) -> 
     row = {"truth": truth, "verdict": report["verdict"], "where": report["where"],
            "ambiguous": ";".join(report["ambiguous"]), "gap_before": report["gap"]["before"],
            "gap_floor": report["gap"]["floor"], "runtime_s": report["runtime_s"],
-           "errors_real": report["gap"].get("errors_real"), "consistency_real": report["gap"].get("consistency_real")}
+           "errors_real": report["gap"].get("errors_real"), "consistency_real": report["gap"].get("consistency_real"),
+           "residuals_real": report["gap"].get("residuals_real")}
     # Predictivity: the median errors of the held-out half, real and as the twin predicts them.
     for q, p in (report.get("prediction") or {}).items():
         row.update({f"{q}_real": p["real"], f"{q}_twin": p["twin"], f"{q}_twin_fitted": p["twin_fitted"]})

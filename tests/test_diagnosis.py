@@ -497,6 +497,7 @@ def test_residual_gap_counts_only_when_no_other_component_is_real(residual_z):
     error gap the residual component is ignored."""
     floor = 0.05
     report = {
+        "dataset": "toy",
         "effects": [_effect_entry("image_noise", "noise", 12.0, 0.1), _effect_entry("ins_noise", "noise", 0.03, 0.3),
                     _effect_entry("lens_distortion", "geometric", 0.01, 0.0, held_gain=0.001, held_z=0.4)],
         "stages": [{"stage": "refinement", "gap": {"residual_refined_px": {"z": residual_z, "shift": residual_z * floor}}}],
@@ -512,6 +513,8 @@ def test_residual_gap_counts_only_when_no_other_component_is_real(residual_z):
     assert not r["gap"]["errors_real"] and not r["gap"]["consistency_real"]
     if residual_z >= 3.0:
         assert r["gap"]["residuals_real"] and r["verdict"] == "image_noise" and r["where"] == "refinement"
+        from rspose.diagnosis.report import verdict_text
+        assert "shrinks the residual gap from 0.25 to 0.02" in verdict_text(r)
         assert by["image_noise"]["explained"] == pytest.approx(1 - 0.02 / 0.25)
         assert by["ins_noise"]["explained"] == pytest.approx(1 - 0.15 / 0.25)
         assert not by["lens_distortion"]["confirmed"]

@@ -64,10 +64,18 @@ def verdict_text(r: dict) -> str:
         tail = (f"No effect of the catalogue explains enough of it (best: {best['name']}, "
                 f"{100 * best['explained']:.0f} %)." if best else "No effect was fitted.")
         return head + where + tail
+    if g.get("residuals_real"):
+        res = g["residuals"]
+        where += (f"The error gap is within its floor, but the refined residuals are {res['before']:.2f} decades "
+                  f"above the twin's ({res['before'] / res['floor']:.1f} floors), and that is the gap explained. ")
     e = r["effects"][0]
+    if g.get("residuals_real"):
+        shrink = f"the residual gap from {g['residuals']['before']:.2f} to {e['residual_after']:.2f} decades"
+    else:
+        shrink = f"the gap from {e['gap_before']:.2f} to {e['gap_after']:.2f} decades"
     s = (f"The best explanation is {v} = {e['magnitude']:.4g} {UNITS.get(v, '')} "
-         f"(90 % interval {e['interval'][0]:.3g} to {e['interval'][1]:.3g}); adding it to the twin shrinks the "
-         f"gap from {e['gap_before']:.2f} to {e['gap_after']:.2f} decades ({100 * e['explained']:.0f} % explained). ")
+         f"(90 % interval {e['interval'][0]:.3g} to {e['interval'][1]:.3g}); adding it to the twin shrinks "
+         f"{shrink} ({100 * e['explained']:.0f} % explained). ")
     if r["ambiguous"]:
         s += "Ambiguous with: " + ", ".join(n for n in r["ambiguous"] if n != v) + " (they explain the data about equally well)."
     return head + where + s
