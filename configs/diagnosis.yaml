@@ -12,7 +12,8 @@ loss_scale_px: 1.0             # Cauchy scale of the consistency fit
 n_twin_seeds: 3                # twin runs of the nominal world (noise floor = their spread)
 z_threshold: 3.0               # a stage has a gap when distance / floor >= this
 gap_factor: 2.0                # the gap is real when the held-out gap >= gap_factor x its noise floor
-residual_gap_factor: 3.0       # only when no other gap component is real: the refined residuals alone, >= this x their floor
+residual_gap_factor: 3.0       # the residual component is real when the refined residuals are worse than the twin's by >= this x their floor
+residual_component: not_with_consistency_alone  # it counts with the others, but not when consistency is the only other real component (noise cannot make a consistency gap); or always, or fallback (only when no other is real)
 min_explained: 0.5             # an effect must explain >= this share of the gap to be the verdict
 ambiguity_margin: 0.15         # effects within this share of the best are candidates for 'ambiguous'
 ambiguity_correlation: 0.7

@@ -90,7 +90,7 @@ def fit_power_law(g: np.ndarray, f: np.ndarray) -> tuple[float, float]:
     return float(np.exp(c[0])), float(c[1])
 
 
-def pipeline_response(preset: str, seeds: list[int], levels: list[float], work: Path) -> "pd.DataFrame":
+def pipeline_response(preset: str, seeds: list[int], levels: list[float], work: Path):
     """Per (seed, level): rho (real over nominal-twin median per-frame RMS refined residual, all
     query frames) and the implied extra keypoint noise f (see the module docstring)."""
     import subprocess
@@ -103,10 +103,9 @@ def pipeline_response(preset: str, seeds: list[int], levels: list[float], work: 
     from rspose.diagnosis.stats import _residual_rms
     from rspose.diagnosis.twin import nominal_world, run_twin
 
-    sys.path.insert(0, str(ROOT / "tests"))
-    from conftest import load_script
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from validate_diagnosis import _trial_run, yaml_with_name
 
-    vd = load_script("validate_diagnosis")
     cfg = {**DEFAULTS, **yaml.safe_load((ROOT / "configs" / "diagnosis.yaml").read_text())}
     sigma0 = float(cfg["nominal_noise_px"])
     work.mkdir(parents=True, exist_ok=True)
@@ -116,11 +115,11 @@ def pipeline_response(preset: str, seeds: list[int], levels: list[float], work: 
             tag = f"noisecal{seed}-g{g:g}".replace(".", "p")
             ds_dir = work / tag
             cmd = [sys.executable, str(ROOT / "scripts" / "make_dataset.py"), "--preset",
-                   str(vd.yaml_with_name(preset, tag, work)), "--out", str(ds_dir), "--seed", str(seed), "--no-progress"]
+                   str(yaml_with_name(preset, tag, work)), "--out", str(ds_dir), "--seed", str(seed), "--no-progress"]
             if g > 0:
                 cmd += ["--effect", f"image_noise={g}"]
             subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
-            run, map_cfg = vd._trial_run(ds_dir, work)
+            run, map_cfg = _trial_run(ds_dir, work)
             nominal = nominal_world(run.dataset, sigma0, cfg["motion_window_s"], cfg["nominal_noise_dof"])
             twin = run_twin(run, nominal, seed=1000, map_cfg=map_cfg)
             t = twin.frames[twin.frames.method == "rs_refined"].residual_px.to_numpy(float)
@@ -146,14 +145,30 @@ def main(argv=None) -> int:
     ap.add_argument("--csv", default=None, help="write the table here")
     ap.add_argument("--through-pipeline", metavar="WORK", default=None,
                     help="measure through the pipeline and the diagnosis's statistic, rendering into WORK")
-    ap.add_argument("--seeds", type=int, nargs="+", default=[501, 502],
-                    help="drives rendered with --through-pipeline (default 501 502: no validation seed)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[501, 502, 503, 504],
+                    help="drives rendered with --through-pipeline (default 501-504, the calibration in use; "
+                         "no validation round uses them)")
     a = ap.parse_args(argv)
     if 0 not in a.levels:
         ap.error("--levels must include 0 (the sensor's own noise)")
     if a.realisations < 2:
         ap.error("--realisations must be >= 2")
 
+    if a.through_pipeline:
+        df = pipeline_response(a.preset, a.seeds, a.levels, Path(a.through_pipeline))
+        print(df.to_string(index=False, float_format=lambda x: f"{x:.4f}"))
+        per = df.groupby("grey").agg(rho=("rho", "median"), excess_px=("excess_px", "median")).reset_index()
+        report(per, df, "through the pipeline", a.csv)
+    else:
+        per = detector_response(a)
+        s0 = float(per.loc[per.grey == 0, "sigma_px"].iloc[0])
+        report(per, per, f"detector only; the sensor's own keypoint noise {s0:.4f} px", a.csv)
+    return 0
+
+
+def detector_response(a):
+    """Per level: the keypoint sigma over noise realisations (pooled over the frames, RMS) and its
+    excess over the level-0 sigma."""
     import pandas as pd
     from tqdm import tqdm
 
@@ -161,19 +176,6 @@ def main(argv=None) -> int:
     from rspose.render.generate import World, load_preset
     from rspose.render.raster import render_frame
     from rspose.render.sensor import expose
-
-    if a.through_pipeline:
-        df = pipeline_response(a.preset, a.seeds, a.levels, Path(a.through_pipeline))
-        per = df.groupby("grey").agg(rho=("rho", "median"), excess_px=("excess_px", "median")).reset_index()
-        k, p = fit_power_law(df.grey.to_numpy(float), df.excess_px.to_numpy(float))
-        per["power_law_px"] = k * (per.grey / 10.0) ** p
-        print(df.to_string(index=False, float_format=lambda x: f"{x:.4f}"))
-        print(per.to_string(index=False, float_format=lambda x: f"{x:.4f}"))
-        print(f"fit (through the pipeline): f(g) = {k:.4f} px x (g / 10)^{p:.3f}")
-        if a.csv:
-            Path(a.csv).parent.mkdir(parents=True, exist_ok=True)
-            df.to_csv(a.csv, index=False)
-        return 0
 
     preset = load_preset(a.preset)
     world = World(preset, a.seed, {})
@@ -193,14 +195,19 @@ def main(argv=None) -> int:
                                  n_keypoints=("n_keypoints", "sum")).reset_index()
     s0 = float(per.loc[per.grey == 0, "sigma_px"].iloc[0])
     per["excess_px"] = np.sqrt(np.maximum(per.sigma_px**2 - s0**2, 0.0))
-    k, p = fit_power_law(per.grey.to_numpy(), per.excess_px.to_numpy())
+    return per
+
+
+def report(per, points, what: str, csv: str | None) -> None:
+    """Fit the power law to ``points`` (grey, excess_px), print the per-level table with it, and
+    write ``points`` to ``csv``."""
+    k, p = fit_power_law(points.grey.to_numpy(float), points.excess_px.to_numpy(float))
     per["power_law_px"] = k * (per.grey / 10.0) ** p
     print(per.to_string(index=False, float_format=lambda x: f"{x:.4f}"))
-    print(f"fit: f(g) = {k:.4f} px x (g / 10)^{p:.3f}   (sensor's own keypoint noise {s0:.4f} px)")
-    if a.csv:
-        Path(a.csv).parent.mkdir(parents=True, exist_ok=True)
-        per.to_csv(a.csv, index=False)
-    return 0
+    print(f"fit ({what}): f(g) = {k:.4f} px x (g / 10)^{p:.3f}")
+    if csv:
+        Path(csv).parent.mkdir(parents=True, exist_ok=True)
+        points.to_csv(csv, index=False)
 
 
 if __name__ == "__main__":

@@ -344,6 +344,24 @@ def test_image_noise_fit_inverts_the_detector_response(base):
     assert max(clean) < 0.3 * g_true, clean
 
 
+def test_detector_noise_response_grows_with_the_sensor_noise(tmp_path):
+    """scripts/measure_detector_noise.py (detector mode) on one rendered frame: the keypoint excess
+    noise is 0 at level 0 and grows with the grey level; the power law it fits passes through the
+    measured points; a law fitted to exact points is recovered."""
+    from conftest import load_script
+
+    mdn = load_script("measure_detector_noise")
+    g = np.array([0.0, 5.0, 10.0, 20.0])
+    k, p = mdn.fit_power_law(g, 0.3 * (g / 10.0) ** 0.4)
+    assert (k, p) == (pytest.approx(0.3), pytest.approx(0.4))
+    out = tmp_path / "response.csv"
+    assert mdn.main(["--frames", "2", "--levels", "0", "8", "30", "--csv", str(out)]) == 0
+    per = pd.read_csv(out).set_index("grey")
+    assert per.loc[0, "excess_px"] == 0.0
+    assert 0.05 < per.loc[8, "excess_px"] < per.loc[30, "excess_px"] < 1.0
+    assert per.n_keypoints.is_monotonic_decreasing
+
+
 def test_consistency_problem_subsamples_maps_with_short_tracks(base):
     """Big maps are subsampled by whole tracks; with a mean track length that is short or not an
     integer the requested number of points can exceed the map's, which must not fail."""
@@ -489,12 +507,13 @@ def test_noise_effects_are_scored_on_the_gap_they_can_explain(error_gap):
 
 
 @pytest.mark.parametrize("residual_z", [5.0, 1.5])
-def test_residual_gap_counts_only_when_no_other_component_is_real(residual_z):
+def test_residual_gap_component(residual_z):
     """Extra keypoint noise may leave the pose errors of a few held-out frames within their coarse
-    floor and show only in the residuals. With neither the errors nor the consistency component real,
-    residuals worse than the twin's by >= residual_gap_factor x their floor make a gap, and each effect
-    explains its share of the residual distance; under that factor the verdict stays none. With a real
-    error gap the residual component is ignored."""
+    floor and show only in the residuals. Residuals worse than the twin's by >= residual_gap_factor x
+    their floor are a gap component of their own; each effect's share of it is that of the residual
+    distance, averaged with its shares of the other real components (``residual_component: always``)
+    or used only when no other component is real (``fallback``). Under the factor, or with residuals
+    better than the twin's, there is no residual gap."""
     floor = 0.05
     report = {
         "dataset": "toy",
@@ -524,10 +543,26 @@ def test_residual_gap_counts_only_when_no_other_component_is_real(residual_z):
     better = json.loads(json.dumps(report))
     better["gap"]["residuals"]["shift"] = -better["gap"]["residuals"]["shift"]
     assert decide(better, {**CFG, "min_magnitude": {}})["verdict"] == "none"
-    # A real error gap: the effects are scored on it, the residual component is ignored.
+    # A real error gap too: averaged with the residual share, or (fallback) scored on the errors alone.
     errs = json.loads(json.dumps(report))
     errs["gap"]["before"] = 0.6
     errs["stages"].append({"stage": "ground_truth", "gap": {"dt_m": {"z": 8.0, "shift": 0.4}}})
-    r = decide(errs, {**CFG, "min_magnitude": {}})
-    assert r["gap"]["errors_real"] and not r["gap"]["residuals_real"]
-    assert {e["name"]: e["explained"] for e in r["effects"]}["ins_noise"] == pytest.approx(0.3)
+    for mode, expect in (("not_with_consistency_alone", 0.5 * (0.3 + 1 - 0.15 / 0.25)),
+                         ("always", 0.5 * (0.3 + 1 - 0.15 / 0.25)), ("fallback", 0.3)):
+        r = decide(json.loads(json.dumps(errs)), {**CFG, "min_magnitude": {}, "residual_component": mode})
+        assert r["gap"]["errors_real"] and r["gap"]["residuals_real"] == (mode != "fallback" and residual_z >= 3.0)
+        got = {e["name"]: e["explained"] for e in r["effects"]}["ins_noise"]
+        assert got == pytest.approx(expect if residual_z >= 3.0 else 0.3)
+    # A gap in consistency alone (a confirmed geometric fit): by default the residuals do not count
+    # there, so the noise fit that reproduces them cannot outrank the confirmed fit; 'always' would.
+    cons = json.loads(json.dumps(report))
+    cons["effects"][2].update(held_gain=0.2, held_z=12.0)
+    cons["effects"][2]["residual_after"] = 0.06 * residual_z / 5.0
+    r = decide(json.loads(json.dumps(cons)), {**CFG, "min_magnitude": {}})
+    assert r["gap"]["consistency_real"] and not r["gap"]["residuals_real"] and r["verdict"] == "lens_distortion"
+    r = decide(json.loads(json.dumps(cons)), {**CFG, "min_magnitude": {}, "residual_component": "always"})
+    assert r["gap"]["residuals_real"] == (residual_z >= 3.0)
+    if residual_z >= 3.0:
+        assert r["verdict"] == "image_noise" and "lens_distortion" in r["ambiguous"]
+    with pytest.raises(ValueError, match="residual_component"):
+        decide(json.loads(json.dumps(report)), {**CFG, "residual_component": "sometimes"})

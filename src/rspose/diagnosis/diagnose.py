@@ -20,8 +20,8 @@
    fit is freed of its (much larger, sigma-dependent) attenuation by inverting
    its bootstrapped response to sigma (:func:`.bias.bootstrap_ins_noise`; its
    significance stays that of the raw scatter statistic). Every interval
-   gets a relative systematic term (:mod:`.systematic`). The verdict (:func:`decide`): ``none`` when neither gap
-   component (errors, consistency) is real; else the candidate (identifiable,
+   gets a relative systematic term (:mod:`.systematic`). The verdict (:func:`decide`): ``none`` when no gap
+   component (errors, consistency, residuals) is real; else the candidate (identifiable,
    non-zero, above its reporting floor, and for a geometric fit confirmed on the
    held-out half) explaining most, if it explains at least ``min_explained``;
    else ``unexplained``. Candidates whose explained share is within
@@ -50,6 +50,8 @@ from .systematic import add_systematic
 from .stats import GAP_QUANTITIES, RESIDUAL_QUANTITY, STAGES, frame_table_real, frame_table_twin, samples
 from .twin import ins_world, merge_profiles, nominal_world, residual_profile, run_twin
 
+RESIDUAL_MODES = ("always", "fallback", "not_with_consistency_alone")
+
 DEFAULTS: dict[str, Any] = {
     "nominal_noise_px": 0.23,
     "nominal_noise_dof": 3.0,
@@ -67,6 +69,7 @@ DEFAULTS: dict[str, Any] = {
     "z_consistency": 3.0,
     "min_consistency_gain": 0.01,
     "residual_gap_factor": 3.0,
+    "residual_component": "not_with_consistency_alone",
     "cross_fit": True,
     "min_magnitude": {},
     "bootstrap_replicates": 2,
@@ -227,8 +230,8 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
                 "residuals": {k: (_finite_or_none(v) if k != "quantity" else v) for k, v in residual_gap.items()},
                 "definition": "errors: RMS over quantities of |median(log10 real) - median(log10 twin)|, decades, "
                               "held-out half of the query frames; consistency: held-out robust cost reduction of "
-                              "the best confirmed geometric fit; residuals (only when neither is real): the "
-                              "distance of the refined inlier residuals alone"},
+                              "the best confirmed geometric fit; residuals: the distance of the refined inlier "
+                              "residuals alone"},
         "hybrids": hybrids,
         "split": {"fit_frames": fit_frames, "held_out_frames": held_frames},
         "config": c,
@@ -287,13 +290,20 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     it averaged with a consistency share of 0, it could never explain more than half of a gap that
     has both components, and any geometric fit the noise lets the held-out test confirm (a focal
     error absorbing GPS/INS noise along the viewing direction) would outrank it. With only a
-    consistency gap it explains 0. A third component, *residuals*, counts only when neither of the
-    others is real: the held-out refined inlier residuals are worse than the twin's by >=
-    ``residual_gap_factor`` x their noise floor. The errors component pools the pose errors of a
-    few held-out frames, whose floors are coarse; extra keypoint noise shows first and most
-    precisely in the residuals of thousands of observations. Every effect's share is then
-    ``1 - residual_after / residual_before``; only noise and per-frame effects can be candidates,
-    since no geometric fit is confirmed. Candidates are the
+    consistency gap it explains 0. A third component, *residuals*, is real when the held-out refined
+    inlier residuals are worse than the twin's by >= ``residual_gap_factor`` x their noise floor;
+    every effect's share of it is ``1 - residual_after / residual_before``, averaged with its other
+    shares. ``residual_component`` says when it counts: ``not_with_consistency_alone`` (default)
+    unless consistency is the only other real component, ``always``, or ``fallback`` (only when
+    neither other component is real). The errors component pools the pose errors of a few
+    held-out frames, whose floors are coarse; extra keypoint noise shows first and most precisely
+    in the residuals of thousands of observations, and it is the residuals that tell image noise
+    (which the fit reproduces there) from GPS/INS noise (which raises them through the map). A gap
+    in consistency alone is a deterministic correction that no noise can make: there the residual
+    excess is the geometric effect's footprint, and counting it would let a noise fit, which
+    reproduces the residuals by construction, outrank the confirmed geometric fit. With the
+    residuals alone no geometric fit is confirmed, so only noise and per-frame effects can be
+    candidates. Candidates are the
     effects the data pin down (identifiable), find non-zero (significant) and at or above their
     reporting floor ``min_magnitude`` (compared with the raw fit, before any bias correction: the
     floors are on the statistic clean runs were calibrated on); a geometric or discrete fit must
@@ -313,9 +323,13 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     confirmed = {e["name"] for e in effects if e["kind"] in ("geometric", "discrete") and e["held_z"] is not None
                  and e["held_z"] >= c["z_consistency"] and e["held_gain"] >= c["min_consistency_gain"]}
     consistency_gap = bool(confirmed)
-    residual_gap = bool(not error_gap and not consistency_gap and res.get("before") is not None
-                        and res.get("floor") and (res.get("shift") or 0.0) > 0
-                        and res["before"] >= c["residual_gap_factor"] * res["floor"])
+    residual_worse = bool(res.get("before") is not None and res.get("floor") and (res.get("shift") or 0.0) > 0
+                          and res["before"] >= c["residual_gap_factor"] * res["floor"])
+    mode = c["residual_component"]
+    if mode not in RESIDUAL_MODES:
+        raise ValueError(f"residual_component must be one of {RESIDUAL_MODES}, got {mode!r}")
+    residual_gap = residual_worse and {"always": True, "fallback": not (error_gap or consistency_gap),
+                                       "not_with_consistency_alone": error_gap or not consistency_gap}[mode]
     best_gain = max([e["held_gain"] for e in effects if e["held_gain"] is not None and e["held_gain"] > 0],
                     default=0.0)
     for e in effects:
@@ -325,8 +339,8 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
             [e["explained_consistency"]] if consistency_gap and testable else [])
         if residual_gap:
             after = e.get("residual_after")
-            e["explained"] = float(np.clip(1.0 - after / res["before"], -1.0, 1.0)) if after is not None else -1.0
-        elif parts:
+            parts.append(float(np.clip(1.0 - after / res["before"], -1.0, 1.0)) if after is not None else -1.0)
+        if parts:
             e["explained"] = float(np.mean(parts))
         else:   # no real gap at all (verdict none), or only a consistency gap, which it cannot address
             e["explained"] = 0.0 if consistency_gap else e["explained_errors"]
