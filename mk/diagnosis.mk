@@ -1,5 +1,5 @@
 # Sim-to-real diagnosis (issue 6).
-.PHONY: diagnose validate-diagnosis validate-diagnosis-quick measure-floors
+.PHONY: diagnose validate-diagnosis validate-diagnosis-quick measure-floors measure-detector-noise
 
 diagnose: pipeline-dataset  ## diagnose the sim-to-real gap of DATASET -> reports/<name>/diagnosis.json, .pdf
 	$(PY) -m pipeline.diagnose --dataset $(DATASET) --config $(CONFIG) --workers $(WORKERS) \
@@ -12,6 +12,10 @@ PRESET ?= diag
 measure-floors: $(STAMP)  ## a validation round uniform in the realistic ranges on PRESET: its detection_floors.csv
 	$(PY) scripts/validate_diagnosis.py --mode rendered --preset $(PRESET) --trials 4 --jobs $(WORKERS) \
 		--out reports/diagnosis_validation/floors_$(PRESET)
+
+measure-detector-noise: $(STAMP)  ## the image-noise keypoint response through the pipeline (configs/diagnosis.yaml holds it)
+	$(PY) scripts/measure_detector_noise.py --through-pipeline build/detector_noise --levels 0 5 10 18 30 \
+		--csv build/detector_noise/response.csv
 
 validate-diagnosis-quick: $(STAMP)  ## one render-free trial for a few effects
 	$(PY) scripts/validate_diagnosis.py --mode synthetic --quick --out build/diagnosis_validation_quick

@@ -204,7 +204,10 @@ def report(per, points, what: str, csv: str | None) -> None:
     k, p = fit_power_law(points.grey.to_numpy(float), points.excess_px.to_numpy(float))
     per["power_law_px"] = k * (per.grey / 10.0) ** p
     print(per.to_string(index=False, float_format=lambda x: f"{x:.4f}"))
-    print(f"fit ({what}): f(g) = {k:.4f} px x (g / 10)^{p:.3f}")
+    pts = points[(points.grey > 0) & (points.excess_px > 0)]
+    log_sd = float(np.std(np.log(pts.excess_px / (k * (pts.grey / 10.0) ** p)), ddof=2)) if len(pts) > 2 else np.nan
+    print(f"fit ({what}): f(g) = {k:.4f} px x (g / 10)^{p:.3f}; sd of log f about it {log_sd:.3f} "
+          f"(image_noise_calibration_log_sd)")
     if csv:
         Path(csv).parent.mkdir(parents=True, exist_ok=True)
         points.to_csv(csv, index=False)

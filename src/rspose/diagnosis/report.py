@@ -64,12 +64,14 @@ def verdict_text(r: dict) -> str:
         tail = (f"No effect of the catalogue explains enough of it (best: {best['name']}, "
                 f"{100 * best['explained']:.0f} %)." if best else "No effect was fitted.")
         return head + where + tail
+    residuals_only = g.get("residuals_real") and not g.get("errors_real")
     if g.get("residuals_real"):
         res = g["residuals"]
-        where += (f"The error gap is within its floor, but the refined residuals are {res['before']:.2f} decades "
-                  f"above the twin's ({res['before'] / res['floor']:.1f} floors), and that is the gap explained. ")
+        lead = "The error gap is within its floor, but" if residuals_only else "Besides,"
+        where += (f"{lead} the refined residuals are {res['before']:.2f} decades above the twin's "
+                  f"({res['before'] / res['floor']:.1f} floors). ")
     e = r["effects"][0]
-    if g.get("residuals_real"):
+    if residuals_only:
         shrink = f"the residual gap from {g['residuals']['before']:.2f} to {e['residual_after']:.2f} decades"
     else:
         shrink = f"the gap from {e['gap_before']:.2f} to {e['gap_after']:.2f} decades"
