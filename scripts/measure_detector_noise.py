@@ -93,40 +93,31 @@ def fit_power_law(g: np.ndarray, f: np.ndarray) -> tuple[float, float]:
 def pipeline_response(preset: str, seeds: list[int], levels: list[float], work: Path):
     """Per (seed, level): rho (real over nominal-twin median per-frame RMS refined residual, all
     query frames) and the implied extra keypoint noise f (see the module docstring)."""
-    import subprocess
-
     import pandas as pd
-    import yaml
     from tqdm import tqdm
 
-    from rspose.diagnosis.diagnose import DEFAULTS
+    from rspose.diagnosis.fit import residual_excess_px
     from rspose.diagnosis.stats import _residual_rms
     from rspose.diagnosis.twin import nominal_world, run_twin
 
     sys.path.insert(0, str(ROOT / "scripts"))
-    from validate_diagnosis import _trial_run, yaml_with_name
+    from validate_diagnosis import _diag_cfg, _trial_run, render_dataset
 
-    cfg = {**DEFAULTS, **yaml.safe_load((ROOT / "configs" / "diagnosis.yaml").read_text())}
+    cfg = _diag_cfg()
     sigma0 = float(cfg["nominal_noise_px"])
     work.mkdir(parents=True, exist_ok=True)
     rows = []
     for seed in seeds:
         for g in tqdm(levels, desc=f"seed {seed}"):
             tag = f"noisecal{seed}-g{g:g}".replace(".", "p")
-            ds_dir = work / tag
-            cmd = [sys.executable, str(ROOT / "scripts" / "make_dataset.py"), "--preset",
-                   str(yaml_with_name(preset, tag, work)), "--out", str(ds_dir), "--seed", str(seed), "--no-progress"]
-            if g > 0:
-                cmd += ["--effect", f"image_noise={g}"]
-            subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+            ds_dir = render_dataset(preset, tag, seed, work, "image_noise" if g > 0 else None, g)
             run, map_cfg = _trial_run(ds_dir, work)
             nominal = nominal_world(run.dataset, sigma0, cfg["motion_window_s"], cfg["nominal_noise_dof"])
             twin = run_twin(run, nominal, seed=1000, map_cfg=map_cfg)
             t = twin.frames[twin.frames.method == "rs_refined"].residual_px.to_numpy(float)
             r = np.array([_residual_rms(run, f, "rs_refined") for f in run.query_ids], float)
-            rho = float(np.nanmedian(r) / np.nanmedian(t))
-            rows.append({"seed": seed, "grey": g, "rho": rho, "excess_px": sigma0 * np.sqrt(max(rho**2 - 1.0, 0.0)),
-                         "n_frames": int(np.isfinite(r).sum())})
+            rho, f = residual_excess_px(r, t, sigma0)
+            rows.append({"seed": seed, "grey": g, "rho": rho, "excess_px": f, "n_frames": int(np.isfinite(r).sum())})
     return pd.DataFrame(rows)
 
 

@@ -165,16 +165,21 @@ def trial_oracle(run, map_cfg, cfg: dict, name: str | None, theta, twin_samples=
     return where_oracle(run, name, theta, cfg, map_cfg=map_cfg, twin_samples=twin_samples)
 
 
-def rendered_trial(preset: str, name: str | None, value, seed: int, cfg: dict, work: Path) -> dict:
-    tag = trial_tag(seed, name)
+def render_dataset(preset: str, tag: str, seed: int, work: Path, name: str | None = None, value=None) -> Path:
+    """Render ``work/tag`` from ``preset`` with ``seed`` and, with ``name``, that effect at ``value``
+    (a vector effect at its norm); returns the dataset folder."""
     ds_dir = work / tag
-    preset_yaml = yaml_with_name(preset, tag, work)
-    cmd = [sys.executable, str(ROOT / "scripts" / "make_dataset.py"), "--preset", str(preset_yaml), "--out", str(ds_dir),
-           "--seed", str(seed), "--no-progress"]
+    cmd = [sys.executable, str(ROOT / "scripts" / "make_dataset.py"), "--preset", str(yaml_with_name(preset, tag, work)),
+           "--out", str(ds_dir), "--seed", str(seed), "--no-progress"]
     if name:
         v = value if not isinstance(value, list) else float(np.linalg.norm(value))
         cmd += ["--effect", f"{name}={v}"]
     subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
+    return ds_dir
+
+
+def rendered_trial(preset: str, name: str | None, value, seed: int, cfg: dict, work: Path) -> dict:
+    ds_dir = render_dataset(preset, trial_tag(seed, name), seed, work, name, value)
     run, map_cfg = _trial_run(ds_dir, work)
     d = diagnose_run(run, cfg, map_cfg=map_cfg)
     theta = true_theta(name, value, seed) if name else None

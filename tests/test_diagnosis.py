@@ -362,6 +362,25 @@ def test_detector_noise_response_grows_with_the_sensor_noise(tmp_path):
     assert per.n_keypoints.is_monotonic_decreasing
 
 
+@pytest.mark.heavy
+def test_detector_noise_response_through_the_pipeline(tmp_path):
+    """--through-pipeline renders the tiny drive clean and with 12 and 30 grey levels of extra noise,
+    runs the pipeline and reads the real/twin residual ratio: about 1 on the clean render (the twin's
+    nominal noise was calibrated on clean renders), clearly above 1 with the noise, and an excess
+    keypoint noise of a few tenths of a pixel that grows with the level (0.33 and 0.46 px by the
+    law in use)."""
+    from conftest import load_script
+
+    mdn = load_script("measure_detector_noise")
+    out = tmp_path / "response.csv"
+    assert mdn.main(["--through-pipeline", str(tmp_path / "work"), "--preset", "tiny", "--seeds", "7",
+                     "--levels", "0", "12", "30", "--csv", str(out)]) == 0
+    df = pd.read_csv(out).set_index("grey")
+    assert 0.8 < df.loc[0, "rho"] < 1.25
+    assert df.loc[12, "rho"] > 1.3 and 0.2 < df.loc[12, "excess_px"] < df.loc[30, "excess_px"] < 0.8
+    assert (df.n_frames > 0).all()
+
+
 def test_consistency_problem_subsamples_maps_with_short_tracks(base):
     """Big maps are subsampled by whole tracks; with a mean track length that is short or not an
     integer the requested number of points can exceed the map's, which must not fail."""

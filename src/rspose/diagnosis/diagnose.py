@@ -43,7 +43,7 @@ import numpy as np
 
 from . import gap as G
 from .bias import bootstrap_correct, bootstrap_ins_noise
-from .effects import CATALOGUE
+from .effects import CATALOGUE, IMAGE_NOISE_KEYS
 from .fit import clipped_sigma_3d, correlation, fit_all
 from .rundata import RunData
 from .systematic import add_systematic
@@ -121,7 +121,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     q = run.query_ids
     fit_frames, held_frames = q[0::2], q[1::2]
     nominal = nominal_world(ds, c["nominal_noise_px"], c["motion_window_s"], c["nominal_noise_dof"])
-    nominal.params.update({k: c[k] for k in ("image_noise_px_at_10_grey", "image_noise_exponent")})
+    nominal.params.update({k: c[k] for k in IMAGE_NOISE_KEYS})
     say = progress or (lambda msg: None)
     timings: dict[str, float] = {}
     t_phase = [time.perf_counter()]

@@ -208,6 +208,8 @@ def _acceleration(world, th, ds, rng):
 # (scripts/measure_detector_noise.py --through-pipeline, four diag drives; configs/diagnosis.yaml).
 DEFAULT_PX_AT_10_GREY = 0.314
 DEFAULT_EXPONENT = 0.355
+# The diagnosis config keys of that response, which a twin World carries in its params.
+IMAGE_NOISE_KEYS = ("image_noise_px_at_10_grey", "image_noise_exponent")
 
 
 def image_noise_px(grey, params: dict | None = None):

@@ -43,7 +43,7 @@ import numpy as np
 
 from ..geometry import so3_log
 from ..pipeline.triangulation import triangulate
-from .effects import CATALOGUE, DEFAULT_EXPONENT as DEFAULT_IMAGE_NOISE_EXPONENT, EffectModel
+from .effects import CATALOGUE, DEFAULT_EXPONENT as DEFAULT_IMAGE_NOISE_EXPONENT, EffectModel, image_noise_grey
 from .rundata import METHODS, RunData
 from .stats import _residual_rms
 from .twin import World, ins_world, smooth_motion
@@ -378,10 +378,14 @@ def inlier_residuals(run: RunData, frames: list[int], method: str = "rs_refined"
     return np.concatenate(res), np.concatenate(flow)
 
 
-def robust_sigma(r: np.ndarray) -> float:
-    """Per-axis Gaussian sigma from the median absolute deviation of residual components."""
-    r = np.asarray(r, float).ravel()
-    return float(1.4826 * np.median(np.abs(r - np.median(r)))) if len(r) else np.nan
+def residual_excess_px(real_rms_px, twin_rms_px, nominal_px: float) -> tuple[float, float]:
+    """(rho, f): rho the ratio of the median per-frame RMS residuals, real over nominal twin (NaN
+    frames dropped), and ``f = nominal_px sqrt(max(rho^2 - 1, 0))`` the extra keypoint noise it
+    implies, px per axis (independent noises add in the mean square)."""
+    r = np.asarray(real_rms_px, float)
+    t = np.asarray(twin_rms_px, float)
+    rho = float(np.median(r[np.isfinite(r)]) / np.median(t[np.isfinite(t)]))
+    return rho, float(nominal_px * np.sqrt(max(rho**2 - 1.0, 0.0)))
 
 
 def fit_image_noise(run: RunData, frames: list[int], twin_rms_px: np.ndarray, nominal_px: float,
@@ -394,8 +398,6 @@ def fit_image_noise(run: RunData, frames: list[int], twin_rms_px: np.ndarray, no
     of the detector response about its power law (``image_noise_calibration_log_sd``, sd of log f,
     which is ``1 / p`` times larger in log g): a flat response (p ~ 0.35) turns a 9 % scatter in
     the residuals into 25 % in grey levels."""
-    from .effects import image_noise_grey
-
     real = np.array([_residual_rms(run, f, "rs_refined") for f in frames], float)
     real = real[np.isfinite(real)]
     twin = np.asarray(twin_rms_px, float)
@@ -404,15 +406,13 @@ def fit_image_noise(run: RunData, frames: list[int], twin_rms_px: np.ndarray, no
         return Fit("image_noise", np.array([0.0]), 0.0, (0.0, 0.0), note="too few localised frames")
 
     def grey(r, t):
-        rho = np.median(r) / np.median(t)
-        return float(image_noise_grey(nominal_px * np.sqrt(max(rho**2 - 1.0, 0.0)), params))
+        return float(image_noise_grey(residual_excess_px(r, t, nominal_px)[1], params))
 
     g = grey(real, twin)
     rng = np.random.default_rng(0)
     bs = np.array([grey(rng.choice(real, len(real)), rng.choice(twin, len(twin))) for _ in range(n_boot)])
     lo, hi = float(np.quantile(bs, 0.05)), float(np.quantile(bs, 0.95))
-    rho = float(np.median(real) / np.median(twin))
-    note = f"residual RMS ratio real/twin {rho:.3f}"
+    note = f"residual RMS ratio real/twin {residual_excess_px(real, twin, nominal_px)[0]:.3f}"
     if g <= 0 or lo <= 0:
         return Fit("image_noise", np.array([g]), g, (0.0, hi), note=note, detection_interval=(lo, hi))
     p = params or {}

@@ -29,7 +29,7 @@ STAGES: list[tuple[str, list[str]]] = [
     ("refinement", ["residual_refined_px"]),
     ("ground_truth", ["dtheta_rad", "dt_m", "speed_err_kmh", "gt_residual_px"]),
 ]
-# The residual gap component (used when the errors and consistency components are not real).
+# The quantity of the residual gap component (diagnose.decide, residual_component).
 RESIDUAL_QUANTITY = "residual_refined_px"
 GAP_QUANTITIES = ["dtheta_rad", "dt_m", "speed_err_kmh", "gt_residual_px", "residual_refined_px", "inlier_ratio"]
 
