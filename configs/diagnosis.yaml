@@ -17,6 +17,7 @@ residual_component: not_with_consistency_alone  # it counts with the others, but
 min_explained: 0.5             # an effect must explain >= this share of the gap to be the verdict
 ambiguity_margin: 0.15         # effects within this share of the best are candidates for 'ambiguous'
 ambiguity_correlation: 0.7
+ambiguity_tie_break: consistency  # the verdict within an ambiguous set of confirmed geometric fits: the largest held-out consistency gain (consistency), or the largest explained share (explained)
 seed: 0
 z_consistency: 3.0             # a geometric fit is confirmed when its held-out frame t >= this ...
 min_consistency_gain: 0.01     # ... and it lowers the held-out robust cost by >= this share

@@ -585,3 +585,49 @@ def test_residual_gap_component(residual_z):
         assert r["verdict"] == "image_noise" and "lens_distortion" in r["ambiguous"]
     with pytest.raises(ValueError, match="residual_component"):
         decide(json.loads(json.dumps(report)), {**CFG, "residual_component": "sometimes"})
+
+
+def test_ambiguous_geometric_fits_are_told_apart_by_held_out_consistency():
+    """A lever arm on a straight drive shows only through the turns, and a focal error fitted there
+    explains about as much of the error gap (the numbers of a round-8 trial): the two form an
+    ambiguous set. Within it the verdict is the confirmed fit with the larger held-out consistency
+    gain, unless ``ambiguity_tie_break: explained``; a noise effect on top is never overruled."""
+    report = {
+        "dataset": "toy",
+        "effects": [_effect_entry("focal_error", "geometric", 0.0063, 0.90, held_gain=0.646, held_z=6.4),
+                    _effect_entry("lever_arm", "geometric", 0.173, 0.76, held_gain=0.699, held_z=7.2),
+                    _effect_entry("lens_distortion", "geometric", -0.015, 0.79, held_gain=0.38, held_z=6.6)],
+        "stages": [{"stage": "ground_truth", "gap": {"dt_m": {"z": 10.0, "shift": 0.5}}}],
+        "gap": {"before": 0.47, "floor": 0.073},
+        "fit_correlations": {"focal_error": {"lever_arm": 0.95, "lens_distortion": 0.79},
+                             "lever_arm": {"focal_error": 0.95, "lens_distortion": 0.75}},
+    }
+    for e, after in zip(report["effects"], (0.047, 0.11, 0.10)):
+        e["gap_before"], e["gap_after"] = 0.47, after
+    for e in report["effects"]:
+        e["median_dtheta_rad"], e["median_dt_m"] = 6e-4, 0.015
+    report["prediction"] = {"dt_m": {"real": 0.015, "twin": 0.004, "twin_fitted": None}}
+    r = decide(json.loads(json.dumps(report)), {**CFG, "min_magnitude": {}})
+    by = {e["name"]: e for e in r["effects"]}
+    assert r["effects"][0]["name"] == "focal_error"       # the ranking by explained share is kept
+    assert by["focal_error"]["explained"] > by["lever_arm"]["explained"]
+    assert r["verdict"] == "lever_arm" and r["ambiguous"] == ["lever_arm", "focal_error"]
+    assert r["prediction"]["dt_m"]["twin_fitted"] == 0.015   # the prediction follows the verdict
+    from rspose.diagnosis.report import verdict_text
+    text = verdict_text(r)
+    assert "best explanation is lever_arm = 0.173" in text and "gains more on the held-out" in text
+    r = decide(json.loads(json.dumps(report)), {**CFG, "min_magnitude": {}, "ambiguity_tie_break": "explained"})
+    assert r["verdict"] == "focal_error" and r["ambiguous"] == ["focal_error", "lever_arm"]
+    assert "gains more" not in verdict_text(r)
+    # A noise effect explaining most is not overruled by a geometric member's consistency gain.
+    noisy = json.loads(json.dumps(report))
+    noisy["effects"].insert(0, _effect_entry("image_noise", "noise", 20.0, 0.0))
+    noisy["effects"][0]["residual_after"] = 0.01
+    noisy["gap"]["residuals"] = {"quantity": "residual_refined_px", "before": 0.3, "shift": 0.3, "floor": 0.05}
+    for e in noisy["effects"][1:]:
+        e["residual_after"] = 0.03
+    noisy["effects"][0].update(explained_errors=0.95, gap_before=0.47, gap_after=0.02)
+    r = decide(noisy, {**CFG, "min_magnitude": {}})
+    assert r["verdict"] == "image_noise" and "lever_arm" in r["ambiguous"]
+    with pytest.raises(ValueError, match="ambiguity_tie_break"):
+        decide(json.loads(json.dumps(report)), {**CFG, "ambiguity_tie_break": "coin"})

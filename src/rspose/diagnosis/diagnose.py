@@ -28,7 +28,9 @@
    ``ambiguity_margin`` of the best form the ``ambiguous`` set when their fits
    correlate (``|rho| >= ambiguity_correlation``, rho the cosine of their
    directions in residual space, i.e. the correlation of their linearised joint
-   estimates; unknown for non-geometric effects, which then count as ambiguous).
+   estimates; unknown for non-geometric effects, which then count as ambiguous). Within an
+   ambiguous set of confirmed geometric fits the verdict is the one with the largest held-out
+   consistency gain (:func:`tie_break`).
 
 Reads only the dataset folder and the pipeline's outputs.
 """
@@ -51,6 +53,7 @@ from .stats import GAP_QUANTITIES, RESIDUAL_QUANTITY, STAGES, frame_table_real, 
 from .twin import ins_world, merge_profiles, nominal_world, residual_profile, run_twin
 
 RESIDUAL_MODES = ("always", "fallback", "not_with_consistency_alone")
+TIE_BREAKS = ("consistency", "explained")
 
 DEFAULTS: dict[str, Any] = {
     "nominal_noise_px": 0.23,
@@ -66,6 +69,7 @@ DEFAULTS: dict[str, Any] = {
     "min_explained": 0.5,
     "ambiguity_margin": 0.15,
     "ambiguity_correlation": 0.7,
+    "ambiguity_tie_break": "consistency",
     "z_consistency": 3.0,
     "min_consistency_gain": 0.01,
     "residual_gap_factor": 3.0,
@@ -274,6 +278,24 @@ def first_gap_stage(stages: list[dict], z_threshold: float) -> str | None:
     return next((s["stage"] for s in stages if z_worse(s) >= z_threshold), None)
 
 
+def tie_break(ambiguous: list[str], effects: list[dict], confirmed: set[str], rule: str) -> str:
+    """The verdict among an ``ambiguous`` set (its first member explains most).
+
+    ``explained``: that first member. ``consistency`` (default): when it is a confirmed geometric
+    or discrete fit, the confirmed member with the largest held-out consistency gain. Within the
+    margin the explained shares of such a set differ by less than their noise, and what makes them
+    differ most is the errors share, a distance between medians of a few held-out frames; the
+    consistency gain pairs the frames and sums thousands of observations, so it is the most precise
+    of the shares. Noise effects have no consistency test and never enter this comparison.
+    """
+    if rule not in TIE_BREAKS:
+        raise ValueError(f"ambiguity_tie_break must be one of {TIE_BREAKS}, got {rule!r}")
+    if rule == "explained" or ambiguous[0] not in confirmed:
+        return ambiguous[0]
+    gain = {e["name"]: e["held_gain"] for e in effects if e["name"] in confirmed}
+    return max((n for n in ambiguous if n in confirmed), key=lambda n: gain[n])
+
+
 def decide(report: dict, cfg: dict | None = None) -> dict:
     """The verdict from a report's measurements (effects, stages, gap), in place; also returned.
 
@@ -371,10 +393,15 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
                 ambiguous.append(e["name"])
         if ambiguous:
             ambiguous = [best["name"]] + ambiguous
+            verdict = tie_break(ambiguous, effects, confirmed, c["ambiguity_tie_break"])
+            ambiguous = [verdict] + [n for n in ambiguous if n != verdict]
     where = first_gap_stage(stages, c["z_threshold"])
     report.update(verdict=verdict, ambiguous=ambiguous, ambiguity_correlations=correlations,
                   where=(where or max(stages, key=lambda st: st["z_worse"])["stage"]) if any_gap else "none")
     gap.update(errors_real=error_gap, consistency_real=consistency_gap, residuals_real=residual_gap)
+    chosen = next((e for e in effects if e["name"] == verdict), None)
+    for q, p in (report.get("prediction") or {}).items():   # a re-decided report: follow the new verdict
+        p["twin_fitted"] = chosen.get(f"median_{q}") if chosen else p["twin"]
     return report
 
 

@@ -70,7 +70,7 @@ def verdict_text(r: dict) -> str:
         lead = "The error gap is within its floor, but" if residuals_only else "Besides,"
         where += (f"{lead} the refined residuals are {res['before']:.2f} decades above the twin's "
                   f"({res['before'] / res['floor']:.1f} floors). ")
-    e = r["effects"][0]
+    e = next(x for x in r["effects"] if x["name"] == v)
     if residuals_only:
         shrink = f"the residual gap from {g['residuals']['before']:.2f} to {e['residual_after']:.2f} decades"
     else:
@@ -79,7 +79,12 @@ def verdict_text(r: dict) -> str:
          f"(90 % interval {e['interval'][0]:.3g} to {e['interval'][1]:.3g}); adding it to the twin shrinks "
          f"{shrink} ({100 * e['explained']:.0f} % explained). ")
     if r["ambiguous"]:
-        s += "Ambiguous with: " + ", ".join(n for n in r["ambiguous"] if n != v) + " (they explain the data about equally well)."
+        s += "Ambiguous with: " + ", ".join(n for n in r["ambiguous"] if n != v) + " (they explain the data about equally well"
+        top = r["effects"][0]
+        if top["name"] != v:
+            s += (f"; {top['name']} explains {100 * top['explained']:.0f} %, but {v} gains more on the held-out "
+                  f"frames' consistency, the most precise of the shares")
+        s += ")."
     return head + where + s
 
 
@@ -107,14 +112,14 @@ def _page1(pdf, r):
     ax2.set_title("Which: ranked effects", fontsize=10)
     ax3 = fig.add_axes([0.52, 0.08, 0.46, 0.42])
     ax3.axis("off")
-    rows = [[e["name"], f"{e['magnitude']:.3g}", f"[{e['interval'][0]:.2g}, {e['interval'][1]:.2g}]",
+    rows = [[("* " if e["name"] == r["verdict"] else "") + e["name"], f"{e['magnitude']:.3g}", f"[{e['interval'][0]:.2g}, {e['interval'][1]:.2g}]",
              f"{e['gap_before']:.2f}", f"{e['gap_after']:.2f}"] for e in eff]
     tb = ax3.table(cellText=rows, colLabels=["effect", "fit", "90 % int.", "gap before", "after"],
                    loc="upper center", fontsize=6)
     tb.auto_set_font_size(False)
     tb.set_fontsize(6)
     tb.scale(1.0, 1.25)
-    ax3.set_title("Fitted magnitudes and the gap (decades)", fontsize=10)
+    ax3.set_title("Fitted magnitudes and the gap (decades; * the verdict)", fontsize=10)
     pdf.savefig(fig)
     plt.close(fig)
 
