@@ -2,11 +2,11 @@
 nominal_noise_px: 0.23         # keypoint noise of the twin (pycolmap SIFT on clean renders; a detector property)
 nominal_noise_dof: 3            # its Student-t degrees of freedom: SIFT errors are heavy-tailed (twin.py; calibrated on clean renders)
 # Keypoint noise (px per axis) added by g grey levels of extra sensor noise: f(g) = k (g/10)^p, measured
-# through the pipeline with the fit's own statistic on four diag drives (seeds 501-504, g = 0-30):
+# through the pipeline with the fit's own statistic on twelve diag drives (seeds 501-512, g = 0-30):
 # make measure-detector-noise (scripts/measure_detector_noise.py --through-pipeline ... --levels 0 5 10 18 30)
-image_noise_px_at_10_grey: 0.314  # k
-image_noise_exponent: 0.355       # p
-image_noise_calibration_log_sd: 0.089  # sd of log f about the law between those drives (widens the interval)
+image_noise_px_at_10_grey: 0.305  # k
+image_noise_exponent: 0.341       # p
+image_noise_calibration_log_sd: 0.096  # sd of log f about the law between those drives (widens the interval)
 motion_window_s: 0.1           # the twin's constant-velocity motion: INS rates over +-window around mid-readout
 loss_scale_px: 1.0             # Cauchy scale of the consistency fit
 n_twin_seeds: 3                # twin runs of the nominal world (noise floor = their spread)

@@ -136,8 +136,8 @@ def main(argv=None) -> int:
     ap.add_argument("--csv", default=None, help="write the table here")
     ap.add_argument("--through-pipeline", metavar="WORK", default=None,
                     help="measure through the pipeline and the diagnosis's statistic, rendering into WORK")
-    ap.add_argument("--seeds", type=int, nargs="+", default=[501, 502, 503, 504],
-                    help="drives rendered with --through-pipeline (default 501-504, the calibration in use; "
+    ap.add_argument("--seeds", type=int, nargs="+", default=list(range(501, 513)),
+                    help="drives rendered with --through-pipeline (default 501-512, the calibration in use; "
                          "no validation round uses them)")
     a = ap.parse_args(argv)
     if 0 not in a.levels:

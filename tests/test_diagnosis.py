@@ -325,7 +325,7 @@ def test_image_noise_fit_inverts_the_detector_response(base):
     from rspose.diagnosis.stats import _residual_rms
 
     assert image_noise_grey(image_noise_px(17.0)) == pytest.approx(17.0, rel=1e-12)
-    assert image_noise_px(10.0) == pytest.approx(0.314) and image_noise_px(0.0) == 0.0
+    assert image_noise_px(10.0) == pytest.approx(0.305) and image_noise_px(0.0) == 0.0
     g_true = 15.0
     world = ins_world(base.dataset, NOISE)
     noisy = CATALOGUE["image_noise"].apply(world, np.array([g_true]), base.dataset, np.random.default_rng(0))

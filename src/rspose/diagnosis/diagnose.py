@@ -58,9 +58,9 @@ TIE_BREAKS = ("consistency", "explained")
 DEFAULTS: dict[str, Any] = {
     "nominal_noise_px": 0.23,
     "nominal_noise_dof": 3.0,
-    "image_noise_px_at_10_grey": 0.314,
-    "image_noise_exponent": 0.355,
-    "image_noise_calibration_log_sd": 0.089,
+    "image_noise_px_at_10_grey": 0.305,
+    "image_noise_exponent": 0.341,
+    "image_noise_calibration_log_sd": 0.096,
     "motion_window_s": 0.1,
     "loss_scale_px": 1.0,
     "n_twin_seeds": 3,

@@ -205,9 +205,9 @@ def _acceleration(world, th, ds, rng):
 
 
 # The keypoint response to extra sensor noise, through the pipeline and the fit's statistic
-# (scripts/measure_detector_noise.py --through-pipeline, four diag drives; configs/diagnosis.yaml).
-DEFAULT_PX_AT_10_GREY = 0.314
-DEFAULT_EXPONENT = 0.355
+# (scripts/measure_detector_noise.py --through-pipeline, twelve diag drives; configs/diagnosis.yaml).
+DEFAULT_PX_AT_10_GREY = 0.305
+DEFAULT_EXPONENT = 0.341
 # The diagnosis config keys of that response, which a twin World carries in its params.
 IMAGE_NOISE_KEYS = ("image_noise_px_at_10_grey", "image_noise_exponent")
 
