@@ -64,6 +64,13 @@ def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta, tmp_pa
     if e["kind"] == "geometric":
         # Confirmed on the held-out frames: their robust cost drops clearly.
         assert e["confirmed"] and e["held_gain"] >= 0.05 and e["held_z"] >= 3.0
+    # Corrected in the estimator (the verdict re-run on the real observations): the held-out real
+    # errors fall, the camera centre's to well under that of the model as declared.
+    c = r["correction"]
+    assert c["effect"] == effect and c["after"]["n_localised"] == c["before"]["n_localised"] > 0
+    assert c["after"]["dt_m"] < 0.6 * c["before"]["dt_m"] and c["after"]["dtheta_rad"] < c["before"]["dtheta_rad"]
+    from rspose.diagnosis.report import verdict_text
+    assert f"from {100 * c['before']['dt_m']:.2f} to {100 * c['after']['dt_m']:.2f} cm" in verdict_text(r)
     # The verdict is a pure function of the saved measurements: the same config re-decides the
     # same way; a reporting floor above the fitted magnitude removes the effect from the verdict.
     saved = json.loads(json.dumps(r, default=float))
@@ -631,3 +638,28 @@ def test_ambiguous_geometric_fits_are_told_apart_by_held_out_consistency():
     assert r["verdict"] == "image_noise" and "lever_arm" in r["ambiguous"]
     with pytest.raises(ValueError, match="ambiguity_tie_break"):
         decide(json.loads(json.dumps(report)), {**CFG, "ambiguity_tie_break": "coin"})
+
+
+def test_corrected_rerun_reproduces_the_run_and_removes_a_known_effect(base):
+    """The re-run of the real observations under the model as declared reproduces the run's own
+    errors (same map triangulation, localisation and evaluation); under the model with the true
+    effect corrected it reaches the errors of a run without the effect, ground truth corrected
+    too (a lever arm moves the GPS/INS camera centres). A noise effect is no correction."""
+    from rspose.diagnosis.correct import corrected_errors, corrected_world, median_errors, rerun
+
+    frames = sorted(base.queries)
+    clean_world = ins_world(base.dataset, NOISE)
+    theta = np.array([0.05, -0.12, 0.08])
+    world = CATALOGUE["lever_arm"].apply(clean_world, theta, base.dataset, np.random.default_rng(5))
+    run = synthesize_run(base, world, seed=3)
+    clean = median_errors(synthesize_run(base, clean_world, seed=3).errors)
+    own = median_errors(run.errors)
+    declared = median_errors(rerun(run, corrected_world(run, None, None), frames))
+    for q in ("dtheta_rad", "dt_m"):
+        assert declared[q] == pytest.approx(own[q], rel=0.15), (q, declared, own)
+    fixed = corrected_errors(run, "lever_arm", theta, frames, declared=declared)
+    assert fixed["before"] is declared
+    assert fixed["after"]["dt_m"] < 0.5 * declared["dt_m"], fixed
+    assert fixed["after"]["dt_m"] == pytest.approx(clean["dt_m"], rel=0.5), (fixed, clean)
+    with pytest.raises(ValueError, match="not a correction"):
+        corrected_world(run, "image_noise", [10.0])

@@ -31,6 +31,9 @@
    estimates; unknown for non-geometric effects, which then count as ambiguous). Within an
    ambiguous set of confirmed geometric fits the verdict is the one with the largest held-out
    consistency gain (:func:`tie_break`).
+4. **How far it shrinks** in the estimator: when the verdict is a correctable error of the declared
+   model, the real observations of the held-out frames are re-run through the map, localize and
+   evaluate stages with it corrected (:mod:`.correct`; ``report["correction"]``).
 
 Reads only the dataset folder and the pipeline's outputs.
 """
@@ -45,6 +48,7 @@ import numpy as np
 
 from . import gap as G
 from .bias import bootstrap_correct, bootstrap_ins_noise
+from .correct import CORRECTABLE, corrected_errors, corrected_world, median_errors, rerun
 from .effects import CATALOGUE, IMAGE_NOISE_KEYS
 from .fit import clipped_sigma_3d, correlation, fit_all
 from .rundata import RunData
@@ -242,6 +246,8 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     }
     decide(report, c)
     report["prediction"] = _prediction(held_real, held_twin[0], report["effects"], report["verdict"])
+    say("re-running the estimator with the verdict corrected")
+    report["correction"] = correction_runs(run, report, held_frames, map_cfg)
     phase("effect_twins_and_report")
     report["timings_s"] = timings
     report["runtime_s"] = time.perf_counter() - t_start
@@ -429,6 +435,22 @@ def _median(table, q: str) -> float | None:
     v = table[q].to_numpy(float) if q in table else np.zeros(0)
     v = v[np.isfinite(v)]
     return float(np.median(v)) if len(v) else None
+
+
+def correction_runs(run: RunData, report: dict, frames: list[int], map_cfg: dict | None) -> dict | None:
+    """The held-out real errors re-run with the verdict, and every member of its ambiguous set,
+    corrected in the estimator (:mod:`.correct`), as ``effect["corrected_real"]``; returns the
+    verdict's (None when it is not a correctable effect). The model as declared is re-run once."""
+    names = [n for n in dict.fromkeys([report["verdict"], *report["ambiguous"]]) if n in CORRECTABLE]
+    if not names:
+        return None
+    declared = median_errors(rerun(run, corrected_world(run, None, None), frames, map_cfg))
+    by = {e["name"]: e for e in report["effects"]}
+    for n in names:
+        # The reported magnitude: the fit's parameters freed of their residual attenuation.
+        theta = np.asarray(by[n]["theta"], float) / float(by[n].get("residual_attenuation") or 1.0)
+        by[n]["corrected_real"] = corrected_errors(run, n, theta, frames, map_cfg, declared)
+    return by[report["verdict"]].get("corrected_real")
 
 
 def _prediction(held_real: dict, held_twin: dict, effects: list[dict], verdict: str) -> dict:

@@ -78,6 +78,12 @@ def verdict_text(r: dict) -> str:
     s = (f"The best explanation is {v} = {e['magnitude']:.4g} {UNITS.get(v, '')} "
          f"(90 % interval {e['interval'][0]:.3g} to {e['interval'][1]:.3g}); adding it to the twin shrinks "
          f"{shrink} ({100 * e['explained']:.0f} % explained). ")
+    corr = r.get("correction")
+    if corr and corr["before"].get("dt_m") is not None and corr["after"].get("dt_m") is not None:
+        b, a = corr["before"], corr["after"]
+        s += (f"Re-running the estimator on the real observations with it corrected, the held-out median errors "
+              f"go from {1e3 * b['dtheta_rad']:.2f} to {1e3 * a['dtheta_rad']:.2f} mrad and from "
+              f"{100 * b['dt_m']:.2f} to {100 * a['dt_m']:.2f} cm. ")
     if r["ambiguous"]:
         s += "Ambiguous with: " + ", ".join(n for n in r["ambiguous"] if n != v) + " (they explain the data about equally well"
         top = r["effects"][0]
