@@ -227,6 +227,12 @@ def score(report: dict, name: str | None, value, oracle: dict | None = None) -> 
     # Predictivity: the median errors of the held-out half, real and as the twin predicts them.
     for q, p in (report.get("prediction") or {}).items():
         row.update({f"{q}_real": p["real"], f"{q}_twin": p["twin"], f"{q}_twin_fitted": p["twin_fitted"]})
+    # The corrected re-run of the verdict (rspose.diagnosis.correct): the share of the held-out real
+    # errors that correcting it in the estimator removes, against the same re-run uncorrected.
+    corr = report.get("correction") or {}
+    for q in ("dtheta_rad", "dt_m"):
+        b, a = (corr.get("before") or {}).get(q), (corr.get("after") or {}).get(q)
+        row[f"corrected_reduction_{q}"] = 1.0 - a / b if a is not None and b else np.nan
     row["correct"] = report["verdict"] == truth or (truth != "none" and truth in report["ambiguous"])
     row["top1"] = report["verdict"] == truth
     if name:
@@ -402,6 +408,11 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
         if (eff["where"] != "none").any() else np.nan,
         **_oracle_summary(eff, ""),
     }
+    for q in ("dtheta_rad", "dt_m"):   # the corrected re-run, over the trials that have one
+        col = f"corrected_reduction_{q}"
+        v = eff[col].dropna() if col in eff else pd.Series(dtype=float)
+        summary[f"median_{col}"] = float(v.median()) if len(v) else np.nan
+        summary[f"n_{col}"] = int(len(v))
     # The round drawn in [2 x floor, max] (--floors): the validation range.
     r2 = eff[eff.at_2x_floor.fillna(False).astype(bool)] if "at_2x_floor" in eff else eff.iloc[:0]
     if len(r2):

@@ -86,6 +86,9 @@ def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta, tmp_pa
     assert vd.main(["--rescore", str(tmp_path / "saved"), "--out", str(tmp_path / "out")]) == 0
     trials = pd.read_csv(tmp_path / "out" / "trials.csv")
     assert list(trials.truth) == [effect] and trials.top1.all()
+    assert trials.corrected_reduction_dt_m.iloc[0] == pytest.approx(1 - c["after"]["dt_m"] / c["before"]["dt_m"])
+    summary = pd.read_csv(tmp_path / "out" / "summary.csv")
+    assert summary.n_corrected_reduction_dt_m.iloc[0] == 1 and summary.median_corrected_reduction_dt_m.iloc[0] > 0.4
     for f in ("confusion.csv", "summary.csv", "per_effect.csv", "detection_floors.csv"):
         assert (tmp_path / "out" / f).stat().st_size > 0
 
