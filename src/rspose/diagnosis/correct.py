@@ -25,12 +25,9 @@ import numpy as np
 import pandas as pd
 
 from ..localize import localize_frame
-from ..metrics import scanline_errors
-from ..model import MPS_TO_KMH
-from ..pipeline.triangulation import triangulate_filtered
 from .effects import CATALOGUE
 from .rundata import METHODS, RunData
-from .twin import World, ins_world, speed_of
+from .twin import World, ins_world, pose_errors, speed_of, triangulate_tracks
 
 CORRECTABLE = ("readout_time_error", "lens_distortion", "ins_time_offset", "lever_arm", "boresight",
                "focal_error", "rs_direction")
@@ -53,22 +50,9 @@ def rerun(run: RunData, world: World, frames: list[int], map_cfg: dict | None = 
     """One row per frame and method (``frame_id, method, status, n_inliers, dtheta_rad, dt_m,
     speed_err_kmh``): the real observations re-run through the map, localize and evaluate
     stages under ``world`` (its true camera and motion taken as the corrected model)."""
-    cfg = map_cfg or {}
     cam = world.true_camera
-    xy = run.obs_xy
-    s = cam.time_of_pixel(xy)
-    R = np.empty((len(xy), 3, 3))
-    t = np.empty((len(xy), 3))
-    for f in np.unique(run.obs_frame):
-        sel = run.obs_frame == f
-        R[sel], t[sel] = world.true_motion[int(f)].cam_from_world(s[sel])
-    tri = triangulate_filtered(run.obs_point, cam.undistort(xy), xy, R, t, cam,
-                               max_reproj_px=float(cfg.get("max_reproj_px", 1.0)),
-                               min_angle_deg=float(cfg.get("min_angle_deg", 1.0)),
-                               min_track_length=int(cfg.get("min_track_length", 2)))
-    new_id = np.full(len(run.xyz), -1)
-    kept = tri.obs_point >= 0
-    new_id[run.obs_point[kept]] = tri.obs_point[kept]
+    tri, new_id = triangulate_tracks(run.obs_point, run.obs_frame, run.obs_xy, cam, world.true_motion,
+                                     len(run.xyz), map_cfg or {})
     s_eval = cam.scanline_times(n_scanlines) if cam.readout_time_s > 0 else np.zeros(1)
     rows = []
     for f in frames:
@@ -81,14 +65,8 @@ def rerun(run: RunData, world: World, frames: list[int], map_cfg: dict | None = 
         speed_gt = speed_of(motion, 0.5 * cam.readout_time_s)
         for m in METHODS:
             r = localize_frame(m, cam.undistort(qxy), X, cam.time_of_pixel(qxy), cam, run.localize_cfg, seed=f)
-            row = {"frame_id": f, "method": m, "status": r.status, "n_inliers": r.n_inliers,
-                   "dtheta_rad": np.nan, "dt_m": np.nan, "speed_err_kmh": np.nan}
-            if r.pose is not None:
-                dth, dt = scanline_errors(r.pose, R_gt, t_gt, s_eval)
-                row.update(dtheta_rad=dth, dt_m=dt,
-                           speed_err_kmh=abs(r.pose.speed_mps - speed_gt) * MPS_TO_KMH
-                           if cam.readout_time_s > 0 else np.nan)
-            rows.append(row)
+            rows.append({"frame_id": f, "method": m, "status": r.status, "n_inliers": r.n_inliers,
+                         **pose_errors(r.pose, cam, R_gt, t_gt, s_eval, speed_gt)})
     return pd.DataFrame(rows)
 
 

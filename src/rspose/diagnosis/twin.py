@@ -142,23 +142,43 @@ def triangulate_map(run: RunData, world: World, rng: np.random.Generator, map_cf
     for f in np.unique(run.obs_frame):
         sel = np.flatnonzero(run.obs_frame == f)
         xy[sel] = _noisy_projection(world, world.true_motion[int(f)], xyz[run.obs_point[sel]], rng)
-    ok = cam.in_image(xy)
-    idx = np.flatnonzero(ok)
-    R = np.empty((len(idx), 3, 3))
-    t = np.empty((len(idx), 3))
-    s = cam.time_of_pixel(xy[idx])
-    for f in np.unique(run.obs_frame[idx]):
-        sel = run.obs_frame[idx] == f
-        R[sel], t[sel] = world.reported_motion[int(f)].cam_from_world(s[sel])
-    tri = triangulate_filtered(run.obs_point[idx], cam.undistort(xy[idx]), xy[idx], R, t, cam,
+    idx = np.flatnonzero(cam.in_image(xy))
+    tri, new_id = triangulate_tracks(run.obs_point[idx], run.obs_frame[idx], xy[idx], cam, world.reported_motion,
+                                     len(xyz), map_cfg)
+    return tri, new_id, xy, idx
+
+
+def triangulate_tracks(point: np.ndarray, frame: np.ndarray, xy: np.ndarray, cam: RollingShutterCamera,
+                       motion: dict[int, FrameMotion], n_points: int, map_cfg: dict):
+    """The map stage's triangulation (``triangulate_filtered`` with the map config) of observations
+    ``xy`` of real points ``point`` in frames ``frame``, through ``cam`` at the per-scanline poses of
+    ``motion``. Returns ``(tri, new_id)``: new_id maps a real point index to its index in ``tri``
+    (-1 where it was dropped)."""
+    R = np.empty((len(xy), 3, 3))
+    t = np.empty((len(xy), 3))
+    s = cam.time_of_pixel(xy)
+    for f in np.unique(frame):
+        sel = frame == f
+        R[sel], t[sel] = motion[int(f)].cam_from_world(s[sel])
+    tri = triangulate_filtered(point, cam.undistort(xy), xy, R, t, cam,
                                max_reproj_px=float(map_cfg.get("max_reproj_px", 1.0)),
                                min_angle_deg=float(map_cfg.get("min_angle_deg", 1.0)),
                                min_track_length=int(map_cfg.get("min_track_length", 2)))
-    # Map from real point index to twin point index (-1 if the twin dropped it).
-    new_id = np.full(len(xyz), -1)
+    new_id = np.full(n_points, -1)
     sel = tri.obs_point >= 0
-    new_id[run.obs_point[idx][sel]] = tri.obs_point[sel]
-    return tri, new_id, xy, idx
+    new_id[point[sel]] = tri.obs_point[sel]
+    return tri, new_id
+
+
+def pose_errors(pose, cam: RollingShutterCamera, R_gt, t_gt, s_eval, speed_gt_mps: float) -> dict:
+    """The evaluate stage's errors of an estimate against ground-truth poses at ``s_eval``: mean
+    rotation angle, mean camera-centre distance (Eq. 10, 11) and the speed error (NaN for a global
+    shutter); all NaN when there is no estimate."""
+    if pose is None:
+        return {"dtheta_rad": np.nan, "dt_m": np.nan, "speed_err_kmh": np.nan}
+    dth, dt = scanline_errors(pose, R_gt, t_gt, s_eval)
+    return {"dtheta_rad": dth, "dt_m": dt,
+            "speed_err_kmh": abs(pose.speed_mps - speed_gt_mps) * MPS_TO_KMH if cam.readout_time_s > 0 else np.nan}
 
 
 def localize_twin_frame(run: RunData, world: World, f: int, X_map: np.ndarray, new_id: np.ndarray,
@@ -194,17 +214,15 @@ def localize_twin_frame(run: RunData, world: World, f: int, X_map: np.ndarray, n
                "gt_residual_px": gt_res,
                "speed_est_kmh": r.pose.speed_kmh if r.pose is not None else np.nan,
                "speed_gt_kmh": speed_gt * MPS_TO_KMH}
+        row.update(pose_errors(r.pose, cam, R_gt, t_gt, s_eval, speed_gt))
         if r.pose is not None:
-            dth, dt = scanline_errors(r.pose, R_gt, t_gt, s_eval)
             Y = r.pose.transform(X[r.inliers], s[r.inliers])
             res = cam.focal_px * np.linalg.norm(Y[:, :2] / Y[:, 2:3] - x_n[r.inliers], axis=1)
             if collect is not None and m == "rs_refined":
                 collect.append(residual_profile(cam, r.pose, xy[r.inliers], X[r.inliers]))
-            row.update(dtheta_rad=dth, dt_m=dt,
-                       speed_err_kmh=abs(r.pose.speed_mps - speed_gt) * MPS_TO_KMH if cam.readout_time_s > 0 else np.nan,
-                       residual_px=float(np.sqrt(np.mean(res**2))) if len(res) else np.nan)
+            row["residual_px"] = float(np.sqrt(np.mean(res**2))) if len(res) else np.nan
         else:
-            row.update(dtheta_rad=np.nan, dt_m=np.nan, speed_err_kmh=np.nan, residual_px=np.nan)
+            row["residual_px"] = np.nan
         rows.append(row)
     if qd is not None:
         synth[f] = qd
