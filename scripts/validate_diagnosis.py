@@ -306,7 +306,7 @@ def measure_floors(eff: pd.DataFrame, cfg: dict) -> pd.DataFrame:
     for (drive, name), g in eff.groupby(["drive", "truth"]):
         kind = CATALOGUE[name].kind
         floor, how = detection_floor(g.true_magnitude, g.correct.astype(bool), g.held_gain, g.held_z,
-                                     scales_as_m2=kind in ("geometric", "discrete"),
+                                     scales_as_m2=kind in ("geometric", "discrete", "per_frame"),
                                      min_gain=cfg["min_consistency_gain"], z_min=cfg["z_consistency"])
         rows.append({"drive": drive, "effect": name, "detection_floor": floor, "kind": how, "n_trials": int(len(g)),
                      "n_detected": int(g.correct.astype(bool).sum()),

@@ -18,6 +18,7 @@ from rspose.diagnosis.effects import CATALOGUE
 from rspose.diagnosis.report import write_json, write_pdf
 from rspose.diagnosis.synthetic import make_synthetic_run
 from rspose.diagnosis.twin import ins_world, synthesize_run
+from rspose.geometry import so3_log
 
 NOISE = 0.23
 CFG = {"nominal_noise_px": NOISE, "nominal_noise_dof": float("inf"), "n_twin_seeds": 3}  # the synthetic runs are Gaussian
@@ -666,3 +667,68 @@ def test_corrected_rerun_reproduces_the_run_and_removes_a_known_effect(base):
     assert fixed["after"]["dt_m"] == pytest.approx(clean["dt_m"], rel=0.5), (fixed, clean)
     with pytest.raises(ValueError, match="not a correction"):
         corrected_world(run, "image_noise", [10.0])
+
+
+@pytest.fixture(scope="module")
+def shaken(tmp_path_factory):
+    """The synthetic drive with the renderer's vehicle shake at 0.3 rad/s, recorded by the GPS/INS."""
+    return make_synthetic_run(tmp_path_factory.mktemp("shaken"), seed=1, noise_px=NOISE, shake_rad_s=0.3)
+
+
+def test_recorded_motion_world_reproduces_the_gps_ins_per_scanline(shaken):
+    """The hypothesis world of a per-frame motion effect is the twin's constant-velocity motion plus
+    the frame's recorded excess rate, about the GPS/INS origin: with a shake that is linear over the
+    readout (as rendered), it is the GPS/INS per scanline, orientation and camera centre, up to the
+    drive's own curvature (in the turn, the centripetal 0.5 v w tau^2, 2.6 mm at the ends of the
+    readout, which the constant-velocity motion lacks too)."""
+    from rspose.diagnosis.fit import recorded_motion_world
+    from rspose.diagnosis.twin import nominal_world
+
+    ds = shaken.dataset
+    T = ds.camera.readout_time_s
+    rec = recorded_motion_world(ds, "angular_velocity", NOISE, 0.1)
+    cv, ins = nominal_world(ds, NOISE, 0.1), ins_world(ds, NOISE)
+    s = np.linspace(0.0, T, 7)
+
+    def deviation(world, f):
+        R, t = world.true_motion[f].cam_from_world(s)
+        Ri, ti = ins.true_motion[f].cam_from_world(s)
+        ang = max(np.linalg.norm(so3_log(a @ b.T)) for a, b in zip(R, Ri))
+        C, Ci = -np.einsum("nji,nj->ni", R, t), -np.einsum("nji,nj->ni", Ri, ti)
+        return ang, float(np.max(np.linalg.norm(C - Ci, axis=1)))
+
+    straight = [f for f in ds.frame_ids if ds.t_first_row(f) + T < 2.8]   # the turn starts at 2.8 s
+    kinks = (2.8, 2.8 + np.pi)   # and ends pi s later: a readout across a kink has no constant rate
+    smooth = [int(f) for f in ds.frame_ids if not any(0 <= k - ds.t_first_row(f) <= T for k in kinks)]
+    assert len(straight) >= 8 and len(smooth) == len(ds.frame_ids) - 1
+    for f in smooth:
+        (a_rec, c_rec), (a_cv, c_cv) = deviation(rec, f), deviation(cv, f)
+        # 0.3 rad/s over +-36 ms: the constant-velocity motion misses up to ~11 mrad, the recording none
+        assert a_rec < 1e-4 and a_cv > 1e-3, (f, a_rec, a_cv)
+        assert c_rec < c_cv and c_rec < 3e-3, (f, c_rec, c_cv)
+        if f in straight:   # the shake moves the centre by w x its 0.58 m offset; recorded, it follows
+            assert c_rec < 1e-6 and c_cv > 1e-3, (f, c_rec, c_cv)
+    with pytest.raises(ValueError, match="per-frame"):
+        recorded_motion_world(ds, "boresight", NOISE, 0.1)
+
+
+def test_recorded_shake_is_confirmed_by_the_images_and_named(shaken, base):
+    """The held-out test of a per-frame motion effect: the query observations' robust cost under the
+    recorded motion against the twin's constant velocity, every query frame held out. A recorded
+    shake the images saw is confirmed (large gain, t >> 3) and named with its GPS/INS magnitude; the
+    clean drive's own departures from constant velocity are below the reporting floor and count for
+    nothing, so the control stays ``none`` (test_control_is_none)."""
+    r = diagnose_run(synthesize_run(shaken, ins_world(shaken.dataset, NOISE), seed=3), CFG).report
+    by = {e["name"]: e for e in r["effects"]}
+    av = by["angular_velocity"]
+    assert av["held_gain"] > 0.3 and av["held_z"] > 10, (av["held_gain"], av["held_z"])
+    assert av["confirmed"] and r["gap"]["consistency_real"]
+    assert r["verdict"] == "angular_velocity", (r["verdict"], [(e["name"], e["explained"]) for e in r["effects"][:3]])
+    assert abs(av["magnitude"] - 0.3) <= 0.1 * 0.3
+    assert not by["acceleration"]["confirmed"]
+    # The clean drive: what its GPS/INS records beyond constant velocity (mostly the one readout
+    # across the abrupt start of the turn, where the yaw rate jumps by 0.5 rad/s) is under the
+    # 0.08 rad/s reporting floor, so it is not confirmed however well the images agree with it.
+    clean = {e["name"]: e for e in decide(diagnose_run(synthesize_run(base, ins_world(base.dataset, NOISE), seed=3),
+                                                       CFG).report, CFG)["effects"]}
+    assert clean["angular_velocity"]["magnitude"] < 0.08 and not clean["angular_velocity"]["confirmed"]

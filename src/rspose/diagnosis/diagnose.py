@@ -49,7 +49,7 @@ import numpy as np
 from . import gap as G
 from .bias import bootstrap_correct, bootstrap_ins_noise
 from .correct import CORRECTABLE, corrected_errors, corrected_world, median_errors, rerun
-from .effects import CATALOGUE, IMAGE_NOISE_KEYS
+from .effects import CATALOGUE, TWIN_PARAM_KEYS
 from .fit import clipped_sigma_3d, correlation, fit_all
 from .rundata import RunData
 from .systematic import add_systematic
@@ -58,6 +58,7 @@ from .twin import ins_world, merge_profiles, nominal_world, residual_profile, ru
 
 RESIDUAL_MODES = ("always", "fallback", "not_with_consistency_alone")
 TIE_BREAKS = ("consistency", "explained")
+TESTABLE_KINDS = ("geometric", "discrete", "per_frame")   # kinds with a held-out consistency test
 
 DEFAULTS: dict[str, Any] = {
     "nominal_noise_px": 0.23,
@@ -129,7 +130,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     q = run.query_ids
     fit_frames, held_frames = q[0::2], q[1::2]
     nominal = nominal_world(ds, c["nominal_noise_px"], c["motion_window_s"], c["nominal_noise_dof"])
-    nominal.params.update({k: c[k] for k in IMAGE_NOISE_KEYS})
+    nominal.params.update({k: c[k] for k in TWIN_PARAM_KEYS})
     say = progress or (lambda msg: None)
     timings: dict[str, float] = {}
     t_phase = [time.perf_counter()]
@@ -287,8 +288,8 @@ def first_gap_stage(stages: list[dict], z_threshold: float) -> str | None:
 def tie_break(ambiguous: list[str], effects: list[dict], confirmed: set[str], rule: str) -> str:
     """The verdict among an ``ambiguous`` set (its first member explains most).
 
-    ``explained``: that first member. ``consistency`` (default): when it is a confirmed geometric
-    or discrete fit, the confirmed member with the largest held-out consistency gain. Within the
+    ``explained``: that first member. ``consistency`` (default): when it is a confirmed geometric,
+    discrete or per-frame fit, the confirmed member with the largest held-out consistency gain. Within the
     margin the explained shares of such a set differ by less than their noise, and what makes them
     differ most is the errors share, a distance between medians of a few held-out frames; the
     consistency gain pairs the frames and sums thousands of observations, so it is the most precise
@@ -310,10 +311,12 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     distributions in decades) is real when it is >= ``gap_factor`` x its noise floor and some stage
     shows a gap (``z_threshold``); *consistency* is real when some geometric or discrete fit,
     tested on the held-out frames, reduces their robust cost by >= ``min_consistency_gain`` with a
-    frame-level t >= ``z_consistency`` (the fit is *confirmed*). Each effect's ``explained`` is the
+    frame-level t >= ``z_consistency`` (the fit is *confirmed*; per-frame motion effects too). Each effect's ``explained`` is the
     mean, over the real components it can address, of its share of that component:
     ``1 - gap_after / gap_before`` for the errors, its held-out gain over the best gain for the
-    consistency. A noise or per-frame effect has no held-out consistency test (it is not a
+    consistency. A per-frame motion effect is tested like a geometric fit, the held-out costs under
+    the motion the GPS/INS records against the twin's constant-velocity motion
+    (:func:`.fit.motion_frame_costs`). A noise effect has no held-out consistency test (it is not a
     deterministic correction of the observations), so its share is that of the errors alone; were
     it averaged with a consistency share of 0, it could never explain more than half of a gap that
     has both components, and any geometric fit the noise lets the held-out test confirm (a focal
@@ -348,7 +351,16 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     error_gap = bool(gap["before"] >= c["gap_factor"] * gap["floor"]) and any(
         s["z_worse"] >= c["z_threshold"] for s in stages)
     res = gap.get("residuals") or {}
-    confirmed = {e["name"] for e in effects if e["kind"] in ("geometric", "discrete") and e["held_z"] is not None
+    for e in effects:
+        # The reporting floors were calibrated on the raw fits of clean runs: compare the raw fit
+        # (before the bootstrap's bias correction), not the corrected magnitude.
+        raw = abs(e.get("magnitude_fit", e["magnitude"])) * float(e.get("attenuation") or 1.0)
+        e["above_floor"] = bool(raw >= float(c["min_magnitude"].get(e["name"], 0.0)))
+    # A held-out gain counts only above the reporting floor: the GPS/INS of a clean drive records its
+    # own small departures from constant velocity over a readout (a few mrad/s), which the images
+    # confirm, but which are the drive, not an unmodelled effect (the geometric effects have no floor).
+    confirmed = {e["name"] for e in effects if e["kind"] in TESTABLE_KINDS and e["held_z"] is not None
+                 and e["above_floor"]
                  and e["held_z"] >= c["z_consistency"] and e["held_gain"] >= c["min_consistency_gain"]}
     consistency_gap = bool(confirmed)
     residual_worse = bool(res.get("before") is not None and res.get("floor") and (res.get("shift") or 0.0) > 0
@@ -358,11 +370,12 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
         raise ValueError(f"residual_component must be one of {RESIDUAL_MODES}, got {mode!r}")
     residual_gap = residual_worse and {"always": True, "fallback": not (error_gap or consistency_gap),
                                        "not_with_consistency_alone": error_gap or not consistency_gap}[mode]
-    best_gain = max([e["held_gain"] for e in effects if e["held_gain"] is not None and e["held_gain"] > 0],
-                    default=0.0)
+    best_gain = max([e["held_gain"] for e in effects if e["held_gain"] is not None and e["held_gain"] > 0
+                     and e["above_floor"]], default=0.0)
     for e in effects:
-        e["explained_consistency"] = (max(e["held_gain"] or 0.0, 0.0) / best_gain) if best_gain > 0 else 0.0
-        testable = e["kind"] in ("geometric", "discrete")
+        gain = max(e["held_gain"] or 0.0, 0.0) if e["above_floor"] else 0.0
+        e["explained_consistency"] = gain / best_gain if best_gain > 0 else 0.0
+        testable = e["kind"] in TESTABLE_KINDS
         parts = ([e["explained_errors"]] if error_gap else []) + (
             [e["explained_consistency"]] if consistency_gap and testable else [])
         if residual_gap:
@@ -372,10 +385,6 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
             e["explained"] = float(np.mean(parts))
         else:   # no real gap at all (verdict none), or only a consistency gap, which it cannot address
             e["explained"] = 0.0 if consistency_gap else e["explained_errors"]
-        # The reporting floors were calibrated on the raw fits of clean runs: compare the raw fit
-        # (before the bootstrap's bias correction), not the corrected magnitude.
-        raw = abs(e.get("magnitude_fit", e["magnitude"])) * float(e.get("attenuation") or 1.0)
-        e["above_floor"] = bool(raw >= float(c["min_magnitude"].get(e["name"], 0.0)))
         e["confirmed"] = e["name"] in confirmed
     effects.sort(key=lambda e: -e["explained"])
     any_gap = error_gap or consistency_gap or residual_gap

@@ -17,9 +17,11 @@ motion or camera is changed:
 * ``ins_noise`` sigma m: the reported poses carry a Gauss-Markov error
   (correlation time 2 s, sigma on each position axis, sigma/100 rad on each
   orientation axis); the true motion is the reported one minus that error.
-* ``angular_velocity`` M rad/s: each frame turns at an extra constant rate M
-  about a random axis during its readout (recorded by the INS in the real
-  data, absent from the twin's constant-velocity motion). A shake turns the
+* ``angular_velocity`` M rad/s: each frame turns at an extra constant rate
+  during its readout (recorded by the INS in the real data, absent from the
+  twin's constant-velocity motion): M times the frame's rate in the pattern
+  the GPS/INS records (axes and relative sizes, RMS 1 over the frames), or M
+  about a random axis when the recording holds none. A shake turns the
   vehicle, so the camera turns about the GPS/INS origin and its centre moves
   at ``w x`` its offset from it (0.57 m on the rendered rig: up to 0.8 km/h
   at 0.4 rad/s, part of the camera's speed over the readout).
@@ -49,7 +51,12 @@ import numpy as np
 from ..camera import RollingShutterCamera
 from ..geometry import so3_exp
 from ..render.effects import OPPOSITE, OTHER_AXIS
-from .twin import World
+from .twin import World, per_frame_excess_vectors
+
+# The recorded shake pattern (_angular): the twin's constant-velocity window, and the RMS excess
+# rate under which the GPS/INS is taken to record none (rad/s).
+RECORDED_WINDOW_S = 0.1
+MIN_RECORDED_RATE = 1e-3
 
 GM_CORRELATION_S = 2.0
 
@@ -185,12 +192,29 @@ def _random_unit(rng):
     return a / np.linalg.norm(a)
 
 
+def recorded_rate_pattern(ds, frames, window_s: float = RECORDED_WINDOW_S) -> dict[int, np.ndarray] | None:
+    """Per frame, the extra rate the GPS/INS records over the readout
+    (:func:`.twin.per_frame_excess_vectors`), scaled to an RMS norm of 1 over the frames; None when
+    the recording holds no excess to speak of (RMS under ``MIN_RECORDED_RATE``)."""
+    frames = [int(f) for f in frames]
+    rates, _ = per_frame_excess_vectors(ds, frames, window_s)
+    rms = float(np.sqrt(np.mean(np.sum(rates**2, axis=1)))) if len(rates) else 0.0
+    if rms < MIN_RECORDED_RATE:
+        return None
+    return {f: r / rms for f, r in zip(frames, rates)}
+
+
 def _angular(world, th, ds, rng):
+    """Shake of magnitude M: each frame's extra rate is M times its rate in the pattern the GPS/INS
+    records (:func:`recorded_rate_pattern`: axes and relative sizes per frame, RMS 1), or about a
+    random axis when the recording has none."""
     M = float(th[0])
     centre = np.asarray(ds.cam_from_ins[1], float)   # the GPS/INS origin in camera coordinates
+    pattern = recorded_rate_pattern(ds, sorted(world.true_motion),
+                                    float(world.params.get("motion_window_s", RECORDED_WINDOW_S)))
     new_true, new_rep = {}, {}
     for f in sorted(world.true_motion):
-        rate = M * _random_unit(rng)
+        rate = M * (pattern[f] if pattern is not None else _random_unit(rng))
         new_true[f] = world.true_motion[f].shifted(extra_rate=rate, rate_centre=centre)
         new_rep[f] = world.reported_motion[f].shifted(extra_rate=rate, rate_centre=centre)  # the INS records it
     return world.with_changes(true_motion=new_true, reported_motion=new_rep)
@@ -210,6 +234,8 @@ DEFAULT_PX_AT_10_GREY = 0.305
 DEFAULT_EXPONENT = 0.341
 # The diagnosis config keys of that response, which a twin World carries in its params.
 IMAGE_NOISE_KEYS = ("image_noise_px_at_10_grey", "image_noise_exponent")
+# Every diagnosis config key a twin World carries in its params (read by the forward models).
+TWIN_PARAM_KEYS = IMAGE_NOISE_KEYS + ("motion_window_s",)
 
 
 def image_noise_px(grey, params: dict | None = None):

@@ -21,7 +21,11 @@ interval is on its norm.
 Per-frame motion effects (``angular_velocity``, ``acceleration``) are read off
 the GPS/INS: per frame, the rate (or acceleration) over the readout minus the
 constant-velocity rate of a +-window fit; the magnitude is their RMS, the
-interval a bootstrap over frames.
+interval a bootstrap over frames. Their held-out test asks whether the images
+agree with that recording: the robust cost of the query observations under the
+twin's constant-velocity motion against the cost under the constant-velocity
+motion plus each frame's recorded excess (:func:`motion_frame_costs`), every
+query frame held out (nothing is fitted to the images).
 
 Noise effects: ``image_noise`` from the ratio rho of the median per-frame RMS
 refined inlier residual, real over twin (nominal noise): independent noises add
@@ -46,7 +50,7 @@ from ..pipeline.triangulation import triangulate
 from .effects import CATALOGUE, DEFAULT_EXPONENT as DEFAULT_IMAGE_NOISE_EXPONENT, EffectModel, image_noise_grey
 from .rundata import METHODS, RunData
 from .stats import _residual_rms
-from .twin import World, ins_world, smooth_motion
+from .twin import World, ins_world, nominal_world, per_frame_excess_vectors, smooth_motion
 
 Z90 = 1.6448536269514722
 
@@ -61,7 +65,7 @@ class Fit:
     note: str = ""
     direction: np.ndarray | None = None  # weighted residual change along the fit (geometric effects)
     at_bound: bool = False               # the fit stopped at the search bound (a model mismatch)
-    held_gain: float = float("nan")      # held-out robust cost reduction, relative (geometric, discrete)
+    held_gain: float = float("nan")      # held-out robust cost reduction, relative (geometric, discrete, per-frame)
     held_z: float = float("nan")         # ... its frame-level t statistic
     held_folds: tuple | None = None      # the t of each cross-fitting fold alone (fit half -> held half, reverse)
     attenuation: float = 1.0             # bootstrap attenuation removed from the magnitude (:mod:`.bias`)
@@ -310,29 +314,46 @@ def fit_discrete(problem: ConsistencyProblem, effect: EffectModel, base: World, 
 
 
 def per_frame_excess(ds, frames: list[int], window_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per frame: |angular rate over the readout - window rate| and the forward acceleration excess."""
-    T = ds.camera.readout_time_s or 0.072
-    rates, accels = [], []
-    R_ci = ds.cam_from_ins[0]
-    for f in frames:
-        t0 = ds.t_first_row(f)
-        sm = smooth_motion(ds, f, window_s)
-        s = np.linspace(0.0, T, 9)
-        Rs, _ = ds.cam_from_world(t0 + s, clamp=True)
-        logs = so3_log(Rs @ Rs[0].T)
-        w = (s[:, None] * logs).sum(0) / (s * s).sum()
-        rates.append(np.linalg.norm(w - sm.base.w))
-        # Acceleration along the body x axis: second difference of the centre over the readout.
-        C = ds.camera_centers(t0 + np.array([0.0, T / 2, T]), clamp=True)
-        a_world = (C[2] - 2 * C[1] + C[0]) / (T / 2) ** 2
-        R_wc, _ = ds.world_from_cam(np.array([t0 + T / 2]), clamp=True)
-        a_body = R_ci.T @ (R_wc[0].T @ a_world)
-        # Subtract the window's acceleration (slow speed changes of the drive).
-        Cw = ds.camera_centers(t0 + T / 2 + np.array([-window_s, 0.0, window_s]), clamp=True)
-        aw_world = (Cw[2] - 2 * Cw[1] + Cw[0]) / window_s**2
-        aw_body = R_ci.T @ (R_wc[0].T @ aw_world)
-        accels.append(a_body[0] - aw_body[0])
-    return np.asarray(rates), np.asarray(accels)
+    """Per frame: |angular rate over the readout - window rate| and the forward acceleration excess
+    (:func:`per_frame_excess_vectors`)."""
+    rates, accels = per_frame_excess_vectors(ds, frames, window_s)
+    return np.linalg.norm(rates, axis=1), accels
+
+
+def recorded_motion_world(ds, name: str, noise_px: float, window_s: float, noise_dof: float = float("inf")) -> World:
+    """The hypothesis "the motion the GPS/INS records beyond constant velocity is real", for one
+    per-frame effect: every frame's true (and reported) motion is the twin's constant-velocity
+    motion plus that frame's recorded excess (:func:`per_frame_excess_vectors`): for
+    ``angular_velocity`` an extra rate ``w_f`` about the GPS/INS origin (a shake turns the vehicle),
+    for ``acceleration`` an extra ``0.5 a_f tau^2`` along the body x axis."""
+    base = nominal_world(ds, noise_px, window_s, noise_dof)
+    frames = [int(f) for f in ds.frame_ids]
+    rates, accels = per_frame_excess_vectors(ds, frames, window_s)
+    centre = np.asarray(ds.cam_from_ins[1], float)
+    R_ci = np.asarray(ds.cam_from_ins[0], float)
+    motion = {}
+    for f, w, a in zip(frames, rates, accels):
+        m = base.true_motion[f]
+        if name == "angular_velocity":
+            motion[f] = m.shifted(extra_rate=w, rate_centre=centre)
+        elif name == "acceleration":
+            motion[f] = m.shifted(extra_accel=R_ci @ np.array([a, 0.0, 0.0]))
+        else:
+            raise ValueError(f"{name!r} is not a per-frame motion effect")
+    return base.with_changes(true_motion=motion, reported_motion=dict(motion), label=f"recorded {name}")
+
+
+def motion_frame_costs(problem: "ConsistencyProblem", name: str, ds, noise_px: float, window_s: float,
+                       loss_scale_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame of ``problem``: the robust cost of its query observations under the twin's
+    constant-velocity motion (``C_f(0)``) and under the motion the GPS/INS records for effect
+    ``name`` (``C_f(1)``, :func:`recorded_motion_world`), the map re-triangulated in each."""
+    out = []
+    for w in (nominal_world(ds, noise_px, window_s), recorded_motion_world(ds, name, noise_px, window_s)):
+        r, fr = problem.residuals(w)
+        c = _robust_cost(r, loss_scale_px)
+        out.append(np.array([c[fr == f].sum() for f in problem.frames]))
+    return out[0], out[1]
 
 
 def _bootstrap_rms(x: np.ndarray, rng: np.random.Generator, n: int = 400) -> tuple[float, tuple[float, float]]:
@@ -498,8 +519,8 @@ def fit_ins_noise(run: RunData, frames: list[int], twin_scatter_m: float) -> Fit
 
 def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict,
             held_frames: list[int] | None = None) -> dict[str, Fit]:
-    """Fit every effect of the catalogue on the fit frames. With ``held_frames``, geometric and
-    discrete fits get held-out evidence (``held_gain``, ``held_z``): two-fold cross-fitting, the
+    """Fit every effect of the catalogue on the fit frames. With ``held_frames``, geometric,
+    discrete and per-frame motion fits get held-out evidence (``held_gain``, ``held_z``): two-fold cross-fitting, the
     fit of each half tested on the other half's frames (:func:`frame_costs`) and the per-frame
     costs of both folds pooled in one :func:`consistency_test`. Every frame's gain is measured by a
     fit that did not see it, and the test has all query frames behind it, not half. The reported
@@ -531,7 +552,23 @@ def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict,
             fits[name] = fit_motion_blur(run, fit_frames)
         elif name == "ins_noise":
             fits[name] = fit_ins_noise(run, fit_frames, twin_stats["centre_scatter_m"])
-        if held is None or eff.kind not in ("geometric", "discrete") or len(held.frames) < 2 or held.n_points == 0:
+        if held is None or len(held.frames) < 2 or held.n_points == 0:
+            continue
+        if eff.kind == "per_frame":
+            if ds.camera.is_global_shutter:
+                continue
+            # Nothing is fitted to the images (the motion is read off the GPS/INS), so every query
+            # frame is held out: both halves' frame costs are pooled, as the cross-fitting does.
+            c0, c1 = motion_frame_costs(held, name, ds, cfg["nominal_noise_px"], cfg["motion_window_s"],
+                                        cfg["loss_scale_px"])
+            if len(prob.frames) >= 2 and prob.n_points > 0:
+                d0, d1 = motion_frame_costs(prob, name, ds, cfg["nominal_noise_px"], cfg["motion_window_s"],
+                                            cfg["loss_scale_px"])
+                fits[name].held_folds = (consistency_test(c0, c1)[1], consistency_test(d0, d1)[1])
+                c0, c1 = np.concatenate([c0, d0]), np.concatenate([c1, d1])
+            fits[name].held_gain, fits[name].held_z = consistency_test(c0, c1)
+            continue
+        if eff.kind not in ("geometric", "discrete"):
             continue
         c0, c1 = frame_costs(held, eff, base, ds, fits[name].theta, cfg["loss_scale_px"])
         if cross and len(prob.frames) >= 2 and prob.n_points > 0:

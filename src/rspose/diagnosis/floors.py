@@ -11,8 +11,8 @@ sides to be a measurement:
 
 * the cut below every trial (every trial detected, or too few missed to move it): the floor lies
   below the smallest magnitude tried. For effects whose held-out evidence scales like ``m^2``
-  (geometric and discrete effects: the gain and the frame t both grow with the square of a small
-  effect), it is estimated from the smallest trial,
+  (geometric, discrete and per-frame motion effects: the gain and the frame t both grow with the
+  square of a small effect), it is estimated from the smallest trial,
   ``max(m sqrt(min_gain / gain), m sqrt(z_min / z))``, capped at that trial's magnitude; for the
   others it is that smallest magnitude, an upper bound.
 * the cut above every trial (no trial detected, or too few): the floor lies above the largest

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from .diagnose import DEFAULTS, first_gap_stage, stage_gaps, z_worse
-from .effects import CATALOGUE, IMAGE_NOISE_KEYS
+from .effects import CATALOGUE, TWIN_PARAM_KEYS
 from .rundata import RunData
 from .stats import frame_table_twin, samples
 from .twin import nominal_world, run_twin
@@ -36,7 +36,7 @@ def where_oracle(run: RunData, effect: str, theta, cfg: dict | None = None, map_
     c = {**DEFAULTS, **(cfg or {})}
     ds = run.dataset
     nominal = nominal_world(ds, c["nominal_noise_px"], c["motion_window_s"], c["nominal_noise_dof"])
-    nominal.params.update({k: c[k] for k in IMAGE_NOISE_KEYS})
+    nominal.params.update({k: c[k] for k in TWIN_PARAM_KEYS})
     twin_s = twin_samples
     if twin_s is None:
         twins = [run_twin(run, nominal, seed=1000 * (k + 1), map_cfg=map_cfg) for k in range(int(c["n_twin_seeds"]))]

@@ -80,6 +80,36 @@ def smooth_motion(ds, frame_id: int, window_s: float) -> FrameMotion:
     return FrameMotion(base, s_mid)
 
 
+def per_frame_excess_vectors(ds, frames: list[int], window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame, what the GPS/INS records beyond the constant-velocity motion of the twin:
+    ``(rates (n,3) rad/s, camera axes; accels (n,) m/s^2, body x)``.
+
+    Rate: the least-squares constant rate of the rotation over the readout,
+    ``w = sum_s s log(R(s) R(0)^T) / sum_s s^2`` (9 samples), minus the +-``window_s`` rate of
+    :func:`smooth_motion`. Acceleration: the second difference of the camera centre over the
+    readout along the body x axis, minus that over +-``window_s`` (slow speed changes of the drive)."""
+    T = ds.camera.readout_time_s or 0.072
+    rates, accels = [], []
+    R_ci = ds.cam_from_ins[0]
+    for f in frames:
+        t0 = ds.t_first_row(f)
+        sm = smooth_motion(ds, f, window_s)
+        s = np.linspace(0.0, T, 9)
+        Rs, _ = ds.cam_from_world(t0 + s, clamp=True)
+        logs = so3_log(Rs @ Rs[0].T)
+        w = (s[:, None] * logs).sum(0) / (s * s).sum()
+        rates.append(w - sm.base.w)
+        C = ds.camera_centers(t0 + np.array([0.0, T / 2, T]), clamp=True)
+        a_world = (C[2] - 2 * C[1] + C[0]) / (T / 2) ** 2
+        R_wc, _ = ds.world_from_cam(np.array([t0 + T / 2]), clamp=True)
+        a_body = R_ci.T @ (R_wc[0].T @ a_world)
+        Cw = ds.camera_centers(t0 + T / 2 + np.array([-window_s, 0.0, window_s]), clamp=True)
+        aw_world = (Cw[2] - 2 * Cw[1] + Cw[0]) / window_s**2
+        aw_body = R_ci.T @ (R_wc[0].T @ aw_world)
+        accels.append(a_body[0] - aw_body[0])
+    return np.asarray(rates, float).reshape(-1, 3), np.asarray(accels, float)
+
+
 def ins_motion(ds, frame_id: int) -> FrameMotion:
     """The reported motion of a frame exactly as the pipeline uses it: the interpolated GPS/INS."""
     t0 = ds.t_first_row(frame_id)

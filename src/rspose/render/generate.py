@@ -154,7 +154,7 @@ def effect_axes(seed: int, n_frames: int) -> tuple[np.ndarray, np.ndarray, np.nd
     return lever_dir, bore_axis, shake_axes
 
 
-def _bump_window(tau: np.ndarray, half: float) -> np.ndarray:
+def bump_window(tau: np.ndarray, half: float) -> np.ndarray:
     """1 on |tau| <= half, cosine taper to 0 over EFFECT_TAPER_S, C1-smooth."""
     a = np.abs(tau)
     b = np.where(a <= half, 1.0, 0.0)
@@ -224,7 +224,7 @@ class World:
             mids = self.t_first_row + 0.5 * T
             k = np.clip(np.rint((t - mids[0]) * self.preset.frame_rate_hz).astype(int), 0, len(mids) - 1)
             tau = t - mids[k]
-            b = _bump_window(tau, half)
+            b = bump_window(tau, half)
             if w_mag:
                 phi = (w_mag * tau * b)[:, None] * self.shake_axes[k]
                 R = R @ so3_exp(phi)
