@@ -732,3 +732,32 @@ def test_recorded_shake_is_confirmed_by_the_images_and_named(shaken, base):
     clean = {e["name"]: e for e in decide(diagnose_run(synthesize_run(base, ins_world(base.dataset, NOISE), seed=3),
                                                        CFG).report, CFG)["effects"]}
     assert clean["angular_velocity"]["magnitude"] < 0.08 and not clean["angular_velocity"]["confirmed"]
+
+
+@pytest.mark.parametrize("shake", [0.006, 0.3])
+def test_per_frame_gains_count_above_the_floor_and_need_confirmation(shake):
+    """A clean drive's GPS/INS records a few mrad/s of its own, and the images agree: below the
+    reporting floor that gain neither confirms the shake nor dilutes the geometric fit's consistency
+    share. Above it the shake is confirmed and named. A tested per-frame effect the images do not
+    confirm (GPS/INS noise read as 30 m/s^2 of acceleration) is no candidate, whatever its errors share."""
+    report = {
+        "effects": [_effect_entry("angular_velocity", "per_frame", shake, 0.3, held_gain=0.06, held_z=7.0),
+                    _effect_entry("acceleration", "per_frame", 34.0, 0.95, held_gain=-0.01, held_z=-1.0),
+                    _effect_entry("focal_error", "geometric", 0.03, 0.4, held_gain=0.02, held_z=5.0)],
+        "stages": [{"stage": "localize", "gap": {"dt_m": {"z": 6.0, "shift": 0.5}}}],
+        "gap": {"before": 0.6, "floor": 0.12},
+        "fit_correlations": {},
+    }
+    for e in report["effects"]:
+        e["interval"] = [0.8 * e["magnitude"], 1.2 * e["magnitude"]]
+    r = decide(report, {**CFG, "min_magnitude": {"angular_velocity": 0.08, "acceleration": 0.5}})
+    by = {e["name"]: e for e in r["effects"]}
+    assert not by["acceleration"]["confirmed"] and r["verdict"] != "acceleration"
+    if shake < 0.08:
+        assert not by["angular_velocity"]["confirmed"] and by["angular_velocity"]["explained_consistency"] == 0.0
+        assert by["focal_error"]["explained_consistency"] == pytest.approx(1.0)
+        assert r["verdict"] == "focal_error"
+    else:
+        assert by["angular_velocity"]["confirmed"]
+        assert by["focal_error"]["explained_consistency"] == pytest.approx(0.02 / 0.06)
+        assert r["verdict"] == "angular_velocity"

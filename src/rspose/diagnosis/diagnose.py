@@ -338,7 +338,9 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     effects the data pin down (identifiable), find non-zero (significant) and at or above their
     reporting floor ``min_magnitude`` (compared with the raw fit, before any bias correction: the
     floors are on the statistic clean runs were calibrated on); a geometric or discrete fit must
-    also be confirmed. Before all this the magnitudes are divided by their residual attenuation
+    also be confirmed, and so must a per-frame motion effect that had its held-out test (the
+    GPS/INS may record motion the images do not show: its own noise, 30 m/s^2 of "acceleration"
+    in the second differences of 0.1 m of GPS/INS noise). Before all this the magnitudes are divided by their residual attenuation
     and the intervals get their systematic term (:func:`.systematic.add_systematic`,
     ``residual_attenuation``, ``systematic_rel``), which also re-derives ``significant`` and
     ``identifiable``.
@@ -389,7 +391,7 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     effects.sort(key=lambda e: -e["explained"])
     any_gap = error_gap or consistency_gap or residual_gap
     candidates = [e for e in effects if e["identifiable"] and e["significant"] and e["above_floor"]
-                  and (e["kind"] not in ("geometric", "discrete") or e["confirmed"])]
+                  and (not _needs_confirmation(e) or e["confirmed"])]
     if not any_gap:
         verdict = "none"
     elif candidates and candidates[0]["explained"] >= c["min_explained"]:
@@ -418,6 +420,12 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     for q, p in (report.get("prediction") or {}).items():   # a re-decided report: follow the new verdict
         p["twin_fitted"] = chosen.get(f"median_{q}") if chosen else p["twin"]
     return report
+
+
+def _needs_confirmation(e: dict) -> bool:
+    """Geometric and discrete fits always; per-frame motion effects when they were tested (not on
+    a global shutter, nor in reports made before they had a test)."""
+    return e["kind"] in ("geometric", "discrete") or (e["kind"] == "per_frame" and e.get("held_z") is not None)
 
 
 def z_worse(stage: dict) -> float:
