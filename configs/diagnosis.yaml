@@ -29,6 +29,7 @@ bootstrap_noise_dof: .inf      # their keypoint noise: Gaussian (reproduces the 
 # Calibrated on the 48 geometric trials of protocol rounds 1-3 with scripts/calibrate_intervals.py (README,
 # "Interval coverage"); protocol round 5 is their fresh test.
 residual_attenuation:          # fit / truth that the bootstrap leaves, per effect: reported magnitude = fit / this
+  angular_velocity: 0.9603     #   (the shake read off the GPS/INS: 10 rendered diag trials, 0.956-0.965 each)
   boresight: 0.9201
   focal_error: 0.9689
   ins_time_offset: 0.9888
