@@ -761,3 +761,17 @@ def test_per_frame_gains_count_above_the_floor_and_need_confirmation(shake):
         assert by["angular_velocity"]["confirmed"]
         assert by["focal_error"]["explained_consistency"] == pytest.approx(0.02 / 0.06)
         assert r["verdict"] == "angular_velocity"
+
+
+def test_residual_structure_shuffling_keeps_independent_errors_alike(base, residual_structure):
+    """scripts/residual_structure.py: with keypoint errors drawn independently (the synthetic run's
+    Gaussian noise), shuffling them within a frame changes nothing systematic, so the real and
+    shuffled centre errors agree; every frame gets an error, and the residuals are the noise's."""
+    e = residual_structure.frame_errors(base, NOISE, float("inf"), seed=0)
+    n = len(base.queries)
+    assert all(len(e[k]) == n for k in ("real", "shuffled", "twin noise"))
+    med = {k: float(np.median(v)) for k, v in e.items()}
+    # 2D Gaussian of sigma 0.23 px per axis: median distance sigma sqrt(2 ln 2) = 0.27 px
+    assert med["gt_residual_px"] == pytest.approx(NOISE * np.sqrt(2 * np.log(2)), rel=0.1)
+    assert 0.6 < med["shuffled"] / med["real"] < 1.6, med
+    assert 0.6 < med["twin noise"] / med["real"] < 1.6, med
