@@ -530,7 +530,9 @@ def main(argv=None) -> int:
                          "validatable, magnitudes in [2 x floor, max], controls on every drive used")
     ap.add_argument("--preset", default="diag", help="renderer preset for --mode rendered (without --protocol)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default=str(ROOT / "reports" / "diagnosis_validation"))
+    ap.add_argument("--out", default=None,
+                    help="output folder (default reports/diagnosis_validation; required with --rescore and "
+                         "--rediagnose, which would otherwise overwrite the published round)")
     ap.add_argument("--work", default=None, help="work folder for datasets and builds (default: a temp dir)")
     ap.add_argument("--quick", action="store_true", help="one trial for a few effects")
     ap.add_argument("--dry-run", action="store_true", help="print the planned trials (drive, effect, magnitude) and stop")
@@ -554,6 +556,11 @@ def main(argv=None) -> int:
                     help="do not run: add the where oracle to the saved trials of an earlier run that lack it "
                          "(in OUT/reports, using the datasets and cached pipeline outputs in WORK)")
     args = ap.parse_args(argv)
+    if args.out is None:
+        if args.rescore or args.rediagnose:
+            ap.error("--rescore and --rediagnose need an explicit --out (the default, "
+                     "reports/diagnosis_validation, holds the published round)")
+        args.out = str(ROOT / "reports" / "diagnosis_validation")
     effects = args.effects or list(CATALOGUE)
     trials = args.trials
     if args.quick:

@@ -84,6 +84,8 @@ def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta, tmp_pa
     (saved_dir / "trial-00000.json").write_text(json.dumps({"truth": effect, "value": theta[0], "seed": 0,
                                                             "report": saved}, default=float))
     vd = validate_diagnosis
+    with pytest.raises(SystemExit):   # no --out: it would overwrite the published round
+        vd.main(["--rescore", str(tmp_path / "saved")])
     assert vd.main(["--rescore", str(tmp_path / "saved"), "--out", str(tmp_path / "out")]) == 0
     trials = pd.read_csv(tmp_path / "out" / "trials.csv")
     assert list(trials.truth) == [effect] and trials.top1.all()
