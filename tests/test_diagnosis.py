@@ -731,8 +731,8 @@ def test_recorded_shake_is_confirmed_by_the_images_and_named(shaken, base):
     # The clean drive: what its GPS/INS records beyond constant velocity (mostly the one readout
     # across the abrupt start of the turn, where the yaw rate jumps by 0.5 rad/s) is under the
     # 0.08 rad/s reporting floor, so it is not confirmed however well the images agree with it.
-    clean = {e["name"]: e for e in decide(diagnose_run(synthesize_run(base, ins_world(base.dataset, NOISE), seed=3),
-                                                       CFG).report, CFG)["effects"]}
+    clean = {e["name"]: e for e in diagnose_run(synthesize_run(base, ins_world(base.dataset, NOISE), seed=3),
+                                                CFG).report["effects"]}
     assert clean["angular_velocity"]["magnitude"] < 0.08 and not clean["angular_velocity"]["confirmed"]
 
 
@@ -741,10 +741,10 @@ def test_per_frame_gains_count_above_the_floor_and_need_confirmation(shake):
     """A clean drive's GPS/INS records a few mrad/s of its own, and the images agree: below the
     reporting floor that gain neither confirms the shake nor dilutes the geometric fit's consistency
     share. Above it the shake is confirmed and named. A tested per-frame effect the images do not
-    confirm (GPS/INS noise read as 30 m/s^2 of acceleration) is no candidate, whatever its errors share."""
+    confirm (GPS/INS noise read as acceleration) is no candidate, whatever its errors share."""
     report = {
         "effects": [_effect_entry("angular_velocity", "per_frame", shake, 0.3, held_gain=0.06, held_z=7.0),
-                    _effect_entry("acceleration", "per_frame", 34.0, 0.95, held_gain=-0.01, held_z=-1.0),
+                    _effect_entry("acceleration", "per_frame", 3.0, 0.95, held_gain=-0.01, held_z=-1.0),
                     _effect_entry("focal_error", "geometric", 0.03, 0.4, held_gain=0.02, held_z=5.0)],
         "stages": [{"stage": "localize", "gap": {"dt_m": {"z": 6.0, "shift": 0.5}}}],
         "gap": {"before": 0.6, "floor": 0.12},
@@ -754,6 +754,7 @@ def test_per_frame_gains_count_above_the_floor_and_need_confirmation(shake):
         e["interval"] = [0.8 * e["magnitude"], 1.2 * e["magnitude"]]
     r = decide(report, {**CFG, "min_magnitude": {"angular_velocity": 0.08, "acceleration": 0.5}})
     by = {e["name"]: e for e in r["effects"]}
+    assert by["acceleration"]["identifiable"] and by["acceleration"]["above_floor"]
     assert not by["acceleration"]["confirmed"] and r["verdict"] != "acceleration"
     if shake < 0.08:
         assert not by["angular_velocity"]["confirmed"] and by["angular_velocity"]["explained_consistency"] == 0.0
@@ -777,3 +778,21 @@ def test_residual_structure_shuffling_keeps_independent_errors_alike(base, resid
     assert med["gt_residual_px"] == pytest.approx(NOISE * np.sqrt(2 * np.log(2)), rel=0.1)
     assert 0.6 < med["shuffled"] / med["real"] < 1.6, med
     assert 0.6 < med["twin noise"] / med["real"] < 1.6, med
+
+
+def test_an_unconfirmed_per_frame_effect_is_no_candidate_even_alone():
+    """With only an error gap, a tested per-frame effect that the images reject would explain all of
+    it (its errors share): it must still not be named. Untested (a global shutter, an older report)
+    it is a candidate on its errors share, as before the test existed."""
+    def report(held_z):
+        e = _effect_entry("acceleration", "per_frame", 3.0, 0.95, held_gain=None if held_z is None else -0.01,
+                          held_z=held_z)
+        e["interval"] = [2.4, 3.6]
+        return {"effects": [e], "stages": [{"stage": "localize", "gap": {"dt_m": {"z": 6.0, "shift": 0.5}}}],
+                "gap": {"before": 0.6, "floor": 0.12}, "fit_correlations": {}}
+
+    cfg = {**CFG, "min_magnitude": {"acceleration": 0.5}}
+    tested = decide(report(-1.0), cfg)
+    assert tested["gap"]["errors_real"] and tested["effects"][0]["explained"] == pytest.approx(0.95)
+    assert tested["verdict"] == "unexplained"
+    assert decide(report(None), cfg)["verdict"] == "acceleration"

@@ -259,13 +259,17 @@ def frame_costs(problem: ConsistencyProblem, effect: EffectModel, base: World, d
     """Per frame ``f`` of ``problem``: the robust cost ``C_f(0)`` of its query observations (the map
     re-triangulated in each world) under the declared model and ``C_f(theta)`` under the fit."""
     zero = np.zeros(effect.n_params) if effect.kind != "discrete" else np.array([0.0])
-    out = []
-    for th in (zero, np.asarray(theta, float)):
-        w = effect.apply(base, th, ds, np.random.default_rng(rng_seed))
-        r, fr = problem.residuals(w)
-        c = _robust_cost(r, loss_scale_px)
-        out.append(np.array([c[fr == f].sum() for f in problem.frames]))
-    return out[0], out[1]
+    c0, c1 = (problem_frame_costs(problem, effect.apply(base, th, ds, np.random.default_rng(rng_seed)), loss_scale_px)
+              for th in (zero, np.asarray(theta, float)))
+    return c0, c1
+
+
+def problem_frame_costs(problem: ConsistencyProblem, world: World, loss_scale_px: float) -> np.ndarray:
+    """Per frame of ``problem``: the robust cost of its query observations under ``world`` (the
+    map re-triangulated in it)."""
+    r, fr = problem.residuals(world)
+    c = _robust_cost(r, loss_scale_px)
+    return np.array([c[fr == f].sum() for f in problem.frames])
 
 
 def consistency_test(c0: np.ndarray, c1: np.ndarray) -> tuple[float, float]:
@@ -343,17 +347,15 @@ def recorded_motion_world(ds, name: str, noise_px: float, window_s: float, noise
     return base.with_changes(true_motion=motion, reported_motion=dict(motion), label=f"recorded {name}")
 
 
-def motion_frame_costs(problem: "ConsistencyProblem", name: str, ds, noise_px: float, window_s: float,
-                       loss_scale_px: float) -> tuple[np.ndarray, np.ndarray]:
+def motion_frame_costs(problem: "ConsistencyProblem", names, ds, noise_px: float, window_s: float,
+                       loss_scale_px: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Per frame of ``problem``: the robust cost of its query observations under the twin's
-    constant-velocity motion (``C_f(0)``) and under the motion the GPS/INS records for effect
-    ``name`` (``C_f(1)``, :func:`recorded_motion_world`), the map re-triangulated in each."""
-    out = []
-    for w in (nominal_world(ds, noise_px, window_s), recorded_motion_world(ds, name, noise_px, window_s)):
-        r, fr = problem.residuals(w)
-        c = _robust_cost(r, loss_scale_px)
-        out.append(np.array([c[fr == f].sum() for f in problem.frames]))
-    return out[0], out[1]
+    constant-velocity motion (``C_f(0)``, computed once) and, for each per-frame effect of ``names``,
+    under the motion the GPS/INS records for it (``C_f(1)``, :func:`recorded_motion_world`), the
+    map re-triangulated in each."""
+    c0 = problem_frame_costs(problem, nominal_world(ds, noise_px, window_s), loss_scale_px)
+    return c0, {n: problem_frame_costs(problem, recorded_motion_world(ds, n, noise_px, window_s), loss_scale_px)
+                for n in names}
 
 
 def _bootstrap_rms(x: np.ndarray, rng: np.random.Generator, n: int = 400) -> tuple[float, tuple[float, float]]:
@@ -517,6 +519,15 @@ def fit_ins_noise(run: RunData, frames: list[int], twin_scatter_m: float) -> Fit
     return Fit("ins_noise", np.array([sig]), sig, (sig * max(0.0, 1 - half), sig * (1 + half)))
 
 
+def _pool_folds(fit: Fit, *folds: tuple[np.ndarray, np.ndarray]) -> None:
+    """The held-out evidence of ``fit`` from the frame costs (before, after) of one or two folds:
+    one :func:`consistency_test` over all their frames, and each fold's own t when there are two."""
+    if len(folds) > 1:
+        fit.held_folds = tuple(consistency_test(c0, c1)[1] for c0, c1 in folds)
+    fit.held_gain, fit.held_z = consistency_test(np.concatenate([c0 for c0, _ in folds]),
+                                                 np.concatenate([c1 for _, c1 in folds]))
+
+
 def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict,
             held_frames: list[int] | None = None) -> dict[str, Fit]:
     """Fit every effect of the catalogue on the fit frames. With ``held_frames``, geometric,
@@ -531,6 +542,15 @@ def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict,
     prob = ConsistencyProblem(run, fit_frames, seed=cfg.get("seed", 0))
     held = ConsistencyProblem(run, held_frames, seed=cfg.get("seed", 0)) if held_frames else None
     cross = bool(cfg.get("cross_fit", True))
+    testable = held is not None and len(held.frames) >= 2 and held.n_points > 0
+    other_half = len(prob.frames) >= 2 and prob.n_points > 0
+    # Nothing of a per-frame motion effect is fitted to the images (it is read off the GPS/INS), so
+    # every query frame is held out: both halves' frame costs are pooled, as the cross-fitting does.
+    motion = [n for n, e in CATALOGUE.items() if e.kind == "per_frame"]
+    motion_costs = []
+    if testable and motion and not ds.camera.is_global_shutter:
+        args = (ds, cfg["nominal_noise_px"], cfg["motion_window_s"], cfg["loss_scale_px"])
+        motion_costs = [motion_frame_costs(p, motion, *args) for p in ([held, prob] if other_half else [held])]
     fits: dict[str, Fit] = {}
     for name, eff in CATALOGUE.items():
         if eff.kind == "geometric":
@@ -552,30 +572,16 @@ def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict,
             fits[name] = fit_motion_blur(run, fit_frames)
         elif name == "ins_noise":
             fits[name] = fit_ins_noise(run, fit_frames, twin_stats["centre_scatter_m"])
-        if held is None or len(held.frames) < 2 or held.n_points == 0:
+        if not testable:
             continue
         if eff.kind == "per_frame":
-            if ds.camera.is_global_shutter:
-                continue
-            # Nothing is fitted to the images (the motion is read off the GPS/INS), so every query
-            # frame is held out: both halves' frame costs are pooled, as the cross-fitting does.
-            c0, c1 = motion_frame_costs(held, name, ds, cfg["nominal_noise_px"], cfg["motion_window_s"],
-                                        cfg["loss_scale_px"])
-            if len(prob.frames) >= 2 and prob.n_points > 0:
-                d0, d1 = motion_frame_costs(prob, name, ds, cfg["nominal_noise_px"], cfg["motion_window_s"],
-                                            cfg["loss_scale_px"])
-                fits[name].held_folds = (consistency_test(c0, c1)[1], consistency_test(d0, d1)[1])
-                c0, c1 = np.concatenate([c0, d0]), np.concatenate([c1, d1])
-            fits[name].held_gain, fits[name].held_z = consistency_test(c0, c1)
-            continue
-        if eff.kind not in ("geometric", "discrete"):
-            continue
-        c0, c1 = frame_costs(held, eff, base, ds, fits[name].theta, cfg["loss_scale_px"])
-        if cross and len(prob.frames) >= 2 and prob.n_points > 0:
-            other = fit_geometric(held, eff, base, ds, cfg["loss_scale_px"]) if eff.kind == "geometric" else \
-                fit_discrete(held, eff, base, ds, cfg["loss_scale_px"])
-            d0, d1 = frame_costs(prob, eff, base, ds, other.theta, cfg["loss_scale_px"])
-            fits[name].held_folds = (consistency_test(c0, c1)[1], consistency_test(d0, d1)[1])
-            c0, c1 = np.concatenate([c0, d0]), np.concatenate([c1, d1])
-        fits[name].held_gain, fits[name].held_z = consistency_test(c0, c1)
+            if motion_costs:
+                _pool_folds(fits[name], *[(c0, c1[name]) for c0, c1 in motion_costs])
+        elif eff.kind in ("geometric", "discrete"):
+            folds = [frame_costs(held, eff, base, ds, fits[name].theta, cfg["loss_scale_px"])]
+            if cross and other_half:
+                other = fit_geometric(held, eff, base, ds, cfg["loss_scale_px"]) if eff.kind == "geometric" else \
+                    fit_discrete(held, eff, base, ds, cfg["loss_scale_px"])
+                folds.append(frame_costs(prob, eff, base, ds, other.theta, cfg["loss_scale_px"]))
+            _pool_folds(fits[name], *folds)
     return fits
