@@ -198,6 +198,82 @@ def test_twin_keypoint_noise_is_heavy_tailed_with_the_requested_rms():
         keypoint_noise(rng, 10, 0.23, dof=2.0)
 
 
+def test_twin_keypoint_noise_grows_with_the_keypoint_scale(tmp_path):
+    """Scale law: RMS noise_px * (max(scale, ref) / ref)^beta per keypoint, through the twin's
+    projection; beta = 0 or unknown scales leave the noise as it was (same random stream)."""
+    from rspose.diagnosis.motion import project_exact
+    from rspose.diagnosis.twin import _noisy_projection, keypoint_noise_factor, nominal_world
+    from rspose.diagnosis.synthetic import make_synthetic_run
+
+    run = make_synthetic_run(tmp_path / "ds", seed=3)
+    world = nominal_world(run.dataset, 0.2)
+    f = run.query_ids[0]
+    X = run.xyz[:4000 if len(run.xyz) > 4000 else len(run.xyz)]
+    n = len(X)
+    scale = np.where(np.arange(n) % 2 == 0, 0.8, 4.0)          # half below ref (factor 1), half 2x ref
+    law = world.with_changes(noise_scale_ref_px=2.0, noise_scale_exponent=0.5)
+    fac = keypoint_noise_factor(law, scale, n)[:, 0]
+    assert fac[0] == 1.0 and fac[1] == pytest.approx(np.sqrt(2.0), rel=1e-12)
+    assert np.all(keypoint_noise_factor(world, scale, n) == 1.0)
+    assert np.all(keypoint_noise_factor(law, None, n) == 1.0)
+    exact, _ = project_exact(world.true_camera, world.true_motion[f], X)
+    rng = lambda: np.random.default_rng(5)  # noqa: E731
+    e_law = _noisy_projection(law, world.true_motion[f], X, rng(), scale) - exact
+    e_nom = _noisy_projection(world, world.true_motion[f], X, rng(), scale) - exact
+    assert np.allclose(e_law[0::2], e_nom[0::2], atol=1e-9)                  # factor 1: the same draws
+    assert np.allclose(e_law[1::2], np.sqrt(2.0) * e_nom[1::2], atol=1e-9)   # factor sqrt(2)
+    assert np.allclose(_noisy_projection(law, world.true_motion[f], X, rng(), None) - exact, e_nom, atol=1e-9)
+    rms = np.sqrt(np.mean(e_nom**2))
+    assert abs(rms - 0.2) < 0.02
+
+
+def test_twin_track_share_repeats_part_of_the_noise_in_every_view(tmp_path):
+    """noise = sqrt(1 - c) e_obs + sqrt(c) b_point: the same RMS, and two observations of one point
+    correlated by c; c = 0 draws no track errors and leaves the noise as it was."""
+    from rspose.diagnosis.motion import project_exact
+    from rspose.diagnosis.synthetic import make_synthetic_run
+    from rspose.diagnosis.twin import _noisy_projection, nominal_world, track_offsets
+
+    run = make_synthetic_run(tmp_path / "ds", seed=4)
+    world = nominal_world(run.dataset, 0.2)
+    assert track_offsets(world, 10, 0) is None
+    shared_world = world.with_changes(noise_track_share=0.6)
+    b = track_offsets(shared_world, len(run.xyz), 7)
+    assert b.shape == (len(run.xyz), 2) and np.array_equal(b, track_offsets(shared_world, len(run.xyz), 7))
+    f0, f1 = run.query_ids[:2]
+    X = run.xyz
+    e = []
+    for f, seed in ((f0, 1), (f1, 2)):
+        m = world.true_motion[f]
+        exact, _ = project_exact(world.true_camera, m, X)
+        e.append(_noisy_projection(shared_world, m, X, np.random.default_rng(seed), shared=b) - exact)
+        plain = _noisy_projection(world, m, X, np.random.default_rng(seed)) - exact
+        assert np.allclose(_noisy_projection(world, m, X, np.random.default_rng(seed), shared=b) - exact, plain,
+                           atol=1e-9)
+    ok = np.isfinite(e[0]).all(axis=1) & np.isfinite(e[1]).all(axis=1)
+    a, c = e[0][ok].ravel(), e[1][ok].ravel()
+    assert abs(np.sqrt(np.mean(a**2)) - 0.2) < 0.03
+    assert abs(np.corrcoef(a, c)[0, 1] - 0.6) < 0.1
+
+
+def test_residual_structure_cell_shuffle_stays_within_its_cell(residual_structure):
+    """scripts/residual_structure.py: 'shuffled in cells' is a permutation that moves every residual
+    only among the inliers of its own cell, and does move them where a cell holds several."""
+    RS = residual_structure
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(0, 200, size=(3000, 2))
+    perm = RS.cell_permutation(np.random.default_rng(1), xy, 20.0)
+    assert np.array_equal(np.sort(perm), np.arange(len(xy)))
+    assert np.array_equal(np.floor(xy[perm] / 20.0), np.floor(xy / 20.0))
+    assert np.mean(perm != np.arange(len(xy))) > 0.9
+    r = rng.normal(size=(len(xy), 2))
+    v = RS.residual_versions(np.random.default_rng(2), r, xy, 20.0, 0.23, 3.0)
+    assert set(v) == set(RS.VERSIONS[1:])
+    assert np.allclose(np.abs(v["sign-flipped"]), np.abs(r))
+    assert np.allclose(np.linalg.norm(v["rotated"], axis=1), np.linalg.norm(r, axis=1))
+    assert np.allclose(np.sort(v["shuffled"][:, 0]), np.sort(r[:, 0]))
+
+
 def test_systematic_term_widens_the_fitted_intervals_by_kind():
     """A relative systematic sd c |m| is added in quadrature to each side of a geometric or per-frame
     interval; noise intervals stay; re-applying changes nothing; significance follows the new interval."""
@@ -768,16 +844,16 @@ def test_per_frame_gains_count_above_the_floor_and_need_confirmation(shake):
 
 def test_residual_structure_shuffling_keeps_independent_errors_alike(base, residual_structure):
     """scripts/residual_structure.py: with keypoint errors drawn independently (the synthetic run's
-    Gaussian noise), shuffling them within a frame changes nothing systematic, so the real and
-    shuffled centre errors agree; every frame gets an error, and the residuals are the noise's."""
-    e = residual_structure.frame_errors(base, NOISE, float("inf"), seed=0)
+    Gaussian noise), no randomisation of them changes anything systematic: every version's centre and
+    rotation errors agree with the real keypoints' (geometric mean over the frames), every frame
+    gets an error, and the noise that the script draws is the twin's, as large as the run's."""
+    e = residual_structure.frame_errors(base, NOISE, float("inf"), cell_px=20.0, draws=2, seed=0)
     n = len(base.queries)
-    assert all(len(e[k]) == n for k in ("real", "shuffled", "twin noise"))
-    med = {k: float(np.median(v)) for k, v in e.items()}
-    # 2D Gaussian of sigma 0.23 px per axis: median distance sigma sqrt(2 ln 2) = 0.27 px
-    assert med["gt_residual_px"] == pytest.approx(NOISE * np.sqrt(2 * np.log(2)), rel=0.1)
-    assert 0.6 < med["shuffled"] / med["real"] < 1.6, med
-    assert 0.6 < med["twin noise"] / med["real"] < 1.6, med
+    assert set(e) == set(residual_structure.VERSIONS)
+    assert all(e[k].shape == (n, 2) and np.isfinite(e[k]).all() for k in e)
+    for k in residual_structure.VERSIONS[1:]:
+        g = np.exp(np.mean(np.log(e[k] / e["real"]), axis=0))
+        assert np.all((0.6 < g) & (g < 1.6)), (k, g)
 
 
 def test_an_unconfirmed_per_frame_effect_is_no_candidate_even_alone():

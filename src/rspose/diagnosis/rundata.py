@@ -5,8 +5,10 @@ Everything comes from the stage folders of a finished pipeline run
 folder; nothing from a renderer's truth file.
 
 * map observations: ``obs_point`` (N,), ``obs_frame`` (N,), ``obs_xy`` raw px (N,2);
+  ``obs_scale`` (N,) the SIFT scale (px) of each observation's keypoint;
   map points ``xyz`` (P,3) ``point3D_in_world`` and their ``error_px`` (P,);
-* per query frame: the 2D-3D matches (``xy`` raw px, ``point`` map index) and,
+* per query frame: the 2D-3D matches (``xy`` raw px, ``point`` map index, the keypoint's
+  SIFT ``scale`` px) and,
   per method, the inlier mask and the estimated :class:`~rspose.model.RSPose`
   (None when not localised);
 * ``errors``: the evaluate stage's table (one row per query frame and method).
@@ -33,6 +35,7 @@ class QueryData:
     point: np.ndarray
     inliers: dict[str, np.ndarray] = field(default_factory=dict)
     poses: dict[str, RSPose | None] = field(default_factory=dict)
+    scale: np.ndarray | None = None   # (n,) SIFT scale of each match's keypoint, px (None: unknown)
 
 
 @dataclass
@@ -46,6 +49,7 @@ class RunData:
     queries: dict[int, QueryData]
     errors: pd.DataFrame
     localize_cfg: dict
+    obs_scale: np.ndarray | None = None   # (N,) SIFT scale of each map observation's keypoint (None: unknown)
 
     @property
     def query_ids(self) -> list[int]:
@@ -67,10 +71,12 @@ def load_run(ds: Dataset, stage_dirs: dict[str, Path], localize_cfg: dict | None
     m = np.load(stage_dirs["map"] / "map.npz")
     obs_point, obs_frame, obs_kp = m["obs_point"], m["obs_frame"], m["obs_kp"]
     obs_xy = np.zeros((len(obs_point), 2))
+    obs_scale = np.ones(len(obs_point))
     for f in np.unique(obs_frame):
         kp = np.load(stage_dirs["features"] / "frames" / f"{int(f)}.npz")["keypoints"]
         sel = obs_frame == f
         obs_xy[sel] = kp[obs_kp[sel], :2]
+        obs_scale[sel] = kp[obs_kp[sel], 2]
     results = pd.read_csv(stage_dirs["localize"] / "results.csv")
     queries: dict[int, QueryData] = {}
     for f in ds.query_frame_ids:
@@ -79,6 +85,9 @@ def load_run(ds: Dataset, stage_dirs: dict[str, Path], localize_cfg: dict | None
         if mf.exists():
             z = np.load(mf)
             q = QueryData(f, np.asarray(z["xy"], float).reshape(-1, 2), np.asarray(z["point"], int))
+            fk = stage_dirs["features"] / "frames" / f"{f}.npz"
+            if "kp" in z and fk.exists():
+                q.scale = np.asarray(np.load(fk)["keypoints"][np.asarray(z["kp"], int), 2], float)
         else:
             q = QueryData(f, np.zeros((0, 2)), np.zeros(0, int))
         inl = stage_dirs["localize"] / "inliers" / f"{f}.npz"
@@ -91,4 +100,4 @@ def load_run(ds: Dataset, stage_dirs: dict[str, Path], localize_cfg: dict | None
     errors = pd.read_csv(stage_dirs["evaluate"] / "errors.csv")
     return RunData(ds, np.asarray(m["xyz"], float), np.asarray(m["error_px"], float),
                    np.asarray(obs_point, int), np.asarray(obs_frame, int), obs_xy, queries, errors,
-                   dict(localize_cfg or {}))
+                   dict(localize_cfg or {}), obs_scale)

@@ -13,7 +13,10 @@ keypoint to keypoint as ``nu / chi2_nu``), scaled to the same RMS. Detector
 errors are heavy-tailed -- most keypoints are precise, some sloppy -- so a
 Gaussian of the right RMS has too large a median: on clean renders it
 over-predicts the median-based map and ground-truth residuals by ~0.2 decades
-while matching the RMS-based query residuals.
+while matching the RMS-based query residuals. Two further noise models exist for experiments
+(``scripts/residual_structure.py --twin-models``), off in every world the diagnosis builds: an RMS
+growing with the SIFT scale of the real keypoint (``noise_scale_*``), and a share of the noise that
+every view of a track repeats (``noise_track_share``, :func:`track_offsets`).
 
 A twin run (:func:`run_twin`) replaces every real observation of a map point
 by its exact rolling-shutter projection through the world (plus noise), keeps
@@ -52,6 +55,13 @@ class World:
     blur_s: float = 0.0
     # Extra isotropic Gaussian keypoint noise, px per axis (the image_noise effect), independent of noise_px.
     extra_noise_px: float = 0.0
+    # Keypoint noise growing with the SIFT scale of the real keypoint an observation stands for:
+    # RMS noise_px * (max(scale, ref) / ref)^exponent (exponent 0: the same for every keypoint).
+    noise_scale_ref_px: float = 1.0
+    noise_scale_exponent: float = 0.0
+    # Share of the keypoint noise variance that a track repeats in every view (a feature's detector
+    # error is a property of its appearance): noise = sqrt(1 - c) e_obs + sqrt(c) b_point.
+    noise_track_share: float = 0.0
     label: str = "nominal"
     params: dict = field(default_factory=dict)
 
@@ -141,9 +151,33 @@ def keypoint_noise(rng: np.random.Generator, n: int, rms_px: float, dof: float =
     return rms_px * np.sqrt((dof - 2.0) / dof) * z / np.sqrt(w)
 
 
-def _noisy_projection(world: World, motion: FrameMotion, X: np.ndarray, rng: np.random.Generator):
+def keypoint_noise_factor(world: World, kp_scale: np.ndarray | None, n: int) -> np.ndarray:
+    """(n, 1) factor on the keypoint noise RMS: ``(max(scale, ref) / ref)^exponent`` per keypoint
+    (1 where the exponent is 0 or the scales are unknown)."""
+    if world.noise_scale_exponent == 0.0 or kp_scale is None:
+        return np.ones((n, 1))
+    s = np.maximum(np.asarray(kp_scale, float).reshape(-1, 1), world.noise_scale_ref_px)
+    return (s / world.noise_scale_ref_px) ** world.noise_scale_exponent
+
+
+def track_offsets(world: World, n_points: int, seed: int) -> np.ndarray | None:
+    """(n_points, 2) unit-RMS keypoint errors that each map point's observations share (the
+    ``noise_track_share`` part of the noise), from their own stream of ``seed``; None when the share is 0."""
+    if world.noise_track_share <= 0.0:
+        return None
+    return keypoint_noise(np.random.default_rng([int(seed), 2]), n_points, 1.0, world.noise_dof)
+
+
+def _noisy_projection(world: World, motion: FrameMotion, X: np.ndarray, rng: np.random.Generator,
+                      kp_scale: np.ndarray | None = None, shared: np.ndarray | None = None):
+    """Exact projection plus keypoint noise; ``shared`` (n, 2): the unit-RMS track errors of these
+    observations' points (:func:`track_offsets`), mixed in with variance share ``noise_track_share``."""
     xy, _ = project_exact(world.true_camera, motion, X)
     noise = keypoint_noise(rng, len(xy), world.noise_px, world.noise_dof)
+    if shared is not None:
+        c = world.noise_track_share
+        noise = np.sqrt(1.0 - c) * noise + np.sqrt(c) * world.noise_px * shared
+    noise = noise * keypoint_noise_factor(world, kp_scale, len(xy))
     if world.blur_s > 0 and len(X):
         # Image velocity from a finite difference of the motion over 1 ms.
         xy2, _ = project_exact(world.true_camera, motion.shifted(time_shift=motion.time_shift + 1e-3), X)
@@ -164,14 +198,18 @@ def speed_of(motion: FrameMotion, s: float, h: float = 1e-3) -> float:
     return float(np.linalg.norm(C[1] - C[0]) / (2 * h))
 
 
-def triangulate_map(run: RunData, world: World, rng: np.random.Generator, map_cfg: dict):
-    """Twin map: the real tracks re-observed through the world, triangulated with the reported motion."""
+def triangulate_map(run: RunData, world: World, rng: np.random.Generator, map_cfg: dict,
+                    shared: np.ndarray | None = None):
+    """Twin map: the real tracks re-observed through the world, triangulated with the reported motion
+    (``shared``: the track errors of :func:`track_offsets`, per real point)."""
     cam = world.declared_camera
     xyz = run.xyz
     xy = np.full((len(run.obs_point), 2), np.nan)
     for f in np.unique(run.obs_frame):
         sel = np.flatnonzero(run.obs_frame == f)
-        xy[sel] = _noisy_projection(world, world.true_motion[int(f)], xyz[run.obs_point[sel]], rng)
+        xy[sel] = _noisy_projection(world, world.true_motion[int(f)], xyz[run.obs_point[sel]], rng,
+                                    None if run.obs_scale is None else run.obs_scale[sel],
+                                    None if shared is None else shared[run.obs_point[sel]])
     idx = np.flatnonzero(cam.in_image(xy))
     tri, new_id = triangulate_tracks(run.obs_point[idx], run.obs_frame[idx], xy[idx], cam, world.reported_motion,
                                      len(xyz), map_cfg)
@@ -213,7 +251,8 @@ def pose_errors(pose, cam: RollingShutterCamera, R_gt, t_gt, s_eval, speed_gt_mp
 
 def localize_twin_frame(run: RunData, world: World, f: int, X_map: np.ndarray, new_id: np.ndarray,
                         rng: np.random.Generator, cfg: dict, seed: int, n_scanlines: int = 64,
-                        collect: list | None = None, synth: dict | None = None) -> list[dict]:
+                        collect: list | None = None, synth: dict | None = None,
+                        shared: np.ndarray | None = None) -> list[dict]:
     q = run.queries[f]
     cam = world.declared_camera
     rows = []
@@ -223,7 +262,9 @@ def localize_twin_frame(run: RunData, world: World, f: int, X_map: np.ndarray, n
         inl |= q.inliers[m]
     xy = q.xy.copy()
     if inl.any():
-        xy[inl] = _noisy_projection(world, world.true_motion[f], run.xyz[q.point[inl]], rng)
+        xy[inl] = _noisy_projection(world, world.true_motion[f], run.xyz[q.point[inl]], rng,
+                                    None if q.scale is None else q.scale[inl],
+                                    None if shared is None else shared[q.point[inl]])
     keep &= np.isfinite(xy).all(axis=1)
     xy = xy[keep]
     X = X_map[new_id[q.point[keep]]] if keep.any() else np.zeros((0, 3))
@@ -234,7 +275,8 @@ def localize_twin_frame(run: RunData, world: World, f: int, X_map: np.ndarray, n
     R_gt, t_gt = rep.cam_from_world(s_eval)
     speed_gt = speed_of(rep, 0.5 * cam.readout_time_s)
     gt_res = gt_residual_rms(cam, rep, xy[inl[keep]], X[inl[keep]])
-    qd = QueryData(f, xy, new_id[q.point[keep]]) if synth is not None else None
+    qd = QueryData(f, xy, new_id[q.point[keep]], scale=None if q.scale is None else q.scale[keep]) \
+        if synth is not None else None
     for m in METHODS:
         r = localize_frame(m, x_n, X, s, cam, cfg, seed=seed)
         if qd is not None:
@@ -308,16 +350,17 @@ def run_twin(run: RunData, world: World, seed: int, frames: list[int] | None = N
     of the frames, or in another world, sees the same noise on the frames it shares
     with a run of the nominal world, and their difference is the world's alone.
     """
+    shared = track_offsets(world, len(run.xyz), seed)
     if perfect_map:
         X_map, new_id, err = run.xyz, np.arange(len(run.xyz)), np.zeros(len(run.xyz))
     else:
-        tri, new_id, _, _ = triangulate_map(run, world, twin_rng(seed), map_cfg or {})
+        tri, new_id, _, _ = triangulate_map(run, world, twin_rng(seed), map_cfg or {}, shared)
         X_map, err = tri.xyz, tri.error_px
     rows: list[dict] = []
     prof: list[dict] = []
     for f in frames if frames is not None else run.query_ids:
         rows += localize_twin_frame(run, world, f, X_map, new_id, twin_rng(seed, f), loc_cfg or run.localize_cfg,
-                                    seed + f, collect=prof)
+                                    seed + f, collect=prof, shared=shared)
     return TwinRun(pd.DataFrame(rows), err, float(np.mean(new_id >= 0)) if len(new_id) else 0.0,
                    merge_profiles(prof))
 
@@ -331,12 +374,14 @@ def synthesize_run(run: RunData, world: World, seed: int, map_cfg: dict | None =
     scored, exactly as a twin run. Used to test the diagnosis on data whose
     effects are known.
     """
-    tri, new_id, xy, idx = triangulate_map(run, world, twin_rng(seed), map_cfg or {})
+    shared = track_offsets(world, len(run.xyz), seed)
+    tri, new_id, xy, idx = triangulate_map(run, world, twin_rng(seed), map_cfg or {}, shared)
     kept = tri.obs_point >= 0
     synth: dict = {}
     rows: list[dict] = []
     for f in run.query_ids:
         rows += localize_twin_frame(run, world, f, tri.xyz, new_id, twin_rng(seed, f), run.localize_cfg, seed + f,
-                                    synth=synth)
+                                    synth=synth, shared=shared)
     return RunData(run.dataset, tri.xyz, tri.error_px, tri.obs_point[kept], run.obs_frame[idx[kept]],
-                   xy[idx[kept]], synth, pd.DataFrame(rows), dict(run.localize_cfg))
+                   xy[idx[kept]], synth, pd.DataFrame(rows), dict(run.localize_cfg),
+                   None if run.obs_scale is None else run.obs_scale[idx[kept]])
