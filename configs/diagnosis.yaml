@@ -1,6 +1,11 @@
 # Sim-to-real diagnosis (make diagnose). See src/rspose/diagnosis/diagnose.py for the method.
 nominal_noise_px: 0.23         # keypoint noise of the twin (pycolmap SIFT on clean renders; a detector property)
 nominal_noise_dof: 3            # its Student-t degrees of freedom: SIFT errors are heavy-tailed (twin.py; calibrated on clean renders)
+# The unstable-feature twin (twin.nominal_twin_world), off: a share of the tracks with every view off by a
+# Gaussian. Measured with 0.19 / 0.06 / 0.7 in reports/diagnosis_validation/unstable_twin_check/.
+nominal_core_noise_px: null     # the core noise of the nominal twin (null: nominal_noise_px)
+nominal_unstable_share: 0.0
+nominal_unstable_px: 0.0
 # Keypoint noise (px per axis) added by g grey levels of extra sensor noise: f(g) = k (g/10)^p, measured
 # through the pipeline with the fit's own statistic on twelve diag drives (seeds 501-512, g = 0-30):
 # make measure-detector-noise (scripts/measure_detector_noise.py --through-pipeline ... --levels 0 5 10 18 30)

@@ -268,10 +268,44 @@ def test_residual_structure_cell_shuffle_stays_within_its_cell(residual_structur
     assert np.mean(perm != np.arange(len(xy))) > 0.9
     r = rng.normal(size=(len(xy), 2))
     v = RS.residual_versions(np.random.default_rng(2), r, xy, 20.0, 0.23, 3.0)
-    assert set(v) == set(RS.VERSIONS[1:])
+    assert set(v) == set(RS.RANDOMISED)
     assert np.allclose(np.abs(v["sign-flipped"]), np.abs(r))
     assert np.allclose(np.linalg.norm(v["rotated"], axis=1), np.linalg.norm(r, axis=1))
     assert np.allclose(np.sort(v["shuffled"][:, 0]), np.sort(r[:, 0]))
+
+
+def test_twin_unstable_features_spoil_every_view_of_their_tracks(tmp_path):
+    """A share c of the tracks are unstable: every observation of them (map and query views) gets
+    the wide Gaussian error instead of the core noise; the other tracks keep the same draws; the
+    nominal twin world takes the share, its width and the core noise from the diagnosis config."""
+    from rspose.diagnosis.motion import project_exact
+    from rspose.diagnosis.synthetic import make_synthetic_run
+    from rspose.diagnosis.twin import _noisy_projection, nominal_twin_world, nominal_world, unstable_tracks
+
+    run = make_synthetic_run(tmp_path / "ds", seed=6)
+    world = nominal_world(run.dataset, 0.2)
+    assert unstable_tracks(world, 10, 0) is None
+    w = world.with_changes(noise_contamination=0.1, noise_contamination_px=1.5)
+    u = unstable_tracks(w, 20_000, 4)
+    assert abs(u.mean() - 0.1) < 0.01 and np.array_equal(u, unstable_tracks(w, 20_000, 4))
+    X = run.xyz
+    u = unstable_tracks(w, len(X), 4)
+    wide_rms = []
+    for f in run.query_ids[:2]:
+        m = w.true_motion[f]
+        exact, _ = project_exact(w.true_camera, m, X)
+        e = _noisy_projection(w, m, X, np.random.default_rng(f), unstable=u) - exact
+        plain = _noisy_projection(world, m, X, np.random.default_rng(f)) - exact
+        ok = np.isfinite(e).all(axis=1)
+        assert np.allclose(e[ok & ~u], plain[ok & ~u], atol=1e-9)
+        wide_rms.append(np.sqrt(np.mean(e[ok & u] ** 2)))
+    assert np.allclose(wide_rms, 1.5, rtol=0.1)
+    cfg = {"nominal_noise_px": 0.23, "nominal_noise_dof": 3.0, "motion_window_s": 0.1}
+    nom = nominal_twin_world(run.dataset, cfg)
+    assert nom.noise_px == 0.23 and nom.noise_contamination == 0.0
+    nom = nominal_twin_world(run.dataset, {**cfg, "nominal_core_noise_px": 0.19, "nominal_unstable_share": 0.06,
+                                           "nominal_unstable_px": 0.7})
+    assert (nom.noise_px, nom.noise_dof, nom.noise_contamination, nom.noise_contamination_px) == (0.19, 3.0, 0.06, 0.7)
 
 
 def test_systematic_term_widens_the_fitted_intervals_by_kind():
@@ -850,7 +884,7 @@ def test_residual_structure_shuffling_keeps_independent_errors_alike(base, resid
     e = residual_structure.frame_errors(base, NOISE, float("inf"), cell_px=20.0, draws=2, seed=0)
     n = len(base.queries)
     assert set(e) == set(residual_structure.VERSIONS)
-    assert all(e[k].shape == (n, 2) and np.isfinite(e[k]).all() for k in e)
+    assert all(e[k].shape == (n, 4) and np.isfinite(e[k]).all() for k in e)
     for k in residual_structure.VERSIONS[1:]:
         g = np.exp(np.mean(np.log(e[k] / e["real"]), axis=0))
         assert np.all((0.6 < g) & (g < 1.6)), (k, g)

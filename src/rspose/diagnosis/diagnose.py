@@ -54,7 +54,7 @@ from .fit import clipped_sigma_3d, correlation, fit_all
 from .rundata import RunData
 from .systematic import add_systematic
 from .stats import GAP_QUANTITIES, RESIDUAL_QUANTITY, STAGES, frame_table_real, frame_table_twin, samples
-from .twin import ins_world, merge_profiles, nominal_world, residual_profile, run_twin
+from .twin import ins_world, merge_profiles, nominal_twin_world, residual_profile, run_twin
 
 RESIDUAL_MODES = ("always", "fallback", "not_with_consistency_alone")
 TIE_BREAKS = ("consistency", "explained")
@@ -63,6 +63,9 @@ TESTABLE_KINDS = ("geometric", "discrete", "per_frame")   # kinds with a held-ou
 DEFAULTS: dict[str, Any] = {
     "nominal_noise_px": 0.23,
     "nominal_noise_dof": 3.0,
+    "nominal_core_noise_px": None,     # the nominal twin's core keypoint noise (None: nominal_noise_px)
+    "nominal_unstable_share": 0.0,     # share of tracks that are unstable features in the nominal twin
+    "nominal_unstable_px": 0.0,        # their error, RMS per axis in every view
     "image_noise_px_at_10_grey": 0.305,
     "image_noise_exponent": 0.341,
     "image_noise_calibration_log_sd": 0.096,
@@ -129,7 +132,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     ds = run.dataset
     q = run.query_ids
     fit_frames, held_frames = q[0::2], q[1::2]
-    nominal = nominal_world(ds, c["nominal_noise_px"], c["motion_window_s"], c["nominal_noise_dof"])
+    nominal = nominal_twin_world(ds, c)
     nominal.params.update({k: c[k] for k in TWIN_PARAM_KEYS})
     say = progress or (lambda msg: None)
     timings: dict[str, float] = {}

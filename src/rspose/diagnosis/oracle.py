@@ -24,7 +24,7 @@ from .diagnose import DEFAULTS, first_gap_stage, stage_gaps, z_worse
 from .effects import CATALOGUE, TWIN_PARAM_KEYS
 from .rundata import RunData
 from .stats import frame_table_twin, samples
-from .twin import nominal_world, run_twin
+from .twin import nominal_twin_world, run_twin
 
 
 def where_oracle(run: RunData, effect: str, theta, cfg: dict | None = None, map_cfg: dict | None = None,
@@ -35,7 +35,7 @@ def where_oracle(run: RunData, effect: str, theta, cfg: dict | None = None, map_
     (:attr:`.diagnose.Diagnosis.twin_samples`), which are then not run again."""
     c = {**DEFAULTS, **(cfg or {})}
     ds = run.dataset
-    nominal = nominal_world(ds, c["nominal_noise_px"], c["motion_window_s"], c["nominal_noise_dof"])
+    nominal = nominal_twin_world(ds, c)
     nominal.params.update({k: c[k] for k in TWIN_PARAM_KEYS})
     twin_s = twin_samples
     if twin_s is None:

@@ -13,10 +13,14 @@ keypoint to keypoint as ``nu / chi2_nu``), scaled to the same RMS. Detector
 errors are heavy-tailed -- most keypoints are precise, some sloppy -- so a
 Gaussian of the right RMS has too large a median: on clean renders it
 over-predicts the median-based map and ground-truth residuals by ~0.2 decades
-while matching the RMS-based query residuals. Two further noise models exist for experiments
-(``scripts/residual_structure.py --twin-models``), off in every world the diagnosis builds: an RMS
-growing with the SIFT scale of the real keypoint (``noise_scale_*``), and a share of the noise that
-every view of a track repeats (``noise_track_share``, :func:`track_offsets`).
+while matching the RMS-based query residuals.
+
+Three further noise models exist for experiments (``scripts/residual_structure.py --twin-models``):
+*unstable features* -- a share of the tracks whose every view is off by a wide Gaussian
+(``noise_contamination*``, :func:`unstable_tracks`; the nominal twin takes them from the diagnosis
+config, :func:`nominal_twin_world`, off by default); an RMS growing with the SIFT scale of the real
+keypoint (``noise_scale_*``); and a share of the noise that every view of a track repeats
+(``noise_track_share``, :func:`track_offsets`). The last two are off in every world the diagnosis builds.
 
 A twin run (:func:`run_twin`) replaces every real observation of a map point
 by its exact rolling-shutter projection through the world (plus noise), keeps
@@ -62,6 +66,11 @@ class World:
     # Share of the keypoint noise variance that a track repeats in every view (a feature's detector
     # error is a property of its appearance): noise = sqrt(1 - c) e_obs + sqrt(c) b_point.
     noise_track_share: float = 0.0
+    # Unstable features: a share of the tracks (map points) whose every observation has instead a
+    # Gaussian error of RMS noise_contamination_px per axis (a feature whose image position depends on
+    # the view, e.g. at an occlusion), drawn from the track stream of :func:`unstable_tracks`.
+    noise_contamination: float = 0.0
+    noise_contamination_px: float = 0.0
     label: str = "nominal"
     params: dict = field(default_factory=dict)
 
@@ -137,6 +146,16 @@ def nominal_world(ds, noise_px: float, window_s: float = 0.1, noise_dof: float =
     return World(ds.camera, ds.camera, motion, dict(motion), float(noise_px), float(noise_dof))
 
 
+def nominal_twin_world(ds, cfg: dict) -> World:
+    """The diagnosis's nominal twin world from its config: :func:`nominal_world` with the core keypoint
+    noise ``nominal_core_noise_px`` (default ``nominal_noise_px``) of ``nominal_noise_dof``, and the
+    unstable features ``nominal_unstable_share`` / ``nominal_unstable_px`` (default none)."""
+    core = float(cfg.get("nominal_core_noise_px") or cfg["nominal_noise_px"])
+    world = nominal_world(ds, core, float(cfg.get("motion_window_s", 0.1)), float(cfg.get("nominal_noise_dof", np.inf)))
+    return world.with_changes(noise_contamination=float(cfg.get("nominal_unstable_share", 0.0)),
+                              noise_contamination_px=float(cfg.get("nominal_unstable_px", 0.0)))
+
+
 def keypoint_noise(rng: np.random.Generator, n: int, rms_px: float, dof: float = float("inf")) -> np.ndarray:
     """(n, 2) keypoint errors of RMS ``rms_px`` per axis: Gaussian, or for finite ``dof > 2`` the
     bivariate Student t ``sqrt((dof - 2) / dof) * rms * z / sqrt(chi2_dof / dof)`` (one scale per keypoint)."""
@@ -160,6 +179,14 @@ def keypoint_noise_factor(world: World, kp_scale: np.ndarray | None, n: int) -> 
     return (s / world.noise_scale_ref_px) ** world.noise_scale_exponent
 
 
+def unstable_tracks(world: World, n_points: int, seed: int) -> np.ndarray | None:
+    """(n_points,) bool: the map points that are unstable features (share ``noise_contamination``),
+    from their own stream of ``seed``; None when the share is 0."""
+    if world.noise_contamination <= 0.0:
+        return None
+    return np.random.default_rng([int(seed), 3]).random(n_points) < world.noise_contamination
+
+
 def track_offsets(world: World, n_points: int, seed: int) -> np.ndarray | None:
     """(n_points, 2) unit-RMS keypoint errors that each map point's observations share (the
     ``noise_track_share`` part of the noise), from their own stream of ``seed``; None when the share is 0."""
@@ -169,11 +196,15 @@ def track_offsets(world: World, n_points: int, seed: int) -> np.ndarray | None:
 
 
 def _noisy_projection(world: World, motion: FrameMotion, X: np.ndarray, rng: np.random.Generator,
-                      kp_scale: np.ndarray | None = None, shared: np.ndarray | None = None):
+                      kp_scale: np.ndarray | None = None, shared: np.ndarray | None = None,
+                      unstable: np.ndarray | None = None):
     """Exact projection plus keypoint noise; ``shared`` (n, 2): the unit-RMS track errors of these
     observations' points (:func:`track_offsets`), mixed in with variance share ``noise_track_share``."""
     xy, _ = project_exact(world.true_camera, motion, X)
     noise = keypoint_noise(rng, len(xy), world.noise_px, world.noise_dof)
+    if unstable is not None and len(xy):
+        wide = np.asarray(unstable, bool)
+        noise[wide] = world.noise_contamination_px * rng.normal(size=(int(wide.sum()), 2))
     if shared is not None:
         c = world.noise_track_share
         noise = np.sqrt(1.0 - c) * noise + np.sqrt(c) * world.noise_px * shared
@@ -199,7 +230,7 @@ def speed_of(motion: FrameMotion, s: float, h: float = 1e-3) -> float:
 
 
 def triangulate_map(run: RunData, world: World, rng: np.random.Generator, map_cfg: dict,
-                    shared: np.ndarray | None = None):
+                    shared: np.ndarray | None = None, unstable: np.ndarray | None = None):
     """Twin map: the real tracks re-observed through the world, triangulated with the reported motion
     (``shared``: the track errors of :func:`track_offsets`, per real point)."""
     cam = world.declared_camera
@@ -209,7 +240,8 @@ def triangulate_map(run: RunData, world: World, rng: np.random.Generator, map_cf
         sel = np.flatnonzero(run.obs_frame == f)
         xy[sel] = _noisy_projection(world, world.true_motion[int(f)], xyz[run.obs_point[sel]], rng,
                                     None if run.obs_scale is None else run.obs_scale[sel],
-                                    None if shared is None else shared[run.obs_point[sel]])
+                                    None if shared is None else shared[run.obs_point[sel]],
+                                    None if unstable is None else unstable[run.obs_point[sel]])
     idx = np.flatnonzero(cam.in_image(xy))
     tri, new_id = triangulate_tracks(run.obs_point[idx], run.obs_frame[idx], xy[idx], cam, world.reported_motion,
                                      len(xyz), map_cfg)
@@ -252,7 +284,7 @@ def pose_errors(pose, cam: RollingShutterCamera, R_gt, t_gt, s_eval, speed_gt_mp
 def localize_twin_frame(run: RunData, world: World, f: int, X_map: np.ndarray, new_id: np.ndarray,
                         rng: np.random.Generator, cfg: dict, seed: int, n_scanlines: int = 64,
                         collect: list | None = None, synth: dict | None = None,
-                        shared: np.ndarray | None = None) -> list[dict]:
+                        shared: np.ndarray | None = None, unstable: np.ndarray | None = None) -> list[dict]:
     q = run.queries[f]
     cam = world.declared_camera
     rows = []
@@ -264,7 +296,8 @@ def localize_twin_frame(run: RunData, world: World, f: int, X_map: np.ndarray, n
     if inl.any():
         xy[inl] = _noisy_projection(world, world.true_motion[f], run.xyz[q.point[inl]], rng,
                                     None if q.scale is None else q.scale[inl],
-                                    None if shared is None else shared[q.point[inl]])
+                                    None if shared is None else shared[q.point[inl]],
+                                    None if unstable is None else unstable[q.point[inl]])
     keep &= np.isfinite(xy).all(axis=1)
     xy = xy[keep]
     X = X_map[new_id[q.point[keep]]] if keep.any() else np.zeros((0, 3))
@@ -351,16 +384,17 @@ def run_twin(run: RunData, world: World, seed: int, frames: list[int] | None = N
     with a run of the nominal world, and their difference is the world's alone.
     """
     shared = track_offsets(world, len(run.xyz), seed)
+    unstable = unstable_tracks(world, len(run.xyz), seed)
     if perfect_map:
         X_map, new_id, err = run.xyz, np.arange(len(run.xyz)), np.zeros(len(run.xyz))
     else:
-        tri, new_id, _, _ = triangulate_map(run, world, twin_rng(seed), map_cfg or {}, shared)
+        tri, new_id, _, _ = triangulate_map(run, world, twin_rng(seed), map_cfg or {}, shared, unstable)
         X_map, err = tri.xyz, tri.error_px
     rows: list[dict] = []
     prof: list[dict] = []
     for f in frames if frames is not None else run.query_ids:
         rows += localize_twin_frame(run, world, f, X_map, new_id, twin_rng(seed, f), loc_cfg or run.localize_cfg,
-                                    seed + f, collect=prof, shared=shared)
+                                    seed + f, collect=prof, shared=shared, unstable=unstable)
     return TwinRun(pd.DataFrame(rows), err, float(np.mean(new_id >= 0)) if len(new_id) else 0.0,
                    merge_profiles(prof))
 
@@ -375,13 +409,14 @@ def synthesize_run(run: RunData, world: World, seed: int, map_cfg: dict | None =
     effects are known.
     """
     shared = track_offsets(world, len(run.xyz), seed)
-    tri, new_id, xy, idx = triangulate_map(run, world, twin_rng(seed), map_cfg or {}, shared)
+    unstable = unstable_tracks(world, len(run.xyz), seed)
+    tri, new_id, xy, idx = triangulate_map(run, world, twin_rng(seed), map_cfg or {}, shared, unstable)
     kept = tri.obs_point >= 0
     synth: dict = {}
     rows: list[dict] = []
     for f in run.query_ids:
         rows += localize_twin_frame(run, world, f, tri.xyz, new_id, twin_rng(seed, f), run.localize_cfg, seed + f,
-                                    synth=synth, shared=shared)
+                                    synth=synth, shared=shared, unstable=unstable)
     return RunData(run.dataset, tri.xyz, tri.error_px, tri.obs_point[kept], run.obs_frame[idx[kept]],
                    xy[idx[kept]], synth, pd.DataFrame(rows), dict(run.localize_cfg),
                    None if run.obs_scale is None else run.obs_scale[idx[kept]])
