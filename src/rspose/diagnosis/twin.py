@@ -198,8 +198,10 @@ def track_offsets(world: World, n_points: int, seed: int) -> np.ndarray | None:
 def _noisy_projection(world: World, motion: FrameMotion, X: np.ndarray, rng: np.random.Generator,
                       kp_scale: np.ndarray | None = None, shared: np.ndarray | None = None,
                       unstable: np.ndarray | None = None):
-    """Exact projection plus keypoint noise; ``shared`` (n, 2): the unit-RMS track errors of these
-    observations' points (:func:`track_offsets`), mixed in with variance share ``noise_track_share``."""
+    """Exact projection plus keypoint noise. ``unstable`` (n,) bool: observations of unstable-feature
+    tracks (:func:`unstable_tracks`), whose noise is the wide Gaussian instead; ``shared`` (n, 2): the
+    unit-RMS track errors of these observations' points (:func:`track_offsets`), mixed in with variance
+    share ``noise_track_share``; ``kp_scale`` (n,): the SIFT scales of the scale law."""
     xy, _ = project_exact(world.true_camera, motion, X)
     noise = keypoint_noise(rng, len(xy), world.noise_px, world.noise_dof)
     if unstable is not None and len(xy):
@@ -232,7 +234,8 @@ def speed_of(motion: FrameMotion, s: float, h: float = 1e-3) -> float:
 def triangulate_map(run: RunData, world: World, rng: np.random.Generator, map_cfg: dict,
                     shared: np.ndarray | None = None, unstable: np.ndarray | None = None):
     """Twin map: the real tracks re-observed through the world, triangulated with the reported motion
-    (``shared``: the track errors of :func:`track_offsets`, per real point)."""
+    (``shared``, ``unstable``: the track errors of :func:`track_offsets` and the unstable tracks of
+    :func:`unstable_tracks`, per real point)."""
     cam = world.declared_camera
     xyz = run.xyz
     xy = np.full((len(run.obs_point), 2), np.nan)
