@@ -85,7 +85,6 @@ def frame_errors(run, noise_px: float, noise_dof: float, cell_px: float, draws: 
     ``|w - w_gt|`` (rad/s) and linear velocity ``|v - v_gt|`` (m/s); randomised versions are the mean
     over ``draws`` draws."""
     from rspose.diagnosis.motion import project_exact
-    from rspose.diagnosis.rundata import METHODS
     from rspose.diagnosis.twin import ins_motion, pose_errors, speed_of
     from rspose.localize import localize_frame
 
@@ -100,9 +99,7 @@ def frame_errors(run, noise_px: float, noise_dof: float, cell_px: float, draws: 
         speed = speed_of(motion, 0.5 * cam.readout_time_s)
         gt = ds.gt_rspose(f)
         X = run.xyz[q.point]
-        inl = np.zeros(len(q.xy), bool)
-        for m in METHODS:
-            inl |= q.inliers[m]
+        inl = q.inlier_union()
 
         def errors(xy, keep=None):
             k = np.ones(len(xy), bool) if keep is None else keep
@@ -136,16 +133,13 @@ def frame_errors(run, noise_px: float, noise_dof: float, cell_px: float, draws: 
 def scale_profile(run, edges: np.ndarray) -> np.ndarray:
     """Median inlier residual (px, from the GPS/INS projection of the map point) per keypoint-scale bin."""
     from rspose.diagnosis.motion import project_exact
-    from rspose.diagnosis.rundata import METHODS
     from rspose.diagnosis.twin import ins_motion
 
     n, s = [], []
     for f, q in sorted(run.queries.items()):
         if q.scale is None:
             continue
-        inl = np.zeros(len(q.xy), bool)
-        for m in METHODS:
-            inl |= q.inliers[m]
+        inl = q.inlier_union()
         exact, _ = project_exact(run.dataset.camera, ins_motion(run.dataset, f), run.xyz[q.point[inl]])
         n.append(np.linalg.norm(q.xy[inl] - exact, axis=1))
         s.append(q.scale[inl])
@@ -156,7 +150,7 @@ def scale_profile(run, edges: np.ndarray) -> np.ndarray:
 
 
 def twin_models(run, map_cfg: dict, args) -> None:
-    """Whole twins of one trial under the three keypoint-noise models, against the real run."""
+    """Whole twins of one trial under the four keypoint-noise models, against the real run."""
     from rspose.diagnosis.twin import ins_world, synthesize_run
 
     scales = np.concatenate([q.scale for q in run.queries.values() if q.scale is not None])
@@ -178,7 +172,8 @@ def twin_models(run, map_cfg: dict, args) -> None:
         return 100 * np.nanmedian(e.dt_m), 1e3 * np.nanmedian(e.dtheta_rad)
 
     prof = " ".join(f"{x:.3f}" for x in scale_profile(run, edges))
-    print(f"  {'real run':44s} {errs(run)[0]:6.2f} cm {errs(run)[1]:6.3f} mrad  by scale quintile: {prof}")
+    dt, dth = errs(run)
+    print(f"  {'real run':44s} {dt:6.2f} cm {dth:6.3f} mrad  by scale quintile: {prof}")
     for name, world in models.items():
         e, p = [], []
         for k in range(args.twin_seeds):

@@ -48,7 +48,7 @@ import numpy as np
 from ..geometry import so3_log
 from ..pipeline.triangulation import triangulate
 from .effects import CATALOGUE, DEFAULT_EXPONENT as DEFAULT_IMAGE_NOISE_EXPONENT, EffectModel, image_noise_grey
-from .rundata import METHODS, RunData
+from .rundata import RunData
 from .stats import _residual_rms
 from .twin import World, ins_world, nominal_world, per_frame_excess_vectors, smooth_motion
 
@@ -85,14 +85,6 @@ class Fit:
         return bool((lo > 0 and hi > 0) or (lo < 0 and hi < 0))
 
 
-def _inlier_union(run: RunData, f: int) -> np.ndarray:
-    q = run.queries[f]
-    m = np.zeros(len(q.xy), bool)
-    for meth in METHODS:
-        m |= q.inliers[meth]
-    return m
-
-
 class ConsistencyProblem:
     """Residuals of the real observations under a hypothesised world (see module docstring)."""
 
@@ -118,7 +110,7 @@ class ConsistencyProblem:
         qp, qf, qxy = [], [], []
         for f in self.frames:
             q = run.queries[f]
-            m = _inlier_union(run, f) & (remap[q.point] >= 0 if len(q.point) else np.zeros(0, bool))
+            m = run.queries[f].inlier_union() & (remap[q.point] >= 0 if len(q.point) else np.zeros(0, bool))
             qp.append(remap[q.point[m]])
             qf.append(np.full(m.sum(), f))
             qxy.append(q.xy[m])

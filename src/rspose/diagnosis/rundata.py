@@ -37,6 +37,13 @@ class QueryData:
     poses: dict[str, RSPose | None] = field(default_factory=dict)
     scale: np.ndarray | None = None   # (n,) SIFT scale of each match's keypoint, px (None: unknown)
 
+    def inlier_union(self) -> np.ndarray:
+        """(n,) bool: the matches that any method of :data:`METHODS` took as an inlier."""
+        m = np.zeros(len(self.xy), bool)
+        for meth in METHODS:
+            m |= self.inliers.get(meth, np.zeros(len(self.xy), bool))
+        return m
+
 
 @dataclass
 class RunData:

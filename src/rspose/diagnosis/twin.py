@@ -292,9 +292,7 @@ def localize_twin_frame(run: RunData, world: World, f: int, X_map: np.ndarray, n
     cam = world.declared_camera
     rows = []
     keep = new_id[q.point] >= 0 if len(q.point) else np.zeros(0, bool)
-    inl = np.zeros(len(q.xy), bool)
-    for m in METHODS:
-        inl |= q.inliers[m]
+    inl = q.inlier_union()
     xy = q.xy.copy()
     if inl.any():
         xy[inl] = _noisy_projection(world, world.true_motion[f], run.xyz[q.point[inl]], rng,
