@@ -24,7 +24,11 @@ motion or camera is changed:
   about a random axis when the recording holds none. A shake turns the
   vehicle, so the camera turns about the GPS/INS origin and its centre moves
   at ``w x`` its offset from it (0.57 m on the rendered rig: up to 0.8 km/h
-  at 0.4 rad/s, part of the camera's speed over the readout).
+  at 0.4 rad/s, part of the camera's speed over the readout). The shake also shears the image, and
+  SIFT localises a sheared feature off its point's projection: extra keypoint noise of
+  ``k_w (shear / 0.05)^p_w`` px per axis (:mod:`.warp`; ``shake_warp_px_at_5pct``,
+  ``shake_warp_exponent``: a property of the detector, measured by
+  ``scripts/measure_shake_warp_noise.py``; 0 turns it off).
 * ``acceleration`` M m/s^2: an extra acceleration M along the body x axis
   during the readout.
 * ``image_noise`` g grey levels: extra isotropic Gaussian keypoint noise of
@@ -217,7 +221,9 @@ def _angular(world, th, ds, rng):
         rate = M * (pattern[f] if pattern is not None else _random_unit(rng))
         new_true[f] = world.true_motion[f].shifted(extra_rate=rate, rate_centre=centre)
         new_rep[f] = world.reported_motion[f].shifted(extra_rate=rate, rate_centre=centre)  # the INS records it
-    return world.with_changes(true_motion=new_true, reported_motion=new_rep)
+    return world.with_changes(true_motion=new_true, reported_motion=new_rep,
+                              warp_noise_px=float(world.params.get("shake_warp_px_at_5pct", 0.0)),
+                              warp_noise_exponent=float(world.params.get("shake_warp_exponent", 0.0)))
 
 
 def _acceleration(world, th, ds, rng):
@@ -235,7 +241,8 @@ DEFAULT_EXPONENT = 0.341
 # The diagnosis config keys of that response, which a twin World carries in its params.
 IMAGE_NOISE_KEYS = ("image_noise_px_at_10_grey", "image_noise_exponent")
 # Every diagnosis config key a twin World carries in its params (read by the forward models).
-TWIN_PARAM_KEYS = IMAGE_NOISE_KEYS + ("motion_window_s",)
+SHAKE_WARP_KEYS = ("shake_warp_px_at_5pct", "shake_warp_exponent")
+TWIN_PARAM_KEYS = IMAGE_NOISE_KEYS + SHAKE_WARP_KEYS + ("motion_window_s",)
 
 
 def image_noise_px(grey, params: dict | None = None):

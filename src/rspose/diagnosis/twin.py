@@ -45,6 +45,7 @@ from ..model import MPS_TO_KMH, RSPose
 from ..pipeline.triangulation import triangulate_filtered
 from .motion import FrameMotion, project_exact
 from .rundata import METHODS, QueryData, RunData
+from .warp import shake_shear, warp_noise_px
 
 
 @dataclass
@@ -71,6 +72,11 @@ class World:
     # the view, e.g. at an occlusion), drawn from the track stream of :func:`unstable_tracks`.
     noise_contamination: float = 0.0
     noise_contamination_px: float = 0.0
+    # Keypoint noise of a sheared image (the angular_velocity effect): extra isotropic Gaussian noise of
+    # warp_noise_px (shear / 0.05)^warp_noise_exponent px per axis, the shear that of the frame's extra
+    # rate (:func:`.warp.shake_shear`); 0 turns it off.
+    warp_noise_px: float = 0.0
+    warp_noise_exponent: float = 0.0
     label: str = "nominal"
     params: dict = field(default_factory=dict)
 
@@ -221,6 +227,10 @@ def _noisy_projection(world: World, motion: FrameMotion, X: np.ndarray, rng: np.
         noise = noise + direction * (speed * world.blur_s / np.sqrt(12.0)) * rng.normal(size=(len(X), 1))
     if world.extra_noise_px > 0:
         noise = noise + world.extra_noise_px * rng.normal(size=(len(X), 2))
+    if world.warp_noise_px > 0 and motion.extra_rate is not None and len(X):
+        shear = shake_shear(world.true_camera, motion.extra_rate, xy)
+        sigma = warp_noise_px(shear, world.warp_noise_px, world.warp_noise_exponent)
+        noise = noise + sigma[:, None] * rng.normal(size=(len(X), 2))
     return xy + noise
 
 

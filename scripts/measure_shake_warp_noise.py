@@ -1,0 +1,173 @@
+"""Measure how SIFT keypoints move under a rolling-shutter shake beyond the geometric motion
+(the twin's ``angular_velocity`` warp-noise model).
+
+Under an extra camera rate ``w`` during the readout, every scanline is displaced by
+``(s - s_mid) * f * flow(x, w)`` (``flow`` the normalised rotational image velocity), so the local
+image is sheared by
+
+    shear(x) = f |flow(x, w)| * T / n_scanlines        (px per px, T the readout time)
+
+and a feature's DoG extremum no longer lands where the 3-D point projects. That error is a
+property of the detector, like its response to sensor noise (``measure_detector_noise.py``),
+so it is measured once here on paired renders:
+
+1. Render a frame of a preset's drive without the effect (A), with ``angular_velocity = M`` (B),
+   and A again with an independent sensor-noise stream (A'): the same scene, pixels and sensor
+   model; only the shake differs between A and B.
+2. Detect SIFT (the pipeline's ``features`` config) on all three. Cast each A keypoint onto the
+   scene at its own time, project the 3-D point exactly into B (:func:`project_rs`) and pair it with
+   the B keypoint nearest to that prediction (within ``--radius`` px, scale within 15 %, closest
+   descriptor); pair A with A' at the same position for the noise-only baseline.
+3. Per bin of the keypoint's shear (of B's shake, at its A position): the per-axis robust (MAD)
+   sigma of the B - prediction differences and of the A' - A ones, and the share of differences
+   above ``--tail-px``. The excess ``sqrt(sigma_B^2 - sigma_0^2)`` is the warp's keypoint noise
+   per axis; the excess tail share is the warp's unstable features.
+4. Fit ``excess = k (shear / 0.05)^p`` by least squares in log space (bins with >= 200 pairs and a
+   positive excess).
+
+Prints the table and (k, p). ``configs/diagnosis.yaml`` holds the values in use
+(``shake_warp_px_at_5pct``, ``shake_warp_exponent``). The default seeds (9301, 9302) are not
+validation seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from rspose.diagnosis.warp import REF_SHEAR, shake_shear  # noqa: E402
+
+SHEAR_BINS = (0.0, 0.01, 0.02, 0.03, 0.045, 0.06, 0.08, 0.12, 1.0)
+
+
+
+def robust_sigma(d: np.ndarray) -> float:
+    """Per-axis MAD sigma of (n, 2) differences, averaged over the two axes."""
+    if len(d) < 2:
+        return np.nan
+    return float(np.mean(1.4826 * np.median(np.abs(d - np.median(d, axis=0)), axis=0)))
+
+
+def pair_keypoints(kA: np.ndarray, dA: np.ndarray, kB: np.ndarray, dB: np.ndarray, pred: np.ndarray,
+                   radius: float) -> np.ndarray:
+    """(m, 2) index pairs (into A, into B): for each A keypoint with a finite prediction, the B keypoint
+    within ``radius`` px of it whose scale is within 15 % and whose descriptor is closest (L2 < 100)."""
+    from scipy.spatial import cKDTree
+
+    if len(kB) == 0:
+        return np.zeros((0, 2), int)
+    tree = cKDTree(kB[:, :2])
+    out = []
+    for i in np.flatnonzero(np.isfinite(pred).all(axis=1)):
+        best = None
+        for j in tree.query_ball_point(pred[i], radius):
+            if abs(np.log(kB[j, 2] / kA[i, 2])) > 0.15:
+                continue
+            dd = float(np.linalg.norm(dA[i].astype(float) - dB[j].astype(float)))
+            if dd < 100 and (best is None or dd < best[0]):
+                best = (dd, j)
+        if best is not None:
+            out.append((i, best[1]))
+    return np.array(out, int).reshape(-1, 2)
+
+
+def fit_power_law(shear: np.ndarray, excess: np.ndarray, n: np.ndarray, min_n: int = 200):
+    """(k, p) of ``excess = k (shear / REF_SHEAR)^p`` in log space over the usable bins."""
+    ok = (n >= min_n) & np.isfinite(excess) & (excess > 0) & (shear > 0)
+    if ok.sum() < 2:
+        return np.nan, np.nan
+    p, logk = np.polyfit(np.log(shear[ok] / REF_SHEAR), np.log(excess[ok]), 1)
+    return float(np.exp(logk)), float(p)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--preset", default="diag", help="render preset (default diag)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[9301, 9302])
+    ap.add_argument("--magnitudes", type=float, nargs="+", default=[0.3, 0.6, 0.9], help="shake rates, rad/s")
+    ap.add_argument("--frames", type=int, nargs="+", default=[1, 5, 9, 13], help="frame indices")
+    ap.add_argument("--radius", type=float, default=4.0, help="pairing radius, px (default 4)")
+    ap.add_argument("--tail-px", type=float, default=1.0)
+    ap.add_argument("--baseline-turn", type=float, default=0.003,
+                    help="rad: the baseline frame C is A turned by this (the renderer's boresight effect: "
+                         "every row moves, none is sheared); default 0.003 (about 1.4 px)")
+    ap.add_argument("--csv", type=Path, help="write the binned table here")
+    a = ap.parse_args(argv)
+
+    import pandas as pd
+    from tqdm import tqdm
+
+    from rspose.pipeline.config import load_config
+    from rspose.pipeline.sift import extract_sift
+    from rspose.render.generate import STREAM, World, _rng, load_preset
+    from rspose.render.raster import cast_points, project_rs, render_frame
+    from rspose.render.sensor import expose
+
+    preset = load_preset(a.preset)
+    fcfg = load_config(None)["features"]
+    rows = []
+    jobs = [(s, m, k) for s in a.seeds for k in a.frames for m in a.magnitudes]
+    cache: dict = {}
+    for seed, mag, k in tqdm(jobs, desc="paired renders"):
+        WA = World(preset, seed, {})
+        WB = World(preset, seed, {"angular_velocity": mag})
+        cam = WA.camera_true
+        t0 = float(WA.t_first_row[k])
+
+        def image(W, stream):
+            fb = render_frame(W.scene, cam, lambda s: W.world_from_cam_true(t0 + s), edge_aa=preset.render.edge_aa)
+            return expose(fb.value, preset.sensor, _rng(W.seed, stream, k), 0.0, _rng(W.seed, STREAM["extra_noise"], k))
+
+        if (seed, k) not in cache:  # A, the moved frame C and their pairing do not depend on the magnitude
+            WC = World(preset, seed, {"boresight": a.baseline_turn})
+            kA, dA = extract_sift(image(WA, STREAM["noise"]), fcfg)
+            kC, dC = extract_sift(image(WC, STREAM["noise"]), fcfg)
+            X, _ = cast_points(WA.scene, cam, lambda s: WA.world_from_cam_true(t0 + s), kA[:, :2])
+            predC = project_rs(cam, lambda s: WC.cam_from_world_true(t0 + s), X)
+            m0 = pair_keypoints(kA, dA, kC, dC, predC, a.radius)
+            cache = {(seed, k): (kA, dA, m0, kC[m0[:, 1], :2] - predC[m0[:, 0]], X)}
+        kA, dA, m0, d0, X = cache[(seed, k)]
+        kB, dB = extract_sift(image(WB, STREAM["noise"]), fcfg)
+        pred = project_rs(cam, lambda s: WB.cam_from_world_true(t0 + s), X)
+        m = pair_keypoints(kA, dA, kB, dB, pred, a.radius)
+        # the shake rate in camera axes: the renderer turns the body (INS axes) by M about the frame's axis
+        w_cam = WB.cam_from_ins_true[0] @ (mag * WB.shake_axes[k])
+        sh = shake_shear(cam, w_cam, kA[:, :2].astype(float))
+        for kind, idx, d in (("shake", m[:, 0], kB[m[:, 1], :2] - pred[m[:, 0]]), ("moved", m0[:, 0], d0)):
+            rows.append(pd.DataFrame({"seed": seed, "magnitude": mag, "frame": k, "kind": kind,
+                                      "shear": sh[idx], "dx": d[:, 0], "dy": d[:, 1]}))
+    df = pd.concat(rows, ignore_index=True)
+    table = []
+    edges = np.asarray(SHEAR_BINS)
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        b = df[(df.shear >= lo) & (df.shear < hi)]
+        s = b[b.kind == "shake"]
+        z = b[b.kind == "moved"]
+        ds, dz = s[["dx", "dy"]].to_numpy(), z[["dx", "dy"]].to_numpy()
+        sig_b, sig_0 = robust_sigma(ds), robust_sigma(dz)
+        tail_b = float(np.mean(np.linalg.norm(ds, axis=1) > a.tail_px)) if len(ds) else np.nan
+        tail_0 = float(np.mean(np.linalg.norm(dz, axis=1) > a.tail_px)) if len(dz) else np.nan
+        table.append({"shear_lo": lo, "shear_hi": hi, "median_shear": float(s.shear.median()) if len(s) else np.nan,
+                      "n_shake": len(s), "n_moved": len(z), "sigma_shake_px": sig_b, "sigma_moved_px": sig_0,
+                      "excess_px": float(np.sqrt(sig_b**2 - sig_0**2)) if sig_b > sig_0 else 0.0,
+                      "tail_shake": tail_b, "tail_moved": tail_0})
+    t = pd.DataFrame(table)
+    pd.set_option("display.width", 160)
+    print(t.to_string(index=False, float_format=lambda v: f"{v:.4f}"))
+    k, p = fit_power_law(t.median_shear.to_numpy(float), t.excess_px.to_numpy(float), t.n_shake.to_numpy())
+    print(f"\nexcess keypoint noise per axis = {k:.4f} px x (shear / {REF_SHEAR})^{p:.3f}")
+    if a.csv:
+        a.csv.parent.mkdir(parents=True, exist_ok=True)
+        t.to_csv(a.csv, index=False)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
