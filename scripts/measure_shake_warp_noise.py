@@ -12,18 +12,21 @@ property of the detector, like its response to sensor noise (``measure_detector_
 so it is measured once here on paired renders:
 
 1. Render a frame of a preset's drive without the effect (A), with ``angular_velocity = M`` (B),
-   and A again with an independent sensor-noise stream (A'): the same scene, pixels and sensor
-   model; only the shake differs between A and B.
+   and turned by ``--baseline-turn`` rad (C, the renderer's ``boresight`` effect: every row moves by
+   about the same, none is sheared). The scene, sensor model and noise stream are the same; B
+   differs from A by the shake, C by a rigid move that puts the features at other sub-pixel
+   positions like any other view does.
 2. Detect SIFT (the pipeline's ``features`` config) on all three. Cast each A keypoint onto the
-   scene at its own time, project the 3-D point exactly into B (:func:`project_rs`) and pair it with
-   the B keypoint nearest to that prediction (within ``--radius`` px, scale within 15 %, closest
-   descriptor); pair A with A' at the same position for the noise-only baseline.
+   scene at its own time, project the 3-D point exactly into B and into C (:func:`project_rs`) and
+   pair it with the keypoint nearest to that prediction (within ``--radius`` px, scale within 15 %,
+   closest descriptor).
 3. Per bin of the keypoint's shear (of B's shake, at its A position): the per-axis robust (MAD)
-   sigma of the B - prediction differences and of the A' - A ones, and the share of differences
-   above ``--tail-px``. The excess ``sqrt(sigma_B^2 - sigma_0^2)`` is the warp's keypoint noise
-   per axis; the excess tail share is the warp's unstable features.
-4. Fit ``excess = k (shear / 0.05)^p`` by least squares in log space (bins with >= 200 pairs and a
-   positive excess).
+   sigma of the B - prediction and C - prediction differences, and the share of differences above
+   ``--tail-px``. The excess ``sqrt(sigma_B^2 - sigma_C^2)`` is the shear's keypoint noise per axis.
+4. Fit ``excess = k (shear / 0.05)^p`` by least squares in log space over the bins with >= 200 pairs,
+   a positive excess and shear >= ``--min-shear`` (default 0.01). Below that the shake moves the
+   features by less than C does (under a pixel at mid-readout), so the baseline over-states their
+   sub-pixel noise and the excess comes out low or negative.
 
 Prints the table and (k, p). ``configs/diagnosis.yaml`` holds the values in use
 (``shake_warp_px_at_5pct``, ``shake_warp_exponent``). The default seeds (9301, 9302) are not
@@ -43,7 +46,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from rspose.diagnosis.warp import REF_SHEAR, shake_shear  # noqa: E402
 
-SHEAR_BINS = (0.0, 0.01, 0.02, 0.03, 0.045, 0.06, 0.08, 0.12, 1.0)
+SHEAR_BINS = (0.0, 0.0025, 0.005, 0.0075, 0.01, 0.0125, 0.015, 0.02, 0.03, 0.045, 0.06, 0.08, 0.12, 1.0)
 
 
 
@@ -77,9 +80,10 @@ def pair_keypoints(kA: np.ndarray, dA: np.ndarray, kB: np.ndarray, dB: np.ndarra
     return np.array(out, int).reshape(-1, 2)
 
 
-def fit_power_law(shear: np.ndarray, excess: np.ndarray, n: np.ndarray, min_n: int = 200):
-    """(k, p) of ``excess = k (shear / REF_SHEAR)^p`` in log space over the usable bins."""
-    ok = (n >= min_n) & np.isfinite(excess) & (excess > 0) & (shear > 0)
+def fit_power_law(shear: np.ndarray, excess: np.ndarray, n: np.ndarray, min_n: int = 200, min_shear: float = 0.0):
+    """(k, p) of ``excess = k (shear / REF_SHEAR)^p`` in log space over the usable bins (>= ``min_n``
+    pairs, a positive excess, shear >= ``min_shear``)."""
+    ok = (n >= min_n) & np.isfinite(excess) & (excess > 0) & (shear > max(min_shear, 0.0))
     if ok.sum() < 2:
         return np.nan, np.nan
     p, logk = np.polyfit(np.log(shear[ok] / REF_SHEAR), np.log(excess[ok]), 1)
@@ -98,6 +102,7 @@ def main(argv=None) -> int:
     ap.add_argument("--baseline-turn", type=float, default=0.003,
                     help="rad: the baseline frame C is A turned by this (the renderer's boresight effect: "
                          "every row moves, none is sheared); default 0.003 (about 1.4 px)")
+    ap.add_argument("--min-shear", type=float, default=0.01, help="smallest bin shear the law is fitted on")
     ap.add_argument("--csv", type=Path, help="write the binned table here")
     a = ap.parse_args(argv)
 
@@ -161,7 +166,8 @@ def main(argv=None) -> int:
     t = pd.DataFrame(table)
     pd.set_option("display.width", 160)
     print(t.to_string(index=False, float_format=lambda v: f"{v:.4f}"))
-    k, p = fit_power_law(t.median_shear.to_numpy(float), t.excess_px.to_numpy(float), t.n_shake.to_numpy())
+    k, p = fit_power_law(t.median_shear.to_numpy(float), t.excess_px.to_numpy(float), t.n_shake.to_numpy(),
+                         min_shear=a.min_shear)
     print(f"\nexcess keypoint noise per axis = {k:.4f} px x (shear / {REF_SHEAR})^{p:.3f}")
     if a.csv:
         a.csv.parent.mkdir(parents=True, exist_ok=True)
