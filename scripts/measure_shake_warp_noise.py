@@ -23,13 +23,14 @@ so it is measured once here on paired renders:
 3. Per bin of the keypoint's shear (of B's shake, at its A position): the per-axis robust (MAD)
    sigma of the B - prediction and C - prediction differences, and the share of differences above
    ``--tail-px``. The excess ``sqrt(sigma_B^2 - sigma_C^2)`` is the shear's keypoint noise per axis.
-4. Fit ``excess = k (shear / 0.05)^p`` by least squares in log space over the bins with >= 200 pairs,
-   a positive excess and shear >= ``--min-shear`` (default 0.01). Below that the shake moves the
-   features by less than C does (under a pixel at mid-readout), so the baseline over-states their
-   sub-pixel noise and the excess comes out low or negative.
+4. Fit ``excess = k shear / (shear + s)`` (linear in a small shear, saturating at k) by least
+   squares over the bins with >= 200 pairs and shear >= ``--min-shear`` (default 0.005), weighted
+   by their pair counts. At the smallest shears the shake moves the features by less than C does
+   (under a pixel at mid-readout), so the baseline over-states their sub-pixel noise and the excess
+   comes out low or negative (clipped at 0): the fit errs towards less warp noise there.
 
 Prints the table and (k, p). ``configs/diagnosis.yaml`` holds the values in use
-(``shake_warp_px_at_5pct``, ``shake_warp_exponent``). The default seeds (9301, 9302) are not
+(``shake_warp_px``, ``shake_warp_half_shear``). The default seeds (9301, 9302) are not
 validation seeds.
 """
 
@@ -44,7 +45,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from rspose.diagnosis.warp import REF_SHEAR, shake_shear  # noqa: E402
+from rspose.diagnosis.warp import shake_shear, warp_noise_px  # noqa: E402
 
 SHEAR_BINS = (0.0, 0.0025, 0.005, 0.0075, 0.01, 0.0125, 0.015, 0.02, 0.03, 0.045, 0.06, 0.08, 0.12, 1.0)
 
@@ -80,14 +81,19 @@ def pair_keypoints(kA: np.ndarray, dA: np.ndarray, kB: np.ndarray, dB: np.ndarra
     return np.array(out, int).reshape(-1, 2)
 
 
-def fit_power_law(shear: np.ndarray, excess: np.ndarray, n: np.ndarray, min_n: int = 200, min_shear: float = 0.0):
-    """(k, p) of ``excess = k (shear / REF_SHEAR)^p`` in log space over the usable bins (>= ``min_n``
-    pairs, a positive excess, shear >= ``min_shear``)."""
-    ok = (n >= min_n) & np.isfinite(excess) & (excess > 0) & (shear > max(min_shear, 0.0))
+def fit_saturating_law(shear: np.ndarray, excess: np.ndarray, n: np.ndarray, min_n: int = 200,
+                       min_shear: float = 0.0) -> tuple[float, float]:
+    """(k, s) of ``excess = k shear / (shear + s)`` by least squares weighted by the pair counts, over
+    the bins with >= ``min_n`` pairs, a finite excess and shear >= ``min_shear``."""
+    from scipy.optimize import least_squares
+
+    ok = (n >= min_n) & np.isfinite(excess) & np.isfinite(shear) & (shear >= min_shear)
     if ok.sum() < 2:
         return np.nan, np.nan
-    p, logk = np.polyfit(np.log(shear[ok] / REF_SHEAR), np.log(excess[ok]), 1)
-    return float(np.exp(logk)), float(p)
+    x, y, wt = shear[ok], excess[ok], np.sqrt(n[ok] / n[ok].max())
+    res = least_squares(lambda q: wt * (warp_noise_px(x, q[0], q[1]) - y),
+                        x0=[float(y.max()), float(np.median(x))], bounds=([0.0, 1e-5], [5.0, 1.0]))
+    return float(res.x[0]), float(res.x[1])
 
 
 def main(argv=None) -> int:
@@ -95,14 +101,14 @@ def main(argv=None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--preset", default="diag", help="render preset (default diag)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[9301, 9302])
-    ap.add_argument("--magnitudes", type=float, nargs="+", default=[0.3, 0.6, 0.9], help="shake rates, rad/s")
+    ap.add_argument("--magnitudes", type=float, nargs="+", default=[0.1, 0.2, 0.3, 0.6, 0.9], help="shake rates, rad/s")
     ap.add_argument("--frames", type=int, nargs="+", default=[1, 5, 9, 13], help="frame indices")
     ap.add_argument("--radius", type=float, default=4.0, help="pairing radius, px (default 4)")
     ap.add_argument("--tail-px", type=float, default=1.0)
     ap.add_argument("--baseline-turn", type=float, default=0.003,
                     help="rad: the baseline frame C is A turned by this (the renderer's boresight effect: "
                          "every row moves, none is sheared); default 0.003 (about 1.4 px)")
-    ap.add_argument("--min-shear", type=float, default=0.01, help="smallest bin shear the law is fitted on")
+    ap.add_argument("--min-shear", type=float, default=0.005, help="smallest bin shear the law is fitted on")
     ap.add_argument("--csv", type=Path, help="write the binned table here")
     a = ap.parse_args(argv)
 
@@ -166,9 +172,10 @@ def main(argv=None) -> int:
     t = pd.DataFrame(table)
     pd.set_option("display.width", 160)
     print(t.to_string(index=False, float_format=lambda v: f"{v:.4f}"))
-    k, p = fit_power_law(t.median_shear.to_numpy(float), t.excess_px.to_numpy(float), t.n_shake.to_numpy(),
-                         min_shear=a.min_shear)
-    print(f"\nexcess keypoint noise per axis = {k:.4f} px x (shear / {REF_SHEAR})^{p:.3f}")
+    k, s_half = fit_saturating_law(t.median_shear.to_numpy(float), t.excess_px.to_numpy(float),
+                                   t.n_shake.to_numpy(), min_shear=a.min_shear)
+    print(f"\nexcess keypoint noise per axis = {k:.4f} px x shear / (shear + {s_half:.4f})"
+          f"  (shake_warp_px: {k:.3f}, shake_warp_half_shear: {s_half:.4f})")
     if a.csv:
         a.csv.parent.mkdir(parents=True, exist_ok=True)
         t.to_csv(a.csv, index=False)

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from rspose.camera import RollingShutterCamera
-from rspose.diagnosis.warp import REF_SHEAR, rotational_flow, shake_shear, warp_noise_px
+from rspose.diagnosis.warp import rotational_flow, shake_shear, warp_noise_px
 from rspose.geometry import so3_exp
 
 
@@ -65,16 +65,22 @@ def test_shake_shear_is_the_displacement_between_adjacent_scanlines(direction):
     assert shake_shear(cam, w, np.array([[np.nan, 1.0]]))[0] == 0.0
 
 
-def test_warp_noise_law():
-    s = np.array([0.0, 0.025, 0.05, 0.1])
-    np.testing.assert_allclose(warp_noise_px(s, 0.08, 0.5), 0.08 * np.sqrt(s / REF_SHEAR))
-    assert np.all(warp_noise_px(s, 0.0, 0.5) == 0.0)
+def test_warp_noise_law_is_linear_then_saturates():
+    s = np.array([0.0, 1e-4, 0.01, 0.05, 10.0])
+    sigma = warp_noise_px(s, 0.1, 0.01)
+    np.testing.assert_allclose(sigma, 0.1 * s / (s + 0.01))
+    assert sigma[0] == 0.0 and sigma[1] == pytest.approx(1e-3, rel=0.02) and sigma[2] == pytest.approx(0.05)
+    assert sigma[-1] == pytest.approx(0.1, rel=1e-3)
+    assert np.all(warp_noise_px(s, 0.0, 0.01) == 0.0)
+    with pytest.raises(ValueError):
+        warp_noise_px(s, 0.1, 0.0)
 
 
 def test_twin_adds_the_warp_noise_only_to_shaken_frames(tmp_path):
-    """With warp_noise_px k and exponent p, a frame whose true motion has an extra rate gets extra
-    isotropic noise of k (shear / 0.05)^p per axis on top of the same draws as without it; a frame
-    without one is unchanged; the angular_velocity forward model takes k and p from the twin's params."""
+    """With warp_noise_px k and half shear s, a frame whose true motion has an extra rate gets extra
+    isotropic noise of k shear / (shear + s) per axis on top of the same draws as without it, and the
+    stream goes on as without it (common random numbers); a frame without a rate is unchanged; the
+    angular_velocity forward model takes k and s from the twin's params."""
     from rspose.diagnosis.effects import CATALOGUE
     from rspose.diagnosis.motion import project_exact
     from rspose.diagnosis.synthetic import make_synthetic_run
@@ -86,32 +92,34 @@ def test_twin_adds_the_warp_noise_only_to_shaken_frames(tmp_path):
     X = run.xyz
     w = np.array([0.3, -0.5, 0.2])
     shaken = plain.true_motion[f].shifted(extra_rate=w)
-    on = plain.with_changes(warp_noise_px=0.3, warp_noise_exponent=0.5)
+    on = plain.with_changes(warp_noise_px=0.3, warp_half_shear=0.01)
     exact, _ = project_exact(plain.true_camera, shaken, X)
-    e_on = _noisy_projection(on, shaken, X, np.random.default_rng(1)) - exact
-    e_off = _noisy_projection(plain, shaken, X, np.random.default_rng(1)) - exact
+    r_on, r_off = np.random.default_rng(1), np.random.default_rng(1)
+    e_on = _noisy_projection(on, shaken, X, r_on) - exact
+    e_off = _noisy_projection(plain, shaken, X, r_off) - exact
+    assert r_on.normal() == r_off.normal()
     ok = np.isfinite(e_on).all(axis=1)
-    sigma = warp_noise_px(shake_shear(plain.true_camera, w, exact[ok]), 0.3, 0.5)
+    sigma = warp_noise_px(shake_shear(plain.true_camera, w, exact[ok]), 0.3, 0.01)
     z = (e_on[ok] - e_off[ok]) / sigma[:, None]
     assert ok.sum() > 500 and abs(np.std(z) - 1.0) < 0.05 and abs(np.mean(z)) < 0.05
     still = plain.true_motion[f]
     np.testing.assert_array_equal(_noisy_projection(on, still, X, np.random.default_rng(1)),
                                   _noisy_projection(plain, still, X, np.random.default_rng(1)))
-    plain.params.update(shake_warp_px_at_5pct=0.07, shake_warp_exponent=0.2)
+    plain.params.update(shake_warp_px=0.07, shake_warp_half_shear=0.02)
     av = CATALOGUE["angular_velocity"].apply(plain, np.array([0.5]), run.dataset, np.random.default_rng(0))
-    assert (av.warp_noise_px, av.warp_noise_exponent) == (0.07, 0.2)
+    assert (av.warp_noise_px, av.warp_half_shear) == (0.07, 0.02)
     assert all(m.extra_rate is not None for m in av.true_motion.values())
 
 
 def test_shake_warp_fit_and_pairing():
-    """fit_power_law recovers an exact law; pair_keypoints pairs each keypoint with the nearest
+    """fit_saturating_law recovers an exact law; pair_keypoints pairs each keypoint with the nearest
     same-scale keypoint of the closest descriptor within the radius, and drops the rest."""
     from conftest import load_script
 
     mw = load_script("measure_shake_warp_noise")
-    s = np.array([0.01, 0.02, 0.05, 0.08])
-    k, p = mw.fit_power_law(s, 0.09 * (s / 0.05) ** 0.3, np.full(4, 1000))
-    assert (k, p) == (pytest.approx(0.09), pytest.approx(0.3))
+    s = np.array([0.004, 0.01, 0.02, 0.05, 0.08])
+    k, half = mw.fit_saturating_law(s, warp_noise_px(s, 0.09, 0.007), np.full(5, 1000))
+    assert (k, half) == (pytest.approx(0.09, rel=1e-4), pytest.approx(0.007, rel=1e-3))
     rng = np.random.default_rng(2)
     kA = np.c_[rng.uniform(0, 400, (30, 2)), np.full(30, 2.0), np.zeros(30)]
     dA = rng.integers(0, 60, (30, 128)).astype(np.uint8)

@@ -26,8 +26,8 @@ motion or camera is changed:
   at ``w x`` its offset from it (0.57 m on the rendered rig: up to 0.8 km/h
   at 0.4 rad/s, part of the camera's speed over the readout). The shake also shears the image, and
   SIFT localises a sheared feature off its point's projection: extra keypoint noise of
-  ``k_w (shear / 0.05)^p_w`` px per axis (:mod:`.warp`; ``shake_warp_px_at_5pct``,
-  ``shake_warp_exponent``: a property of the detector, measured by
+  ``k_w shear / (shear + s_w)`` px per axis (:mod:`.warp`; ``shake_warp_px``,
+  ``shake_warp_half_shear``: a property of the detector and renderer, measured by
   ``scripts/measure_shake_warp_noise.py``; 0 turns it off).
 * ``acceleration`` M m/s^2: an extra acceleration M along the body x axis
   during the readout.
@@ -222,8 +222,8 @@ def _angular(world, th, ds, rng):
         new_true[f] = world.true_motion[f].shifted(extra_rate=rate, rate_centre=centre)
         new_rep[f] = world.reported_motion[f].shifted(extra_rate=rate, rate_centre=centre)  # the INS records it
     return world.with_changes(true_motion=new_true, reported_motion=new_rep,
-                              warp_noise_px=float(world.params.get("shake_warp_px_at_5pct", 0.0)),
-                              warp_noise_exponent=float(world.params.get("shake_warp_exponent", 0.0)))
+                              warp_noise_px=float(world.params.get("shake_warp_px", 0.0)),
+                              warp_half_shear=float(world.params.get("shake_warp_half_shear", 0.01)))
 
 
 def _acceleration(world, th, ds, rng):
@@ -241,7 +241,7 @@ DEFAULT_EXPONENT = 0.341
 # The diagnosis config keys of that response, which a twin World carries in its params.
 IMAGE_NOISE_KEYS = ("image_noise_px_at_10_grey", "image_noise_exponent")
 # Every diagnosis config key a twin World carries in its params (read by the forward models).
-SHAKE_WARP_KEYS = ("shake_warp_px_at_5pct", "shake_warp_exponent")
+SHAKE_WARP_KEYS = ("shake_warp_px", "shake_warp_half_shear")
 TWIN_PARAM_KEYS = IMAGE_NOISE_KEYS + SHAKE_WARP_KEYS + ("motion_window_s",)
 
 

@@ -73,10 +73,11 @@ class World:
     noise_contamination: float = 0.0
     noise_contamination_px: float = 0.0
     # Keypoint noise of a sheared image (the angular_velocity effect): extra isotropic Gaussian noise of
-    # warp_noise_px (shear / 0.05)^warp_noise_exponent px per axis, the shear that of the frame's extra
-    # rate (:func:`.warp.shake_shear`); 0 turns it off.
+    # warp_noise_px * shear / (shear + warp_half_shear) px per axis, the shear that of the frame's extra
+    # rate (:func:`.warp.shake_shear`), drawn from a child stream (the other draws stay common with a
+    # world without it); 0 turns it off.
     warp_noise_px: float = 0.0
-    warp_noise_exponent: float = 0.0
+    warp_half_shear: float = 0.01
     label: str = "nominal"
     params: dict = field(default_factory=dict)
 
@@ -229,8 +230,8 @@ def _noisy_projection(world: World, motion: FrameMotion, X: np.ndarray, rng: np.
         noise = noise + world.extra_noise_px * rng.normal(size=(len(X), 2))
     if world.warp_noise_px > 0 and motion.extra_rate is not None and len(X):
         shear = shake_shear(world.true_camera, motion.extra_rate, xy)
-        sigma = warp_noise_px(shear, world.warp_noise_px, world.warp_noise_exponent)
-        noise = noise + sigma[:, None] * rng.normal(size=(len(X), 2))
+        sigma = warp_noise_px(shear, world.warp_noise_px, world.warp_half_shear)
+        noise = noise + sigma[:, None] * rng.spawn(1)[0].normal(size=(len(X), 2))
     return xy + noise
 
 

@@ -12,7 +12,8 @@ so consecutive scanlines, exposed ``T / n_scanlines`` apart, are displaced again
     shear(x) = f |flow(x, w)| T / n_scanlines      (px per px, dimensionless).
 
 SIFT localises a sheared feature off the projection of its 3-D point; the twin adds keypoint noise
-that grows with the shear (:func:`warp_noise_px`, measured by ``scripts/measure_shake_warp_noise.py``).
+that grows with the shear and saturates (:func:`warp_noise_px`, measured by
+``scripts/measure_shake_warp_noise.py``).
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ import numpy as np
 
 from ..camera import RollingShutterCamera
 
-REF_SHEAR = 0.05
 
 
 def rotational_flow(xn: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -44,9 +44,12 @@ def shake_shear(cam: RollingShutterCamera, w: np.ndarray, xy: np.ndarray) -> np.
     return out
 
 
-def warp_noise_px(shear: np.ndarray, px_at_ref: float, exponent: float) -> np.ndarray:
-    """(n,) extra keypoint noise per axis, ``px_at_ref (shear / REF_SHEAR)^exponent`` (0 where shear is 0)."""
-    shear = np.asarray(shear, float)
-    if px_at_ref <= 0:
+def warp_noise_px(shear: np.ndarray, px_max: float, half_shear: float) -> np.ndarray:
+    """(n,) extra keypoint noise per axis, ``px_max * shear / (shear + half_shear)``: linear in a small
+    shear, ``px_max / 2`` at ``half_shear``, saturating at ``px_max`` (0 where ``px_max`` is 0)."""
+    shear = np.maximum(np.asarray(shear, float), 0.0)
+    if px_max <= 0:
         return np.zeros_like(shear)
-    return px_at_ref * np.power(np.maximum(shear, 0.0) / REF_SHEAR, exponent)
+    if half_shear <= 0:
+        raise ValueError(f"half_shear must be > 0, got {half_shear}")
+    return px_max * shear / (shear + half_shear)
