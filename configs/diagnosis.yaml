@@ -14,9 +14,9 @@ image_noise_exponent: 0.341       # p
 image_noise_calibration_log_sd: 0.096  # sd of log f about the law between those drives (widens the interval)
 # Keypoint noise of an image sheared by a rolling-shutter shake (the angular_velocity forward model):
 # k_w shear / (shear + s_w) px per axis, shear = f |rotational image velocity of the extra rate| T / n_lines.
-# Measured on paired renders (scripts/measure_shake_warp_noise.py, diag seeds 9301-9302); 0 turns it off.
-shake_warp_px: 0.0              # k_w
-shake_warp_half_shear: 0.01     # s_w
+# Measured on paired renders (make measure-shake-warp: diag seeds 9301-9302, 0.1-0.9 rad/s); 0 turns it off.
+shake_warp_px: 0.103             # k_w
+shake_warp_half_shear: 0.0088    # s_w
 motion_window_s: 0.1           # the twin's constant-velocity motion: INS rates over +-window around mid-readout
 loss_scale_px: 1.0             # Cauchy scale of the consistency fit
 n_twin_seeds: 3                # twin runs of the nominal world (noise floor = their spread)

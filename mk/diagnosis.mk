@@ -1,5 +1,5 @@
 # Sim-to-real diagnosis (issue 6).
-.PHONY: diagnose validate-diagnosis validate-diagnosis-quick measure-floors measure-detector-noise
+.PHONY: diagnose validate-diagnosis validate-diagnosis-quick measure-floors measure-detector-noise measure-shake-warp
 
 diagnose: pipeline-dataset  ## diagnose the sim-to-real gap of DATASET -> reports/<name>/diagnosis.json, .pdf
 	$(PY) -m pipeline.diagnose --dataset $(DATASET) --config $(CONFIG) --workers $(WORKERS) \
@@ -16,6 +16,9 @@ measure-floors: $(STAMP)  ## a validation round uniform in the realistic ranges 
 measure-detector-noise: $(STAMP)  ## the image-noise keypoint response through the pipeline (configs/diagnosis.yaml holds it)
 	$(PY) scripts/measure_detector_noise.py --through-pipeline build/detector_noise --levels 0 5 10 18 30 \
 		--csv build/detector_noise/response.csv
+
+measure-shake-warp: $(STAMP)  ## the keypoint noise of a shake-sheared image, on paired renders (configs/diagnosis.yaml holds it)
+	$(PY) scripts/measure_shake_warp_noise.py --csv build/shake_warp/paired_renders.csv
 
 validate-diagnosis-quick: $(STAMP)  ## one render-free trial for a few effects
 	$(PY) scripts/validate_diagnosis.py --mode synthetic --quick --out build/diagnosis_validation_quick

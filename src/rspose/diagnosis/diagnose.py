@@ -70,8 +70,8 @@ DEFAULTS: dict[str, Any] = {
     "image_noise_exponent": 0.341,
     "image_noise_calibration_log_sd": 0.096,
     "motion_window_s": 0.1,
-    "shake_warp_px": 0.0,              # keypoint noise of a sheared image (angular_velocity), px per axis, saturated
-    "shake_warp_half_shear": 0.01,     # the shear at which it is half that
+    "shake_warp_px": 0.103,            # keypoint noise of a sheared image (angular_velocity), px per axis, saturated
+    "shake_warp_half_shear": 0.0088,   # the shear at which it is half that
     "loss_scale_px": 1.0,
     "n_twin_seeds": 3,
     "z_threshold": 3.0,
