@@ -151,6 +151,8 @@ def main(argv=None) -> int:
         # the shake rate in camera axes: the renderer turns the body (INS axes) by M about the frame's axis
         w_cam = WB.cam_from_ins_true[0] @ (mag * WB.shake_axes[k])
         sh = shake_shear(cam, w_cam, kA[:, :2].astype(float))
+        # The C pairs are binned by this magnitude's shear too, so both sides of a bin hold the same
+        # keypoints (n_moved counts a C pair once per magnitude).
         for kind, idx, d in (("shake", m[:, 0], kB[m[:, 1], :2] - pred[m[:, 0]]), ("moved", m0[:, 0], d0)):
             rows.append(pd.DataFrame({"seed": seed, "magnitude": mag, "frame": k, "kind": kind,
                                       "shear": sh[idx], "dx": d[:, 0], "dy": d[:, 1]}))
@@ -159,14 +161,13 @@ def main(argv=None) -> int:
     edges = np.asarray(SHEAR_BINS)
     for lo, hi in zip(edges[:-1], edges[1:]):
         b = df[(df.shear >= lo) & (df.shear < hi)]
-        s = b[b.kind == "shake"]
-        z = b[b.kind == "moved"]
-        ds, dz = s[["dx", "dy"]].to_numpy(), z[["dx", "dy"]].to_numpy()
+        shaken, moved = b[b.kind == "shake"], b[b.kind == "moved"]
+        ds, dz = shaken[["dx", "dy"]].to_numpy(), moved[["dx", "dy"]].to_numpy()
         sig_b, sig_0 = robust_sigma(ds), robust_sigma(dz)
         tail_b = float(np.mean(np.linalg.norm(ds, axis=1) > a.tail_px)) if len(ds) else np.nan
         tail_0 = float(np.mean(np.linalg.norm(dz, axis=1) > a.tail_px)) if len(dz) else np.nan
-        table.append({"shear_lo": lo, "shear_hi": hi, "median_shear": float(s.shear.median()) if len(s) else np.nan,
-                      "n_shake": len(s), "n_moved": len(z), "sigma_shake_px": sig_b, "sigma_moved_px": sig_0,
+        table.append({"shear_lo": lo, "shear_hi": hi, "median_shear": float(shaken.shear.median()) if len(shaken) else np.nan,
+                      "n_shake": len(shaken), "n_moved": len(moved), "sigma_shake_px": sig_b, "sigma_moved_px": sig_0,
                       "excess_px": float(np.sqrt(sig_b**2 - sig_0**2)) if sig_b > sig_0 else 0.0,
                       "tail_shake": tail_b, "tail_moved": tail_0})
     t = pd.DataFrame(table)
