@@ -124,38 +124,42 @@ def main(argv=None) -> int:
     preset = load_preset(a.preset)
     fcfg = load_config(None)["features"]
     rows = []
-    jobs = [(s, m, k) for s in a.seeds for k in a.frames for m in a.magnitudes]
-    cache: dict = {}
-    for seed, mag, k in tqdm(jobs, desc="paired renders"):
+    bar = tqdm(total=len(a.seeds) * len(a.frames) * len(a.magnitudes), desc="paired renders")
+    for seed in a.seeds:
         WA = World(preset, seed, {})
-        WB = World(preset, seed, {"angular_velocity": mag})
+        WC = World(preset, seed, {"boresight": a.baseline_turn})
+        shaken_worlds = {mag: World(preset, seed, {"angular_velocity": mag}) for mag in a.magnitudes}
         cam = WA.camera_true
-        t0 = float(WA.t_first_row[k])
+        for k in a.frames:
+            t0 = float(WA.t_first_row[k])
 
-        def image(W, stream):
-            fb = render_frame(W.scene, cam, lambda s: W.world_from_cam_true(t0 + s), edge_aa=preset.render.edge_aa)
-            return expose(fb.value, preset.sensor, _rng(W.seed, stream, k), 0.0, _rng(W.seed, STREAM["extra_noise"], k))
+            def image(W, stream):
+                fb = render_frame(W.scene, cam, lambda s: W.world_from_cam_true(t0 + s), edge_aa=preset.render.edge_aa)
+                return expose(fb.value, preset.sensor, _rng(W.seed, stream, k), 0.0,
+                              _rng(W.seed, STREAM["extra_noise"], k))
 
-        if (seed, k) not in cache:  # A, the moved frame C and their pairing do not depend on the magnitude
-            WC = World(preset, seed, {"boresight": a.baseline_turn})
+            # A, the turned frame C and their pairing do not depend on the magnitude
             kA, dA = extract_sift(image(WA, STREAM["noise"]), fcfg)
             kC, dC = extract_sift(image(WC, STREAM["noise"]), fcfg)
             X, _ = cast_points(WA.scene, cam, lambda s: WA.world_from_cam_true(t0 + s), kA[:, :2])
             predC = project_rs(cam, lambda s: WC.cam_from_world_true(t0 + s), X)
             m0 = pair_keypoints(kA, dA, kC, dC, predC, a.radius)
-            cache = {(seed, k): (kA, dA, m0, kC[m0[:, 1], :2] - predC[m0[:, 0]], X)}
-        kA, dA, m0, d0, X = cache[(seed, k)]
-        kB, dB = extract_sift(image(WB, STREAM["noise"]), fcfg)
-        pred = project_rs(cam, lambda s: WB.cam_from_world_true(t0 + s), X)
-        m = pair_keypoints(kA, dA, kB, dB, pred, a.radius)
-        # the shake rate in camera axes: the renderer turns the body (INS axes) by M about the frame's axis
-        w_cam = WB.cam_from_ins_true[0] @ (mag * WB.shake_axes[k])
-        sh = shake_shear(cam, w_cam, kA[:, :2].astype(float))
-        # The C pairs are binned by this magnitude's shear too, so both sides of a bin hold the same
-        # keypoints (n_moved counts a C pair once per magnitude).
-        for kind, idx, d in (("shake", m[:, 0], kB[m[:, 1], :2] - pred[m[:, 0]]), ("moved", m0[:, 0], d0)):
-            rows.append(pd.DataFrame({"seed": seed, "magnitude": mag, "frame": k, "kind": kind,
-                                      "shear": sh[idx], "dx": d[:, 0], "dy": d[:, 1]}))
+            d0 = kC[m0[:, 1], :2] - predC[m0[:, 0]]
+            for mag, WB in shaken_worlds.items():
+                kB, dB = extract_sift(image(WB, STREAM["noise"]), fcfg)
+                pred = project_rs(cam, lambda s: WB.cam_from_world_true(t0 + s), X)
+                m = pair_keypoints(kA, dA, kB, dB, pred, a.radius)
+                # the shake rate in camera axes: the renderer turns the body (INS axes) by M about the frame's axis
+                w_cam = WB.cam_from_ins_true[0] @ (mag * WB.shake_axes[k])
+                sh = shake_shear(cam, w_cam, kA[:, :2].astype(float))
+                # The C pairs are binned by this magnitude's shear too, so both sides of a bin hold the same
+                # keypoints (n_moved counts a C pair once per magnitude).
+                d_shake = kB[m[:, 1], :2] - pred[m[:, 0]]
+                for kind, idx, d in (("shake", m[:, 0], d_shake), ("moved", m0[:, 0], d0)):
+                    rows.append(pd.DataFrame({"seed": seed, "magnitude": mag, "frame": k, "kind": kind,
+                                              "shear": sh[idx], "dx": d[:, 0], "dy": d[:, 1]}))
+                bar.update()
+    bar.close()
     df = pd.concat(rows, ignore_index=True)
     table = []
     edges = np.asarray(SHEAR_BINS)

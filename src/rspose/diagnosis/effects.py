@@ -223,7 +223,7 @@ def _angular(world, th, ds, rng):
         new_rep[f] = world.reported_motion[f].shifted(extra_rate=rate, rate_centre=centre)  # the INS records it
     return world.with_changes(true_motion=new_true, reported_motion=new_rep,
                               warp_noise_px=float(world.params.get("shake_warp_px", 0.0)),
-                              warp_half_shear=float(world.params.get("shake_warp_half_shear", 0.01)))
+                              warp_half_shear=float(world.params.get("shake_warp_half_shear", world.warp_half_shear)))
 
 
 def _acceleration(world, th, ds, rng):

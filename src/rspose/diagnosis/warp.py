@@ -23,7 +23,6 @@ import numpy as np
 from ..camera import RollingShutterCamera
 
 
-
 def rotational_flow(xn: np.ndarray, w: np.ndarray) -> np.ndarray:
     """(n, 2) normalised image velocity of points ``xn`` (n, 2) for a camera rate ``w`` (3,)."""
     x, y = xn[:, 0], xn[:, 1]
