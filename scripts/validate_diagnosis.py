@@ -221,7 +221,8 @@ def score(report: dict, name: str | None, value, oracle: dict | None = None) -> 
     truth = name or "none"
     row = {"truth": truth, "verdict": report["verdict"], "where": report["where"],
            "ambiguous": ";".join(report["ambiguous"]), "gap_before": report["gap"]["before"],
-           "gap_floor": report["gap"]["floor"], "runtime_s": report["runtime_s"],
+           "gap_floor": report["gap"]["floor"], "gap_perfect_twin": report["gap"].get("perfect_twin"),
+           "runtime_s": report["runtime_s"],
            "errors_real": report["gap"].get("errors_real"), "consistency_real": report["gap"].get("consistency_real"),
            "residuals_real": report["gap"].get("residuals_real")}
     # Predictivity: the median errors of the held-out half, real and as the twin predicts them.
@@ -246,11 +247,19 @@ def score(report: dict, name: str | None, value, oracle: dict | None = None) -> 
                    covered=e["interval"][0] <= mag <= e["interval"][1],
                    held_gain=e.get("held_gain"), held_z=e.get("held_z"), explained=e.get("explained"),
                    shrink=1 - e["gap_after"] / e["gap_before"] if e["gap_before"] else np.nan,
+                   # What a twin that is exactly right would reach: 1 - perfect-twin gap / gap before.
+                   shrink_ceiling=_shrink_ceiling(report["gap"]),
                    where_expected=EXPECTED_WHERE.get(name), where_ok=report["where"] == EXPECTED_WHERE.get(name))
         # Against the oracle; unscored (None) when the effect shows in no stage or no oracle was run.
         w_or = (oracle or {}).get("where")
         row.update(where_oracle=w_or, where_oracle_ok=(report["where"] == w_or) if w_or else None)
     return row
+
+
+def _shrink_ceiling(gap: dict) -> float:
+    """``1 - perfect_twin / before`` of a report's error gap (NaN when the report predates it)."""
+    p, b = gap.get("perfect_twin"), gap.get("before")
+    return 1.0 - p / b if p is not None and b else np.nan
 
 
 def _median_where(df: pd.DataFrame, col: str, flag: str) -> float:
@@ -402,6 +411,8 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
         # ... over the trials whose held-out error gap is real (>= gap_factor x its floor): a gap
         # inside its noise floor cannot shrink below that floor.
         "median_gap_shrink_error_gap_real": _median_where(eff, "shrink", "errors_real"),
+        # ... and what a twin that is exactly right would reach on the same trials.
+        "median_shrink_ceiling": float(eff.shrink_ceiling.median()) if "shrink_ceiling" in eff and len(eff) else np.nan,
         "where_accuracy": float(eff.where_ok.mean()) if len(eff) else np.nan,
         # ... over the effect trials in which a gap was found (where != none).
         "where_accuracy_detected": float(eff[eff["where"] != "none"].where_ok.mean())
@@ -448,7 +459,8 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
         pd.DataFrame([summary]).to_csv(out / "summary.csv", index=False)
     per = eff.groupby(["drive", "truth"]).agg(
         top1=("top1", "mean"), rel_error=("rel_error", "median"), covered=("covered", "mean"),
-        shrink=("shrink", "median"), n=("top1", "size"))
+        shrink=("shrink", "median"), **({"shrink_ceiling": ("shrink_ceiling", "median")}
+                                         if "shrink_ceiling" in eff else {}), n=("top1", "size"))
     per.to_csv(out / "per_effect.csv")
     print(json.dumps(summary, indent=1))
     print(per.to_string())

@@ -61,6 +61,9 @@ def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta, tmp_pa
     assert abs(e["magnitude"] - theta[0]) <= 0.25 * theta[0]
     assert e["interval"][0] <= theta[0] * 1.05 and e["interval"][1] >= theta[0] * 0.95
     assert e["gap_after"] <= 0.5 * e["gap_before"]
+    # The perfect-twin gap (twin runs of other seeds against each other) lies under the gap before,
+    # and the validation scores the shrink against the ceiling it sets.
+    assert 0.0 < r["gap"]["perfect_twin"] < e["gap_before"]
     assert r["where"] != "none"
     if e["kind"] == "geometric":
         # Confirmed on the held-out frames: their robust cost drops clearly.
@@ -90,6 +93,7 @@ def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta, tmp_pa
     trials = pd.read_csv(tmp_path / "out" / "trials.csv")
     assert list(trials.truth) == [effect] and trials.top1.all()
     assert trials.corrected_reduction_dt_m.iloc[0] == pytest.approx(1 - c["after"]["dt_m"] / c["before"]["dt_m"])
+    assert trials.shrink_ceiling.iloc[0] == pytest.approx(1 - r["gap"]["perfect_twin"] / r["gap"]["before"])
     summary = pd.read_csv(tmp_path / "out" / "summary.csv")
     assert summary.n_corrected_reduction_dt_m.iloc[0] == 1 and summary.median_corrected_reduction_dt_m.iloc[0] > 0.4
     for f in ("confusion.csv", "summary.csv", "per_effect.csv", "detection_floors.csv"):

@@ -176,6 +176,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     gap_quantities = [qn for qn in GAP_QUANTITIES if np.isfinite(held_real[qn]).any()]
     gap_before = G.rms([G.distance(qn, held_real[qn], held_twin[0][qn]) for qn in gap_quantities])
     gap_floor = G.rms([G.floor(qn, [t[qn] for t in held_twin]) for qn in gap_quantities])
+    gap_perfect = G.perfect_twin_gap(gap_quantities, held_twin)
     rq = RESIDUAL_QUANTITY
     residual_gap = {"quantity": rq, "before": G.distance(rq, held_real[rq], held_twin[0][rq]),
                     "shift": G.signed_shift(rq, held_real[rq], held_twin[0][rq]),
@@ -240,12 +241,15 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
         "effects": effects,
         "fit_correlations": fit_correlations,
         "stages": stages,
-        "gap": {"before": gap_before, "floor": gap_floor, "quantities": gap_quantities,
+        "gap": {"before": gap_before, "floor": gap_floor, "perfect_twin": _finite_or_none(gap_perfect),
+                "quantities": gap_quantities,
                 "residuals": {k: (_finite_or_none(v) if k != "quantity" else v) for k, v in residual_gap.items()},
                 "definition": "errors: RMS over quantities of |median(log10 real) - median(log10 twin)|, decades, "
                               "held-out half of the query frames; consistency: held-out robust cost reduction of "
                               "the best confirmed geometric fit; residuals: the distance of the refined inlier "
-                              "residuals alone"},
+                              "residuals alone; perfect_twin: the mean error gap between twin runs of other "
+                              "seeds, what a twin that is exactly right would leave (the shrink ceiling is "
+                              "1 - perfect_twin / before)"},
         "hybrids": hybrids,
         "split": {"fit_frames": fit_frames, "held_out_frames": held_frames},
         "config": c,

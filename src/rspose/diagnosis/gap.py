@@ -12,6 +12,11 @@ outlier fraction, floored at 1e-3). The noise floor of ``q``
 is the largest distance between twin runs that differ only in their random
 seed (never below ``MIN_FLOOR``); ``z_q = D_q / floor_q``. The *gap* of a set
 of quantities is the root mean square of their distances.
+
+The *perfect-twin gap* (:func:`perfect_twin_gap`) is what the gap would be if the twin were the
+whole truth: the mean, over pairs of twin runs that differ only in their seed, of the gap between
+them. A real run and a perfect twin are two such runs, so a fitted effect can shrink the gap to
+about this value and no further; ``1 - perfect / before`` is the shrink ceiling.
 """
 
 from __future__ import annotations
@@ -56,6 +61,15 @@ def floor(name: str, twin_samples: list[np.ndarray]) -> float:
     ds = [distance(name, a, b) for a, b in itertools.combinations(twin_samples, 2)]
     ds = [d for d in ds if np.isfinite(d)]
     return float(max(max(ds) if ds else 0.0, MIN_FLOOR.get(name, DEFAULT_MIN_FLOOR)))
+
+
+def perfect_twin_gap(names: list[str], twin_samples: list[dict]) -> float:
+    """Mean over pairs of twin runs (dicts quantity -> samples) of the RMS over ``names`` of their
+    distances: the gap expected between a real run and a twin that is exactly right (NaN with
+    fewer than two runs)."""
+    pairs = [rms([distance(n, a[n], b[n]) for n in names]) for a, b in itertools.combinations(twin_samples, 2)]
+    pairs = [p for p in pairs if np.isfinite(p)]
+    return float(np.mean(pairs)) if pairs else np.nan
 
 
 def rms(values: list[float]) -> float:

@@ -75,6 +75,8 @@ def verdict_text(r: dict) -> str:
         shrink = f"the residual gap from {g['residuals']['before']:.2f} to {e['residual_after']:.2f} decades"
     else:
         shrink = f"the gap from {e['gap_before']:.2f} to {e['gap_after']:.2f} decades"
+        if g.get("perfect_twin") is not None:
+            shrink += f" (a twin that is exactly right would leave about {g['perfect_twin']:.2f})"
     s = (f"The best explanation is {v} = {e['magnitude']:.4g} {UNITS.get(v, '')} "
          f"(90 % interval {e['interval'][0]:.3g} to {e['interval'][1]:.3g}); adding it to the twin shrinks "
          f"{shrink} ({100 * e['explained']:.0f} % explained). ")
