@@ -127,7 +127,10 @@ def _page1(pdf, r):
     tb.auto_set_font_size(False)
     tb.set_fontsize(6)
     tb.scale(1.0, 1.25)
-    ax3.set_title("Fitted magnitudes and the gap (decades; * the verdict)", fontsize=10)
+    perfect = r["gap"].get("perfect_twin")
+    ax3.set_title("Fitted magnitudes and the gap (decades; * the verdict)"
+                  + (f"\na twin that is exactly right would leave about {perfect:.2f}" if perfect is not None else ""),
+                  fontsize=10)
     pdf.savefig(fig)
     plt.close(fig)
 
