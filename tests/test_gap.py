@@ -7,7 +7,7 @@ from rspose.diagnosis import gap as G
 
 
 def _run(rng, n, scale=1.0):
-    """One run's per-frame samples: a 3-D error norm and a 1-D absolute error, lognormal-free."""
+    """One run's per-frame samples: the norm of a 3-D Gaussian error and the size of a 1-D one."""
     return {"dtheta_rad": scale * 1e-4 * np.linalg.norm(rng.normal(size=(n, 3)), axis=1),
             "speed_err_kmh": scale * np.abs(rng.normal(size=n))}
 
@@ -17,7 +17,7 @@ def test_perfect_twin_gap_of_known_shifts():
     runs = [{"dtheta_rad": base * 10**k} for k in (0.0, 0.1, 0.3)]
     # Pairwise distances 0.1, 0.3 and 0.2 decades: their mean.
     assert G.perfect_twin_gap(["dtheta_rad"], runs) == pytest.approx(0.2)
-    assert G.perfect_twin_gap(["dtheta_rad"], runs[:1]) != G.perfect_twin_gap(["dtheta_rad"], runs[:1])  # NaN
+    assert np.isnan(G.perfect_twin_gap(["dtheta_rad"], runs[:1]))   # one run: no pair
     same = [{"dtheta_rad": base}] * 3
     assert G.perfect_twin_gap(["dtheta_rad"], same) == 0.0
 
