@@ -412,7 +412,7 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
         # inside its noise floor cannot shrink below that floor.
         "median_gap_shrink_error_gap_real": _median_where(eff, "shrink", "errors_real"),
         # ... and what a twin that is exactly right would reach on the same trials.
-        "median_shrink_ceiling": float(eff.shrink_ceiling.median()) if "shrink_ceiling" in eff and len(eff) else np.nan,
+        "median_shrink_ceiling": float(eff.shrink_ceiling.median()) if len(eff) else np.nan,
         "where_accuracy": float(eff.where_ok.mean()) if len(eff) else np.nan,
         # ... over the effect trials in which a gap was found (where != none).
         "where_accuracy_detected": float(eff[eff["where"] != "none"].where_ok.mean())
@@ -459,8 +459,7 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
         pd.DataFrame([summary]).to_csv(out / "summary.csv", index=False)
     per = eff.groupby(["drive", "truth"]).agg(
         top1=("top1", "mean"), rel_error=("rel_error", "median"), covered=("covered", "mean"),
-        shrink=("shrink", "median"), **({"shrink_ceiling": ("shrink_ceiling", "median")}
-                                         if "shrink_ceiling" in eff else {}), n=("top1", "size"))
+        shrink=("shrink", "median"), shrink_ceiling=("shrink_ceiling", "median"), n=("top1", "size"))
     per.to_csv(out / "per_effect.csv")
     print(json.dumps(summary, indent=1))
     print(per.to_string())
