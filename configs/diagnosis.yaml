@@ -17,6 +17,13 @@ image_noise_calibration_log_sd: 0.096  # sd of log f about the law between those
 # Measured on paired renders (make measure-shake-warp: diag seeds 9301-9302, 0.1-0.9 rad/s); 0 turns it off.
 shake_warp_px: 0.103             # k_w
 shake_warp_half_shear: 0.0088    # s_w
+# Keypoint noise of a motion-blurred image (the motion_blur forward model, rspose.diagnosis.blur): a feature
+# smeared over L = |image velocity| x exposure px is off by k_b max(L - L_0, 0) px along the image motion and
+# r_b times that across it. Measured on paired renders (make measure-blur-response: diag seeds 9401-9402,
+# exposures 3-10 ms); a box blur of length L would have a standard deviation of 0.289 L.
+blur_noise_slope: 0.056          # k_b
+blur_noise_onset_px: 0.84        # L_0
+blur_across_ratio: 0.49          # r_b
 motion_window_s: 0.1           # the twin's constant-velocity motion: INS rates over +-window around mid-readout
 loss_scale_px: 1.0             # Cauchy scale of the consistency fit
 n_twin_seeds: 3                # twin runs of the nominal world (noise floor = their spread)

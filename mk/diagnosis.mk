@@ -1,5 +1,5 @@
 # Sim-to-real diagnosis (issue 6).
-.PHONY: diagnose validate-diagnosis validate-diagnosis-quick measure-floors measure-detector-noise measure-shake-warp
+.PHONY: diagnose validate-diagnosis validate-diagnosis-quick measure-floors measure-detector-noise measure-shake-warp measure-blur-response
 
 diagnose: pipeline-dataset  ## diagnose the sim-to-real gap of DATASET -> reports/<name>/diagnosis.json, .pdf
 	$(PY) -m pipeline.diagnose --dataset $(DATASET) --config $(CONFIG) --workers $(WORKERS) \
@@ -19,6 +19,9 @@ measure-detector-noise: $(STAMP)  ## the image-noise keypoint response through t
 
 measure-shake-warp: $(STAMP)  ## the keypoint noise of a shake-sheared image, on paired renders (configs/diagnosis.yaml holds it)
 	$(PY) scripts/measure_shake_warp_noise.py --csv build/shake_warp/paired_renders.csv
+
+measure-blur-response: $(STAMP)  ## the keypoint noise of a motion-blurred image, on paired renders (configs/diagnosis.yaml holds it)
+	$(PY) scripts/measure_blur_response.py --csv reports/diagnosis_validation/blur_response/paired_renders.csv
 
 validate-diagnosis-quick: $(STAMP)  ## one render-free trial for a few effects
 	$(PY) scripts/validate_diagnosis.py --mode synthetic --quick --out build/diagnosis_validation_quick

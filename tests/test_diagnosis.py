@@ -471,6 +471,63 @@ def test_image_noise_fit_inverts_the_detector_response(base):
     assert max(clean) < 0.3 * g_true, clean
 
 
+def test_twin_blur_noise_follows_the_law_along_and_across_the_image_motion(base):
+    """The motion_blur twin adds ``k_b max(L - L_0, 0)`` px along the image motion and r_b times that
+    across it, L = |image velocity| x exposure; a world without blur adds nothing."""
+    from rspose.diagnosis.blur import blur_noise_px
+    from rspose.diagnosis.twin import _noisy_projection, project_exact
+
+    tau, k, L0, r = 0.06, 0.056, 0.84, 0.49
+    world = ins_world(base.dataset, 0.0)
+    world.params.update({"blur_noise_slope": k, "blur_noise_onset_px": L0, "blur_across_ratio": r})
+    blurred = CATALOGUE["motion_blur"].apply(world, np.array([tau]), base.dataset, np.random.default_rng(0))
+    assert (blurred.blur_s, blurred.blur_slope, blurred.blur_onset_px, blurred.blur_across_ratio) == (tau, k, L0, r)
+    along, across = [], []
+    for f in sorted(base.queries):
+        motion = world.true_motion[f]
+        X = base.xyz[base.queries[f].point]
+        xy, _ = project_exact(world.true_camera, motion, X)
+        xy2, _ = project_exact(world.true_camera, motion.shifted(time_shift=motion.time_shift + 1e-3), X)
+        flow = (xy2 - xy) / 1e-3
+        sigma = blur_noise_px(np.linalg.norm(flow, axis=1) * tau, k, L0)
+        assert np.allclose(_noisy_projection(world, motion, X, np.random.default_rng(f)), xy, atol=1e-9)
+        d = _noisy_projection(blurred, motion, X, np.random.default_rng(f)) - xy
+        u = flow / np.maximum(np.linalg.norm(flow, axis=1, keepdims=True), 1e-12)
+        ok = sigma > 0.05
+        assert np.allclose(d[~ok & (sigma == 0)], 0.0, atol=1e-9)
+        along.append(np.einsum("ni,ni->n", d, u)[ok] / sigma[ok])
+        across.append((u[:, 0] * d[:, 1] - u[:, 1] * d[:, 0])[ok] / sigma[ok])
+    along, across = np.concatenate(along), np.concatenate(across)
+    assert len(along) > 2000
+    assert np.std(along) == pytest.approx(1.0, abs=0.05) and np.std(across) == pytest.approx(r, abs=0.03)
+
+
+def test_motion_blur_fit_is_calibrated_by_the_twin(base):
+    """The fit reads the exposure back from the real residuals' excess along the image motion, matched
+    to twin runs with the blur law: within 25 % and inside its interval on two realisations (the
+    synthetic drive moves slowly in the image, so the exposure is long); a clean run fits well under
+    it; without a twin to calibrate against it says so."""
+    from rspose.diagnosis.fit import fit_motion_blur
+
+    tau = 0.08
+    world = ins_world(base.dataset, NOISE)
+    blur = CATALOGUE["motion_blur"]
+
+    def twin(t):
+        w = blur.apply(world, np.array([t]), base.dataset, np.random.default_rng(0)) if t > 0 else world
+        return synthesize_run(base, w, seed=1000)
+
+    frames = sorted(base.queries)
+    blurred = blur.apply(world, np.array([tau]), base.dataset, np.random.default_rng(0))
+    for seed in (3, 4):
+        fit = fit_motion_blur(synthesize_run(base, blurred, seed=seed), frames, twin)
+        assert abs(fit.magnitude / tau - 1.0) < 0.25 and not fit.at_bound, fit
+        assert fit.interval[0] <= tau <= fit.interval[1], fit
+        clean = fit_motion_blur(synthesize_run(base, world, seed=seed), frames, twin)
+        assert clean.magnitude < 0.5 * tau, clean
+    assert "no twin" in fit_motion_blur(base, frames).note
+
+
 def test_detector_noise_response_grows_with_the_sensor_noise(tmp_path):
     """scripts/measure_detector_noise.py (detector mode) on one rendered frame: the keypoint excess
     noise is 0 at level 0 and grows with the grey level; the power law it fits passes through the

@@ -54,7 +54,7 @@ from .fit import clipped_sigma_3d, correlation, fit_all
 from .rundata import RunData
 from .systematic import add_systematic
 from .stats import GAP_QUANTITIES, RESIDUAL_QUANTITY, STAGES, frame_table_real, frame_table_twin, samples
-from .twin import ins_world, merge_profiles, nominal_twin_world, residual_profile, run_twin
+from .twin import ins_world, merge_profiles, nominal_twin_world, residual_profile, run_twin, synthesize_run
 
 RESIDUAL_MODES = ("always", "fallback", "not_with_consistency_alone")
 TIE_BREAKS = ("consistency", "explained")
@@ -72,6 +72,9 @@ DEFAULTS: dict[str, Any] = {
     "motion_window_s": 0.1,
     "shake_warp_px": 0.103,            # keypoint noise of a sheared image (angular_velocity), px per axis, saturated
     "shake_warp_half_shear": 0.0088,   # the shear at which it is half that
+    "blur_noise_slope": 0.056,         # keypoint noise of a blurred image (motion_blur): k_b max(L - L_0, 0) px along
+    "blur_noise_onset_px": 0.84,       # the motion, L the blur length in px; L_0
+    "blur_across_ratio": 0.49,         # r_b: across the motion, that times r_b
     "loss_scale_px": 1.0,
     "n_twin_seeds": 3,
     "z_threshold": 3.0,
@@ -125,6 +128,18 @@ def _twin_stats_for_fits(run: RunData, twin_frames, fit_frames) -> dict:
     t = twin_frames[twin_frames.frame_id.isin(fit_frames) & (twin_frames.method == "rs_refined")]
     scatter = clipped_sigma_3d(t.dt_m.to_numpy(float) ** 2)   # the statistic of fit_ins_noise
     return {"residual_rms_px": t.residual_px.to_numpy(float), "centre_scatter_m": scatter}
+
+
+def _blur_twin(run: RunData, nominal, map_cfg):
+    """``tau -> run``: the nominal twin with an exposure ``tau``, synthesized with one seed for every
+    ``tau`` (common random numbers), which calibrates the motion-blur fit (:func:`.fit.fit_motion_blur`)."""
+    blur = CATALOGUE["motion_blur"]
+
+    def synthesize(tau: float) -> RunData:
+        world = blur.apply(nominal, np.array([tau]), run.dataset, np.random.default_rng(0)) if tau > 0 else nominal
+        return synthesize_run(run, world, seed=1000, map_cfg=map_cfg)
+
+    return synthesize
 
 
 def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = None,
@@ -183,6 +198,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
                     "floor": G.floor(rq, [t[rq] for t in held_twin])}
     say("fitting effects")
     twin_stats = _twin_stats_for_fits(run, twins[0].frames, fit_frames)
+    twin_stats["blur_twin"] = _blur_twin(run, nominal, map_cfg)
     fits = fit_all(run, fit_frames, c, twin_stats, held_frames)
     phase("fits")
     # Bias correction of the geometric fits the held-out test confirms (the candidates).

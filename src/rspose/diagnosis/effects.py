@@ -36,8 +36,11 @@ motion or camera is changed:
   (:func:`image_noise_px`; ``k = image_noise_px_at_10_grey``,
   ``p = image_noise_exponent``: a property of the detector, measured by
   ``scripts/measure_detector_noise.py``).
-* ``motion_blur`` tau s: extra keypoint noise along the image motion, std
-  ``|flow| tau / sqrt(12)`` (a box blur of that length).
+* ``motion_blur`` tau s: a feature smeared over ``L = |flow| tau`` px gets extra
+  keypoint noise ``k_b max(L - L_0, 0)`` px along the image motion and ``r_b``
+  times that across it (:mod:`.blur`; ``blur_noise_slope``,
+  ``blur_noise_onset_px``, ``blur_across_ratio``: a property of the detector and
+  renderer, measured by ``scripts/measure_blur_response.py``).
 * ``rs_direction`` 1 | 2: declared direction is the opposite (1) or the other
   axis (2) of the true one.
 
@@ -55,6 +58,7 @@ import numpy as np
 from ..camera import RollingShutterCamera
 from ..geometry import so3_exp
 from ..render.effects import OPPOSITE, OTHER_AXIS
+from . import blur as blur_law
 from .twin import World, per_frame_excess_vectors
 
 # The recorded shake pattern (_angular): the twin's constant-velocity window, and the RMS excess
@@ -242,7 +246,7 @@ DEFAULT_EXPONENT = 0.341
 IMAGE_NOISE_KEYS = ("image_noise_px_at_10_grey", "image_noise_exponent")
 # Every diagnosis config key a twin World carries in its params (read by the forward models).
 SHAKE_WARP_KEYS = ("shake_warp_px", "shake_warp_half_shear")
-TWIN_PARAM_KEYS = IMAGE_NOISE_KEYS + SHAKE_WARP_KEYS + ("motion_window_s",)
+TWIN_PARAM_KEYS = IMAGE_NOISE_KEYS + SHAKE_WARP_KEYS + blur_law.BLUR_KEYS + ("motion_window_s",)
 
 
 def image_noise_px(grey, params: dict | None = None):
@@ -267,7 +271,11 @@ def _image_noise(world, th, ds, rng):
 
 
 def _blur(world, th, ds, rng):
-    return world.with_changes(blur_s=abs(float(th[0])))
+    p = world.params
+    return world.with_changes(blur_s=abs(float(th[0])),
+                              blur_slope=float(p.get("blur_noise_slope", blur_law.DEFAULT_SLOPE)),
+                              blur_onset_px=float(p.get("blur_noise_onset_px", blur_law.DEFAULT_ONSET_PX)),
+                              blur_across_ratio=float(p.get("blur_across_ratio", blur_law.DEFAULT_ACROSS_RATIO)))
 
 
 def _direction(world, th, ds, rng):

@@ -33,7 +33,8 @@ in quadrature in the mean square, so the extra keypoint noise is
 ``f = sigma0 sqrt(rho^2 - 1)`` px per axis (``sigma0 = nominal_noise_px``) and
 the magnitude the detector response's inverse of ``f``
 (:func:`.effects.image_noise_grey`); ``motion_blur`` from the excess of the
-residual variance along the image motion over the variance across it;
+residual variance along the image motion over the variance across it, matched
+to twin runs with the measured blur law (:mod:`.blur`, :func:`fit_motion_blur`);
 ``ins_noise`` from the scatter of the refined camera centres around the
 GPS/INS (about their mean, which a lever arm would shift), net of the twin's
 own scatter.
@@ -438,26 +439,99 @@ def fit_image_noise(run: RunData, frames: list[int], twin_rms_px: np.ndarray, no
                detection_interval=(lo, hi))
 
 
-def fit_motion_blur(run: RunData, frames: list[int]) -> Fit:
+# The motion-blur fit's twin runs: exposures that blur a feature at the median image speed of the real
+# inliers over these lengths (px).
+BLUR_TWIN_LENGTHS_PX = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
+
+
+def blur_anisotropy(run: RunData, frames: list[int], edges: np.ndarray | None = None, n_bins: int = 6):
+    """The statistic the motion-blur fit matches: per bin of image speed ``|u|`` (px/s), the mean of
+    ``a^2 - c^2`` over the refined inliers of ``frames``, ``a`` and ``c`` their residual components
+    along and across ``u`` (isotropic noise adds nothing to it; noise along the image motion does).
+
+    Returns ``(edges, mean, count, excess, bin)``: the bin edges (quantiles of the speeds above 1 px/s
+    unless given), the per-bin means and counts, and the per-observation values and bin indices (-1:
+    outside every bin)."""
     r, fl = inlier_residuals(run, frames)
     sp = np.linalg.norm(fl, axis=1)
     ok = sp > 1.0
-    if ok.sum() < 20:
-        return Fit("motion_blur", np.array([0.0]), 0.0, (0.0, 0.0), note="no image motion")
     d = fl[ok] / sp[ok, None]
     along = np.einsum("ni,ni->n", r[ok], d)
     across = d[:, 0] * r[ok, 1] - d[:, 1] * r[ok, 0]
-    # var_along - var_across = (|flow| tau)^2 / 12 ; robust per-bin estimate via a least-squares slope on |flow|^2.
-    excess = along**2 - across**2
-    x = sp[ok] ** 2 / 12.0
-    tau2 = float(np.sum(x * excess) / np.sum(x * x))
-    tau = float(np.sqrt(max(tau2, 0.0)))
+    e, v = along**2 - across**2, sp[ok]
+    if edges is None:
+        edges = np.quantile(v, np.linspace(0.0, 1.0, n_bins + 1)) if len(v) else np.zeros(n_bins + 1)
+        edges[-1] = np.inf
+    b = np.searchsorted(edges, v, side="right") - 1
+    b[(b < 0) | (b >= len(edges) - 1)] = -1
+    k = len(edges) - 1
+    count = np.bincount(b[b >= 0], minlength=k).astype(float)
+    total = np.bincount(b[b >= 0], weights=e[b >= 0], minlength=k)
+    mean = np.where(count > 0, total / np.maximum(count, 1.0), np.nan)
+    return edges, mean, count, e, b
+
+
+def fit_motion_blur(run: RunData, frames: list[int], blur_twin=None, n_boot: int = 200,
+                    lengths_px=BLUR_TWIN_LENGTHS_PX) -> Fit:
+    """Exposure time (s) from the real residuals' excess along the image motion, calibrated by twin runs.
+
+    ``blur_twin(tau)`` is a synthesized run of the twin with an exposure ``tau`` (the blur law of
+    :mod:`.blur`), every call with the same random numbers. The statistic :func:`blur_anisotropy`, in
+    the real run's speed bins, is computed for the real run and for the twin at 0 and at the
+    exposures that blur a feature at the median real image speed over ``lengths_px`` (it depends on
+    the blur length, not on the exposure). A twin regenerates the real run's observations, so its map
+    carries the blur of the map views and its inliers the same 2 px cut, which a closed-form
+    inversion of the law would miss.
+
+    ``tau`` minimises ``sum_b w_b (D_b - D_b(tau))^2``: ``D`` the real statistic minus the twin's at
+    0, ``D(tau)`` the twin's increase, interpolated in ``tau^2`` (monotone cubic) between the exposures run,
+    ``w_b = 1 / var(D_b)``, the variance over ``n_boot`` Poisson-bootstrap replicates of the real
+    and the twin's observations (seeded). The sum is a chi-square, so the interval is the set of
+    exposures whose sum lies within 2.706 of the minimum (90 %, one parameter), times the reduced
+    chi-square of the minimum where that exceeds 1. At the largest exposure run the
+    fit is at its bound. Without ``blur_twin`` there is nothing to calibrate against: 0."""
+    from scipy.interpolate import PchipInterpolator
+
+    if blur_twin is None:
+        return Fit("motion_blur", np.array([0.0]), 0.0, (0.0, 0.0), note="no twin to calibrate against")
+    edges, s_real, n_real, e, b = blur_anisotropy(run, frames)
+    if (n_real >= 20).sum() < 2:
+        return Fit("motion_blur", np.array([0.0]), 0.0, (0.0, 0.0), note="no image motion")
+    median_speed = float(np.median(np.linalg.norm(inlier_residuals(run, frames)[1], axis=1)))
+    grid = np.r_[0.0, np.asarray(lengths_px, float) / max(median_speed, 1e-9)]
+    stats = [blur_anisotropy(blur_twin(float(t)), frames, edges) for t in grid]
+    twin = np.array([st[1] for st in stats])   # (grid, bins)
+    k = len(edges) - 1
     rng = np.random.default_rng(0)
-    bs = []
-    for _ in range(200):
-        i = rng.integers(0, len(x), len(x))
-        bs.append(np.sqrt(max(np.sum(x[i] * excess[i]) / np.sum(x[i] ** 2), 0.0)))
-    return Fit("motion_blur", np.array([tau]), tau, (float(np.quantile(bs, 0.05)), float(np.quantile(bs, 0.95))))
+
+    def replicates(e_obs, b_obs):
+        """Poisson-bootstrap replicates (n_boot, bins) of the per-bin means."""
+        inside = b_obs >= 0
+        w = rng.poisson(1.0, size=(n_boot, int(inside.sum()))).astype(float)
+        return np.array([np.bincount(b_obs[inside], weights=wi * e_obs[inside], minlength=k)
+                         / np.maximum(np.bincount(b_obs[inside], weights=wi, minlength=k), 1.0) for wi in w])
+
+    # D = real - twin at 0: both are draws, so both are resampled.
+    d_reps = replicates(e, b) - replicates(stats[0][3], stats[0][4])
+    var = np.var(d_reps, axis=0)
+    use = (n_real >= 20) & np.isfinite(twin).all(axis=0) & np.isfinite(s_real) & (var > 0)
+    wt = np.where(use, 1.0 / np.maximum(var, 1e-300), 0.0)
+    fine = np.arange(0.0, grid[-1] * (1 + 1e-9), grid[-1] / 2000)
+    # The excess grows like a variance, about as tau^2: a monotone cubic in tau^2 through the runs.
+    model = PchipInterpolator(grid**2, twin - twin[0], axis=0)(fine**2)   # (fine, bins)
+
+    # A chi-square in the bins: its minimum is the fit, and the exposures within 2.706 of it (one
+    # parameter, 90 %) the interval, which stays honest where the fit sits at 0.
+    cost = ((np.nan_to_num(s_real - twin[0])[None, :] - model) ** 2 * wt[None, :]).sum(axis=1)
+    best = int(np.argmin(cost))
+    tau = float(fine[best])
+    # Where the bins disagree with the law by more than their noise, the threshold grows by the
+    # reduced chi-square (the Birge ratio): the interval then also carries the misfit.
+    birge = max(1.0, float(cost[best]) / max(int(use.sum()) - 1, 1))
+    inside = fine[cost <= cost[best] + 2.706 * birge]
+    return Fit("motion_blur", np.array([tau]), tau, (float(inside.min()), float(inside.max())),
+               at_bound=tau >= grid[-1] - 1e-9,
+               note=f"twin-calibrated anisotropy, {int(use.sum())} speed bins, exposures 0-{grid[-1]:.3g} s")
 
 
 def centre_errors(run: RunData, frames: list[int], method: str = "rs_refined") -> np.ndarray:
@@ -561,7 +635,7 @@ def fit_all(run: RunData, fit_frames: list[int], cfg: dict, twin_stats: dict,
             fits[name] = fit_image_noise(run, fit_frames, twin_stats["residual_rms_px"], cfg["nominal_noise_px"],
                                          cfg)
         elif name == "motion_blur":
-            fits[name] = fit_motion_blur(run, fit_frames)
+            fits[name] = fit_motion_blur(run, fit_frames, twin_stats.get("blur_twin"))
         elif name == "ins_noise":
             fits[name] = fit_ins_noise(run, fit_frames, twin_stats["centre_scatter_m"])
         if not testable:

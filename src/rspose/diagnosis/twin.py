@@ -43,6 +43,7 @@ from ..localize import localize_frame
 from ..metrics import scanline_errors
 from ..model import MPS_TO_KMH, RSPose
 from ..pipeline.triangulation import triangulate_filtered
+from .blur import DEFAULT_ACROSS_RATIO, DEFAULT_ONSET_PX, DEFAULT_SLOPE, blur_noise_px
 from .motion import FrameMotion, project_exact
 from .rundata import METHODS, QueryData, RunData
 from .warp import shake_shear, warp_noise_px
@@ -56,8 +57,13 @@ class World:
     reported_motion: dict[int, FrameMotion]
     noise_px: float
     noise_dof: float = float("inf")   # Student-t degrees of freedom of the keypoint noise (inf: Gaussian)
-    # Extra noise along the image motion direction: sigma = blur_px_per_px_s * |image velocity (px/s)|.
+    # Motion blur (the motion_blur effect): exposure blur_s; a feature smeared over L = |image velocity| blur_s
+    # px gets extra noise blur_slope max(L - blur_onset_px, 0) along the image motion and blur_across_ratio
+    # times that across it (:mod:`.blur`, measured on paired renders).
     blur_s: float = 0.0
+    blur_slope: float = DEFAULT_SLOPE
+    blur_onset_px: float = DEFAULT_ONSET_PX
+    blur_across_ratio: float = DEFAULT_ACROSS_RATIO
     # Extra isotropic Gaussian keypoint noise, px per axis (the image_noise effect), independent of noise_px.
     extra_noise_px: float = 0.0
     # Keypoint noise growing with the SIFT scale of the real keypoint an observation stands for:
@@ -224,8 +230,11 @@ def _noisy_projection(world: World, motion: FrameMotion, X: np.ndarray, rng: np.
         flow = (xy2 - xy) / 1e-3
         speed = np.linalg.norm(flow, axis=1, keepdims=True)
         direction = np.where(speed > 0, flow / np.maximum(speed, 1e-12), 0.0)
-        # Box blur of length L = |flow| * exposure has standard deviation L / sqrt(12).
-        noise = noise + direction * (speed * world.blur_s / np.sqrt(12.0)) * rng.normal(size=(len(X), 1))
+        normal = np.c_[-direction[:, 1], direction[:, 0]]
+        sigma = blur_noise_px(speed * world.blur_s, world.blur_slope, world.blur_onset_px)
+        # From a child stream: the other draws stay common with a world without blur (common random numbers).
+        e = rng.spawn(1)[0].normal(size=(len(X), 2))
+        noise = noise + sigma * (direction * e[:, :1] + world.blur_across_ratio * normal * e[:, 1:])
     if world.extra_noise_px > 0:
         noise = noise + world.extra_noise_px * rng.normal(size=(len(X), 2))
     if world.warp_noise_px > 0 and motion.extra_rate is not None and len(X):
