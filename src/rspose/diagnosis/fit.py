@@ -518,7 +518,10 @@ def fit_motion_blur(run: RunData, frames: list[int], blur_twin=None, n_boot: int
     wt = np.where(use, 1.0 / np.maximum(var, 1e-300), 0.0)
     fine = np.arange(0.0, grid[-1] * (1 + 1e-9), grid[-1] / 2000)
     # The excess grows like a variance, about as tau^2: a monotone cubic in tau^2 through the runs.
-    model = PchipInterpolator(grid**2, twin - twin[0], axis=0)(fine**2)   # (fine, bins)
+    # Bins a twin run leaves empty (NaN) carry no weight; they are set to 0 so that the rest interpolate.
+    model = PchipInterpolator(grid**2, np.where(use, np.nan_to_num(twin - twin[0]), 0.0), axis=0)(fine**2)
+    if not use.any():
+        return Fit("motion_blur", np.array([0.0]), 0.0, (0.0, 0.0), note="no speed bin with a twin statistic")
 
     # A chi-square in the bins: its minimum is the fit, and the exposures within 2.706 of it (one
     # parameter, 90 %) the interval, which stays honest where the fit sits at 0.
