@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 
 from rspose.diagnosis.blur import blur_noise_px, fit_blur_law
+from rspose.diagnosis.fit import blur_chi_square_fit
 
 
 def test_blur_law_fit_recovers_its_parameters():
@@ -45,3 +46,24 @@ def test_blur_response_measurement_on_paired_renders(tmp_path):
     assert long_.excess_along_px.mean() > long_.excess_across_px.mean()
     # The table refits without rendering.
     assert mb.main(["--from-csv", str(out), "--min-pairs", "50"]) == 0
+
+
+def test_blur_chi_square_fit_inverts_the_twin_curve_and_ignores_empty_bins():
+    """Twin runs whose statistic grows as tau^2 per bin: a real statistic on that curve gives its
+    exposure back; a bin some twin run left empty (NaN) is ignored, not fatal; a misfit widens the
+    interval; no usable bin gives 0."""
+    grid = np.array([0.0, 0.01, 0.02, 0.04, 0.08])
+    gain = np.array([0.5, 1.0, 2.0, 4.0])                        # per-bin growth, stat = gain * (tau/0.01)^2
+    twin = 0.01 + gain[None, :] * (grid[:, None] / 0.01) ** 2
+    s_real = 0.01 + gain * (0.03 / 0.01) ** 2
+    var, n = np.full(4, 0.25), np.full(4, 500)
+    tau, (lo, hi), used = blur_chi_square_fit(grid, twin, s_real, var, n)
+    assert used == 4 and tau == pytest.approx(0.03, abs=1e-4) and lo < 0.03 < hi and hi - lo < 1e-3
+    holed = twin.copy()
+    holed[3:, 3] = np.nan                                        # the fastest bin, empty at long exposures
+    tau2, _, used2 = blur_chi_square_fit(grid, holed, s_real, var, n)
+    assert used2 == 3 and tau2 == pytest.approx(0.03, abs=1e-4)
+    bent = s_real + np.array([2.0, -2.0, 2.0, -2.0])             # off the curve by four times its noise
+    _, (lo3, hi3), _ = blur_chi_square_fit(grid, twin, bent, var, n)
+    assert hi3 - lo3 > 3 * (hi - lo)
+    assert blur_chi_square_fit(grid, twin, s_real, var, np.zeros(4)) == (0.0, (0.0, 0.0), 0)

@@ -483,15 +483,10 @@ def fit_motion_blur(run: RunData, frames: list[int], blur_twin=None, n_boot: int
     carries the blur of the map views and its inliers the same 2 px cut, which a closed-form
     inversion of the law would miss.
 
-    ``tau`` minimises ``sum_b w_b (D_b - D_b(tau))^2``: ``D`` the real statistic minus the twin's at
-    0, ``D(tau)`` the twin's increase, interpolated in ``tau^2`` (monotone cubic) between the exposures run,
-    ``w_b = 1 / var(D_b)``, the variance over ``n_boot`` Poisson-bootstrap replicates of the real
-    and the twin's observations (seeded). The sum is a chi-square, so the interval is the set of
-    exposures whose sum lies within 2.706 of the minimum (90 %, one parameter), times the reduced
-    chi-square of the minimum where that exceeds 1. At the largest exposure run the
-    fit is at its bound. Without ``blur_twin`` there is nothing to calibrate against: 0."""
-    from scipy.interpolate import PchipInterpolator
-
+    ``tau`` and its 90 % interval come from :func:`blur_chi_square_fit` on ``D``, the real statistic
+    minus the twin's at 0, whose variance is taken over ``n_boot`` Poisson-bootstrap replicates of
+    the real and the twin's observations (seeded). At the largest exposure run the fit is at its
+    bound. Without ``blur_twin`` there is nothing to calibrate against: 0."""
     if blur_twin is None:
         return Fit("motion_blur", np.array([0.0]), 0.0, (0.0, 0.0), note="no twin to calibrate against")
     edges, s_real, n_real, e, b = blur_anisotropy(run, frames)
@@ -513,28 +508,40 @@ def fit_motion_blur(run: RunData, frames: list[int], blur_twin=None, n_boot: int
 
     # D = real - twin at 0: both are draws, so both are resampled.
     d_reps = replicates(e, b) - replicates(stats[0][3], stats[0][4])
-    var = np.var(d_reps, axis=0)
-    use = (n_real >= 20) & np.isfinite(twin).all(axis=0) & np.isfinite(s_real) & (var > 0)
-    wt = np.where(use, 1.0 / np.maximum(var, 1e-300), 0.0)
-    fine = np.arange(0.0, grid[-1] * (1 + 1e-9), grid[-1] / 2000)
-    # The excess grows like a variance, about as tau^2: a monotone cubic in tau^2 through the runs.
-    # Bins a twin run leaves empty (NaN) carry no weight; they are set to 0 so that the rest interpolate.
-    model = PchipInterpolator(grid**2, np.where(use, np.nan_to_num(twin - twin[0]), 0.0), axis=0)(fine**2)
-    if not use.any():
+    tau, interval, n_used = blur_chi_square_fit(grid, twin, s_real, np.var(d_reps, axis=0), n_real)
+    if n_used == 0:
         return Fit("motion_blur", np.array([0.0]), 0.0, (0.0, 0.0), note="no speed bin with a twin statistic")
+    return Fit("motion_blur", np.array([tau]), tau, interval, at_bound=tau >= grid[-1] - 1e-9,
+               note=f"twin-calibrated anisotropy, {n_used} speed bins, exposures 0-{grid[-1]:.3g} s")
 
-    # A chi-square in the bins: its minimum is the fit, and the exposures within 2.706 of it (one
-    # parameter, 90 %) the interval, which stays honest where the fit sits at 0.
-    cost = ((np.nan_to_num(s_real - twin[0])[None, :] - model) ** 2 * wt[None, :]).sum(axis=1)
+
+def blur_chi_square_fit(grid, twin, s_real, var, n_real, min_count: int = 20, n_fine: int = 2000):
+    """``(tau, (lo, hi), n_bins_used)``: the exposure that minimises
+    ``chi2(tau) = sum_b (D_b - D_b(tau))^2 / var_b`` over the bins with >= ``min_count`` real
+    observations, a positive variance and a finite statistic in every twin run.
+
+    ``grid`` (g,) exposures of the twin runs (``grid[0] = 0``), ``twin`` (g, bins) their statistic,
+    ``s_real`` (bins,) the real one, ``var`` (bins,) the variance of ``D = s_real - twin[0]``.
+    ``D(tau)`` is the twin's increase over ``twin[0]``, a monotone cubic in ``tau^2`` through the
+    runs (the excess grows like a variance). Bins a twin run leaves empty (NaN) carry no weight. The
+    interval is where ``chi2`` lies within 2.706 (90 %, one parameter) of its minimum, times the
+    reduced chi-square of the minimum where that exceeds 1 (the misfit widens it). With no usable
+    bin: ``(0, (0, 0), 0)``."""
+    from scipy.interpolate import PchipInterpolator
+
+    grid, twin, s_real, var = (np.asarray(v, float) for v in (grid, twin, s_real, var))
+    use = (np.asarray(n_real) >= min_count) & np.isfinite(twin).all(axis=0) & np.isfinite(s_real) & (var > 0)
+    if not use.any():
+        return 0.0, (0.0, 0.0), 0
+    wt = np.where(use, 1.0 / np.where(use, var, 1.0), 0.0)
+    fine = np.linspace(0.0, grid[-1], n_fine + 1)
+    model = PchipInterpolator(grid**2, np.where(use, np.nan_to_num(twin - twin[0]), 0.0), axis=0)(fine**2)
+    d = np.where(use, np.nan_to_num(s_real - twin[0]), 0.0)
+    cost = ((d[None, :] - model) ** 2 * wt[None, :]).sum(axis=1)
     best = int(np.argmin(cost))
-    tau = float(fine[best])
-    # Where the bins disagree with the law by more than their noise, the threshold grows by the
-    # reduced chi-square (the Birge ratio): the interval then also carries the misfit.
     birge = max(1.0, float(cost[best]) / max(int(use.sum()) - 1, 1))
     inside = fine[cost <= cost[best] + 2.706 * birge]
-    return Fit("motion_blur", np.array([tau]), tau, (float(inside.min()), float(inside.max())),
-               at_bound=tau >= grid[-1] - 1e-9,
-               note=f"twin-calibrated anisotropy, {int(use.sum())} speed bins, exposures 0-{grid[-1]:.3g} s")
+    return float(fine[best]), (float(inside.min()), float(inside.max())), int(use.sum())
 
 
 def centre_errors(run: RunData, frames: list[int], method: str = "rs_refined") -> np.ndarray:
