@@ -72,6 +72,17 @@ def excess(sig_b: float, sig_c: float) -> float:
     return float(np.sqrt(sig_b**2 - sig_c**2)) if sig_b > sig_c else 0.0
 
 
+def paired_differences(kA: np.ndarray, kX: np.ndarray, pairs: np.ndarray, pred: np.ndarray, flow: np.ndarray):
+    """Per A keypoint: whether it found a partner in frame X (``pairs``, from :func:`pair_keypoints`),
+    and the partner's offset from the predicted position along and across the image motion (NaN
+    without a partner)."""
+    paired = np.zeros(len(kA), bool)
+    paired[pairs[:, 0]] = True
+    d = np.full((len(kA), 2), np.nan)
+    d[pairs[:, 0]] = kX[pairs[:, 1], :2] - pred[pairs[:, 0]]
+    return (paired, *along_across(d, flow))
+
+
 def render_pairs(a) -> "pd.DataFrame":
     """Per A keypoint, exposure and drive frame: its blur length, whether it found a partner in B and
     in C, and its differences along and across the image motion (step 1-2 of the module docstring)."""
@@ -110,23 +121,14 @@ def render_pairs(a) -> "pd.DataFrame":
             behind = project_rs(cam, lambda s: WA.cam_from_world_true(t0 + s - h), X)
             flow = (ahead - behind) / (2 * h)
             predC = project_rs(cam, lambda s: WC.cam_from_world_true(t0 + s), X)
-            mC = pair_keypoints(kA, dA, kC, dC, predC, a.radius)
             valid = np.isfinite(pred).all(axis=1) & np.isfinite(flow).all(axis=1)
+            pairedC, alC, acC = paired_differences(kA, kC, pair_keypoints(kA, dA, kC, dC, predC, a.radius), predC, flow)
             for tau in a.exposures:
                 WB = World(preset, seed, {"boresight": a.baseline_turn, "motion_blur": tau})
                 kB, dB = extract_sift(image(WB, WB.exposure_s), fcfg)
-                mB = pair_keypoints(kA, dA, kB, dB, predC, a.radius)
+                pairedB, alB, acB = paired_differences(kA, kB, pair_keypoints(kA, dA, kB, dB, predC, a.radius),
+                                                       predC, flow)
                 length = np.linalg.norm(flow, axis=1) * tau
-                pairedB = np.zeros(len(kA), bool)
-                pairedB[mB[:, 0]] = True
-                pairedC = np.zeros(len(kA), bool)
-                pairedC[mC[:, 0]] = True
-                dBx = np.full((len(kA), 2), np.nan)
-                dBx[mB[:, 0]] = kB[mB[:, 1], :2] - predC[mB[:, 0]]
-                dCx = np.full((len(kA), 2), np.nan)
-                dCx[mC[:, 0]] = kC[mC[:, 1], :2] - predC[mC[:, 0]]
-                alB, acB = along_across(dBx, flow)
-                alC, acC = along_across(dCx, flow)
                 rows.append(pd.DataFrame({"seed": seed, "frame": k, "exposure_s": tau, "length_px": length,
                                           "paired_blur": pairedB, "paired_base": pairedC,
                                           "along_blur": alB, "across_blur": acB,

@@ -507,16 +507,13 @@ def test_motion_blur_fit_is_calibrated_by_the_twin(base):
     to twin runs with the blur law: within 25 % and inside its interval on two realisations (the
     synthetic drive moves slowly in the image, so the exposure is long); a clean run fits well under
     it; without a twin to calibrate against it says so."""
+    from rspose.diagnosis.diagnose import _blur_twin
     from rspose.diagnosis.fit import fit_motion_blur
 
     tau = 0.08
     world = ins_world(base.dataset, NOISE)
     blur = CATALOGUE["motion_blur"]
-
-    def twin(t):
-        w = blur.apply(world, np.array([t]), base.dataset, np.random.default_rng(0)) if t > 0 else world
-        return synthesize_run(base, w, seed=1000)
-
+    twin = _blur_twin(base, world, None)   # what diagnose_run hands the fit
     frames = sorted(base.queries)
     blurred = blur.apply(world, np.array([tau]), base.dataset, np.random.default_rng(0))
     for seed in (3, 4):

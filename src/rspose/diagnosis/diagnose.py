@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from . import gap as G
+from .blur import DEFAULT_ACROSS_RATIO, DEFAULT_ONSET_PX, DEFAULT_SLOPE
 from .bias import bootstrap_correct, bootstrap_ins_noise
 from .correct import CORRECTABLE, corrected_errors, corrected_world, median_errors, rerun
 from .effects import CATALOGUE, TWIN_PARAM_KEYS
@@ -72,9 +73,9 @@ DEFAULTS: dict[str, Any] = {
     "motion_window_s": 0.1,
     "shake_warp_px": 0.103,            # keypoint noise of a sheared image (angular_velocity), px per axis, saturated
     "shake_warp_half_shear": 0.0088,   # the shear at which it is half that
-    "blur_noise_slope": 0.056,         # keypoint noise of a blurred image (motion_blur): k_b max(L - L_0, 0) px along
-    "blur_noise_onset_px": 0.84,       # the motion, L the blur length in px; L_0
-    "blur_across_ratio": 0.49,         # r_b: across the motion, that times r_b
+    "blur_noise_slope": DEFAULT_SLOPE,           # keypoint noise of a blurred image (motion_blur):
+    "blur_noise_onset_px": DEFAULT_ONSET_PX,     # k_b max(L - L_0, 0) px along the motion (L the blur
+    "blur_across_ratio": DEFAULT_ACROSS_RATIO,   # length, px), r_b times that across it (.blur)
     "loss_scale_px": 1.0,
     "n_twin_seeds": 3,
     "z_threshold": 3.0,

@@ -58,7 +58,7 @@ import numpy as np
 from ..camera import RollingShutterCamera
 from ..geometry import so3_exp
 from ..render.effects import OPPOSITE, OTHER_AXIS
-from . import blur as blur_law
+from .blur import BLUR_KEYS
 from .twin import World, per_frame_excess_vectors
 
 # The recorded shake pattern (_angular): the twin's constant-velocity window, and the RMS excess
@@ -246,7 +246,7 @@ DEFAULT_EXPONENT = 0.341
 IMAGE_NOISE_KEYS = ("image_noise_px_at_10_grey", "image_noise_exponent")
 # Every diagnosis config key a twin World carries in its params (read by the forward models).
 SHAKE_WARP_KEYS = ("shake_warp_px", "shake_warp_half_shear")
-TWIN_PARAM_KEYS = IMAGE_NOISE_KEYS + SHAKE_WARP_KEYS + blur_law.BLUR_KEYS + ("motion_window_s",)
+TWIN_PARAM_KEYS = IMAGE_NOISE_KEYS + SHAKE_WARP_KEYS + BLUR_KEYS + ("motion_window_s",)
 
 
 def image_noise_px(grey, params: dict | None = None):
@@ -273,9 +273,9 @@ def _image_noise(world, th, ds, rng):
 def _blur(world, th, ds, rng):
     p = world.params
     return world.with_changes(blur_s=abs(float(th[0])),
-                              blur_slope=float(p.get("blur_noise_slope", blur_law.DEFAULT_SLOPE)),
-                              blur_onset_px=float(p.get("blur_noise_onset_px", blur_law.DEFAULT_ONSET_PX)),
-                              blur_across_ratio=float(p.get("blur_across_ratio", blur_law.DEFAULT_ACROSS_RATIO)))
+                              blur_slope=float(p.get("blur_noise_slope", world.blur_slope)),
+                              blur_onset_px=float(p.get("blur_noise_onset_px", world.blur_onset_px)),
+                              blur_across_ratio=float(p.get("blur_across_ratio", world.blur_across_ratio)))
 
 
 def _direction(world, th, ds, rng):

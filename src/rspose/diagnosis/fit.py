@@ -43,6 +43,7 @@ own scatter.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -444,14 +445,24 @@ def fit_image_noise(run: RunData, frames: list[int], twin_rms_px: np.ndarray, no
 BLUR_TWIN_LENGTHS_PX = (0.5, 1.0, 2.0, 4.0, 8.0, 16.0)
 
 
-def blur_anisotropy(run: RunData, frames: list[int], edges: np.ndarray | None = None, n_bins: int = 6):
+class BlurAnisotropy(NamedTuple):
+    """:func:`blur_anisotropy` of one run: the speed-bin edges (px/s), the per-bin mean of
+    ``a^2 - c^2`` and count, the per-observation values and bin indices (-1: outside every bin), and
+    the median image speed of all the inliers."""
+    edges: np.ndarray
+    mean: np.ndarray
+    count: np.ndarray
+    excess: np.ndarray
+    bin: np.ndarray
+    median_speed: float
+
+
+def blur_anisotropy(run: RunData, frames: list[int], edges: np.ndarray | None = None,
+                    n_bins: int = 6) -> BlurAnisotropy:
     """The statistic the motion-blur fit matches: per bin of image speed ``|u|`` (px/s), the mean of
     ``a^2 - c^2`` over the refined inliers of ``frames``, ``a`` and ``c`` their residual components
     along and across ``u`` (isotropic noise adds nothing to it; noise along the image motion does).
-
-    Returns ``(edges, mean, count, excess, bin)``: the bin edges (quantiles of the speeds above 1 px/s
-    unless given), the per-bin means and counts, and the per-observation values and bin indices (-1:
-    outside every bin)."""
+    The bins are the quantiles of the speeds above 1 px/s unless ``edges`` are given."""
     r, fl = inlier_residuals(run, frames)
     sp = np.linalg.norm(fl, axis=1)
     ok = sp > 1.0
@@ -468,7 +479,7 @@ def blur_anisotropy(run: RunData, frames: list[int], edges: np.ndarray | None = 
     count = np.bincount(b[b >= 0], minlength=k).astype(float)
     total = np.bincount(b[b >= 0], weights=e[b >= 0], minlength=k)
     mean = np.where(count > 0, total / np.maximum(count, 1.0), np.nan)
-    return edges, mean, count, e, b
+    return BlurAnisotropy(edges, mean, count, e, b, float(np.median(sp)) if len(sp) else np.nan)
 
 
 def fit_motion_blur(run: RunData, frames: list[int], blur_twin=None, n_boot: int = 200,
@@ -489,14 +500,13 @@ def fit_motion_blur(run: RunData, frames: list[int], blur_twin=None, n_boot: int
     bound. Without ``blur_twin`` there is nothing to calibrate against: 0."""
     if blur_twin is None:
         return Fit("motion_blur", np.array([0.0]), 0.0, (0.0, 0.0), note="no twin to calibrate against")
-    edges, s_real, n_real, e, b = blur_anisotropy(run, frames)
-    if (n_real >= 20).sum() < 2:
+    real = blur_anisotropy(run, frames)
+    if (real.count >= 20).sum() < 2:
         return Fit("motion_blur", np.array([0.0]), 0.0, (0.0, 0.0), note="no image motion")
-    median_speed = float(np.median(np.linalg.norm(inlier_residuals(run, frames)[1], axis=1)))
-    grid = np.r_[0.0, np.asarray(lengths_px, float) / max(median_speed, 1e-9)]
-    stats = [blur_anisotropy(blur_twin(float(t)), frames, edges) for t in grid]
-    twin = np.array([st[1] for st in stats])   # (grid, bins)
-    k = len(edges) - 1
+    grid = np.r_[0.0, np.asarray(lengths_px, float) / max(real.median_speed, 1e-9)]
+    stats = [blur_anisotropy(blur_twin(float(t)), frames, real.edges) for t in grid]
+    twin = np.array([st.mean for st in stats])   # (grid, bins)
+    k = len(real.edges) - 1
     rng = np.random.default_rng(0)
 
     def replicates(e_obs, b_obs):
@@ -507,8 +517,8 @@ def fit_motion_blur(run: RunData, frames: list[int], blur_twin=None, n_boot: int
                          / np.maximum(np.bincount(b_obs[inside], weights=wi, minlength=k), 1.0) for wi in w])
 
     # D = real - twin at 0: both are draws, so both are resampled.
-    d_reps = replicates(e, b) - replicates(stats[0][3], stats[0][4])
-    tau, interval, n_used = blur_chi_square_fit(grid, twin, s_real, np.var(d_reps, axis=0), n_real)
+    d_reps = replicates(real.excess, real.bin) - replicates(stats[0].excess, stats[0].bin)
+    tau, interval, n_used = blur_chi_square_fit(grid, twin, real.mean, np.var(d_reps, axis=0), real.count)
     if n_used == 0:
         return Fit("motion_blur", np.array([0.0]), 0.0, (0.0, 0.0), note="no speed bin with a twin statistic")
     return Fit("motion_blur", np.array([tau]), tau, interval, at_bound=tau >= grid[-1] - 1e-9,
