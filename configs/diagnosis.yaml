@@ -25,8 +25,10 @@ blur_noise_slope: 0.056          # k_b
 blur_noise_onset_px: 0.84        # L_0
 blur_across_ratio: 0.49          # r_b
 motion_window_s: 0.1           # the twin's constant-velocity motion: INS rates over +-window around mid-readout
+nominal_curvature_window_s: 0.1  # > 0: its rotation also bends over the readout as the GPS/INS records (a quadratic over +-window)
 loss_scale_px: 1.0             # Cauchy scale of the consistency fit
 n_twin_seeds: 3                # twin runs of the nominal world (noise floor = their spread)
+pooled_twin: true              # true: the held-out gap against all of them pooled, its floor and perfect-twin gap by leaving one out
 z_threshold: 3.0               # a stage has a gap when distance / floor >= this
 gap_factor: 2.0                # the gap is real when the held-out gap >= gap_factor x its noise floor
 residual_gap_factor: 3.0       # the residual component is real when the refined residuals are worse than the twin's by >= this x their floor

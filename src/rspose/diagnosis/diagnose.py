@@ -45,6 +45,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from . import gap as G
 from .blur import DEFAULT_ACROSS_RATIO, DEFAULT_ONSET_PX, DEFAULT_SLOPE
@@ -71,6 +72,7 @@ DEFAULTS: dict[str, Any] = {
     "image_noise_exponent": 0.341,
     "image_noise_calibration_log_sd": 0.096,
     "motion_window_s": 0.1,
+    "nominal_curvature_window_s": 0.1,  # the nominal twin's rotation bends as the GPS/INS records (0: off)
     "shake_warp_px": 0.103,            # keypoint noise of a sheared image (angular_velocity), px per axis, saturated
     "shake_warp_half_shear": 0.0088,   # the shear at which it is half that
     "blur_noise_slope": DEFAULT_SLOPE,           # keypoint noise of a blurred image (motion_blur):
@@ -78,6 +80,7 @@ DEFAULTS: dict[str, Any] = {
     "blur_across_ratio": DEFAULT_ACROSS_RATIO,   # length, px), r_b times that across it (.blur)
     "loss_scale_px": 1.0,
     "n_twin_seeds": 3,
+    "pooled_twin": True,               # the held-out gap against all twin runs pooled (gap.pool), else the first
     "z_threshold": 3.0,
     "gap_factor": 2.0,
     "min_explained": 0.5,
@@ -190,13 +193,18 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     held_real = samples(real_table, run.error_px, held_frames)
     held_twin = [samples(tt, t.map_error_px, held_frames) for tt, t in zip(twin_tables, twins)]
     gap_quantities = [qn for qn in GAP_QUANTITIES if np.isfinite(held_real[qn]).any()]
-    gap_before = G.rms([G.distance(qn, held_real[qn], held_twin[0][qn]) for qn in gap_quantities])
-    gap_floor = G.rms([G.floor(qn, [t[qn] for t in held_twin]) for qn in gap_quantities])
-    gap_perfect = G.perfect_twin_gap(gap_quantities, held_twin)
+    pooled = bool(c["pooled_twin"])
+    # The twin side of the held-out gap: every nominal twin run pooled (gap.pool), or the first run.
+    held_nominal = G.pool(held_twin) if pooled else held_twin[0]
+    floor_of = G.pooled_floor if pooled else G.floor
+    gap_before = G.rms([G.distance(qn, held_real[qn], held_nominal[qn]) for qn in gap_quantities])
+    gap_floor = G.rms([floor_of(qn, [t[qn] for t in held_twin]) for qn in gap_quantities])
+    gap_perfect = (G.pooled_perfect_twin_gap if pooled else G.perfect_twin_gap)(gap_quantities, held_twin)
     rq = RESIDUAL_QUANTITY
-    residual_gap = {"quantity": rq, "before": G.distance(rq, held_real[rq], held_twin[0][rq]),
-                    "shift": G.signed_shift(rq, held_real[rq], held_twin[0][rq]),
-                    "floor": G.floor(rq, [t[rq] for t in held_twin])}
+    residual_gap = {"quantity": rq, "before": G.distance(rq, held_real[rq], held_nominal[rq]),
+                    "shift": G.signed_shift(rq, held_real[rq], held_nominal[rq]),
+                    "floor": floor_of(rq, [t[rq] for t in held_twin])}
+    effect_seeds = [1000 * (k + 1) for k in range(len(twins) if pooled else 1)]
     say("fitting effects")
     twin_stats = _twin_stats_for_fits(run, twins[0].frames, fit_frames)
     twin_stats["blur_twin"] = _blur_twin(run, nominal, map_cfg)
@@ -228,10 +236,12 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     for name, fit in fits.items():
         say(f"twin with {name}")
         world = CATALOGUE[name].apply(nominal, fit.theta, ds, np.random.default_rng(c["seed"] + 7))
-        tw = run_twin(run, world, seed=1000, frames=held_frames, map_cfg=map_cfg)
-        tt = frame_table_twin(tw.frames)
-        effect_tables[name] = tt
-        hs = samples(tt, tw.map_error_px, held_frames)
+        # The same seeds as the nominal runs: common random numbers, so the difference is the effect's.
+        tws = [run_twin(run, world, seed=sd, frames=held_frames, map_cfg=map_cfg) for sd in effect_seeds]
+        tables = [frame_table_twin(tw.frames) for tw in tws]
+        tt = pd.concat(tables, ignore_index=True)
+        effect_tables[name] = tables[0]
+        hs = G.pool([samples(t, tw.map_error_px, held_frames) for t, tw in zip(tables, tws)])
         after = G.rms([G.distance(qn, held_real[qn], hs[qn]) for qn in gap_quantities])
         residual_after = G.distance(rq, held_real[rq], hs[rq])
         explained = 1.0 - after / gap_before if gap_before > 0 else 0.0
@@ -272,7 +282,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
         "config": c,
     }
     decide(report, c)
-    report["prediction"] = _prediction(held_real, held_twin[0], report["effects"], report["verdict"])
+    report["prediction"] = _prediction(held_real, held_nominal, report["effects"], report["verdict"])
     say("re-running the estimator with the verdict corrected")
     report["correction"] = correction_runs(run, report, held_frames, map_cfg)
     phase("effect_twins_and_report")

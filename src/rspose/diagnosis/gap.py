@@ -13,6 +13,15 @@ is the largest distance between twin runs that differ only in their random
 seed (never below ``MIN_FLOOR``); ``z_q = D_q / floor_q``. The *gap* of a set
 of quantities is the root mean square of their distances.
 
+*Pooled twin* (:func:`pool`, :func:`pooled_floor`, :func:`pooled_perfect_twin_gap`): the twin's
+prediction is a distribution, and one seeded run is a noisy draw of it. The held-out gap compares
+the real samples with the samples of all ``K`` twin runs pooled, so the twin side's sampling noise
+falls by ``sqrt(K)``: the gap of a twin that is exactly right is ``sqrt((1 + 1/K) / 2)`` of the
+single-run one (0.82 for ``K = 3``). Its noise floor and its perfect-twin gap are measured by leaving
+one run out: the distance of run ``i`` from the pool of the other ``K - 1``, scaled by
+``sqrt((1 + 1/K) / (1 + 1/(K - 1)))`` to the spread of one draw against a pool of ``K`` (a median's
+sampling spread goes as one over the root of its sample count).
+
 The *perfect-twin gap* (:func:`perfect_twin_gap`) is what the gap would be if the twin were the
 whole truth: the mean, over pairs of twin runs that differ only in their seed, of the gap between
 them. A real run and a perfect twin are two such runs, so a fitted effect can shrink the gap to
@@ -75,3 +84,47 @@ def perfect_twin_gap(names: list[str], twin_samples: list[dict]) -> float:
 def rms(values: list[float]) -> float:
     v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
     return float(np.sqrt(np.mean(v**2))) if len(v) else np.nan
+
+
+def pool(twin_samples: list[dict]) -> dict:
+    """The samples of several twin runs (dicts quantity -> samples) pooled per quantity."""
+    keys = set().union(*(t.keys() for t in twin_samples)) if twin_samples else set()
+    return {k: np.concatenate([np.asarray(t[k], float).ravel() for t in twin_samples if k in t]) for k in keys}
+
+
+def _loo_scale(k: int) -> float:
+    """Spread of one draw against a pool of ``k`` runs over that against a pool of ``k - 1``."""
+    return float(np.sqrt((1.0 + 1.0 / k) / (1.0 + 1.0 / (k - 1))))
+
+
+def _leave_one_out(name: str, twin_samples: list[np.ndarray]) -> list[float]:
+    out = []
+    for i, a in enumerate(twin_samples):
+        rest = [b for j, b in enumerate(twin_samples) if j != i]
+        d = distance(name, a, np.concatenate([np.asarray(b, float).ravel() for b in rest]))
+        if np.isfinite(d):
+            out.append(d * _loo_scale(len(twin_samples)))
+    return out
+
+
+def pooled_floor(name: str, twin_samples: list[np.ndarray]) -> float:
+    """Noise floor of the distance to the pooled twin: the largest leave-one-out distance (scaled to
+    a pool of all runs), never below ``MIN_FLOOR``; with one run only the minimum."""
+    ds = _leave_one_out(name, twin_samples) if len(twin_samples) >= 2 else []
+    return float(max(max(ds) if ds else 0.0, MIN_FLOOR.get(name, DEFAULT_MIN_FLOOR)))
+
+
+def pooled_perfect_twin_gap(names: list[str], twin_samples: list[dict]) -> float:
+    """The gap expected between a real run and the pool of ``K`` runs of a twin that is exactly right:
+    the mean over runs ``i`` of the RMS over ``names`` of their leave-one-out distances (NaN with
+    fewer than two runs)."""
+    if len(twin_samples) < 2:
+        return np.nan
+    k = len(twin_samples)
+    gaps = []
+    for i, a in enumerate(twin_samples):
+        rest = pool([b for j, b in enumerate(twin_samples) if j != i])
+        g = rms([distance(n, a[n], rest[n]) for n in names])
+        if np.isfinite(g):
+            gaps.append(g * _loo_scale(k))
+    return float(np.mean(gaps)) if gaps else np.nan

@@ -12,6 +12,9 @@ effects perturb either:
   that point: ``X_cam <- E (X_cam - c) + c`` (a shake of the vehicle turns the
   camera about the GPS/INS origin, ``c`` = the translation of
   ``cam_from_ins``, so the camera centre moves too);
+* ``angular_accel`` (3,) rad/s^2, camera axes: the rotation's curvature over the readout,
+  ``R <- expm([angular_accel] (s - s_mid)^2 / 2) R`` about the camera centre (the drive's
+  suspension, which the GPS/INS records; :func:`.twin.angular_accel_of`);
 * ``extra_accel`` (3,) m/s^2, camera frame: an extra displacement of the centre
   ``0.5 a (s - s_mid)^2`` (expressed in the camera frame of ``s_mid``);
 * ``left`` (R, t): a rigid transform applied on the left,
@@ -43,6 +46,7 @@ class FrameMotion:
     extra_rate: np.ndarray | None = None
     rate_centre: np.ndarray | None = None
     extra_accel: np.ndarray | None = None
+    angular_accel: np.ndarray | None = None
     left: tuple[np.ndarray, np.ndarray] | None = None
     time_shift: float = 0.0
 
@@ -50,6 +54,10 @@ class FrameMotion:
         s = np.atleast_1d(np.asarray(s, dtype=float)) + self.time_shift
         R, t = self.base(s) if callable(self.base) else self.base.cam_from_world(s)
         tau = s - self.s_mid
+        if self.angular_accel is not None and np.any(self.angular_accel):
+            A = so3_exp((0.5 * tau**2)[:, None] * self.angular_accel[None, :])
+            R = A @ R
+            t = np.einsum("nij,nj->ni", A, t)
         if self.extra_accel is not None and np.any(self.extra_accel):
             # The centre moves by d = 0.5 a tau^2 (camera axes): t <- t - R_s R_mid^T d ~ t - d.
             t = t - 0.5 * (tau**2)[:, None] * self.extra_accel[None, :]
@@ -69,7 +77,7 @@ class FrameMotion:
 
     def shifted(self, **changes) -> "FrameMotion":
         d = dict(base=self.base, s_mid=self.s_mid, extra_rate=self.extra_rate, rate_centre=self.rate_centre,
-                 extra_accel=self.extra_accel, left=self.left, time_shift=self.time_shift)
+                 extra_accel=self.extra_accel, angular_accel=self.angular_accel, left=self.left, time_shift=self.time_shift)
         d.update(changes)
         return FrameMotion(**d)
 

@@ -62,16 +62,23 @@ def _shake(t: np.ndarray, quats: np.ndarray, mids: np.ndarray, half_readout: flo
 def make_synthetic_run(folder: Path | str, *, n_frames: int = 24, speed: float = 8.0, yaw_rate: float = 0.5,
                        width: int = 480, height: int = 360, readout: float = 0.072, n_points: int = 2500,
                        outlier_ratio: float = 0.1, noise_px: float = 0.23, seed: int = 0,
-                       name: str = "synthetic", shake_rad_s: float = 0.0) -> RunData:
+                       name: str = "synthetic", shake_rad_s: float = 0.0,
+                       pitch_wobble: tuple[float, float] = (0.0, 0.0)) -> RunData:
     """``shake_rad_s``: the renderer's ``angular_velocity`` effect, recorded by the GPS/INS (so the
     observations, made through the GPS/INS, have it too): during every frame's readout the body
-    turns at that extra rate about a seeded random axis (:func:`_shake`)."""
+    turns at that extra rate about a seeded random axis (:func:`_shake`). ``pitch_wobble = (A, f)``:
+    a suspension, body pitch ``A sin(2 pi f t)`` rad (angular acceleration up to ``A (2 pi f)^2``),
+    recorded by the GPS/INS too."""
     rng = np.random.default_rng(seed)
     folder = Path(folder)
     frame_dt = 0.25
     duration = n_frames * frame_dt + 1.0
     t, pos, quats = _drive(duration, speed, yaw_rate)
     times = 0.5 + frame_dt * np.arange(n_frames)
+    if pitch_wobble[0]:
+        amp, freq = pitch_wobble
+        pitch = amp * np.sin(2 * np.pi * freq * t)
+        quats = rotmat_to_quat(quat_to_rotmat(quats) @ so3_exp(np.c_[np.zeros_like(t), pitch, np.zeros_like(t)]))
     if shake_rad_s:
         quats = _shake(t, quats, times + 0.5 * readout, 0.5 * readout, shake_rad_s, rng)
     f = 0.5 * width / np.tan(np.radians(27.5))

@@ -6,7 +6,10 @@ used to build the map and to score the estimates), the true camera (that
 projects) and the declared one (that the estimator assumes), and the pixel
 noise. The nominal world is what the declared model claims: true = reported =
 the paper's constant-velocity motion fitted to the INS over a window of
-``+-motion_window_s`` around each frame's mid-readout, true = declared camera,
+``+-motion_window_s`` around each frame's mid-readout -- with
+``nominal_curvature_window_s`` > 0 bent over the readout by the angular
+acceleration the GPS/INS records (:func:`angular_accel_of`: a drive's suspension,
+which the estimator's constant angular velocity cannot follow) -- true = declared camera,
 isotropic keypoint noise of RMS ``nominal_noise_px`` per axis: Gaussian, or with
 ``noise_dof = nu`` a bivariate Student t (a Gaussian whose variance varies from
 keypoint to keypoint as ``nu / chi2_nu``), scaled to the same RMS. Detector
@@ -112,6 +115,28 @@ def smooth_motion(ds, frame_id: int, window_s: float) -> FrameMotion:
     return FrameMotion(base, s_mid)
 
 
+def angular_accel_of(ds, frame_id: int, window_s: float, n_samples: int = 21) -> np.ndarray:
+    """The GPS/INS rotation's curvature at a frame's mid-readout ``t_m``, rad/s^2, camera axes: the
+    least-squares ``alpha`` of ``log(R(t_m + tau) R(t_m)^T) = w tau + alpha tau^2 / 2`` over ``tau`` in
+    +-``window_s`` (clipped to the recording; ``n_samples`` samples).
+
+    A quadratic over +-0.1 s keeps about 80 % of the over-readout curvature of a 1-3 Hz suspension
+    and only the even part of a motion: the shake effect (an odd, tapered rate ramp) has none, and
+    the curvature a Gauss-Markov GPS/INS error puts in a fit over that window is a third of the
+    suspension's at the largest realistic error (one-off simulation, session 15)."""
+    t_m = ds.t_first_row(frame_id) + 0.5 * ds.camera.readout_time_s
+    tau = np.linspace(-window_s, window_s, n_samples)
+    tau = tau[(t_m + tau >= ds.trajectory.t_min) & (t_m + tau <= ds.trajectory.t_max)]
+    if len(tau) < 5 or np.ptp(tau) < window_s:
+        return np.zeros(3)
+    (Rm,), _ = ds.cam_from_world(np.array([t_m]), clamp=True)
+    Rs, _ = ds.cam_from_world(t_m + tau, clamp=True)
+    logs = so3_log(Rs @ Rm.T)
+    A = np.c_[tau, 0.5 * tau**2]
+    coef, *_ = np.linalg.lstsq(A, logs, rcond=None)
+    return coef[1]
+
+
 def per_frame_excess_vectors(ds, frames: list[int], window_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Per frame, what the GPS/INS records beyond the constant-velocity motion of the twin:
     ``(rates (n,3) rad/s, camera axes; accels (n,) m/s^2, body x)``.
@@ -142,6 +167,10 @@ def per_frame_excess_vectors(ds, frames: list[int], window_s: float) -> tuple[np
     return np.asarray(rates, float).reshape(-1, 3), np.asarray(accels, float)
 
 
+def readout_of(ds) -> float:
+    return float(ds.camera.readout_time_s or 0.0)
+
+
 def ins_motion(ds, frame_id: int) -> FrameMotion:
     """The reported motion of a frame exactly as the pipeline uses it: the interpolated GPS/INS."""
     t0 = ds.t_first_row(frame_id)
@@ -154,8 +183,14 @@ def ins_world(ds, noise_px: float, noise_dof: float = float("inf")) -> World:
     return World(ds.camera, ds.camera, motion, dict(motion), float(noise_px), float(noise_dof), label="ins")
 
 
-def nominal_world(ds, noise_px: float, window_s: float = 0.1, noise_dof: float = float("inf")) -> World:
+def nominal_world(ds, noise_px: float, window_s: float = 0.1, noise_dof: float = float("inf"),
+                  curvature_window_s: float = 0.0) -> World:
+    """:func:`smooth_motion` per frame; with ``curvature_window_s`` > 0 the rotation also bends over
+    the readout as the GPS/INS records (:func:`angular_accel_of`, ``FrameMotion.angular_accel``)."""
     motion = {int(f): smooth_motion(ds, int(f), window_s) for f in ds.frame_ids}
+    if curvature_window_s and readout_of(ds) > 0:
+        for f, m in motion.items():
+            m.angular_accel = angular_accel_of(ds, f, curvature_window_s)
     return World(ds.camera, ds.camera, motion, dict(motion), float(noise_px), float(noise_dof))
 
 
@@ -164,7 +199,8 @@ def nominal_twin_world(ds, cfg: dict) -> World:
     noise ``nominal_core_noise_px`` (default ``nominal_noise_px``) of ``nominal_noise_dof``, and the
     unstable features ``nominal_unstable_share`` / ``nominal_unstable_px`` (default none)."""
     core = float(cfg.get("nominal_core_noise_px") or cfg["nominal_noise_px"])
-    world = nominal_world(ds, core, float(cfg.get("motion_window_s", 0.1)), float(cfg.get("nominal_noise_dof", np.inf)))
+    world = nominal_world(ds, core, float(cfg.get("motion_window_s", 0.1)), float(cfg.get("nominal_noise_dof", np.inf)),
+                          float(cfg.get("nominal_curvature_window_s") or 0.0))
     return world.with_changes(noise_contamination=float(cfg.get("nominal_unstable_share", 0.0)),
                               noise_contamination_px=float(cfg.get("nominal_unstable_px", 0.0)))
 
