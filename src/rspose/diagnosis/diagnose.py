@@ -14,7 +14,8 @@
    tested on the fit half too and the frames of both folds are pooled; each effect is added to the twin at its
    fitted magnitude (common random numbers: the same noise as the nominal twin)
    and the gap of the ground-truth errors is measured on the held-out half
-   before and after. A geometric fit the held-out test confirms is first
+   before and after (with ``pooled_twin``, against the nominal and the effect's
+   twin runs of every seed pooled, :func:`.gap.pool`). A geometric fit the held-out test confirms is first
    freed of its attenuation by a parametric bootstrap (:mod:`.bias`), which also
    widens its interval by the size of the correction; a significant ``ins_noise``
    fit is freed of its (much larger, sigma-dependent) attenuation by inverting
@@ -271,11 +272,14 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
         "gap": {"before": gap_before, "floor": gap_floor, "perfect_twin": _finite_or_none(gap_perfect),
                 "quantities": gap_quantities,
                 "residuals": {k: (_finite_or_none(v) if k != "quantity" else v) for k, v in residual_gap.items()},
+                "pooled_twin": pooled,
                 "definition": "errors: RMS over quantities of |median(log10 real) - median(log10 twin)|, decades, "
-                              "held-out half of the query frames; consistency: held-out robust cost reduction of "
+                              "held-out half of the query frames, the twin's runs of every seed pooled when "
+                              "pooled_twin (else its first run); consistency: held-out robust cost reduction of "
                               "the best confirmed geometric fit; residuals: the distance of the refined inlier "
                               "residuals alone; perfect_twin: the mean error gap between twin runs of other "
-                              "seeds, what a twin that is exactly right would leave (the shrink ceiling is "
+                              "seeds (pooled: each run against the pool of the others, scaled to a pool of all), "
+                              "what a twin that is exactly right would leave (the shrink ceiling is "
                               "1 - perfect_twin / before)"},
         "hybrids": hybrids,
         "split": {"fit_frames": fit_frames, "held_out_frames": held_frames},
