@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "scripts"))
 QUANTITIES = ["dtheta_rad", "dt_m", "speed_err_kmh"]
 
 
@@ -32,7 +33,6 @@ def _median_log(table: pd.DataFrame, q: str) -> float:
 
 
 def control_deficits(work: Path, name: str, cfg: dict, seeds=(1000, 2000, 3000)) -> list[dict]:
-    sys.path.insert(0, str(ROOT / "scripts"))
     from validate_diagnosis import _trial_run
 
     from rspose.diagnosis.stats import frame_table_real, frame_table_twin
@@ -57,7 +57,6 @@ def main(argv=None) -> int:
     ap.add_argument("--work", required=True, help="the validation work folder holding the trials")
     ap.add_argument("--out", default=None, help="CSV to write (default: print only)")
     args = ap.parse_args(argv)
-    sys.path.insert(0, str(ROOT / "scripts"))
     from validate_diagnosis import _diag_cfg
 
     cfg = _diag_cfg()

@@ -167,10 +167,11 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
         t_phase[0] = now
 
     # 1. Twins of the nominal world.
+    twin_seeds = [1000 * (k + 1) for k in range(int(c["n_twin_seeds"]))]
     twins = []
-    for k in range(int(c["n_twin_seeds"])):
-        say(f"twin run {k + 1}/{c['n_twin_seeds']}")
-        twins.append(run_twin(run, nominal, seed=1000 * (k + 1), map_cfg=map_cfg))
+    for k, twin_seed in enumerate(twin_seeds):
+        say(f"twin run {k + 1}/{len(twin_seeds)}")
+        twins.append(run_twin(run, nominal, seed=twin_seed, map_cfg=map_cfg))
     twin_tables = [frame_table_twin(t.frames) for t in twins]
     real_table = frame_table_real(run)
     real_s = samples(real_table, run.error_px)
@@ -205,7 +206,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
     residual_gap = {"quantity": rq, "before": G.distance(rq, held_real[rq], held_nominal[rq]),
                     "shift": G.signed_shift(rq, held_real[rq], held_nominal[rq]),
                     "floor": floor_of(rq, [t[rq] for t in held_twin])}
-    effect_seeds = [1000 * (k + 1) for k in range(len(twins) if pooled else 1)]
+    effect_seeds = twin_seeds if pooled else twin_seeds[:1]
     say("fitting effects")
     twin_stats = _twin_stats_for_fits(run, twins[0].frames, fit_frames)
     twin_stats["blur_twin"] = _blur_twin(run, nominal, map_cfg)

@@ -97,20 +97,22 @@ def _loo_scale(k: int) -> float:
     return float(np.sqrt((1.0 + 1.0 / k) / (1.0 + 1.0 / (k - 1))))
 
 
-def _leave_one_out(name: str, twin_samples: list[np.ndarray]) -> list[float]:
+def _leave_one_out(twin_samples: list) -> list:
+    """``(run i, the other runs pooled)`` for every run ``i``; runs are sample arrays or dicts of them."""
     out = []
     for i, a in enumerate(twin_samples):
         rest = [b for j, b in enumerate(twin_samples) if j != i]
-        d = distance(name, a, np.concatenate([np.asarray(b, float).ravel() for b in rest]))
-        if np.isfinite(d):
-            out.append(d * _loo_scale(len(twin_samples)))
+        out.append((a, pool(rest) if isinstance(a, dict) else np.concatenate([np.ravel(b) for b in rest])))
     return out
 
 
 def pooled_floor(name: str, twin_samples: list[np.ndarray]) -> float:
     """Noise floor of the distance to the pooled twin: the largest leave-one-out distance (scaled to
     a pool of all runs), never below ``MIN_FLOOR``; with one run only the minimum."""
-    ds = _leave_one_out(name, twin_samples) if len(twin_samples) >= 2 else []
+    ds = []
+    if len(twin_samples) >= 2:
+        ds = [distance(name, a, rest) * _loo_scale(len(twin_samples)) for a, rest in _leave_one_out(twin_samples)]
+        ds = [d for d in ds if np.isfinite(d)]
     return float(max(max(ds) if ds else 0.0, MIN_FLOOR.get(name, DEFAULT_MIN_FLOOR)))
 
 
@@ -120,11 +122,7 @@ def pooled_perfect_twin_gap(names: list[str], twin_samples: list[dict]) -> float
     fewer than two runs)."""
     if len(twin_samples) < 2:
         return np.nan
-    k = len(twin_samples)
-    gaps = []
-    for i, a in enumerate(twin_samples):
-        rest = pool([b for j, b in enumerate(twin_samples) if j != i])
-        g = rms([distance(n, a[n], rest[n]) for n in names])
-        if np.isfinite(g):
-            gaps.append(g * _loo_scale(k))
+    gaps = [rms([distance(n, a[n], rest[n]) for n in names]) * _loo_scale(len(twin_samples))
+            for a, rest in _leave_one_out(twin_samples)]
+    gaps = [g for g in gaps if np.isfinite(g)]
     return float(np.mean(gaps)) if gaps else np.nan

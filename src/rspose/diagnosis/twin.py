@@ -122,7 +122,7 @@ def angular_accel_of(ds, frame_id: int, window_s: float, n_samples: int = 21) ->
 
     A quadratic over +-0.1 s keeps about 80 % of the over-readout curvature of a 1-3 Hz suspension
     and only the even part of a motion: the shake effect (an odd, tapered rate ramp) has none, and
-    the curvature a Gauss-Markov GPS/INS error puts in a fit over that window is a third of the
+    the curvature a Gauss-Markov GPS/INS error puts in a fit over that window is about a third of the
     suspension's at the largest realistic error (one-off simulation, session 15)."""
     t_m = ds.t_first_row(frame_id) + 0.5 * ds.camera.readout_time_s
     tau = np.linspace(-window_s, window_s, n_samples)
@@ -167,10 +167,6 @@ def per_frame_excess_vectors(ds, frames: list[int], window_s: float) -> tuple[np
     return np.asarray(rates, float).reshape(-1, 3), np.asarray(accels, float)
 
 
-def readout_of(ds) -> float:
-    return float(ds.camera.readout_time_s or 0.0)
-
-
 def ins_motion(ds, frame_id: int) -> FrameMotion:
     """The reported motion of a frame exactly as the pipeline uses it: the interpolated GPS/INS."""
     t0 = ds.t_first_row(frame_id)
@@ -188,7 +184,7 @@ def nominal_world(ds, noise_px: float, window_s: float = 0.1, noise_dof: float =
     """:func:`smooth_motion` per frame; with ``curvature_window_s`` > 0 the rotation also bends over
     the readout as the GPS/INS records (:func:`angular_accel_of`, ``FrameMotion.angular_accel``)."""
     motion = {int(f): smooth_motion(ds, int(f), window_s) for f in ds.frame_ids}
-    if curvature_window_s and readout_of(ds) > 0:
+    if curvature_window_s and ds.camera.readout_time_s:
         for f, m in motion.items():
             m.angular_accel = angular_accel_of(ds, f, curvature_window_s)
     return World(ds.camera, ds.camera, motion, dict(motion), float(noise_px), float(noise_dof))
