@@ -44,9 +44,12 @@ cross_fit: true                # ... both ways: each half's fit tested on the ot
 bootstrap_replicates: 2        # twin runs at a confirmed scalar fit that measure its attenuation (bias.py)
 ins_noise_bootstrap_replicates: 8  # synthesised runs, each with its own GPS/INS error, that measure the ins_noise attenuation
                                    #   (8, not 4: the response's median is half as noisy; README, "Bias correction")
+ins_noise_response: piecewise     # its model of the response g(sigma): through the medians (quadratic: g^2 = A sigma^2 + C, tried in round 16, not adopted)
 bootstrap_noise_dof: .inf      # their keypoint noise: Gaussian (reproduces the measured attenuation; t3 does not, see bias.py)
 # Calibrated on the 48 geometric trials of protocol rounds 1-3 with scripts/calibrate_intervals.py (README,
-# "Interval coverage"); protocol round 5 is their fresh test.
+# "Interval coverage"); protocol round 5 is their fresh test. Recalibrated on the 165 geometric and noise trials of
+# rounds 5-11 (calibrate_intervals.py --kinds geometric noise), the factors and a 1 % term did no better on the 72
+# trials of rounds 14-16 (61 within 25 % with either, 64 covered against 63), so these stay (ROUNDS.md).
 residual_attenuation:          # fit / truth that the bootstrap leaves, per effect: reported magnitude = fit / this
   angular_velocity: 0.9603     #   (the shake read off the GPS/INS: 10 rendered diag trials, 0.956-0.965 each)
   boresight: 0.9201

@@ -70,6 +70,9 @@ def main(argv=None) -> int:
     ap.add_argument("--bootstrap-replicates", type=int, default=None,
                     help="replicates of the corrected fit's bootstrap (default: ins_noise_bootstrap_replicates "
                          "of the diagnosis config)")
+    ap.add_argument("--response", choices=("quadratic", "piecewise"), default=None,
+                    help="the bootstrap's model of the response g(sigma) (default: ins_noise_response of the "
+                         "diagnosis config; rspose.diagnosis.bias)")
     ap.add_argument("--controls", action="store_true",
                     help="the control trials' raw fits by the three statistics instead (the reporting floor)")
     args = ap.parse_args(argv)
@@ -116,7 +119,7 @@ def main(argv=None) -> int:
         raw = fit_ins_noise(run, fit_frames, stats["centre_scatter_m"])
         fixed = bootstrap_ins_noise(raw, run, eff, base, fit_frames, stats["centre_scatter_m"], map_cfg=map_cfg,
                                     replicates=args.bootstrap_replicates or int(c["ins_noise_bootstrap_replicates"]),
-                                    seed=int(c["seed"]))
+                                    seed=int(c["seed"]), response=args.response or c["ins_noise_response"])
         covered = bool(fixed.interval[0] <= truth <= fixed.interval[1])
         rows.append({"trial": f.name, "truth": truth, **{f"{k}_ratio": v / truth for k, v in sigmas.items()},
                      "corrected_ratio": fixed.magnitude / truth, "covered": covered,

@@ -649,6 +649,40 @@ def test_inverse_response_inverts_the_median_curve():
     assert inverse_response(flat, 0.1, 7.0) == 7.0
 
 
+def test_quadratic_response_recovers_its_model_and_inverts_it():
+    """``g^2 = A sigma^2 + C`` through the squared medians: exact on a noise-free curve (A = 0.25,
+    C = -1e-4: the keypoint scatter under the twin's), inverted exactly, 0 under sqrt(C) when C > 0, capped;
+    one evaluated sigma gives the line through the origin; a falling curve falls back to the
+    piecewise inverse; an unknown model name is refused."""
+    from rspose.diagnosis.bias import (inverse_quadratic_response, inverse_response, quadratic_response,
+                                       bootstrap_ins_noise)
+
+    A, C = 0.25, -1e-4
+    g = lambda s: np.sqrt(A * s**2 + C)
+    curve = {s: np.array([0.9 * g(s), g(s), 1.3 * g(s)]) for s in (0.05, 0.08, 0.12)}
+    a, c = quadratic_response(curve)
+    assert a == pytest.approx(A, rel=1e-9) and c == pytest.approx(C, abs=1e-12)
+    for s in (0.03, 0.1, 0.3):
+        assert inverse_quadratic_response(curve, g(s), 10.0) == pytest.approx(s, rel=1e-9)
+    # The refit is 0 up to sqrt(-C / A) = 0.02 (the twin's scatter is subtracted): a small fit maps there.
+    assert inverse_quadratic_response(curve, 1e-6, 10.0) == pytest.approx(0.02, rel=1e-6)
+    above = {s: np.array([np.sqrt(A * s**2 + 1e-4)]) for s in (0.05, 0.1)}   # C > 0: scatter of its own
+    assert inverse_quadratic_response(above, 0.005, 10.0) == 0.0
+    assert inverse_quadratic_response(curve, 0.0, 10.0) == 0.0
+    assert inverse_quadratic_response(curve, 5.0, 0.4) == 0.4
+    one = {0.1: np.array([0.04, 0.05, 0.06])}
+    assert quadratic_response(one) == pytest.approx((0.25, 0.0))
+    assert inverse_quadratic_response(one, 0.025, 10.0) == pytest.approx(0.05, rel=1e-12)
+    falling = {0.05: np.array([0.04]), 0.1: np.array([0.02])}
+    assert quadratic_response(falling) is None
+    assert inverse_quadratic_response(falling, 0.03, 10.0) == inverse_response(falling, 0.03, 10.0)
+    from rspose.diagnosis.fit import Fit
+
+    fit = Fit("ins_noise", np.array([0.05]), 0.05, (0.01, 0.09))
+    with pytest.raises(ValueError, match="unknown ins_noise response"):
+        bootstrap_ins_noise(fit, None, CATALOGUE["ins_noise"], None, [], 0.01, response="cubic")
+
+
 def test_extra_rate_turns_the_camera_about_its_rate_centre():
     """``X_cam <- E (X_cam - c) + c`` with ``E = expm([w] (s - s_mid))``: the point at ``c`` stays put,
     every other point turns rigidly about it; without ``c`` the camera turns about its own centre."""

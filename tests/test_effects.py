@@ -242,6 +242,49 @@ def test_ins_noise(root):
     assert_no_leak(d, base, "ins_noise", ins_may_change=True)
 
 
+def test_ins_noise_realised_worlds_carry_the_renderers_error(root):
+    """``scripts/ins_noise_realised.py``: with the GPS/INS of a rendered ``ins_noise`` dataset as the
+    reported poses, the ``continuous`` world's true poses are the renderer's truth at every scanline
+    and the ``constant`` world's at each frame's mid-readout (to 1e-9); elsewhere in the readout the
+    constant world differs by the error's change over it. The realised scatter is the renderer's
+    centre error about its median."""
+    import importlib.util
+
+    from rspose.diagnosis.twin import ins_world
+    from rspose.render.generate import World
+
+    spec = importlib.util.spec_from_file_location("ins_noise_realised", Path(__file__).resolve().parents[1]
+                                                  / "scripts" / "ins_noise_realised.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    d, te = render(root, {"ins_noise": 0.1})
+    ds = load_dataset(d)
+    rw = World(micro_preset(), int(te["meta"]["seed"]), {"ins_noise": 0.1})
+    continuous, constant = mod.renderer_worlds(ds, ins_world(ds, 0.2), rw)
+    far = 0.0
+    for f in ds.frame_ids:
+        f = int(f)
+        s = np.array([0.0, constant.true_motion[f].s_mid, ds.camera.readout_time_s])
+        Rt, tt = rw.cam_from_world_true(ds.t_first_row(f) + s)
+        Rc, tc = continuous.true_motion[f].cam_from_world(s)
+        np.testing.assert_allclose(Rc, Rt, atol=1e-9)
+        np.testing.assert_allclose(tc, tt, atol=1e-9)
+        Rk, tk = constant.true_motion[f].cam_from_world(s)
+        np.testing.assert_allclose(Rk[1], Rt[1], atol=1e-9)
+        np.testing.assert_allclose(tk[1], tt[1], atol=1e-9)
+        far = max(far, float(np.abs(tk[[0, 2]] - tt[[0, 2]]).max()))
+        Rr, tr = ins_world(ds, 0.2).reported_motion[f].cam_from_world(s)
+        assert np.abs(tr - tt).max() > 1e-3           # the GPS/INS is off the truth by the error
+    assert far > 1e-6                                 # the 100 Hz error moves over the readout
+    frames = [int(f) for f in ds.frame_ids]
+    sm = 0.5 * ds.camera.readout_time_s
+    t = np.array([ds.t_first_row(f) + sm for f in frames])
+    e = ds.camera_centers(t, clamp=True) - rw.world_from_cam_true(t)[1]
+    e -= np.median(e, axis=0)
+    assert mod.realised_scatter(ds, frames, rw) == pytest.approx(np.sqrt(np.mean(np.sum(e**2, 1)) / 3), rel=1e-12)
+    assert mod.realised_scatter(ds, frames, rw) > 0
+
+
 def test_ins_time_offset(root):
     base, _ = render(root, {})
     d, _ = render(root, {"ins_time_offset": 0.05})

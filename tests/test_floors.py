@@ -138,6 +138,19 @@ def test_ins_noise_response_script_needs_saved_ins_noise_trials(tmp_path):
     assert r.returncode == 2 and "no saved ins_noise trials" in r.stderr
 
 
+def test_ins_noise_realised_script_needs_saved_ins_noise_trials(tmp_path):
+    import subprocess
+    import sys
+
+    script = Path(__file__).resolve().parents[1] / "scripts" / "ins_noise_realised.py"
+    r = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "OUT:WORK" in r.stdout and "continuous" in r.stdout
+    (tmp_path / "out" / "reports").mkdir(parents=True)
+    r = subprocess.run([sys.executable, str(script), f"{tmp_path / 'out'}:{tmp_path / 'work'}"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "no saved ins_noise trials" in r.stderr
+
+
 def test_calibrate_intervals_measures_the_residual_attenuation_of_saved_trials(tmp_path, capsys,
                                                                               calibrate_intervals):
     """Nine saved boresight trials whose fits are 10 % low with +-1 % statistical intervals: the script
@@ -168,3 +181,40 @@ def test_calibrate_intervals_measures_the_residual_attenuation_of_saved_trials(t
     assert "no factors: cal 0/10" in out and "factors: cal 9/10" in out
     with pytest.raises(SystemExit, match="no saved trial reports"):
         mod.main(["--calibration", str(tmp_path / "empty")])
+
+
+def test_calibrate_intervals_reads_a_published_rounds_table_and_noise_kinds(tmp_path, capsys, calibrate_intervals):
+    """A round kept as ``trials.csv`` only: its uncalibrated fits and statistical intervals are read,
+    signed truths compared signed (a negative readout error inside its negative interval is covered),
+    rows without an uncalibrated fit skipped; ``--kinds noise`` calibrates the noise effects alone."""
+    import pandas as pd
+
+    mod = calibrate_intervals
+    rows = []
+    for k in range(9):
+        truth = 0.10 + 0.01 * k
+        rows.append({"truth": "ins_noise", "true_magnitude": truth, "fitted_uncalibrated": 0.8 * truth,
+                     "interval_stat_lo": 0.5 * truth, "interval_stat_hi": 0.95 * truth})
+    rows.append({"truth": "readout_time_error", "true_magnitude": -0.12, "fitted_uncalibrated": -0.121,
+                 "interval_stat_lo": -0.125, "interval_stat_hi": -0.117})
+    rows.append({"truth": "boresight", "true_magnitude": 0.01, "fitted_uncalibrated": float("nan"),
+                 "interval_stat_lo": float("nan"), "interval_stat_hi": float("nan")})
+    rows.append({"truth": "none", "true_magnitude": float("nan"), "fitted_uncalibrated": float("nan"),
+                 "interval_stat_lo": float("nan"), "interval_stat_hi": float("nan")})
+    (tmp_path / "round").mkdir()
+    pd.DataFrame(rows).to_csv(tmp_path / "round" / "trials.csv", index=False)
+    geo = mod.saved_trials([str(tmp_path / "round")])
+    assert [t["name"] for t in geo] == ["readout_time_error"] and geo[0]["truth"] == -0.12
+    assert mod.coverage(geo, 0.0, {})[0] == 1
+    noise = mod.saved_trials([str(tmp_path / "round")], ("noise",))
+    assert len(noise) == 9 and {t["name"] for t in noise} == {"ins_noise"}
+    assert mod.main(["--kinds", "noise", "--calibration", str(tmp_path / "round"), "--grid", "0"]) == 0
+    out = capsys.readouterr().out
+    assert '"ins_noise": 0.8' in out
+    # 0.8 of the truth with [0.5, 0.95] of it: no interval covers it; divided by 0.8 all do, and all are exact.
+    assert "no factors: cal 0/9 (median error 0.200, within 25 % 9)" in out
+    assert "factors: cal 9/9 (median error 0.000, within 25 % 9)" in out
+    (tmp_path / "bad").mkdir()
+    pd.DataFrame([{"truth": "ins_noise"}]).to_csv(tmp_path / "bad" / "trials.csv", index=False)
+    with pytest.raises(SystemExit, match="lacks the columns"):
+        mod.saved_trials([str(tmp_path / "bad")], ("noise",))

@@ -43,7 +43,16 @@ measured at the (attenuated) fit itself is therefore too small and
 over-corrects (the rendered protocol rounds fitted up to 2.9x the truth that
 way). So the bootstrap solves ``g(sigma) = theta_hat`` instead
 (:func:`inverse_response`: ``g`` piecewise linear through the origin and the
-evaluated medians): ``g`` is evaluated at ``theta_hat``, at ``theta_hat / r``
+evaluated medians). ``ins_noise_response: quadratic`` fits the model
+``g^2 = A sigma^2 + C`` to the squared medians at every evaluated sigma instead
+(:func:`quadratic_response`; ``A`` the share of the error the map leaves, ``C``
+the keypoint scatter net of the twin's), so that two noisy medians do not set
+the slope the interval's upper end is extrapolated with. It was tried and not
+adopted: on the six saved INS-noise trials of rounds 14-15 it covered 3 where
+the curve covered 2 (point fits within 4 %), but re-diagnosing round 16 with it
+widened one interval to 0-0.59 m, more than twice the realistic range, so that
+fit was no candidate and an image noise was named (top-1 28/30 against 29/30).
+``g`` is evaluated at ``theta_hat``, at ``theta_hat / r``
 and then at the current root, up to ``evaluations`` times, every evaluation with
 the same ``replicates`` error realisations (scaled to its sigma) and keypoint
 noise (common random numbers: the estimator's response varies from one
@@ -72,6 +81,7 @@ from .fit import Z90, ConsistencyProblem, Fit, fit_geometric, fit_ins_noise
 from .rundata import RunData
 from .twin import World, synthesize_run
 
+RESPONSES = ("quadratic", "piecewise")   # models of the ins_noise response g(sigma) (bootstrap_ins_noise)
 MAX_CORRECTION = 0.25   # an attenuation outside [1 - this, 1 + this] is a model mismatch: keep the fit
 INS_NOISE_ATTENUATION = (0.15, 1.25)   # plausible ins_noise attenuations: bound the root (else keep the fit)
 
@@ -98,11 +108,14 @@ def bootstrap_correct(fit: Fit, run: RunData, effect: EffectModel, base: World, 
 
 def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World, fit_frames: list[int],
                         twin_scatter_m: float, map_cfg: dict | None = None, replicates: int = 8,
-                        seed: int = 0, evaluations: int = 4) -> Fit:
+                        seed: int = 0, evaluations: int = 4, response: str = "piecewise") -> Fit:
     """The ``ins_noise`` fit with its attenuation removed: the sigma whose median refit equals the
     fit, and its interval by inverting the response (see the module docstring)."""
     if effect.name != "ins_noise" or fit.magnitude <= 0 or replicates < 2:
         return fit
+    if response not in RESPONSES:
+        raise ValueError(f"unknown ins_noise response model {response!r}; expected one of {RESPONSES}")
+    inverse = inverse_response if response == "piecewise" else inverse_quadratic_response
     theta_hat = fit.magnitude
     lo_r, hi_r = INS_NOISE_ATTENUATION
     upper = theta_hat / lo_r
@@ -117,17 +130,17 @@ def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World
         if min(abs(nxt / s - 1.0) for s in curve) < 0.02:
             break
         curve[nxt] = refits_at(nxt)
-        nxt = float(inverse_response(curve, theta_hat, upper))
+        nxt = float(inverse(curve, theta_hat, upper))
     note = (fit.note + "; " if fit.note else "") + "bootstrap median refits " + ", ".join(
         f"{np.median(y):.6g} at {s:.6g}" for s, y in sorted(curve.items()))
-    sigma = float(inverse_response(curve, theta_hat, upper))
+    sigma = float(inverse(curve, theta_hat, upper))
     if not theta_hat / hi_r <= sigma < upper:
         return replace(fit, note=note + ": attenuation out of range, kept")
     near = curve[min(curve, key=lambda s: abs(s - sigma))]
     b = len(near)
     sd = float(np.std(near, ddof=1) * np.sqrt(1.0 + np.pi / (2 * b)))
     q = float(student_t.ppf(0.95, b - 1))
-    lo, hi = (float(inverse_response(curve, theta_hat + k * q * sd, np.inf)) for k in (-1, 1))
+    lo, hi = (float(inverse(curve, theta_hat + k * q * sd, np.inf)) for k in (-1, 1))
     r = theta_hat / sigma
     return replace(fit, theta=np.array([sigma]), magnitude=sigma, interval=(max(0.0, lo), hi),
                    note=note + f": attenuation {r:.4f}, corrected", attenuation=r,
@@ -166,6 +179,43 @@ def inverse_response(curve: dict[float, np.ndarray], target: float, upper: float
     j = rising[-1]
     slope = (g[j + 1] - g[j]) / (s[j + 1] - s[j])
     return float(min(s[-1] + (target - g[-1]) / slope, upper))
+
+
+def quadratic_response(curve: dict[float, np.ndarray]) -> tuple[float, float] | None:
+    """``(A, C)`` of the model ``g(sigma)^2 = A sigma^2 + C`` fitted by least squares to the squared
+    median refits of ``curve`` ({sigma: refits}) against ``sigma^2``; None when it is not a rising
+    response (``A <= 0``, or no sigma with a positive median).
+
+    The model is the fit's own: the refit is ``sqrt(s^2 - s_twin^2)`` with the localised centres'
+    scatter ``s^2 = a^2 sigma^2 + s_0^2`` (the part ``a`` of the GPS/INS error the map does not absorb,
+    and the keypoint noise's scatter ``s_0``, independent of it), so ``A = a^2`` and
+    ``C = s_0^2 - s_twin^2``. With one evaluated sigma, ``C = 0`` (the line through the origin)."""
+    s = np.array(sorted(curve), float)
+    g = np.array([float(np.median(curve[k])) for k in sorted(curve)])
+    ok = np.isfinite(g) & (g > 0)
+    if not ok.any():
+        return None
+    s, g = s[ok], g[ok]
+    if len(s) == 1 or np.ptp(s) <= 1e-9 * s.max():
+        A, C = float(np.mean(g**2 / s**2)), 0.0
+    else:
+        A, C = (float(x) for x in np.polyfit(s**2, g**2, 1))
+    return (A, C) if A > 0 else None
+
+
+def inverse_quadratic_response(curve: dict[float, np.ndarray], target: float, upper: float) -> float:
+    """The sigma at which the model of :func:`quadratic_response` reaches ``target``:
+    ``sqrt(max(target^2 - C, 0) / A)``, at most ``upper`` (0 for a target <= 0). Unlike the curve
+    through the medians (:func:`inverse_response`), one median's sampling noise does not set the slope
+    that the interval's upper end is extrapolated with: both parameters come from every evaluated
+    sigma. Falls back to :func:`inverse_response` when the model does not rise."""
+    if target <= 0:
+        return 0.0
+    model = quadratic_response(curve)
+    if model is None:
+        return inverse_response(curve, target, upper)
+    A, C = model
+    return float(min(np.sqrt(max(target**2 - C, 0.0) / A), upper))
 
 
 def _corrected(fit: Fit, refits: np.ndarray, nonnegative: bool) -> Fit:

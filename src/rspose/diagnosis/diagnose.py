@@ -97,6 +97,7 @@ DEFAULTS: dict[str, Any] = {
     "bootstrap_replicates": 2,
     "bootstrap_noise_dof": float("inf"),
     "ins_noise_bootstrap_replicates": 8,
+    "ins_noise_response": "piecewise",
     "systematic_rel": {"geometric": 0.03, "per_frame": 0.04},
     "residual_attenuation": {},
     "seed": 0,
@@ -231,7 +232,7 @@ def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = N
             fits[name] = bootstrap_ins_noise(fit, run, CATALOGUE[name], base, fit_frames,
                                              twin_stats["centre_scatter_m"], map_cfg=map_cfg,
                                              replicates=int(c["ins_noise_bootstrap_replicates"]),
-                                             seed=int(c["seed"]))
+                                             seed=int(c["seed"]), response=str(c["ins_noise_response"]))
     phase("bootstraps")
     effects = []
     effect_tables = {}
