@@ -15,7 +15,8 @@ the stage named as ``where``. Outputs in ``--out`` (default
 the issue's validation: each effect on the first drive of the protocol on which
 its published detection floor (``configs/detection_floors/<drive>.csv``, the 50 %
 point of its detection curve, :mod:`rspose.diagnosis.floors`) makes it
-validatable, its magnitudes drawn in [2 x floor, max], and the controls on
+validatable (or on the drive its ``prefer`` mapping names, where the effect is
+validatable there), its magnitudes drawn in [2 x floor, max], and the controls on
 every drive used; ``protocol.csv`` says which drive each effect got, and lists
 the effects validatable on none. Without it, magnitudes are uniform in the
 realistic ranges on ``--preset`` (the rounds that measure the floors).
@@ -283,19 +284,26 @@ def load_floors(path: Path) -> pd.DataFrame:
 
 def protocol_plan(protocol: dict, effects: list[str], trials: int, control: bool):
     """The trials of the validation protocol (``configs/validation.yaml``): each effect on the first
-    drive whose published floors make it validatable (``2 x floor <= max``), its magnitudes drawn in
+    drive whose published floors make it validatable (``2 x floor <= max``), or on the drive the
+    protocol's ``prefer`` names for it when it is validatable there, its magnitudes drawn in
     [2 x floor, max]; ``trials`` controls on every drive that validates some effect. Returns
     ``(plan, placement)``: plan rows ``(preset, effect or None, floor or None)`` and one placement
     row per effect (its drive or none, and its floor on every drive)."""
     plan, placement = [], []
     drives = [(d["preset"], load_floors(ROOT / d["floors"]).set_index("effect")) for d in protocol["drives"]]
+    prefer = dict(protocol.get("prefer") or {})
+    unknown = sorted(set(prefer.values()) - {preset for preset, _ in drives})
+    if unknown:
+        raise ValueError(f"protocol 'prefer' names drives it does not list: {', '.join(unknown)}")
     used = []
     for name in effects:
         row = {"effect": name, "drive": None, "realistic_max": RANGES[name][1]}
+        ok = []
         for preset, fl in drives:
             row[f"floor_{preset}"] = float(fl.detection_floor.get(name, np.nan))
-            if row["drive"] is None and name in fl.index and bool(fl.validatable.get(name, False)):
-                row["drive"] = preset
+            if name in fl.index and bool(fl.validatable.get(name, False)):
+                ok.append(preset)
+        row["drive"] = prefer[name] if prefer.get(name) in ok else (ok[0] if ok else None)
         placement.append(row)
         if row["drive"]:
             floor = row[f"floor_{row['drive']}"] if CATALOGUE[name].kind != "discrete" else None

@@ -76,6 +76,14 @@ def test_protocol_puts_each_effect_on_its_first_validatable_drive(tmp_path, vali
     rng = np.random.default_rng(0)
     mags = [np.linalg.norm(vd.draw_magnitude("lever_arm", rng, {"lever_arm": 0.05})) for _ in range(100)]
     assert min(mags) >= 0.1 and max(mags) <= vd.RANGES["lever_arm"][1]
+    # 'prefer' moves an effect to a drive where it is validatable, and only there
+    pref = {**proto, "prefer": {"boresight": "diag_long", "lever_arm": "diag", "focal_error": "diag_long"}}
+    plan, placement = vd.protocol_plan(pref, ["boresight", "lever_arm", "focal_error"], 2, False)
+    where = placement.set_index("effect").drive.to_dict()
+    assert where["boresight"] == "diag_long" and where["lever_arm"] == "diag_long" and pd.isna(where["focal_error"])
+    assert plan.count(("diag_long", "boresight", 0.002)) == 2 and len(plan) == 4
+    with pytest.raises(ValueError, match="does not list: diag_xl"):
+        vd.protocol_plan({**proto, "prefer": {"boresight": "diag_xl"}}, ["boresight"], 1, False)
 
 
 def test_published_protocol_floors_are_consistent(validate_diagnosis):
