@@ -84,7 +84,7 @@ def main(argv=None) -> int:
     ap.add_argument("--replicates", type=int, default=3, help="synthesised runs per world (default 3)")
     args = ap.parse_args(argv)
 
-    from validate_diagnosis import _saved_trials, _trial_run, trial_tag
+    from validate_diagnosis import _trial_run, saved_trials_of, trial_tag
 
     from rspose.diagnosis.diagnose import DEFAULTS, _twin_stats_for_fits
     from rspose.diagnosis.fit import fit_ins_noise
@@ -92,12 +92,7 @@ def main(argv=None) -> int:
     from rspose.render.generate import World as RenderWorld, load_preset
 
     c = DEFAULTS
-    trials, seen = [], set()
-    for f, t, w in _saved_trials(args.pairs):
-        key = (w / trial_tag(t["seed"], t["truth"])).resolve()
-        if t["truth"] == "ins_noise" and key not in seen:
-            seen.add(key)
-            trials.append((f, t, w))
+    trials = saved_trials_of(args.pairs, "ins_noise")
     if not trials:
         ap.error("no saved ins_noise trials in the given runs")
     rows = []

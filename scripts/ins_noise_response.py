@@ -77,7 +77,7 @@ def main(argv=None) -> int:
                     help="the control trials' raw fits by the three statistics instead (the reporting floor)")
     args = ap.parse_args(argv)
 
-    from validate_diagnosis import _saved_trials, _trial_run, trial_tag
+    from validate_diagnosis import _trial_run, saved_trials_of, trial_tag
 
     from rspose.diagnosis.bias import bootstrap_ins_noise, ins_noise_refits
     from rspose.diagnosis.diagnose import DEFAULTS, _twin_stats_for_fits
@@ -86,13 +86,7 @@ def main(argv=None) -> int:
     from rspose.diagnosis.twin import ins_world, nominal_world, run_twin
 
     c, eff = DEFAULTS, CATALOGUE["ins_noise"]
-    want = None if args.controls else "ins_noise"
-    trials, seen = [], set()
-    for f, t, w in _saved_trials(args.pairs):
-        key = (w / trial_tag(t["seed"], t["truth"])).resolve()
-        if t["truth"] == want and key not in seen:     # a dataset listed by two runs counts once
-            seen.add(key)
-            trials.append((f, t, w))
+    trials = saved_trials_of(args.pairs, None if args.controls else "ins_noise")
     if not trials:
         ap.error(f"no saved {'control' if args.controls else 'ins_noise'} trials in the given runs")
     rows = []

@@ -500,6 +500,18 @@ def _saved_trials(pairs: list[str]) -> list[tuple[Path, dict, Path]]:
     return todo
 
 
+def saved_trials_of(pairs: list[str], truth: str | None) -> list[tuple[Path, dict, Path]]:
+    """:func:`_saved_trials` whose truth is ``truth`` (None: the controls), each dataset once (a
+    dataset listed by two runs counts once)."""
+    out, seen = [], set()
+    for f, t, w in _saved_trials(pairs):
+        key = (w / trial_tag(t["seed"], t["truth"])).resolve()
+        if t["truth"] == truth and key not in seen:
+            seen.add(key)
+            out.append((f, t, w))
+    return out
+
+
 def add_oracles(pairs: list[str], cfg: dict) -> int:
     """Compute the where oracle of saved trials that lack it, in their saved files."""
     from tqdm import tqdm

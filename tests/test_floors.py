@@ -146,6 +146,28 @@ def test_ins_noise_response_script_needs_saved_ins_noise_trials(tmp_path):
     assert r.returncode == 2 and "no saved ins_noise trials" in r.stderr
 
 
+def test_saved_trials_of_one_truth_count_each_dataset_once(tmp_path, validate_diagnosis):
+    """Two runs listing the same rendered dataset give it once; other truths are left out; None
+    selects the controls."""
+    import json
+
+    vd = validate_diagnosis
+    work = tmp_path / "work"
+    for seed, truth in ((1, "ins_noise"), (2, "boresight"), (3, None)):
+        (work / vd.trial_tag(seed, truth)).mkdir(parents=True)
+        (work / vd.trial_tag(seed, truth) / "dataset.yaml").write_text("{}")
+    for run in ("a", "b"):
+        rep = tmp_path / run / "reports"
+        rep.mkdir(parents=True)
+        for seed, truth in ((1, "ins_noise"), (2, "boresight"), (3, None)):
+            (rep / f"trial-{seed}-{truth or 'control'}.json").write_text(json.dumps({"seed": seed, "truth": truth}))
+    pairs = [f"{tmp_path / r}:{work}" for r in ("a", "b")]
+    ins = vd.saved_trials_of(pairs, "ins_noise")
+    assert len(ins) == 1 and ins[0][1]["seed"] == 1 and ins[0][0].parent.parent.name == "a"
+    assert [t["seed"] for _, t, _ in vd.saved_trials_of(pairs, None)] == [3]
+    assert vd.saved_trials_of(pairs, "lever_arm") == []
+
+
 def test_ins_noise_realised_script_needs_saved_ins_noise_trials(tmp_path):
     import subprocess
     import sys
