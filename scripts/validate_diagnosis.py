@@ -92,7 +92,9 @@ EXPECTED_WHERE = {
 
 def draw_magnitude(name: str, rng: np.random.Generator, floors: dict | None = None):
     """A magnitude uniform in the effect's realistic range, or in [2 x floor, max] with ``floors``
-    (effect -> floor)."""
+    (effect -> floor). For a vector effect, a vector of that norm in a random direction: a synthetic
+    trial applies it as drawn, but a rendered trial passes only its norm to the renderer, whose own
+    seeded axis sets the direction (:func:`true_theta` gives the vector actually rendered)."""
     lo, hi = RANGES[name]
     if floors and floors.get(name) is not None and np.isfinite(floors[name]):
         lo = max(lo, min(2.0 * floors[name], hi))
@@ -126,7 +128,9 @@ def trial_tag(seed: int, name: str | None) -> str:
 
 def true_theta(name: str, value, seed: int) -> np.ndarray:
     """The parameter vector of a rendered trial's effect: for the vector effects the renderer's seeded
-    axis (:func:`rspose.render.generate.effect_axes`) times the magnitude, else ``[value]``."""
+    axis (:func:`rspose.render.generate.effect_axes`) times the magnitude, else ``[value]``. The
+    direction of a drawn vector ``value`` plays no part (the renderer receives only its norm), so the
+    saved trials' ``value`` is not the rendered vector; this is."""
     from rspose.render.generate import effect_axes
 
     mag = float(np.linalg.norm(value)) if isinstance(value, list) else float(value)

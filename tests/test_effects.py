@@ -212,6 +212,9 @@ def test_lever_arm_and_boresight(root, validate_diagnosis):
     R_decl = quat_to_rotmat(np.array(decl["q_wxyz"]))
     R_true = quat_to_rotmat(np.array(true["q_wxyz"]))
     np.testing.assert_allclose(so3_exp(a) @ R_true, R_decl, atol=1e-12)
+    # A drawn vector value reaches the renderer as its norm only: its direction must not matter.
+    np.testing.assert_allclose(vd.true_theta("boresight", [0.0, 0.0, -0.02], seed), a, atol=1e-15)
+    np.testing.assert_allclose(vd.true_theta("lever_arm", [0.15, 0.2, 0.0], seed), d_lever, atol=1e-15)
     assert vd.true_theta("focal_error", -0.02, seed).tolist() == [-0.02]
 
 
