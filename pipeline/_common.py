@@ -15,8 +15,8 @@ import argparse
 import os
 from pathlib import Path
 
-from rspose.pipeline.config import load_config
-from rspose.pipeline.executor import make_executor
+from rspose.stages.config import load_config
+from rspose.stages.executor import make_executor
 
 REPO_ROOT = str(Path(__file__).resolve().parents[1])  # Dask workers import the stage functions from here
 

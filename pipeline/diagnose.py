@@ -19,9 +19,9 @@ from rspose.dataset import load_dataset
 from rspose.diagnosis.diagnose import DEFAULTS, diagnose_run
 from rspose.diagnosis.report import verdict_text, write_json, write_pdf
 from rspose.diagnosis.rundata import load_run
-from rspose.pipeline.config import load_config
-from rspose.pipeline.executor import make_executor
-from rspose.pipeline.runtime import peak_rss_mib
+from rspose.stages.config import load_config
+from rspose.stages.executor import make_executor
+from rspose.stages.runtime import peak_rss_mib
 
 
 def main(cfg: dict, dataset: str | Path, diag_cfg: dict | None = None, build_root: str | Path = "build",

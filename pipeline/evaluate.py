@@ -18,8 +18,6 @@ n_inliers,dtheta_rad,dt_m,speed_est_kmh,speed_gt_kmh,speed_err_kmh,
 runtime_s,gs_model``; every query frame and method, NaN where not
 localised), ``motion.csv`` (``frame_id,readout_s,speed_gt_kmh,
 angular_speed_gt_rad_s,rot_err_max_rad,pos_err_max_m``), ``summary.json``.
-
-No quaternions here.
 """
 
 from __future__ import annotations
@@ -29,11 +27,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rspose.pipeline import context
-from rspose.pipeline.cache import input_key
-from rspose.pipeline.config import stage_config
-from rspose.pipeline.executor import SerialExecutor
-from rspose.pipeline.runtime import run_cached
+from rspose.stages import context
+from rspose.stages.cache import input_key
+from rspose.stages.config import stage_config
+from rspose.stages.executor import SerialExecutor
+from rspose.stages.runtime import run_cached
 
 from .localize import pose_from_row
 

@@ -4,12 +4,10 @@ Input: the dataset folder. Output ``<out_dir>/``:
 
 * ``frames/<frame_id>.npz`` with ``keypoints`` (n,4) float32 ``[x, y, scale,
   orientation]`` in raw pixels (COLMAP convention, see
-  :mod:`rspose.pipeline.sift`) and ``descriptors`` (n,128) uint8;
+  :mod:`rspose.sfm.sift`) and ``descriptors`` (n,128) uint8;
 * ``features.csv``: ``frame_id,status,n_keypoints`` for every frame (a frame
   whose extraction failed has status ``error: ...`` and no npz);
 * ``summary.json``, ``manifest.json``.
-
-No quaternions here.
 """
 
 from __future__ import annotations
@@ -19,11 +17,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rspose.pipeline import context
-from rspose.pipeline.config import stage_config
-from rspose.pipeline.executor import SerialExecutor
-from rspose.pipeline.runtime import run_cached
-from rspose.pipeline.sift import extract_sift
+from rspose.stages import context
+from rspose.stages.config import stage_config
+from rspose.stages.executor import SerialExecutor
+from rspose.stages.runtime import run_cached
+from rspose.sfm.sift import extract_sift
 
 STAGE = "features"
 SCHEMA = 2

@@ -15,7 +15,7 @@ n_inliers,runtime_s,gs_model,R00..R22,t0..t2,v0..v2,w0..w2`` (pose
 scanline's camera frame, see :mod:`rspose.model`; NaN when not localised);
 ``inliers/<frame_id>.npz`` (one bool array per method); ``summary.json``.
 
-No quaternions here (rotation matrices are stored).
+Rotation matrices are stored.
 """
 
 from __future__ import annotations
@@ -25,11 +25,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rspose.pipeline import context
-from rspose.pipeline.cache import input_key
-from rspose.pipeline.config import stage_config
-from rspose.pipeline.executor import SerialExecutor
-from rspose.pipeline.runtime import run_cached
+from rspose.stages import context
+from rspose.stages.cache import input_key
+from rspose.stages.config import stage_config
+from rspose.stages.executor import SerialExecutor
+from rspose.stages.runtime import run_cached
 
 from .match import load_matches
 

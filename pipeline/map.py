@@ -1,10 +1,10 @@
 """Stage 2 — the 3D map, from the even (map) frames only.
 
-1. Image pairs from the GPS/INS poses (:mod:`rspose.pipeline.pairs`).
+1. Image pairs from the GPS/INS poses (:mod:`rspose.sfm.pairs`).
 2. SIFT matching per pair (ratio test, mutual check), geometric verification:
    an OpenCV USAC fundamental matrix on undistorted points (loose threshold),
    then the epipolar constraint of the GPS/INS poses of each match's own two
-   scanlines (:mod:`rspose.pipeline.verification`).
+   scanlines (:mod:`rspose.sfm.verification`).
 3. Tracks (connected components), triangulated with, per observation, the
    GPS/INS ``cam_from_world`` of the scanline at which that raw keypoint was
    exposed (``RollingShutterCamera.time_of_pixel``). With
@@ -16,7 +16,7 @@
 Output ``<out_dir>/``: ``map.npz`` (``frame_ids``, ``xyz`` point3D_in_world
 (P,3), ``error_px`` (P,), and per observation ``obs_point``, ``obs_frame``,
 ``obs_kp``, ``obs_desc`` (uint8 SIFT)), ``retrieval.npz`` (visual words and
-VLAD vectors of the map frames, :mod:`rspose.pipeline.retrieval`),
+VLAD vectors of the map frames, :mod:`rspose.sfm.retrieval`),
 ``pairs.csv``, ``colmap/`` (a COLMAP
 model; image poses at the middle scanline), ``summary.json``.
 
@@ -30,18 +30,18 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rspose.pipeline import context
-from rspose.pipeline.cache import input_key
-from rspose.pipeline.colmap_export import write_colmap_model
-from rspose.pipeline.config import stage_config
-from rspose.pipeline.executor import SerialExecutor
-from rspose.pipeline.matching import match_descriptors
-from rspose.pipeline.pairs import select_pairs
-from rspose.pipeline.retrieval import build_vocabulary, vlad_vectors
-from rspose.pipeline.runtime import log, run_cached
-from rspose.pipeline.tracks import build_tracks
-from rspose.pipeline.triangulation import triangulate_filtered
-from rspose.pipeline.verification import fundamental_inliers, known_pose_inliers
+from rspose.stages import context
+from rspose.stages.cache import input_key
+from rspose.sfm.colmap_export import write_colmap_model
+from rspose.stages.config import stage_config
+from rspose.stages.executor import SerialExecutor
+from rspose.sfm.matching import match_descriptors
+from rspose.sfm.pairs import select_pairs
+from rspose.sfm.retrieval import build_vocabulary, vlad_vectors
+from rspose.stages.runtime import log, run_cached
+from rspose.sfm.tracks import build_tracks
+from rspose.sfm.triangulation import triangulate_filtered
+from rspose.sfm.verification import fundamental_inliers, known_pose_inliers
 
 from .features import load_features
 

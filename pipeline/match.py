@@ -18,8 +18,6 @@ ids searched, empty = whole map, ``kp`` keypoint indices,
 ``point`` map point indices, ``xy`` raw px (n,2), ``x_norm`` (n,2), ``s``
 (n,), ``X`` point3D_in_world (n,3)), ``matches.csv``
 (``frame_id,status,n_matches``, every query frame), ``summary.json``.
-
-No quaternions here.
 """
 
 from __future__ import annotations
@@ -29,13 +27,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rspose.pipeline import context
-from rspose.pipeline.cache import input_key, read_manifest
-from rspose.pipeline.config import stage_config
-from rspose.pipeline.executor import SerialExecutor
-from rspose.pipeline.matching import match_descriptors, normalise
-from rspose.pipeline.retrieval import top_k, vlad_vectors
-from rspose.pipeline.runtime import run_cached
+from rspose.stages import context
+from rspose.stages.cache import input_key, read_manifest
+from rspose.stages.config import stage_config
+from rspose.stages.executor import SerialExecutor
+from rspose.sfm.matching import match_descriptors, normalise
+from rspose.sfm.retrieval import top_k, vlad_vectors
+from rspose.stages.runtime import run_cached
 
 from .features import load_features
 from .map import load_map

@@ -28,11 +28,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rspose.pipeline import context
-from rspose.pipeline.cache import input_key
-from rspose.pipeline.config import stage_config
-from rspose.pipeline.runtime import read_summary, run_cached
-from rspose.pipeline.tum import write_tum
+from rspose.stages import context
+from rspose.stages.cache import input_key
+from rspose.stages.config import stage_config
+from rspose.stages.runtime import read_summary, run_cached
+from rspose.stages.tum import write_tum
 
 from .localize import pose_from_row
 from .match import load_matches

@@ -7,16 +7,14 @@ folders: ``<build_root>/<dataset name>/<stage>/`` and, for the report,
 ``<reports_root>/<dataset name>/``. The dataset folder is only read.
 
 CLI: ``python -m pipeline.run --dataset FOLDER`` (= ``make all``).
-
-No quaternions here.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from rspose.pipeline import context
-from rspose.pipeline.executor import SerialExecutor
+from rspose.stages import context
+from rspose.stages.executor import SerialExecutor
 
 from . import STAGES
 

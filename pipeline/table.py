@@ -4,8 +4,6 @@ Runs (or reuses, if cached) the whole pipeline on each dataset, then
 concatenates their ``reports/<name>/table_I.csv`` rows, in the order given.
 Columns: ``dataset,method,n_cameras,n_points3D,length_m,n_queries,
 n_localized,median_dtheta_rad,median_dt_m,median_speed_err_kmh``.
-
-No quaternions here.
 """
 
 from __future__ import annotations
@@ -16,8 +14,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from rspose.pipeline.config import load_config
-from rspose.pipeline.executor import make_executor
+from rspose.stages.config import load_config
+from rspose.stages.executor import make_executor
 
 
 def main(cfg: dict, datasets: list[str | Path], out_dir: str | Path = "reports", build_root: str | Path = "build",

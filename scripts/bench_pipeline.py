@@ -5,8 +5,6 @@ Usage: ``python scripts/bench_pipeline.py --dataset FOLDER [--workers 2] [--buil
 Uses a fresh temporary build folder unless ``--build`` is given (then cached
 stages are reused and show as ~0 s). Prints seconds per stage, per-frame
 localisation time per method, and the peak memory.
-
-No quaternions here.
 """
 
 from __future__ import annotations
@@ -17,15 +15,13 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 import pandas as pd  # noqa: E402
 
 from pipeline import STAGES  # noqa: E402
 from pipeline.run import run_pipeline  # noqa: E402
-from rspose.pipeline.config import load_config  # noqa: E402
-from rspose.pipeline.executor import make_executor  # noqa: E402
-from rspose.pipeline.runtime import peak_rss_mib  # noqa: E402
+from rspose.stages.config import load_config  # noqa: E402
+from rspose.stages.executor import make_executor  # noqa: E402
+from rspose.stages.runtime import peak_rss_mib  # noqa: E402
 
 
 def main(argv=None) -> int:

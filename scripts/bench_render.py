@@ -12,20 +12,18 @@ session) and prints both CPU figures and their ratio.
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
 import time
 from pathlib import Path
-
-_SRC = sys.argv[sys.argv.index("--src") + 1] if "--src" in sys.argv[:-1] else None
-sys.path.insert(0, _SRC or str(Path(__file__).resolve().parents[1] / "src"))
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from rspose.geometry import so3_log  # noqa: E402
 from rspose.render.features import sift  # noqa: E402
-from rspose.render.generate import World, load_preset, render_image  # noqa: E402
+from rspose.render.generate import Rendering, load_preset, render_image  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -37,13 +35,12 @@ def main(argv=None) -> int:
     p.add_argument("--compare", default=None, metavar="GITREF",
                    help="also time the renderer of GITREF (src/rspose/render/ from git, in a subprocess) "
                         "on the same frames and print the CPU ratio")
-    p.add_argument("--src", default=None, help=argparse.SUPPRESS)  # import rspose from here (used by --compare)
     a = p.parse_args(argv)
     if a.compare:
         return compare(a)
     P = load_preset(a.preset)
     t = time.perf_counter()
-    world = World(P, P.seed, {})
+    world = Rendering(P, P.seed, {})
     print(f"preset {P.name}: {P.camera.width}x{P.camera.height}, {len(world.scene.prims)} primitives, "
           f"setup {time.perf_counter() - t:.1f} s")
     ks = np.linspace(0, len(world.frame_ids) - 1, a.frames).round().astype(int)
@@ -89,8 +86,9 @@ def compare(a) -> int:
         for label, src in ((a.compare, ref_src), ("working tree", root / "src")):
             print(f"--- {label}", flush=True)
             cmd = [sys.executable, __file__, "--preset", str(root / "configs" / "presets" / f"{a.preset}.yaml")
-                   if not a.preset.endswith(".yaml") else a.preset, "--frames", str(a.frames), "--src", str(src)]
-            out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout
+                   if not a.preset.endswith(".yaml") else a.preset, "--frames", str(a.frames)]
+            env = {**os.environ, "PYTHONPATH": str(src)}  # the subprocess imports rspose from this tree
+            out = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env).stdout
             print(out, end="", flush=True)
             m = re.search(r"RESULT cpu=([0-9.]+) sift=([0-9.]+)", out)
             res[label] = (float(m.group(1)), float(m.group(2)))
@@ -103,13 +101,13 @@ def compare(a) -> int:
 def figure(P, path: str, scale: float) -> None:
     P.camera.width = int(round(P.camera.width * scale / 2) * 2)
     P.camera.height = int(round(P.camera.height * scale / 2) * 2)
-    rs = World(P, P.seed, {})
+    rs = Rendering(P, P.seed, {})
     t = rs.t_first_row
     R, _ = rs.world_from_ins_true(t)
     R2, _ = rs.world_from_ins_true(t + 0.01)
     k = int(np.argmax(np.linalg.norm(so3_log(R2 @ np.swapaxes(R, 1, 2)), axis=1)))
     P.camera.readout_time_s = 0.0
-    gs = World(P, P.seed, {})
+    gs = Rendering(P, P.seed, {})
     a, b = render_image(rs, k), render_image(gs, k)
     bar = np.full((a.shape[0], 8), 255, np.uint8)
     out = np.hstack([a, bar, b])

@@ -5,7 +5,7 @@ the renderer drew?
 The measurement behind "GPS/INS noise is the least precise fit" (README). For
 every saved ``ins_noise`` trial of the given validation runs (``OUT:WORK`` as
 for ``validate_diagnosis.py --rediagnose``) it rebuilds the renderer's world
-from the trial's preset and seed (:class:`rspose.render.generate.World`: no
+from the trial's preset and seed (:class:`rspose.render.generate.Rendering`: no
 image is rendered) and synthesises runs (:func:`rspose.diagnosis.twin.synthesize_run`,
 the real tracks and matches re-observed) in two worlds whose reported poses
 are the trial's GPS/INS and whose true poses are
@@ -89,7 +89,7 @@ def main(argv=None) -> int:
     from rspose.diagnosis.diagnose import DEFAULTS, _twin_stats_for_fits
     from rspose.diagnosis.fit import fit_ins_noise
     from rspose.diagnosis.twin import ins_world, nominal_world, run_twin, synthesize_run
-    from rspose.render.generate import World as RenderWorld, load_preset
+    from rspose.render.generate import Rendering, load_preset
 
     c = DEFAULTS
     trials = saved_trials_of(args.pairs, "ins_noise")
@@ -102,7 +102,7 @@ def main(argv=None) -> int:
             run, map_cfg = _trial_run(work / tag, work)
         ds = run.dataset
         truth = float(t["value"])
-        render_world = RenderWorld(load_preset(str(work / f"{tag}.yaml")), int(t["seed"]), {"ins_noise": truth})
+        render_world = Rendering(load_preset(str(work / f"{tag}.yaml")), int(t["seed"]), {"ins_noise": truth})
         fit_frames = run.query_ids[0::2]
         nominal = nominal_world(ds, c["nominal_noise_px"], c["motion_window_s"], c["nominal_noise_dof"])
         stats = _twin_stats_for_fits(run, run_twin(run, nominal, seed=1000, map_cfg=map_cfg).frames, fit_frames)

@@ -18,8 +18,6 @@ import sys
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
-
 from rspose.render.effects import CATALOGUE, EffectError, parse_effects  # noqa: E402
 from rspose.render.generate import PresetError, generate, load_preset  # noqa: E402
 

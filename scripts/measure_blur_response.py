@@ -89,9 +89,9 @@ def render_pairs(a) -> "pd.DataFrame":
     import pandas as pd
     from tqdm import tqdm
 
-    from rspose.pipeline.config import load_config
-    from rspose.pipeline.sift import extract_sift
-    from rspose.render.generate import STREAM, World, _rng, load_preset
+    from rspose.stages.config import load_config
+    from rspose.sfm.sift import extract_sift
+    from rspose.render.generate import STREAM, Rendering, _rng, load_preset
     from rspose.render.raster import cast_points, project_rs, render_frame
     from rspose.render.sensor import expose
 
@@ -100,8 +100,8 @@ def render_pairs(a) -> "pd.DataFrame":
     rows = []
     bar = tqdm(total=len(a.seeds) * len(a.frames) * len(a.exposures), desc="paired renders")
     for seed in a.seeds:
-        WA = World(preset, seed, {})
-        WC = World(preset, seed, {"boresight": a.baseline_turn})
+        WA = Rendering(preset, seed, {})
+        WC = Rendering(preset, seed, {"boresight": a.baseline_turn})
         cam = WA.camera_true
         for k in a.frames:
             t0 = float(WA.t_first_row[k])
@@ -124,7 +124,7 @@ def render_pairs(a) -> "pd.DataFrame":
             valid = np.isfinite(pred).all(axis=1) & np.isfinite(flow).all(axis=1)
             pairedC, alC, acC = paired_differences(kA, kC, pair_keypoints(kA, dA, kC, dC, predC, a.radius), predC, flow)
             for tau in a.exposures:
-                WB = World(preset, seed, {"boresight": a.baseline_turn, "motion_blur": tau})
+                WB = Rendering(preset, seed, {"boresight": a.baseline_turn, "motion_blur": tau})
                 kB, dB = extract_sift(image(WB, WB.exposure_s), fcfg)
                 pairedB, alB, acB = paired_differences(kA, kB, pair_keypoints(kA, dA, kB, dB, predC, a.radius),
                                                        predC, flow)

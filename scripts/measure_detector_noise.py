@@ -61,7 +61,7 @@ def keypoint_sigma(images: list[np.ndarray], features_cfg: dict, radius: float,
                    statistic: str = "rms") -> tuple[float, int]:
     """Per-axis sigma (RMS or MAD) of keypoint positions over noise realisations of one frame, and
     the number of keypoints found in every realisation."""
-    from rspose.pipeline.sift import extract_sift
+    from rspose.sfm.sift import extract_sift
 
     kps = [extract_sift(im, features_cfg)[0] for im in images]
     ref = kps[0]
@@ -163,13 +163,13 @@ def detector_response(a):
     import pandas as pd
     from tqdm import tqdm
 
-    from rspose.pipeline.config import load_config
-    from rspose.render.generate import World, load_preset
+    from rspose.stages.config import load_config
+    from rspose.render.generate import Rendering, load_preset
     from rspose.render.raster import render_frame
     from rspose.render.sensor import expose
 
     preset = load_preset(a.preset)
-    world = World(preset, a.seed, {})
+    world = Rendering(preset, a.seed, {})
     feats = load_config()["features"]
     rows = []
     for k in tqdm(a.frames, desc="frames"):

@@ -115,9 +115,9 @@ def main(argv=None) -> int:
     import pandas as pd
     from tqdm import tqdm
 
-    from rspose.pipeline.config import load_config
-    from rspose.pipeline.sift import extract_sift
-    from rspose.render.generate import STREAM, World, _rng, load_preset
+    from rspose.stages.config import load_config
+    from rspose.sfm.sift import extract_sift
+    from rspose.render.generate import STREAM, Rendering, _rng, load_preset
     from rspose.render.raster import cast_points, project_rs, render_frame
     from rspose.render.sensor import expose
 
@@ -126,9 +126,9 @@ def main(argv=None) -> int:
     rows = []
     bar = tqdm(total=len(a.seeds) * len(a.frames) * len(a.magnitudes), desc="paired renders")
     for seed in a.seeds:
-        WA = World(preset, seed, {})
-        WC = World(preset, seed, {"boresight": a.baseline_turn})
-        shaken_worlds = {mag: World(preset, seed, {"angular_velocity": mag}) for mag in a.magnitudes}
+        WA = Rendering(preset, seed, {})
+        WC = Rendering(preset, seed, {"boresight": a.baseline_turn})
+        shaken_worlds = {mag: Rendering(preset, seed, {"angular_velocity": mag}) for mag in a.magnitudes}
         cam = WA.camera_true
         for k in a.frames:
             t0 = float(WA.t_first_row[k])

@@ -146,7 +146,7 @@ def _trial_run(ds_dir: Path, work: Path):
     from pipeline.run import run_pipeline
     from rspose.dataset import load_dataset
     from rspose.diagnosis.rundata import load_run
-    from rspose.pipeline.config import load_config
+    from rspose.stages.config import load_config
 
     pcfg = load_config(None, [])
     dirs = run_pipeline(pcfg, ds_dir, build_root=work / "build", reports_root=work / "reports", until="evaluate")

@@ -254,7 +254,7 @@ def test_ins_noise_realised_worlds_carry_the_renderers_error(root):
     import importlib.util
 
     from rspose.diagnosis.twin import ins_world
-    from rspose.render.generate import World
+    from rspose.render.generate import Rendering
 
     spec = importlib.util.spec_from_file_location("ins_noise_realised", Path(__file__).resolve().parents[1]
                                                   / "scripts" / "ins_noise_realised.py")
@@ -262,7 +262,7 @@ def test_ins_noise_realised_worlds_carry_the_renderers_error(root):
     spec.loader.exec_module(mod)
     d, te = render(root, {"ins_noise": 0.1})
     ds = load_dataset(d)
-    rw = World(micro_preset(), int(te["meta"]["seed"]), {"ins_noise": 0.1})
+    rw = Rendering(micro_preset(), int(te["meta"]["seed"]), {"ins_noise": 0.1})
     continuous, constant = mod.renderer_worlds(ds, ins_world(ds, 0.2), rw)
     far = 0.0
     for f in ds.frame_ids:

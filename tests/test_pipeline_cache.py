@@ -1,14 +1,10 @@
 """Cache behaviour of the pipeline stages on a small real dataset (first 11 frames of kitti-seq1):
 a config change reruns exactly the stages downstream of it, FORCE reruns one stage, a killed run
 leaves nothing trusted, one frame's failure is recorded and does not stop the others, and a stage
-run on a dask.distributed LocalCluster gives the same results as the local run."""
+run on a dask.distributed LocalCluster gives the same results as the local run.
+"""
 
 from __future__ import annotations
-
-import sys as _sys
-from pathlib import Path as _Path
-
-_sys.path.insert(0, str(_Path(__file__).resolve().parents[1]))  # the pipeline/ stage scripts
 
 import os
 import signal
@@ -23,10 +19,10 @@ import pytest
 
 from pipeline import STAGES
 from pipeline.run import run_pipeline, stage_dirs
-from rspose.pipeline.cache import CacheError, input_key, is_valid, read_manifest
-from rspose.pipeline.config import load_config, with_values
-from rspose.pipeline.executor import DaskExecutor, make_executor
-from rspose.pipeline.subset import subset_dataset
+from rspose.stages.cache import CacheError, input_key, is_valid, read_manifest
+from rspose.stages.config import load_config, with_values
+from rspose.stages.executor import DaskExecutor, make_executor
+from rspose.dataset.subset import subset_dataset
 
 KITTI = Path(__file__).resolve().parents[1].parent / "shared" / "datasets" / "kitti-seq1"
 REPO = Path(__file__).resolve().parents[1]

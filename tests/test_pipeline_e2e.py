@@ -1,12 +1,8 @@
 """End-to-end runs of the whole pipeline, checking numbers, not just files:
-kitti-seq1 (real, global shutter) and the rendered ``tiny`` preset (rolling shutter)."""
+kitti-seq1 (real, global shutter) and the rendered ``tiny`` preset (rolling shutter).
+"""
 
 from __future__ import annotations
-
-import sys as _sys
-from pathlib import Path as _Path
-
-_sys.path.insert(0, str(_Path(__file__).resolve().parents[1]))  # the pipeline/ stage scripts
 
 import subprocess  # noqa: E402
 import sys  # noqa: E402
@@ -20,9 +16,9 @@ import pytest  # noqa: E402
 from pipeline.report import FRAMES_COLS, TABLE_COLS  # noqa: E402
 from pipeline.run import run_pipeline  # noqa: E402
 from rspose.dataset import load_dataset  # noqa: E402
-from rspose.pipeline.config import load_config  # noqa: E402
-from rspose.pipeline.executor import make_executor  # noqa: E402
-from rspose.pipeline.tum import read_tum  # noqa: E402
+from rspose.stages.config import load_config  # noqa: E402
+from rspose.stages.executor import make_executor  # noqa: E402
+from rspose.stages.tum import read_tum  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 KITTI = REPO.parent / "shared" / "datasets" / "kitti-seq1"
@@ -120,8 +116,8 @@ def test_tiny_preset_end_to_end(tmp_path):
     assert "global shutter" not in (dirs["report"] / "notes.txt").read_text()
     # The single-pose-per-image variant (diagnosis option): a map triangulated with one pose per image
     # ignores the motion during the readout (~0.6 m here); the map shifts and the localisation with it.
-    from rspose.pipeline.config import with_values
-    from rspose.pipeline.runtime import read_summary
+    from rspose.stages.config import with_values
+    from rspose.stages.runtime import read_summary
 
     cfg = with_values(load_config(), map__triangulation={**load_config()["map"]["triangulation"], "pose": "image"})
     ex = make_executor(2, quiet=True)

@@ -1,5 +1,6 @@
 """Unit tests of the pipeline library (src/rspose/pipeline): cache, executor, matching, tracks,
-triangulation, verification, pairs, TUM writer. Quaternions: TUM files are scalar-last."""
+triangulation, verification, pairs, TUM writer. Quaternions: TUM files are scalar-last.
+"""
 
 from __future__ import annotations
 
@@ -15,15 +16,15 @@ import pytest
 from rspose.camera import RollingShutterCamera
 from rspose.geometry import quat_to_rotmat, so3_exp
 from rspose.model import RSPose
-from rspose.pipeline.cache import is_valid, read_manifest, stable_hash, stage_key, stage_output
-from rspose.pipeline.executor import SerialExecutor, make_executor
-from rspose.pipeline.matching import match_descriptors
-from rspose.pipeline.pairs import select_pairs
-from rspose.pipeline.retrieval import build_vocabulary, top_k, vlad_vectors
-from rspose.pipeline.tracks import build_tracks
-from rspose.pipeline.triangulation import triangulate_filtered
-from rspose.pipeline.tum import read_tum, write_tum
-from rspose.pipeline.verification import known_pose_inliers, sampson_px
+from rspose.stages.cache import is_valid, read_manifest, stable_hash, stage_key, stage_output
+from rspose.stages.executor import SerialExecutor, make_executor
+from rspose.sfm.matching import match_descriptors
+from rspose.sfm.pairs import select_pairs
+from rspose.sfm.retrieval import build_vocabulary, top_k, vlad_vectors
+from rspose.sfm.tracks import build_tracks
+from rspose.sfm.triangulation import triangulate_filtered
+from rspose.stages.tum import read_tum, write_tum
+from rspose.sfm.verification import known_pose_inliers, sampson_px
 
 
 # ------------------------------------------------------------------ cache
@@ -126,7 +127,7 @@ def _die(x):
 
 
 def test_executor_failure_is_raised_not_recorded():
-    from rspose.pipeline.executor import ExecutorError
+    from rspose.stages.executor import ExecutorError
 
     ex = make_executor(2, quiet=True)
     try:

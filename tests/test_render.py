@@ -20,7 +20,7 @@ from rspose.dataset import load_dataset
 from rspose.geometry import invert_rigid, rotation_angle, so3_log
 from rspose.model import RSPose
 from rspose.render.features import mutual_ratio_matches, sift
-from rspose.render.generate import World, generate, load_preset, load_truth
+from rspose.render.generate import Rendering, generate, load_preset, load_truth
 from rspose.render.raster import cast_points, project_rs, render_frame
 from rspose.render.sensor import SensorParams, expose
 from rspose.render.targets import checkerboard_scene
@@ -104,7 +104,7 @@ def test_tiny_sift_features_and_gt_consistent_matches(tiny):
     out, _ = tiny
     ds = load_dataset(out)
     P = load_preset("tiny")
-    world = World(P, P.seed, {})
+    world = Rendering(P, P.seed, {})
     cam = world.camera_true
     feats = {}
     for f in ds.frame_ids:
@@ -175,7 +175,7 @@ def test_table_I_presets(name):
 def test_preset_a_drives_a_table_I_length():
     """The planned drive of preset a covers ~276 m in its 118 frames (4 Hz), with a 90-degree turn."""
     P = load_preset("a")
-    w = World(P, P.seed, {})
+    w = Rendering(P, P.seed, {})
     t = np.arange(0.0, w.t_end, 0.01)
     R, p = w.world_from_ins_true(t)
     length = np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
@@ -221,7 +221,7 @@ def test_diag_long_preset_doubles_the_diag_drive():
     assert long_.frames == 2 * short.frames
     assert (long_.camera.width, long_.camera.height, long_.camera.readout_time_s) == \
         (short.camera.width, short.camera.height, short.camera.readout_time_s)
-    w = World(long_, long_.seed, {})
+    w = Rendering(long_, long_.seed, {})
     t = np.arange(0.0, w.t_end, 0.01)
     R, p = w.world_from_ins_true(t)
     yaw = np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))

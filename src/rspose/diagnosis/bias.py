@@ -79,14 +79,14 @@ from scipy.stats import t as student_t
 from .effects import EffectModel
 from .fit import Z90, ConsistencyProblem, Fit, fit_geometric, fit_ins_noise
 from .rundata import RunData
-from .twin import World, synthesize_run
+from .twin import TwinWorld, synthesize_run
 
 RESPONSES = ("quadratic", "piecewise")   # models of the ins_noise response g(sigma) (bootstrap_ins_noise)
 MAX_CORRECTION = 0.25   # an attenuation outside [1 - this, 1 + this] is a model mismatch: keep the fit
 INS_NOISE_ATTENUATION = (0.15, 1.25)   # plausible ins_noise attenuations: bound the root (else keep the fit)
 
 
-def bootstrap_correct(fit: Fit, run: RunData, effect: EffectModel, base: World, fit_frames: list[int],
+def bootstrap_correct(fit: Fit, run: RunData, effect: EffectModel, base: TwinWorld, fit_frames: list[int],
                       loss_scale_px: float, map_cfg: dict | None = None, replicates: int = 2,
                       seed: int = 0) -> Fit:
     """``fit`` with its attenuation removed and its interval widened (see the module docstring)."""
@@ -106,7 +106,7 @@ def bootstrap_correct(fit: Fit, run: RunData, effect: EffectModel, base: World, 
     return _corrected(fit, np.asarray(refits, float), nonnegative=effect.n_params > 1)
 
 
-def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World, fit_frames: list[int],
+def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: TwinWorld, fit_frames: list[int],
                         twin_scatter_m: float, map_cfg: dict | None = None, replicates: int = 8,
                         seed: int = 0, evaluations: int = 4, response: str = "piecewise") -> Fit:
     """The ``ins_noise`` fit with its attenuation removed: the sigma whose median refit equals the
@@ -147,7 +147,7 @@ def bootstrap_ins_noise(fit: Fit, run: RunData, effect: EffectModel, base: World
                    detection_interval=tuple(fit.interval))
 
 
-def ins_noise_refits(run: RunData, effect: EffectModel, base: World, fit_frames: list[int], twin_scatter_m: float,
+def ins_noise_refits(run: RunData, effect: EffectModel, base: TwinWorld, fit_frames: list[int], twin_scatter_m: float,
                      sigma: float, replicates: int = 4, seed: int = 0, map_cfg: dict | None = None) -> np.ndarray:
     """The ``ins_noise`` fits of ``replicates`` runs synthesised with GPS/INS noise ``sigma``: replicate
     ``b`` has the same error pattern (scaled to sigma) and keypoint noise at every sigma (common

@@ -23,7 +23,7 @@ import numpy as np
 DEFAULT_SLOPE = 0.056
 DEFAULT_ONSET_PX = 0.84
 DEFAULT_ACROSS_RATIO = 0.49
-# The diagnosis config keys of that law, which a twin World carries in its params.
+# The diagnosis config keys of that law, which a TwinWorld carries in its params.
 BLUR_KEYS = ("blur_noise_slope", "blur_noise_onset_px", "blur_across_ratio")
 
 

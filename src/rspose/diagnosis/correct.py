@@ -27,14 +27,14 @@ import pandas as pd
 from ..localize import localize_frame
 from .effects import CATALOGUE
 from .rundata import METHODS, RunData
-from .twin import World, ins_world, pose_errors, speed_of, triangulate_tracks
+from .twin import TwinWorld, ins_world, pose_errors, speed_of, triangulate_tracks
 
 CORRECTABLE = ("readout_time_error", "lens_distortion", "ins_time_offset", "lever_arm", "boresight",
                "focal_error", "rs_direction")
 ERROR_QUANTITIES = ("dtheta_rad", "dt_m", "speed_err_kmh")
 
 
-def corrected_world(run: RunData, name: str | None, theta) -> World:
+def corrected_world(run: RunData, name: str | None, theta) -> TwinWorld:
     """The GPS/INS world with effect ``name`` at ``theta`` applied (None: the model as declared)."""
     base = ins_world(run.dataset, 0.0)
     if name is None:
@@ -45,7 +45,7 @@ def corrected_world(run: RunData, name: str | None, theta) -> World:
                                  np.random.default_rng(0))
 
 
-def rerun(run: RunData, world: World, frames: list[int], map_cfg: dict | None = None,
+def rerun(run: RunData, world: TwinWorld, frames: list[int], map_cfg: dict | None = None,
           n_scanlines: int = 64) -> pd.DataFrame:
     """One row per frame and method (``frame_id, method, status, n_inliers, dtheta_rad, dt_m,
     speed_err_kmh``): the real observations re-run through the map, localize and evaluate

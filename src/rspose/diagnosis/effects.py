@@ -1,4 +1,4 @@
-"""Forward models of the effects catalogue, added to a twin :class:`~.twin.World`.
+"""Forward models of the effects catalogue, added to a twin :class:`~.twin.TwinWorld`.
 
 The definitions follow the renderer's (:mod:`rspose.render.effects`); the
 reported motion (the GPS/INS) stays as the dataset gives it and the *true*
@@ -59,7 +59,7 @@ from ..camera import RollingShutterCamera
 from ..geometry import so3_exp
 from ..render.effects import OPPOSITE, OTHER_AXIS
 from .blur import BLUR_KEYS
-from .twin import World, per_frame_excess_vectors
+from .twin import TwinWorld, per_frame_excess_vectors
 
 # The recorded shake pattern (_angular): the twin's constant-velocity window, and the RMS excess
 # rate under which the GPS/INS is taken to record none (rad/s).
@@ -74,7 +74,7 @@ class EffectModel:
     name: str
     n_params: int
     realistic_range: tuple[float, float]   # magnitude range used by the validation
-    apply: Callable[[World, np.ndarray, "object", np.random.Generator], World]
+    apply: Callable[[TwinWorld, np.ndarray, "object", np.random.Generator], TwinWorld]
     kind: str                              # "geometric" | "per_frame" | "noise" | "discrete"
 
     def magnitude(self, theta: np.ndarray) -> float:
@@ -120,7 +120,7 @@ def camera_with(cam: RollingShutterCamera, *, focal_scale: float = 1.0, k1_add: 
                                        cam.readout_time_s * readout_scale, direction or cam.direction)
 
 
-def _left_all(world: World, left_of_frame: Callable[[int], tuple[np.ndarray, np.ndarray]]) -> dict:
+def _left_all(world: TwinWorld, left_of_frame: Callable[[int], tuple[np.ndarray, np.ndarray]]) -> dict:
     out = {}
     for f, m in world.true_motion.items():
         Rl, tl = left_of_frame(f)
@@ -242,9 +242,9 @@ def _acceleration(world, th, ds, rng):
 # (scripts/measure_detector_noise.py --through-pipeline, twelve diag drives; configs/diagnosis.yaml).
 DEFAULT_PX_AT_10_GREY = 0.305
 DEFAULT_EXPONENT = 0.341
-# The diagnosis config keys of that response, which a twin World carries in its params.
+# The diagnosis config keys of that response, which a twin TwinWorld carries in its params.
 IMAGE_NOISE_KEYS = ("image_noise_px_at_10_grey", "image_noise_exponent")
-# Every diagnosis config key a twin World carries in its params (read by the forward models).
+# Every diagnosis config key a twin TwinWorld carries in its params (read by the forward models).
 SHAKE_WARP_KEYS = ("shake_warp_px", "shake_warp_half_shear")
 TWIN_PARAM_KEYS = IMAGE_NOISE_KEYS + SHAKE_WARP_KEYS + BLUR_KEYS + ("motion_window_s",)
 

@@ -48,11 +48,11 @@ from typing import NamedTuple
 import numpy as np
 
 from ..geometry import so3_log
-from ..pipeline.triangulation import triangulate
+from ..sfm.triangulation import triangulate
 from .effects import CATALOGUE, DEFAULT_EXPONENT as DEFAULT_IMAGE_NOISE_EXPONENT, EffectModel, image_noise_grey
 from .rundata import RunData
 from .stats import _residual_rms
-from .twin import World, ins_world, nominal_world, per_frame_excess_vectors, smooth_motion
+from .twin import TwinWorld, ins_world, nominal_world, per_frame_excess_vectors, smooth_motion
 
 Z90 = 1.6448536269514722
 
@@ -120,7 +120,7 @@ class ConsistencyProblem:
         self.q_frame = np.concatenate(qf) if qf else np.zeros(0, int)
         self.q_xy = np.concatenate(qxy) if qxy else np.zeros((0, 2))
 
-    def _poses(self, world: World, frames, xy):
+    def _poses(self, world: TwinWorld, frames, xy):
         cam = world.true_camera
         s = cam.time_of_pixel(xy)
         R = np.empty((len(xy), 3, 3))
@@ -130,7 +130,7 @@ class ConsistencyProblem:
             R[sel], t[sel] = world.true_motion[int(f)].cam_from_world(s[sel])
         return R, t, cam.undistort(xy)
 
-    def residuals(self, world: World) -> tuple[np.ndarray, np.ndarray]:
+    def residuals(self, world: TwinWorld) -> tuple[np.ndarray, np.ndarray]:
         """Pixel residual vector (2 per observation) and the frame of each residual pair."""
         if self.n_points == 0:
             return np.zeros(0), np.zeros(0, int)
@@ -196,7 +196,7 @@ def _irls_gauss_newton(fun, x0, step, bound, scale, iterations: int = 12, rtol: 
     return theta
 
 
-def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: World, ds, loss_scale_px: float,
+def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: TwinWorld, ds, loss_scale_px: float,
                   rng_seed: int = 0) -> Fit:
     def world_of(theta):
         return effect.apply(base, np.asarray(theta, float), ds, np.random.default_rng(rng_seed))
@@ -248,7 +248,7 @@ def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: World,
                note="fit at the search bound" if at_bound else "")
 
 
-def frame_costs(problem: ConsistencyProblem, effect: EffectModel, base: World, ds, theta,
+def frame_costs(problem: ConsistencyProblem, effect: EffectModel, base: TwinWorld, ds, theta,
                 loss_scale_px: float, rng_seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Per frame ``f`` of ``problem``: the robust cost ``C_f(0)`` of its query observations (the map
     re-triangulated in each world) under the declared model and ``C_f(theta)`` under the fit."""
@@ -258,7 +258,7 @@ def frame_costs(problem: ConsistencyProblem, effect: EffectModel, base: World, d
     return c0, c1
 
 
-def problem_frame_costs(problem: ConsistencyProblem, world: World, loss_scale_px: float) -> np.ndarray:
+def problem_frame_costs(problem: ConsistencyProblem, world: TwinWorld, loss_scale_px: float) -> np.ndarray:
     """Per frame of ``problem``: the robust cost of its query observations under ``world`` (the
     map re-triangulated in it)."""
     r, fr = problem.residuals(world)
@@ -281,7 +281,7 @@ def consistency_test(c0: np.ndarray, c1: np.ndarray) -> tuple[float, float]:
     return gain, z
 
 
-def held_out_consistency(problem: ConsistencyProblem, effect: EffectModel, base: World, ds, theta,
+def held_out_consistency(problem: ConsistencyProblem, effect: EffectModel, base: TwinWorld, ds, theta,
                          loss_scale_px: float, rng_seed: int = 0) -> tuple[float, float]:
     """Held-out test of a fit made on other frames: :func:`consistency_test` of the frame costs of
     ``problem``'s (held-out) frames. A fit that only absorbs the noise of its own frames gains nothing
@@ -301,7 +301,7 @@ def correlation(a: Fit, b: Fit) -> float | None:
     return float(abs(a.direction @ b.direction) / (na * nb))
 
 
-def fit_discrete(problem: ConsistencyProblem, effect: EffectModel, base: World, ds, loss_scale_px: float) -> Fit:
+def fit_discrete(problem: ConsistencyProblem, effect: EffectModel, base: TwinWorld, ds, loss_scale_px: float) -> Fit:
     costs = {}
     for code in (0.0, 1.0, 2.0):
         w = effect.apply(base, np.array([code]), ds, np.random.default_rng(0))
@@ -318,7 +318,7 @@ def per_frame_excess(ds, frames: list[int], window_s: float) -> tuple[np.ndarray
     return np.linalg.norm(rates, axis=1), accels
 
 
-def recorded_motion_world(ds, name: str, noise_px: float, window_s: float, noise_dof: float = float("inf")) -> World:
+def recorded_motion_world(ds, name: str, noise_px: float, window_s: float, noise_dof: float = float("inf")) -> TwinWorld:
     """The hypothesis "the motion the GPS/INS records beyond constant velocity is real", for one
     per-frame effect: every frame's true (and reported) motion is the twin's constant-velocity
     motion plus that frame's recorded excess (:func:`per_frame_excess_vectors`): for
@@ -555,7 +555,7 @@ def blur_chi_square_fit(grid, twin, s_real, var, n_real, min_count: int = 20, n_
 
 
 def centre_errors(run: RunData, frames: list[int], method: str = "rs_refined") -> np.ndarray:
-    """World-frame camera-centre errors (estimate - GPS/INS) at mid-readout, (n,3)."""
+    """TwinWorld-frame camera-centre errors (estimate - GPS/INS) at mid-readout, (n,3)."""
     ds = run.dataset
     out = []
     for f in frames:

@@ -1,6 +1,6 @@
 """The twin: the synthetic study's simulation instantiated on one dataset.
 
-World model (:class:`World`): per frame, the *true* camera motion that
+TwinWorld model (:class:`TwinWorld`): per frame, the *true* camera motion that
 generates the observations and the *reported* motion (what the GPS/INS says,
 used to build the map and to score the estimates), the true camera (that
 projects) and the declared one (that the estimator assumes), and the pixel
@@ -45,7 +45,7 @@ from ..geometry import so3_exp, so3_log
 from ..localize import localize_frame
 from ..metrics import scanline_errors
 from ..model import MPS_TO_KMH, RSPose
-from ..pipeline.triangulation import triangulate_filtered
+from ..sfm.triangulation import triangulate_filtered
 from .blur import DEFAULT_ACROSS_RATIO, DEFAULT_ONSET_PX, DEFAULT_SLOPE, blur_noise_px
 from .motion import FrameMotion, project_exact
 from .rundata import METHODS, QueryData, RunData
@@ -53,7 +53,7 @@ from .warp import shake_shear, warp_noise_px
 
 
 @dataclass
-class World:
+class TwinWorld:
     true_camera: RollingShutterCamera
     declared_camera: RollingShutterCamera
     true_motion: dict[int, FrameMotion]
@@ -90,7 +90,7 @@ class World:
     label: str = "nominal"
     params: dict = field(default_factory=dict)
 
-    def with_changes(self, **kw) -> "World":
+    def with_changes(self, **kw) -> "TwinWorld":
         return replace(self, **kw)
 
 
@@ -173,24 +173,24 @@ def ins_motion(ds, frame_id: int) -> FrameMotion:
     return FrameMotion(lambda s: ds.cam_from_world(t0 + s, clamp=True), 0.5 * ds.camera.readout_time_s)
 
 
-def ins_world(ds, noise_px: float, noise_dof: float = float("inf")) -> World:
+def ins_world(ds, noise_px: float, noise_dof: float = float("inf")) -> TwinWorld:
     """True = reported = the GPS/INS per scanline, true = declared camera (the hypothesis of no effect)."""
     motion = {int(f): ins_motion(ds, int(f)) for f in ds.frame_ids}
-    return World(ds.camera, ds.camera, motion, dict(motion), float(noise_px), float(noise_dof), label="ins")
+    return TwinWorld(ds.camera, ds.camera, motion, dict(motion), float(noise_px), float(noise_dof), label="ins")
 
 
 def nominal_world(ds, noise_px: float, window_s: float = 0.1, noise_dof: float = float("inf"),
-                  curvature_window_s: float = 0.0) -> World:
+                  curvature_window_s: float = 0.0) -> TwinWorld:
     """:func:`smooth_motion` per frame; with ``curvature_window_s`` > 0 the rotation also bends over
     the readout as the GPS/INS records (:func:`angular_accel_of`, ``FrameMotion.angular_accel``)."""
     motion = {int(f): smooth_motion(ds, int(f), window_s) for f in ds.frame_ids}
     if curvature_window_s and ds.camera.readout_time_s:
         for f, m in motion.items():
             m.angular_accel = angular_accel_of(ds, f, curvature_window_s)
-    return World(ds.camera, ds.camera, motion, dict(motion), float(noise_px), float(noise_dof))
+    return TwinWorld(ds.camera, ds.camera, motion, dict(motion), float(noise_px), float(noise_dof))
 
 
-def nominal_twin_world(ds, cfg: dict) -> World:
+def nominal_twin_world(ds, cfg: dict) -> TwinWorld:
     """The diagnosis's nominal twin world from its config: :func:`nominal_world` with the core keypoint
     noise ``nominal_core_noise_px`` (default ``nominal_noise_px``) of ``nominal_noise_dof``, and the
     unstable features ``nominal_unstable_share`` / ``nominal_unstable_px`` (default none)."""
@@ -215,7 +215,7 @@ def keypoint_noise(rng: np.random.Generator, n: int, rms_px: float, dof: float =
     return rms_px * np.sqrt((dof - 2.0) / dof) * z / np.sqrt(w)
 
 
-def keypoint_noise_factor(world: World, kp_scale: np.ndarray | None, n: int) -> np.ndarray:
+def keypoint_noise_factor(world: TwinWorld, kp_scale: np.ndarray | None, n: int) -> np.ndarray:
     """(n, 1) factor on the keypoint noise RMS: ``(max(scale, ref) / ref)^exponent`` per keypoint
     (1 where the exponent is 0 or the scales are unknown)."""
     if world.noise_scale_exponent == 0.0 or kp_scale is None:
@@ -224,7 +224,7 @@ def keypoint_noise_factor(world: World, kp_scale: np.ndarray | None, n: int) -> 
     return (s / world.noise_scale_ref_px) ** world.noise_scale_exponent
 
 
-def unstable_tracks(world: World, n_points: int, seed: int) -> np.ndarray | None:
+def unstable_tracks(world: TwinWorld, n_points: int, seed: int) -> np.ndarray | None:
     """(n_points,) bool: the map points that are unstable features (share ``noise_contamination``),
     from their own stream of ``seed``; None when the share is 0."""
     if world.noise_contamination <= 0.0:
@@ -232,7 +232,7 @@ def unstable_tracks(world: World, n_points: int, seed: int) -> np.ndarray | None
     return np.random.default_rng([int(seed), 3]).random(n_points) < world.noise_contamination
 
 
-def track_offsets(world: World, n_points: int, seed: int) -> np.ndarray | None:
+def track_offsets(world: TwinWorld, n_points: int, seed: int) -> np.ndarray | None:
     """(n_points, 2) unit-RMS keypoint errors that each map point's observations share (the
     ``noise_track_share`` part of the noise), from their own stream of ``seed``; None when the share is 0."""
     if world.noise_track_share <= 0.0:
@@ -240,7 +240,7 @@ def track_offsets(world: World, n_points: int, seed: int) -> np.ndarray | None:
     return keypoint_noise(np.random.default_rng([int(seed), 2]), n_points, 1.0, world.noise_dof)
 
 
-def _noisy_projection(world: World, motion: FrameMotion, X: np.ndarray, rng: np.random.Generator,
+def _noisy_projection(world: TwinWorld, motion: FrameMotion, X: np.ndarray, rng: np.random.Generator,
                       kp_scale: np.ndarray | None = None, shared: np.ndarray | None = None,
                       unstable: np.ndarray | None = None):
     """Exact projection plus keypoint noise. ``unstable`` (n,) bool: observations of unstable-feature
@@ -283,7 +283,7 @@ def speed_of(motion: FrameMotion, s: float, h: float = 1e-3) -> float:
     return float(np.linalg.norm(C[1] - C[0]) / (2 * h))
 
 
-def triangulate_map(run: RunData, world: World, rng: np.random.Generator, map_cfg: dict,
+def triangulate_map(run: RunData, world: TwinWorld, rng: np.random.Generator, map_cfg: dict,
                     shared: np.ndarray | None = None, unstable: np.ndarray | None = None):
     """Twin map: the real tracks re-observed through the world, triangulated with the reported motion
     (``shared``, ``unstable``: the track errors of :func:`track_offsets` and the unstable tracks of
@@ -336,7 +336,7 @@ def pose_errors(pose, cam: RollingShutterCamera, R_gt, t_gt, s_eval, speed_gt_mp
             "speed_err_kmh": abs(pose.speed_mps - speed_gt_mps) * MPS_TO_KMH if cam.readout_time_s > 0 else np.nan}
 
 
-def localize_twin_frame(run: RunData, world: World, f: int, X_map: np.ndarray, new_id: np.ndarray,
+def localize_twin_frame(run: RunData, world: TwinWorld, f: int, X_map: np.ndarray, new_id: np.ndarray,
                         rng: np.random.Generator, cfg: dict, seed: int, n_scanlines: int = 64,
                         collect: list | None = None, synth: dict | None = None,
                         shared: np.ndarray | None = None, unstable: np.ndarray | None = None) -> list[dict]:
@@ -427,7 +427,7 @@ def twin_rng(seed: int, frame_id: int | None = None) -> np.random.Generator:
     return np.random.default_rng([int(seed), 0] if frame_id is None else [int(seed), 1, int(frame_id)])
 
 
-def run_twin(run: RunData, world: World, seed: int, frames: list[int] | None = None,
+def run_twin(run: RunData, world: TwinWorld, seed: int, frames: list[int] | None = None,
              map_cfg: dict | None = None, loc_cfg: dict | None = None, perfect_map: bool = False) -> TwinRun:
     """One twin run; ``perfect_map`` localises against the scene points themselves (a hybrid run).
 
@@ -452,7 +452,7 @@ def run_twin(run: RunData, world: World, seed: int, frames: list[int] | None = N
                    merge_profiles(prof))
 
 
-def synthesize_run(run: RunData, world: World, seed: int, map_cfg: dict | None = None) -> RunData:
+def synthesize_run(run: RunData, world: TwinWorld, seed: int, map_cfg: dict | None = None) -> RunData:
     """A complete 'real' run made by the world: its map, matches, estimates and errors.
 
     The observations of the real run's tracks and matches are regenerated

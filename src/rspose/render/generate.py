@@ -163,7 +163,7 @@ def bump_window(tau: np.ndarray, half: float) -> np.ndarray:
     return b
 
 
-class World:
+class Rendering:
     """True and declared quantities of one rendering (see module docstring)."""
 
     def __init__(self, preset: Preset, seed: int, effects: dict[str, float | str]):
@@ -325,10 +325,10 @@ def load_truth(path: str | Path) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------ rendering
-_WORLD: World | None = None
+_WORLD: Rendering | None = None
 
 
-def render_image(world: World, k: int) -> np.ndarray:
+def render_image(world: Rendering, k: int) -> np.ndarray:
     """Grey uint8 image of frame index ``k``."""
     P = world.preset
     t0 = float(world.t_first_row[k])
@@ -389,7 +389,7 @@ def generate(preset: Preset, out: str | Path, seed: int | None = None, effects: 
     state_file.write_text(json.dumps({"config": key, "complete": False}))
 
     t_setup = time.perf_counter()
-    world = World(preset, seed, effects)
+    world = Rendering(preset, seed, effects)
     _WORLD = world
     names = [image_name(int(f)) for f in world.frame_ids]
     todo = [k for k, n in enumerate(names) if not (resume and (out / "images" / n).is_file())]
@@ -436,7 +436,7 @@ def generate(preset: Preset, out: str | Path, seed: int | None = None, effects: 
     return out
 
 
-def _warm_up(world: World) -> None:
+def _warm_up(world: Rendering) -> None:
     """Compile the kernels in this process (before forking workers)."""
     cam = RollingShutterCamera.create("SIMPLE_RADIAL", 8, 8, [8.0, 4.0, 4.0, 0.0], 0.01)
     t0 = float(world.t_first_row[0])

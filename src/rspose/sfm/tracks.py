@@ -9,8 +9,6 @@ Observations are nodes ``(image, keypoint)``; a track is a connected
 component. Components that contain two keypoints of the same image are
 inconsistent and dropped, as are components with fewer than
 ``min_length`` images. Track ids are 0..T-1 in order of first appearance.
-
-No quaternions here.
 """
 
 from __future__ import annotations

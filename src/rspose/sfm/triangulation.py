@@ -17,8 +17,6 @@ pose — and its undistorted normalised coordinates ``xn_i``.
   point only if *every* remaining observation is within ``max_reproj_px``,
   it has >= ``min_track_length`` observations and a triangulation angle >=
   ``min_angle_deg``.
-
-No quaternions here.
 """
 
 from __future__ import annotations

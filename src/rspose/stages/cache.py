@@ -16,8 +16,6 @@ parses, the key equals the expected key and every listed file exists with the
 recorded size and hash. Keys chain: a stage's key contains its upstream
 stages' keys, so changing one configuration value invalidates exactly that
 stage and the stages downstream of it.
-
-No quaternions here.
 """
 
 from __future__ import annotations

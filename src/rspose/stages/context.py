@@ -3,8 +3,6 @@
 Contract: :func:`dataset` returns the :class:`rspose.dataset.Dataset` of a
 folder, cached per process (workers of a pool or of a Dask cluster load it
 once). The folder is only read.
-
-No quaternions here.
 """
 
 from __future__ import annotations

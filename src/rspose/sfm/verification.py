@@ -10,8 +10,6 @@ Contract
   normalised value) to the epipolar constraint of the two observations' own
   ``cam_from_world`` poses (per match, so per scanline); exact under the
   rolling-shutter model for map frames whose GPS/INS poses are known.
-
-No quaternions here.
 """
 
 from __future__ import annotations

@@ -8,8 +8,6 @@ Contract
 :func:`stage_config` returns what a stage's cache key depends on: its own
 section plus ``seed``. Executor settings (workers, scheduler) never enter a
 cache key, since they do not change results.
-
-No quaternions here.
 """
 
 from __future__ import annotations

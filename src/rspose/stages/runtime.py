@@ -10,8 +10,6 @@ may return a JSON-able summary (stored as ``summary.json``); the directory is
 then published atomically (see :mod:`.cache`). It always prints the stage's
 wall time and the peak resident memory of this process and of its finished
 child processes.
-
-No quaternions here.
 """
 
 from __future__ import annotations

@@ -13,8 +13,6 @@ of one point do not fail the test) and, with ``mutual``, the query descriptor
 is also the nearest query descriptor of its database descriptor. Each query
 index appears at most once; with ``labels`` each label is kept at most once
 (the closest pair wins). Deterministic.
-
-No quaternions here.
 """
 
 from __future__ import annotations

@@ -5,8 +5,6 @@ Contract: :func:`subset_dataset` reads ``src`` (never writes it) and writes
 ``ins.csv``, the first ``n_frames`` rows of ``frames.csv`` and copies of
 their images. ``corrupt`` lists frame ids whose image is replaced by
 undecodable bytes (to exercise per-frame failure handling).
-
-No quaternions here.
 """
 
 from __future__ import annotations

@@ -11,7 +11,6 @@ Contract
   similar to a query vector (dot product; ties broken by index).
 
 Only image appearance is used — never a pose, a time or a frame number.
-No quaternions here.
 """
 
 from __future__ import annotations

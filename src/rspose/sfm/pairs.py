@@ -7,8 +7,6 @@ Contract
 for every frame its ``max_pairs_per_frame`` nearest frames by centre
 distance, kept only if the distance is <= ``max_distance_m`` and the angle
 between the viewing directions is <= ``max_view_angle_deg``.
-
-No quaternions here.
 """
 
 from __future__ import annotations

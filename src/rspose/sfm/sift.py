@@ -11,8 +11,6 @@ orientation], descriptors (n,128) uint8)``. Keypoint coordinates are raw
 COLMAP's L1-root normalised SIFT quantised to uint8. ``first_octave: auto``
 upsamples images of up to 0.6 megapixels (octave -1: KITTI, ``tiny``) and not
 larger ones (octave 0, four times cheaper: ``default``, full-resolution Streetview).
-
-No quaternions here.
 """
 
 from __future__ import annotations
