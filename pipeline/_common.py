@@ -1,22 +1,28 @@
-"""Command-line plumbing shared by the stage scripts (argument parsing, stage folders).
+"""Command-line plumbing shared by the stage scripts (argument parsing, one stage from the cache).
 
-Every stage CLI accepts ``--dataset`` (an ``rspose-dataset/1`` folder),
-``--config`` (default ``configs/pipeline.yaml``), ``--set section.key=value``
-(repeatable), ``--build`` (default ``build``), ``--reports`` (default
-``reports``), ``--workers`` (default 2), ``--scheduler tcp://host:port``
-(Dask) and ``--force`` (rerun this stage even if its cached output is valid;
-upstream stages are still reused when fresh). Upstream stages that are
-missing or stale are run first.
+Every stage CLI accepts ``--dataset`` (an ``rspose-dataset/1`` folder), ``--config`` (default
+``configs/pipeline.yaml``), ``--set section.key=value`` (repeatable), ``--build`` (default
+``build``), ``--reports`` (default ``reports``), ``--workers`` (default 2), ``--scheduler
+tcp://host:port`` (Dask) and ``--force`` (rerun this stage even if its cached output is valid).
+``python -m pipeline.<stage>`` runs that one stage; its inputs must be complete and fresh in the
+cache (else a one-line error names the ``make <upstream>`` to run; the Make targets chain them).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
+from typing import Callable
 
+from rspose.config import ConfigError
+from rspose.stages import context
+from rspose.stages.artifacts import INPUTS, stage_dirs
+from rspose.stages.cache import CacheError
 from rspose.stages.config import load_config
 from rspose.stages.executor import make_executor
+from rspose.stages.runtime import require_inputs
 
 REPO_ROOT = str(Path(__file__).resolve().parents[1])  # Dask workers import the stage functions from here
 
@@ -39,16 +45,36 @@ def parser(stage: str, description: str) -> argparse.ArgumentParser:
     return p
 
 
-def run_cli(stage: str, description: str, argv: list[str] | None = None) -> Path:
-    from pipeline.run import run_pipeline
-
+def parse(stage: str, description: str, argv: list[str] | None = None):
+    """(arguments, :class:`~rspose.stages.config.PipelineConfig`); a bad configuration exits with one line."""
     args = parser(stage, description).parse_args(argv)
-    cfg = load_config(args.config, args.overrides)
-    ex = make_executor(args.workers, args.scheduler, quiet=args.quiet, sys_paths=[REPO_ROOT])
     try:
-        dirs = run_pipeline(cfg, args.dataset, build_root=args.build, reports_root=args.reports,
-                            until=stage, force={stage} if args.force else set(), executor=ex)
+        return args, load_config(args.config, args.overrides)
+    except ConfigError as e:
+        sys.exit(f"error: {e}")
+
+
+def executor(args):
+    return make_executor(args.workers, args.scheduler, quiet=args.quiet, sys_paths=[REPO_ROOT])
+
+
+def run_cli(stage: str, description: str, main: Callable, argv: list[str] | None = None) -> Path:
+    """CLI of one stage: ``main(cfg, dataset, *input_dirs, out_dir, overwrite, executor)``, its inputs
+    checked in the cache first."""
+    args, cfg = parse(stage, description, argv)
+    ds = context.dataset(args.dataset)
+    dirs = stage_dirs(ds.name, args.build, args.reports)
+    make_args = f" DATASET={args.dataset}" + (f" CONFIG={args.config}" if args.config else "")
+    if args.overrides:
+        make_args += ' SET="' + " ".join(args.overrides) + '"'
+    try:
+        require_inputs(stage, cfg, ds, dirs, make_args)
+    except CacheError as e:
+        sys.exit(f"error: {e}")
+    ex = executor(args)
+    try:
+        out = main(cfg, str(ds.root), *[dirs[u] for u in INPUTS[stage]], dirs[stage], args.force, ex)
     finally:
         ex.close()
-    print(dirs[stage])
-    return dirs[stage]
+    print(out)
+    return out

@@ -19,21 +19,20 @@ from rspose.dataset import load_dataset
 from rspose.diagnosis.diagnose import DEFAULTS, diagnose_run
 from rspose.diagnosis.report import verdict_text, write_json, write_pdf
 from rspose.diagnosis.rundata import load_run
-from rspose.stages.config import load_config
+from rspose.stages.config import PipelineConfig, load_config, to_dict
 from rspose.stages.executor import make_executor
 from rspose.stages.runtime import peak_rss_mib
 
 
-def main(cfg: dict, dataset: str | Path, diag_cfg: dict | None = None, build_root: str | Path = "build",
+def main(cfg: PipelineConfig, dataset: str | Path, diag_cfg: dict | None = None, build_root: str | Path = "build",
          reports_root: str | Path = "reports", executor=None, quiet: bool = False) -> Path:
     """Diagnose ``dataset``; returns the path of ``diagnosis.json``."""
     t0 = time.perf_counter()
     dirs = run_pipeline(cfg, dataset, build_root, reports_root, until="evaluate", executor=executor)
     ds = load_dataset(dataset)
-    loc = {**cfg.get("localize", {}).get("localizer", {}), "min_matches": cfg.get("localize", {}).get("min_matches", 20)}
-    run = load_run(ds, dirs, loc)
+    run = load_run(ds, dirs, cfg.localize.options())
     say = (lambda m: None) if quiet else (lambda m: print(f"[diagnose] {m} ({time.perf_counter() - t0:.0f} s)", flush=True))
-    diag = diagnose_run(run, diag_cfg, map_cfg=cfg.get("map", {}).get("triangulation", {}), progress=say)
+    diag = diagnose_run(run, diag_cfg, map_cfg=to_dict(cfg.map.triangulation), progress=say)
     out = Path(reports_root) / ds.name
     out.mkdir(parents=True, exist_ok=True)
     js = write_json(diag.report, out / "diagnosis.json")

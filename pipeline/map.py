@@ -13,14 +13,10 @@
    row. Points with a reprojection error > ``max_reproj_px`` (1 px, paper) in
    any observation are discarded.
 
-Output ``<out_dir>/``: ``map.npz`` (``frame_ids``, ``xyz`` point3D_in_world
-(P,3), ``error_px`` (P,), and per observation ``obs_point``, ``obs_frame``,
-``obs_kp``, ``obs_desc`` (uint8 SIFT)), ``retrieval.npz`` (visual words and
-VLAD vectors of the map frames, :mod:`rspose.sfm.retrieval`),
-``pairs.csv``, ``colmap/`` (a COLMAP
-model; image poses at the middle scanline), ``summary.json``.
-
-Quaternions: none stored; the COLMAP export passes rotation matrices.
+Output ``<out_dir>/`` (formats in :mod:`rspose.stages.artifacts`): ``map.npz`` (points and
+observations), ``retrieval.npz`` (visual words and VLAD vectors of the map frames,
+:mod:`rspose.sfm.retrieval`), ``pairs.csv``, ``colmap/`` (a COLMAP model; image poses at the
+middle scanline), ``summary.json``.
 """
 
 from __future__ import annotations
@@ -28,45 +24,41 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
-from rspose.stages import context
-from rspose.stages.cache import input_key
 from rspose.sfm.colmap_export import write_colmap_model
-from rspose.stages.config import stage_config
-from rspose.stages.executor import SerialExecutor
 from rspose.sfm.matching import match_descriptors
 from rspose.sfm.pairs import select_pairs
 from rspose.sfm.retrieval import build_vocabulary, vlad_vectors
-from rspose.stages.runtime import log, run_cached
 from rspose.sfm.tracks import build_tracks
 from rspose.sfm.triangulation import triangulate_filtered
 from rspose.sfm.verification import fundamental_inliers, known_pose_inliers
-
-from .features import load_features
+from rspose.stages import artifacts as art
+from rspose.stages import context
+from rspose.stages.cache import input_key
+from rspose.stages.config import MapConfig, PipelineConfig, TriangulationConfig, stage_config
+from rspose.stages.executor import SerialExecutor
+from rspose.stages.runtime import log, run_cached
 
 STAGE = "map"
-SCHEMA = 2
 
 
 def _match_pair(item) -> dict:
     root, features_dir, fa, fb, mcfg, seed = item
     ds = context.dataset(root)
     cam = ds.camera
-    ka, da = load_features(features_dir, fa)
-    kb, db = load_features(features_dir, fb)
-    m = mcfg.get("matching", {})
-    ia, ib, _ = match_descriptors(da, db, ratio=float(m.get("ratio", 0.8)), mutual=bool(m.get("mutual", True)))
+    ka, da = art.load_features(features_dir, fa)
+    kb, db = art.load_features(features_dir, fb)
+    ia, ib, _ = match_descriptors(da, db, ratio=mcfg.matching.ratio, mutual=mcfg.matching.mutual)
     out = {"n_raw": len(ia)}
     xa, xb = ka[ia, :2].astype(float), kb[ib, :2].astype(float)
     na, nb = cam.undistort(xa), cam.undistort(xb)
-    v = mcfg.get("verification", {})
+    v = mcfg.verification
     keep = np.ones(len(ia), bool)
-    f_px = float(v.get("fundamental_px", 4.0))
+    f_px = v.fundamental_px
     if f_px > 0:
         keep &= fundamental_inliers(na, nb, cam.focal_px, f_px, seed=seed + fa * 7919 + fb)
     out["n_fundamental"] = int(keep.sum())
-    k_px = float(v.get("known_pose_px", 2.0))
+    k_px = v.known_pose_px
     if k_px > 0 and keep.any():
         sel = np.nonzero(keep)[0]
         Ra, ta = ds.gt_scanline_poses(fa, cam.time_of_pixel(xa[sel]))
@@ -74,42 +66,34 @@ def _match_pair(item) -> dict:
         ok = known_pose_inliers(na[sel], nb[sel], Ra, ta, Rb, tb, cam.focal_px, k_px)
         keep[sel[~ok]] = False
     out["n_verified"] = int(keep.sum())
-    if keep.sum() < int(v.get("min_inliers", 15)):
+    if keep.sum() < v.min_inliers:
         keep[:] = False
     out["matches"] = np.c_[ia[keep], ib[keep]].astype(np.int64)
     return out
 
 
-def _observation_poses(ds, fid: int, s: np.ndarray, tcfg: dict) -> tuple[np.ndarray, np.ndarray]:
-    mode = tcfg.get("pose", "scanline")
+def _observation_poses(ds, fid: int, s: np.ndarray, tcfg: TriangulationConfig) -> tuple[np.ndarray, np.ndarray]:
+    mode = tcfg.pose
     if mode == "scanline":
         return ds.gt_scanline_poses(fid, s)
     if mode == "image":
-        s0 = float(tcfg.get("image_pose_s", 0.0))
-        R, t = ds.gt_scanline_poses(fid, np.array([s0]))
+        R, t = ds.gt_scanline_poses(fid, np.array([tcfg.image_pose_s]))
         return np.repeat(R, len(s), axis=0), np.repeat(t, len(s), axis=0)
     raise ValueError(f"map.triangulation.pose must be 'scanline' or 'image', got {mode!r}")
 
 
-def load_map(map_dir: Path) -> dict:
-    with np.load(Path(map_dir) / "map.npz") as z:
-        return {k: z[k] for k in z.files}
-
-
-def main(cfg: dict, dataset: str | Path, features_dir: str | Path, out_dir: str | Path,
+def main(cfg: PipelineConfig, dataset: str | Path, features_dir: str | Path, out_dir: str | Path,
          overwrite: bool = False, executor=None) -> Path:
     """Build the map of ``dataset`` from ``features_dir`` into ``out_dir`` (cached); returns ``out_dir``."""
     ds = context.dataset(dataset)
     features_dir = Path(features_dir)
-    scfg = stage_config(cfg, STAGE)
-    mcfg = scfg[STAGE]
+    mcfg: MapConfig = cfg.map
     ex = executor or SerialExecutor()
     inputs = {"dataset": ds.hash(), "features": input_key(features_dir, "features")}
 
     def body(tmp: Path) -> dict:
         cam = ds.camera
-        feats = pd.read_csv(features_dir / "features.csv")
-        ok_ids = set(feats.frame_id[feats.status == "ok"].astype(int))
+        ok_ids = art.feature_frame_ids(features_dir)
         fids = [int(f) for f in ds.map_frame_ids if int(f) in ok_ids]
         if len(fids) < 2:
             raise RuntimeError(f"map needs >= 2 map frames with features, have {len(fids)}")
@@ -118,10 +102,9 @@ def main(cfg: dict, dataset: str | Path, features_dir: str | Path, out_dir: str 
         R_mid, t_mid = np.array(R_mid), np.array(t_mid)
         centres = -np.einsum("nji,nj->ni", R_mid, t_mid)
         view = R_mid[:, 2, :]  # optical axis in world
-        p = mcfg.get("pairs", {})
-        pairs = select_pairs(centres, view, int(p.get("max_pairs_per_frame", 4)),
-                             float(p.get("max_distance_m", 30.0)), float(p.get("max_view_angle_deg", 60.0)))
-        seed = int(scfg["seed"])
+        p = mcfg.pairs
+        pairs = select_pairs(centres, view, p.max_pairs_per_frame, p.max_distance_m, p.max_view_angle_deg)
+        seed = cfg.seed
         items = [(str(ds.root), str(features_dir), fids[a], fids[b], mcfg, seed) for a, b in pairs]
         pair_matches, rows = {}, []
         for (a, b), res in zip(pairs, ex.map(_match_pair, items, desc="map pairs")):
@@ -131,10 +114,9 @@ def main(cfg: dict, dataset: str | Path, features_dir: str | Path, out_dir: str 
                              res.value["n_verified"], len(res.value["matches"])))
             else:
                 rows.append((fids[a], fids[b], f"error: {res.error}", 0, 0, 0, 0))
-        pd.DataFrame(rows, columns=["frame_a", "frame_b", "status", "n_matches", "n_fundamental",
-                                    "n_verified", "n_kept"]).to_csv(tmp / "pairs.csv", index=False)
-        tcfg = mcfg.get("triangulation", {})
-        track, img, kp = build_tracks(pair_matches, int(tcfg.get("min_track_length", 2)))
+        art.write_pairs(tmp, rows)
+        tcfg = mcfg.triangulation
+        track, img, kp = build_tracks(pair_matches, tcfg.min_track_length)
         log(f"[map] {len(pairs)} pairs, {int(track.max()) + 1 if len(track) else 0} tracks, {len(track)} observations")
         xy = np.zeros((len(track), 2))
         desc = np.zeros((len(track), 128), np.uint8)
@@ -143,7 +125,7 @@ def main(cfg: dict, dataset: str | Path, features_dir: str | Path, out_dir: str 
         kps = {}
         for i, fid in enumerate(fids):
             sel = np.nonzero(img == i)[0]
-            k, d = load_features(features_dir, fid)
+            k, d = art.load_features(features_dir, fid)
             kps[fid] = k
             if len(sel) == 0:
                 continue
@@ -151,35 +133,34 @@ def main(cfg: dict, dataset: str | Path, features_dir: str | Path, out_dir: str 
             desc[sel] = d[kp[sel]]
             R[sel], t[sel] = _observation_poses(ds, fid, cam.time_of_pixel(xy[sel]), tcfg)
         xn = cam.undistort(xy) if len(xy) else np.zeros((0, 2))
-        tri = triangulate_filtered(track, xn, xy, R, t, cam, float(tcfg.get("max_reproj_px", 1.0)),
-                                   float(tcfg.get("min_angle_deg", 1.0)), int(tcfg.get("min_track_length", 2)))
+        tri = triangulate_filtered(track, xn, xy, R, t, cam, tcfg.max_reproj_px, tcfg.min_angle_deg,
+                                   tcfg.min_track_length)
         keep = tri.obs_keep
         obs_frame = np.asarray(fids)[img[keep]] if len(img) else np.zeros(0, int)
-        np.savez(tmp / "map.npz", frame_ids=np.asarray(fids), xyz=tri.xyz, error_px=tri.error_px,
+        art.write_map(tmp, frame_ids=np.asarray(fids), xyz=tri.xyz, error_px=tri.error_px,
                  obs_point=tri.obs_point[keep], obs_frame=obs_frame, obs_kp=kp[keep], obs_desc=desc[keep])
         images = [{"image_id": i + 1, "name": str(ds.frames.image[ds.frames.frame_id == f].iloc[0]),
                    "keypoints": kps[f][:, :2], "R": R_mid[i], "t": t_mid[i]} for i, f in enumerate(fids)]
-        write_colmap_model(tmp / "colmap", cam.camera, images, tri.xyz, tri.obs_point[keep],
+        write_colmap_model(tmp / art.COLMAP_DIR, cam.camera, images, tri.xyz, tri.obs_point[keep],
                            img[keep] + 1, kp[keep], tri.error_px)
         # Appearance retrieval index of the map frames (bag of visual words over all their keypoints).
-        rcfg = mcfg.get("retrieval", {})
-        all_desc = [load_features(features_dir, f)[1] for f in fids]
-        words = build_vocabulary(all_desc, int(rcfg.get("n_words", 64)), int(rcfg.get("max_samples", 100_000)), seed)
-        np.savez(tmp / "retrieval.npz", words=words, map_vectors=vlad_vectors(words, all_desc),
-                 frame_ids=np.asarray(fids))
+        rcfg = mcfg.retrieval
+        all_desc = [art.load_features(features_dir, f)[1] for f in fids]
+        words = build_vocabulary(all_desc, rcfg.n_words, rcfg.max_samples, seed)
+        art.write_retrieval(tmp, words, vlad_vectors(words, all_desc), np.asarray(fids))
         used = np.unique(obs_frame)
         return {"n_map_frames": len(fids), "n_cameras": int(len(used)), "n_points3D": int(len(tri.xyz)),
                 "n_observations": int(keep.sum()), "n_pairs": len(pairs),
                 "n_tracks_triangulated": int(tri.n_tracks_in),
                 "mean_track_length": float(keep.sum() / max(len(tri.xyz), 1)),
                 "mean_reproj_px": float(np.mean(tri.error_px)) if len(tri.xyz) else float("nan"),
-                "triangulation_pose": tcfg.get("pose", "scanline")}
+                "triangulation_pose": tcfg.pose}
 
-    return run_cached(STAGE, SCHEMA, Path(out_dir), scfg, inputs, body, overwrite)
+    return run_cached(STAGE, art.SCHEMA[STAGE], Path(out_dir), stage_config(cfg, STAGE), inputs, body, overwrite)
 
 
 if __name__ == "__main__":
     from pipeline._common import run_cli
 
     run_cli(STAGE, "Map from the even frames: pairs from GPS/INS, verified SIFT matches, "
-                   "per-scanline triangulation, COLMAP export.")
+                   "per-scanline triangulation, COLMAP export.", main)

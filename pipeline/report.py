@@ -1,14 +1,11 @@
 """Stage 6 — the reports of one dataset, in ``reports/<name>/`` (pinned names).
 
-* ``frames.csv``: ``frame_id,method,status,n_matches,n_inliers,dtheta_rad,dt_m,
-  speed_est_kmh,speed_gt_kmh,runtime_s`` — one row per query frame and
-  method, every query present, NaN where not localised.
-* ``table_I.csv``: ``dataset,method,n_cameras,n_points3D,length_m,n_queries,
-  n_localized,median_dtheta_rad,median_dt_m,median_speed_err_kmh`` (paper
-  Table I: cameras and points of the map; medians over localised queries).
-* ``trajectory_<method>.txt``: estimated ``world_from_cam`` of each localised
-  query's first scanline at ``t_first_row_s``, TUM format ``timestamp tx ty tz
-  qx qy qz qw`` (scalar-last quaternion, as TUM/evo expect).
+Column lists and file formats are in :mod:`rspose.stages.artifacts`.
+
+* ``frames.csv``: one row per query frame and method, every query present, NaN where not localised.
+* ``table_I.csv``: paper Table I (cameras and points of the map; medians over localised queries).
+* ``trajectory_<method>.txt``: estimated ``world_from_cam`` of each localised query's first
+  scanline at ``t_first_row_s``, TUM format.
 * ``report.pdf``: Table I; rotation and translation error histograms per
   method (paper Figure 6, last bin open to infinity); the speed study (paper
   Figure 7); the Figure-2 motion-model check; an example frame with its
@@ -17,8 +14,6 @@
 * ``notes.txt``: the same remarks as text.
 
 Files that other tools put in ``reports/<name>/`` survive a rerun of this stage.
-
-Quaternions: only in the TUM files (scalar-last there, converted from rspose's scalar-first).
 """
 
 from __future__ import annotations
@@ -28,21 +23,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rspose.stages import artifacts as art
 from rspose.stages import context
 from rspose.stages.cache import input_key
-from rspose.stages.config import stage_config
+from rspose.stages.config import PipelineConfig, ReportConfig, stage_config
 from rspose.stages.runtime import read_summary, run_cached
-from rspose.stages.tum import write_tum
-
-from .localize import pose_from_row
-from .match import load_matches
 
 STAGE = "report"
-SCHEMA = 1
-FRAMES_COLS = ["frame_id", "method", "status", "n_matches", "n_inliers", "dtheta_rad", "dt_m", "speed_est_kmh",
-               "speed_gt_kmh", "runtime_s"]
-TABLE_COLS = ["dataset", "method", "n_cameras", "n_points3D", "length_m", "n_queries", "n_localized",
-              "median_dtheta_rad", "median_dt_m", "median_speed_err_kmh"]
 
 
 def table_rows(ds_name: str, errors: pd.DataFrame, map_summary: dict, length_m: float) -> pd.DataFrame:
@@ -56,7 +43,7 @@ def table_rows(ds_name: str, errors: pd.DataFrame, map_summary: dict, length_m: 
                      "median_dtheta_rad": float(ok.dtheta_rad.median()) if len(ok) else np.nan,
                      "median_dt_m": float(ok.dt_m.median()) if len(ok) else np.nan,
                      "median_speed_err_kmh": float(ok.speed_err_kmh.median()) if ok.speed_err_kmh.notna().any() else np.nan})
-    return pd.DataFrame(rows, columns=TABLE_COLS)
+    return pd.DataFrame(rows, columns=art.TABLE_COLS)
 
 
 def _open_hist(ax, values, vmax, bins, label, color=None):
@@ -89,7 +76,7 @@ def _table_page(pdf, table: pd.DataFrame, title: str, notes: list[str]):
     plt.close(fig)
 
 
-def _example_page(pdf, ds, errors, match_dir, loc, inliers_dir, method):
+def _example_page(pdf, ds, errors, match_dir, loc, localize_dir, method):
     import matplotlib.pyplot as plt
 
     ok = errors[(errors.status == "ok") & (errors.method == method)]
@@ -97,10 +84,9 @@ def _example_page(pdf, ds, errors, match_dir, loc, inliers_dir, method):
         return
     fid = int(ok.sort_values("dtheta_rad").frame_id.iloc[len(ok) // 2])
     row = loc[(loc.frame_id == fid) & (loc.method == method)].iloc[0]
-    pose = pose_from_row(row)
-    m = load_matches(match_dir, fid)
-    with np.load(Path(inliers_dir) / f"{fid}.npz") as z:
-        inl = z[method]
+    pose = art.pose_from_row(row)
+    m = art.load_matches(match_dir, fid)
+    inl = art.load_inliers(localize_dir, fid)[method]
     proj, _ = ds.camera.project(pose, m["X"][inl])
     fig, ax = plt.subplots(figsize=(11.7, 8.3))
     ax.imshow(ds.read_image(fid), cmap="gray", extent=(0, ds.camera.width, ds.camera.height, 0))
@@ -114,14 +100,14 @@ def _example_page(pdf, ds, errors, match_dir, loc, inliers_dir, method):
     plt.close(fig)
 
 
-def write_pdf(path, ds, table, errors, motion, rcfg, notes, match_dir, loc, inliers_dir):
+def write_pdf(path, ds, table, errors, motion, rcfg: ReportConfig, notes, match_dir, loc, localize_dir):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.backends.backend_pdf import PdfPages
 
-    bins = int(rcfg.get("hist_bins", 20))
+    bins = rcfg.hist_bins
     methods = list(table.method)
     ok = errors[errors.status == "ok"]
     with PdfPages(path) as pdf:
@@ -130,8 +116,8 @@ def write_pdf(path, ds, table, errors, motion, rcfg, notes, match_dir, loc, inli
         fig, axs = plt.subplots(1, 2, figsize=(11.7, 5))
         for mth in methods:
             g = ok[ok.method == mth]
-            _open_hist(axs[0], g.dtheta_rad, float(rcfg.get("rot_hist_max_rad", 0.002)), bins, mth)
-            _open_hist(axs[1], g.dt_m, float(rcfg.get("trans_hist_max_m", 0.05)), bins, mth)
+            _open_hist(axs[0], g.dtheta_rad, rcfg.rot_hist_max_rad, bins, mth)
+            _open_hist(axs[1], g.dt_m, rcfg.trans_hist_max_m, bins, mth)
         axs[0].set_xlabel("rotation error δθ (rad), Eq. 10")
         axs[1].set_xlabel("translation error δt (m), Eq. 11")
         for a in axs:
@@ -149,7 +135,7 @@ def write_pdf(path, ds, table, errors, motion, rcfg, notes, match_dir, loc, inli
             g = ok[(ok.method == mth) & ok.speed_est_kmh.notna()]
             if len(g):
                 axs[0].plot([t_of[f] for f in g.frame_id], g.speed_est_kmh, ".", label=f"estimated, {mth}")
-                _open_hist(axs[1], g.speed_err_kmh, float(rcfg.get("speed_hist_max_kmh", 5.0)), bins, mth)
+                _open_hist(axs[1], g.speed_err_kmh, rcfg.speed_hist_max_kmh, bins, mth)
         axs[0].set_xlabel("time (s)")
         axs[0].set_ylabel("speed (km/h)")
         axs[0].legend(fontsize=8)
@@ -175,31 +161,31 @@ def write_pdf(path, ds, table, errors, motion, rcfg, notes, match_dir, loc, inli
                      "angular velocity ignored" + (" — readout 0 s, trivially zero" if ds.camera.is_global_shutter else ""))
         pdf.savefig(fig)
         plt.close(fig)
-        _example_page(pdf, ds, errors, match_dir, loc, inliers_dir, rcfg.get("example_method", "rs_refined"))
+        _example_page(pdf, ds, errors, match_dir, loc, localize_dir, rcfg.example_method)
 
 
-def main(cfg: dict, dataset: str | Path, map_dir: str | Path, match_dir: str | Path, localize_dir: str | Path,
-         evaluate_dir: str | Path, out_dir: str | Path, overwrite: bool = False) -> Path:
+def main(cfg: PipelineConfig, dataset: str | Path, map_dir: str | Path, match_dir: str | Path,
+         localize_dir: str | Path, evaluate_dir: str | Path, out_dir: str | Path, overwrite: bool = False,
+         executor=None) -> Path:
     """Write ``reports/<name>/`` from the map, match, localize and evaluate outputs (cached); returns ``out_dir``."""
     ds = context.dataset(dataset)
     map_dir, match_dir, localize_dir, evaluate_dir = map(Path, (map_dir, match_dir, localize_dir, evaluate_dir))
-    scfg = stage_config(cfg, STAGE)
     inputs = {"dataset": ds.hash(), "map": input_key(map_dir, "map"), "match": input_key(match_dir, "match"),
               "localize": input_key(localize_dir, "localize"), "evaluate": input_key(evaluate_dir, "evaluate")}
 
     def body(tmp: Path) -> dict:
-        errors = pd.read_csv(evaluate_dir / "errors.csv")
-        motion = pd.read_csv(evaluate_dir / "motion.csv")
-        loc = pd.read_csv(localize_dir / "results.csv")
+        errors = art.read_errors(evaluate_dir)
+        motion = art.read_motion(evaluate_dir)
+        loc = art.read_results(localize_dir)
         ms = read_summary(map_dir)
-        errors[FRAMES_COLS].to_csv(tmp / "frames.csv", index=False, float_format="%.10g")
+        art.write_frames(tmp, errors)
         table = table_rows(ds.name, errors, ms, ds.trajectory_length_m())
-        table.to_csv(tmp / "table_I.csv", index=False, float_format="%.10g")
+        art.write_table(tmp / art.TABLE_CSV, table)
         t_of = dict(zip(ds.frames.frame_id.astype(int), ds.frames.t_first_row_s))
         for mth in table.method:
             rows = loc[(loc.method == mth) & (loc.status == "ok")]
-            poses = [pose_from_row(r) for _, r in rows.iterrows()]
-            write_tum(tmp / f"trajectory_{mth}.txt", np.array([t_of[int(f)] for f in rows.frame_id]),
+            poses = [art.pose_from_row(r) for _, r in rows.iterrows()]
+            art.write_tum(art.trajectory_path(tmp, mth), np.array([t_of[int(f)] for f in rows.frame_id]),
                       np.array([p.R for p in poses]).reshape(-1, 3, 3), np.array([p.t for p in poses]).reshape(-1, 3))
         notes = [f"dataset {ds.name}: {len(ds.frame_ids)} frames, camera {ds.camera.model} "
                  f"{ds.camera.width}x{ds.camera.height}, readout {ds.camera.readout_time_s} s ({ds.camera.direction})",
@@ -209,16 +195,16 @@ def main(cfg: dict, dataset: str | Path, map_dir: str | Path, match_dir: str | P
         if ds.camera.is_global_shutter:
             notes.append("readout_time_s is 0 (global shutter): rs and rs_refined reduce to the global-shutter "
                          "model (P3P + refinement of R, t); velocity and speed are not observable (NaN).")
-        (tmp / "notes.txt").write_text("\n".join(notes) + "\n")
-        write_pdf(tmp / "report.pdf", ds, table, errors, motion, scfg[STAGE], notes, match_dir, loc,
-                  localize_dir / "inliers")
+        (tmp / art.NOTES_TXT).write_text("\n".join(notes) + "\n")
+        write_pdf(tmp / art.REPORT_PDF, ds, table, errors, motion, cfg.report, notes, match_dir, loc, localize_dir)
         return {"table_I": table.to_dict("records"), "notes": notes}
 
     # Other tools (e.g. the diagnosis) also write into reports/<name>/: keep their files.
-    return run_cached(STAGE, SCHEMA, Path(out_dir), scfg, inputs, body, overwrite, keep_unlisted=True)
+    return run_cached(STAGE, art.SCHEMA[STAGE], Path(out_dir), stage_config(cfg, STAGE), inputs, body, overwrite,
+                      keep_unlisted=True)
 
 
 if __name__ == "__main__":
     from pipeline._common import run_cli
 
-    run_cli(STAGE, "Reports: frames.csv, table_I.csv, report.pdf, trajectory_<method>.txt.")
+    run_cli(STAGE, "Reports: frames.csv, table_I.csv, report.pdf, trajectory_<method>.txt.", main)

@@ -1,12 +1,12 @@
-"""Run the pipeline up to a stage, reusing every fresh cached stage.
+"""Run the pipeline up to a stage, reusing every fresh cached stage (the only module importing the stages).
 
-``run_pipeline(cfg, dataset, build_root, reports_root, until, force, executor)``
-returns ``{stage: output dir}`` for the stages run or reused, in order;
-stages named in ``force`` are rerun even when their cache is valid. Output
-folders: ``<build_root>/<dataset name>/<stage>/`` and, for the report,
-``<reports_root>/<dataset name>/``. The dataset folder is only read.
+``run_pipeline(cfg, dataset, build_root, reports_root, until, force, executor)`` returns
+``{stage: output dir}`` for the stages run or reused, in order; stages named in ``force`` are rerun
+even when their cache is valid. Every stage is ``main(cfg, dataset, *input_dirs, out_dir, overwrite,
+executor)`` with its input folders in the order of :data:`rspose.stages.artifacts.INPUTS`. Folders:
+:func:`rspose.stages.artifacts.stage_dirs`. The dataset folder is only read.
 
-CLI: ``python -m pipeline.run --dataset FOLDER`` (= ``make all``).
+CLI: ``python -m pipeline.run --dataset FOLDER`` runs every stage (as ``make all`` does).
 """
 
 from __future__ import annotations
@@ -14,48 +14,59 @@ from __future__ import annotations
 from pathlib import Path
 
 from rspose.stages import context
+from rspose.stages.artifacts import INPUTS, STAGES, stage_dirs
+from rspose.stages.config import PipelineConfig
 from rspose.stages.executor import SerialExecutor
 
-from . import STAGES
+from . import evaluate, features, localize, match, report
+from . import map as map_stage
+
+MODULES = {"features": features, "map": map_stage, "match": match, "localize": localize, "evaluate": evaluate,
+           "report": report}
+
+__all__ = ["run_pipeline", "run_stage", "stage_dirs", "MODULES"]
 
 
-def stage_dirs(dataset_name: str, build_root: str | Path = "build", reports_root: str | Path = "reports") -> dict[str, Path]:
-    b = Path(build_root) / dataset_name
-    d = {s: b / s for s in STAGES}
-    d["report"] = Path(reports_root) / dataset_name
-    return d
+def run_stage(stage: str, cfg: PipelineConfig, dataset: str | Path, dirs: dict[str, Path], overwrite: bool = False,
+              executor=None) -> Path:
+    """Run (or reuse) one stage whose inputs are complete in ``dirs``; returns its folder."""
+    ds = context.dataset(dataset)
+    inputs = [dirs[u] for u in INPUTS[stage]]
+    return MODULES[stage].main(cfg, str(ds.root), *inputs, dirs[stage], overwrite, executor or SerialExecutor())
 
 
-def run_pipeline(cfg: dict, dataset: str | Path, build_root: str | Path = "build", reports_root: str | Path = "reports",
-                 until: str = "report", force: set[str] | None = None, executor=None) -> dict[str, Path]:
-    from . import evaluate, features, localize, match, report
-    from . import map as map_stage
-
+def run_pipeline(cfg: PipelineConfig, dataset: str | Path, build_root: str | Path = "build",
+                 reports_root: str | Path = "reports", until: str = "report", force: set[str] | None = None,
+                 executor=None) -> dict[str, Path]:
     if until not in STAGES:
         raise ValueError(f"unknown stage {until!r}; stages: {STAGES}")
+    if not isinstance(cfg, PipelineConfig):
+        raise TypeError(f"run_pipeline needs a PipelineConfig (rspose.stages.config.load_config), got {type(cfg).__name__}")
     force = set(force or ())
     ex = executor or SerialExecutor()
     ds = context.dataset(dataset)
-    root = str(ds.root)
     d = stage_dirs(ds.name, build_root, reports_root)
     out: dict[str, Path] = {}
-    steps = {
-        "features": lambda: features.main(cfg, root, d["features"], "features" in force, ex),
-        "map": lambda: map_stage.main(cfg, root, d["features"], d["map"], "map" in force, ex),
-        "match": lambda: match.main(cfg, root, d["features"], d["map"], d["match"], "match" in force, ex),
-        "localize": lambda: localize.main(cfg, root, d["match"], d["localize"], "localize" in force, ex),
-        "evaluate": lambda: evaluate.main(cfg, root, d["localize"], d["evaluate"], "evaluate" in force, ex),
-        "report": lambda: report.main(cfg, root, d["map"], d["match"], d["localize"], d["evaluate"], d["report"],
-                                      "report" in force),
-    }
     for s in STAGES:
-        out[s] = steps[s]()
+        out[s] = run_stage(s, cfg, ds.root, d, s in force, ex)
         if s == until:
             break
     return out
 
 
-if __name__ == "__main__":
-    from pipeline._common import run_cli
+def cli(argv: list[str] | None = None) -> Path:
+    from pipeline._common import executor, parse
 
-    run_cli("report", "Run the whole pipeline (features, map, match, localize, evaluate, report).")
+    args, cfg = parse("run", "Run the whole pipeline (features, map, match, localize, evaluate, report).", argv)
+    ex = executor(args)
+    try:
+        out = run_pipeline(cfg, args.dataset, args.build, args.reports, force=set(STAGES) if args.force else set(),
+                           executor=ex)["report"]
+    finally:
+        ex.close()
+    print(out)
+    return out
+
+
+if __name__ == "__main__":
+    cli()

@@ -2,8 +2,7 @@
 
 Runs (or reuses, if cached) the whole pipeline on each dataset, then
 concatenates their ``reports/<name>/table_I.csv`` rows, in the order given.
-Columns: ``dataset,method,n_cameras,n_points3D,length_m,n_queries,
-n_localized,median_dtheta_rad,median_dt_m,median_speed_err_kmh``.
+Columns: :data:`rspose.stages.artifacts.TABLE_COLS`.
 """
 
 from __future__ import annotations
@@ -14,11 +13,14 @@ from pathlib import Path
 
 import pandas as pd
 
-from rspose.stages.config import load_config
+from rspose.stages import artifacts as art
+from rspose.stages.config import PipelineConfig, load_config
 from rspose.stages.executor import make_executor
 
+from .run import run_pipeline
 
-def main(cfg: dict, datasets: list[str | Path], out_dir: str | Path = "reports", build_root: str | Path = "build",
+
+def main(cfg: PipelineConfig, datasets: list[str | Path], out_dir: str | Path = "reports", build_root: str | Path = "build",
          executor=None) -> Path:
     """Write ``<out_dir>/table_I.csv`` and ``.pdf`` for ``datasets``; returns the CSV path."""
     import matplotlib
@@ -26,18 +28,16 @@ def main(cfg: dict, datasets: list[str | Path], out_dir: str | Path = "reports",
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .run import run_pipeline
-
     out_dir = Path(out_dir)
     frames = []
     for d in datasets:
         dirs = run_pipeline(cfg, d, build_root=build_root, reports_root=out_dir, executor=executor)
-        frames.append(pd.read_csv(dirs["report"] / "table_I.csv"))
+        frames.append(art.read_table(dirs["report"] / art.TABLE_CSV))
     table = pd.concat(frames, ignore_index=True)
     out_dir.mkdir(parents=True, exist_ok=True)
-    csv = out_dir / "table_I.csv"
+    csv = out_dir / art.TABLE_CSV
     tmp = csv.with_suffix(".csv.part")
-    table.to_csv(tmp, index=False, float_format="%.10g")
+    art.write_table(tmp, table)
     os.replace(tmp, csv)
     fig, ax = plt.subplots(figsize=(11.7, 0.6 + 0.3 * len(table)))
     ax.axis("off")

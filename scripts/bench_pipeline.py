@@ -15,10 +15,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import pandas as pd  # noqa: E402
 
 from pipeline import STAGES  # noqa: E402
 from pipeline.run import run_pipeline  # noqa: E402
+from rspose.stages.artifacts import read_results  # noqa: E402
 from rspose.stages.config import load_config  # noqa: E402
 from rspose.stages.executor import make_executor  # noqa: E402
 from rspose.stages.runtime import peak_rss_mib  # noqa: E402
@@ -45,7 +45,7 @@ def main(argv=None) -> int:
             dirs = run_pipeline(cfg, a.dataset, build, reports, until=s, executor=ex)
             times[s] = time.perf_counter() - t0
         total = time.perf_counter() - t_all
-        loc = pd.read_csv(dirs["localize"] / "results.csv")
+        loc = read_results(dirs["localize"])
     ex.close()
     print(f"\npipeline on {a.dataset} with {a.workers} workers")
     print(f"{'stage':<10} {'seconds':>9}")

@@ -96,7 +96,7 @@ def render_pairs(a) -> "pd.DataFrame":
     from rspose.render.sensor import expose
 
     preset = load_preset(a.preset)
-    fcfg = load_config(None)["features"]
+    fcfg = load_config(None).features
     rows = []
     bar = tqdm(total=len(a.seeds) * len(a.frames) * len(a.exposures), desc="paired renders")
     for seed in a.seeds:

@@ -170,7 +170,7 @@ def detector_response(a):
 
     preset = load_preset(a.preset)
     world = Rendering(preset, a.seed, {})
-    feats = load_config()["features"]
+    feats = load_config().features
     rows = []
     for k in tqdm(a.frames, desc="frames"):
         t0 = float(world.t_first_row[k])

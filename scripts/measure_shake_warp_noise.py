@@ -122,7 +122,7 @@ def main(argv=None) -> int:
     from rspose.render.sensor import expose
 
     preset = load_preset(a.preset)
-    fcfg = load_config(None)["features"]
+    fcfg = load_config(None).features
     rows = []
     bar = tqdm(total=len(a.seeds) * len(a.frames) * len(a.magnitudes), desc="paired renders")
     for seed in a.seeds:

@@ -151,8 +151,9 @@ def _trial_run(ds_dir: Path, work: Path):
     pcfg = load_config(None, [])
     dirs = run_pipeline(pcfg, ds_dir, build_root=work / "build", reports_root=work / "reports", until="evaluate")
     ds = load_dataset(ds_dir)
-    loc = {**pcfg.get("localize", {}).get("localizer", {}), "min_matches": pcfg["localize"].get("min_matches", 20)}
-    return load_run(ds, dirs, loc), pcfg["map"]["triangulation"]
+    from rspose.config import to_dict
+
+    return load_run(ds, dirs, pcfg.localize.options()), to_dict(pcfg.map.triangulation)
 
 
 def diagnose_folder(ds_dir: Path, cfg: dict, work: Path) -> dict:

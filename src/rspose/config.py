@@ -8,7 +8,8 @@ sections are dataclass-typed fields. That dataclass is the one place a default l
 * :func:`build` turns a nested mapping (parsed YAML) into an instance. Every key must name a field
   (an unknown key is a :class:`ConfigError` naming the dotted key and the source), every value must
   have the field's type (``int`` is accepted for ``float``; ``None`` only where the annotation
-  allows it; ``Literal[...]`` lists the allowed values), and missing keys take the defaults.
+  allows it; ``Literal[...]`` lists the allowed values), and missing keys take the defaults. A
+  nested mapping overrides the values of the field's declared default instance key by key.
 * :func:`load` reads a YAML file (a missing or unparsable file is a one-line :class:`ConfigError`),
   applies ``section.key=value`` overrides (the value parsed as YAML, checked against the same
   schema, the error naming the override) and builds the instance.
@@ -129,8 +130,20 @@ def _build(cls: type[T], data: Any, where: str) -> T:
     if unknown:
         key = f"{where}.{unknown[0]}" if where else str(unknown[0])
         raise ConfigError(f"unknown key {key!r} (known keys here: {', '.join(names)})")
-    kw = {k: _coerce(hints[k], v, f"{where}.{k}" if where else k) for k, v in data.items()}
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    kw = {}
+    for k, v in data.items():
+        base = _field_default(fields[k])
+        if isinstance(v, dict) and dataclasses.is_dataclass(base):
+            v = _merge(to_dict(base), v)  # a partial nested section overrides the declared default's values
+        kw[k] = _coerce(hints[k], v, f"{where}.{k}" if where else k)
     return cls(**kw)
+
+
+def _field_default(f: dataclasses.Field) -> Any:
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    return None if f.default is dataclasses.MISSING else f.default
 
 
 def build(cls: type[T], data: dict | None, source: str = "<config>") -> T:
@@ -191,7 +204,7 @@ def load(cls: type[T], path: str | Path | None = None, overrides: list[str] | tu
     for ov in overrides:
         one: dict = {}
         set_value(one, ov)
-        build(cls, _merge(to_dict(cfg), one), f"override {ov!r}")
+        build(cls, _merge(to_dict(cfg), one), f"{path if path is not None else '<defaults>'}: override {ov!r}")
         set_value(data, ov)
     return build(cls, data, str(path) if path is not None else "<defaults>")
 

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from . import config as _config
 from .camera import RollingShutterCamera
 from .gs import ransac_gs
 from .model import RSPose
@@ -28,17 +29,29 @@ from .refine import refine_rs
 
 METHODS = ("rs", "rs_refined", "gs_refined")
 
-DEFAULTS: dict[str, Any] = {
-    "threshold_px": 3.0,         # RANSAC inlier threshold
-    "confidence": 0.999,
-    "max_iterations": 10000,
-    "lo_rounds": 3,              # local optimisation (Gauss-Newton) rounds of the RS RANSAC
-    "min_matches": 20,           # paper: frames with fewer matches are not localised
-    "min_inliers": 12,
-    "refine_loss": "huber",      # least_squares loss of the refinement
-    "refine_loss_scale_px": 1.0,
-    "refine_max_evaluations": 100,
-}
+
+@dataclass(frozen=True)
+class LocalizerOptions:
+    """Options of :func:`localize_frame`; these defaults are the library's (the pipeline sets its own
+    ``threshold_px`` in :class:`rspose.stages.config.LocalizeConfig`)."""
+
+    threshold_px: float = 3.0            # RANSAC inlier threshold, raw pixels
+    confidence: float = 0.999
+    max_iterations: int = 10000
+    lo_rounds: int = 3                   # local optimisation (Gauss-Newton) rounds of the RS RANSAC
+    min_matches: int = 20                # paper: frames with fewer matches are not localised
+    min_inliers: int = 12
+    refine_loss: str = "huber"           # scipy least_squares loss of the refinement
+    refine_loss_scale_px: float = 1.0
+    refine_max_evaluations: int = 100
+
+
+def localizer_options(cfg: LocalizerOptions | dict | None) -> LocalizerOptions:
+    """``cfg`` as :class:`LocalizerOptions`: a dict overrides the defaults and is checked (an unknown
+    key or a wrong type raises :class:`rspose.config.ConfigError`)."""
+    if isinstance(cfg, LocalizerOptions):
+        return cfg
+    return _config.build(LocalizerOptions, dict(cfg or {}), "localizer options")
 
 
 @dataclass
@@ -76,7 +89,7 @@ def localize_frame(
     X: np.ndarray,
     s: np.ndarray,
     camera: RollingShutterCamera,
-    cfg: dict[str, Any] | None = None,
+    cfg: LocalizerOptions | dict[str, Any] | None = None,
     seed: int = 0,
     ransac: RansacResult | None = None,
 ) -> LocalizationResult:
@@ -85,11 +98,11 @@ def localize_frame(
     ``ransac``: a robust estimate of the same correspondences to start from
     instead of running RANSAC again (``rs_refined`` can reuse the ``rs``
     result: they share the 5-point RANSAC); its runtime is counted in this
-    result's ``runtime_s``.
+    result's ``runtime_s``. ``cfg``: :class:`LocalizerOptions` or a dict of some of its fields.
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
-    c = {**DEFAULTS, **(cfg or {})}
+    c = localizer_options(cfg)
     t0 = time.perf_counter()
     x = np.asarray(x, dtype=float).reshape(-1, 2)
     X = np.asarray(X, dtype=float).reshape(-1, 3)
@@ -101,21 +114,21 @@ def localize_frame(
     def fail(status: str, **info) -> LocalizationResult:
         return LocalizationResult(method, status, None, none, time.perf_counter() - t0, gs_model, n, info)
 
-    if n < c["min_matches"]:
+    if n < c.min_matches:
         return fail("too_few_matches")
     focal = camera.focal_px
-    thr = float(c["threshold_px"])
+    thr = c.threshold_px
     use_p3p = gs_model or method == "gs_refined"
     if ransac is not None:
         rr = ransac
         t0 -= rr.runtime_s
     elif use_p3p:
-        rr: RansacResult = ransac_gs(x, X, threshold_px=thr, focal_px=focal, confidence=c["confidence"],
-                                     max_iterations=c["max_iterations"], seed=seed, min_inliers=c["min_inliers"])
+        rr: RansacResult = ransac_gs(x, X, threshold_px=thr, focal_px=focal, confidence=c.confidence,
+                                     max_iterations=c.max_iterations, seed=seed, min_inliers=c.min_inliers)
     else:
-        rr = ransac_rs(x, X, s, threshold_px=thr, focal_px=focal, confidence=c["confidence"],
-                       max_iterations=c["max_iterations"], seed=seed, lo_rounds=c["lo_rounds"],
-                       min_inliers=c["min_inliers"])
+        rr = ransac_rs(x, X, s, threshold_px=thr, focal_px=focal, confidence=c.confidence,
+                       max_iterations=c.max_iterations, seed=seed, lo_rounds=c.lo_rounds,
+                       min_inliers=c.min_inliers)
     if rr.pose is None:
         res = fail("ransac_failed", ransac_iterations=rr.n_iterations)
         res.ransac = rr
@@ -125,9 +138,9 @@ def localize_frame(
     pose, inliers = rr.pose, rr.inliers
     if method != "rs" or gs_model:
         ref = refine_rs(pose, x[inliers], X[inliers], s[inliers], focal_px=focal,
-                        loss=c["refine_loss"], loss_scale_px=c["refine_loss_scale_px"],
+                        loss=c.refine_loss, loss_scale_px=c.refine_loss_scale_px,
                         motion="none" if gs_model else "full",
-                        max_evaluations=c["refine_max_evaluations"])
+                        max_evaluations=c.refine_max_evaluations)
         info.update(refine_cost_initial=ref.initial_cost, refine_cost_final=ref.final_cost,
                     refine_evaluations=ref.n_evaluations)
         if not ref.success:
@@ -136,7 +149,7 @@ def localize_frame(
             return res
         pose = ref.pose
         inliers = _inliers_full_model(pose, x, X, s, thr / focal)
-    if np.count_nonzero(inliers) < c["min_inliers"]:
+    if np.count_nonzero(inliers) < c.min_inliers:
         res = fail("too_few_inliers", **info)
         res.ransac = rr
         return res

@@ -1,8 +1,8 @@
 """The pipeline's outputs for one dataset, as the diagnosis reads them.
 
 Everything comes from the stage folders of a finished pipeline run
-(``build/<name>/{features,map,match,localize,evaluate}``) and the dataset
-folder; nothing from a renderer's truth file.
+(``build/<name>/{features,map,match,localize,evaluate}``, read through
+:mod:`rspose.stages.artifacts`) and the dataset folder; nothing from a renderer's truth file.
 
 * map observations: ``obs_point`` (N,), ``obs_frame`` (N,), ``obs_xy`` raw px (N,2);
   ``obs_scale`` (N,) the SIFT scale (px) of each observation's keypoint;
@@ -23,7 +23,9 @@ import numpy as np
 import pandas as pd
 
 from ..dataset import Dataset
+from ..localize import LocalizerOptions
 from ..model import RSPose
+from ..stages import artifacts as art
 
 METHODS = ("rs", "rs_refined", "gs_refined")
 
@@ -63,48 +65,43 @@ class RunData:
         return sorted(self.queries)
 
 
-def _pose_from_row(row: pd.Series) -> RSPose | None:
-    if str(row["status"]) != "ok":
-        return None
-    R = np.array([row[f"R{i}{j}"] for i in range(3) for j in range(3)], dtype=float).reshape(3, 3)
-    t = np.array([row[f"t{i}"] for i in range(3)], dtype=float)
-    v = np.array([row[f"v{i}"] for i in range(3)], dtype=float)
-    w = np.array([row[f"w{i}"] for i in range(3)], dtype=float)
-    return RSPose(R, t, v, w)
+def load_run(ds: Dataset, stage_dirs: dict[str, Path], localize_cfg: LocalizerOptions | dict | None = None) -> RunData:
+    """Read the map, match, localize and evaluate outputs of a finished run.
 
+    ``localize_cfg``: the localizer options the run used (kept as a plain dict in ``RunData``).
+    """
+    if isinstance(localize_cfg, LocalizerOptions):
+        from ..config import to_dict
 
-def load_run(ds: Dataset, stage_dirs: dict[str, Path], localize_cfg: dict | None = None) -> RunData:
-    """Read the map, match, localize and evaluate outputs of a finished run."""
-    m = np.load(stage_dirs["map"] / "map.npz")
+        localize_cfg = to_dict(localize_cfg)
+    m = art.load_map(stage_dirs["map"])
     obs_point, obs_frame, obs_kp = m["obs_point"], m["obs_frame"], m["obs_kp"]
     obs_xy = np.zeros((len(obs_point), 2))
     obs_scale = np.ones(len(obs_point))
     for f in np.unique(obs_frame):
-        kp = np.load(stage_dirs["features"] / "frames" / f"{int(f)}.npz")["keypoints"]
+        kp = art.load_keypoints(stage_dirs["features"], int(f))
         sel = obs_frame == f
         obs_xy[sel] = kp[obs_kp[sel], :2]
         obs_scale[sel] = kp[obs_kp[sel], 2]
-    results = pd.read_csv(stage_dirs["localize"] / "results.csv")
+    results = art.read_results(stage_dirs["localize"])
     queries: dict[int, QueryData] = {}
     for f in ds.query_frame_ids:
         f = int(f)
-        mf = stage_dirs["match"] / "frames" / f"{f}.npz"
-        if mf.exists():
-            z = np.load(mf)
+        if art.has_matches(stage_dirs["match"], f):
+            z = art.load_matches(stage_dirs["match"], f)
             q = QueryData(f, np.asarray(z["xy"], float).reshape(-1, 2), np.asarray(z["point"], int))
-            fk = stage_dirs["features"] / "frames" / f"{f}.npz"
-            if "kp" in z and fk.exists():
-                q.scale = np.asarray(np.load(fk)["keypoints"][np.asarray(z["kp"], int), 2], float)
+            if "kp" in z and art.has_features(stage_dirs["features"], f):
+                kq = art.load_keypoints(stage_dirs["features"], f)
+                q.scale = np.asarray(kq[np.asarray(z["kp"], int), 2], float)
         else:
             q = QueryData(f, np.zeros((0, 2)), np.zeros(0, int))
-        inl = stage_dirs["localize"] / "inliers" / f"{f}.npz"
-        zi = np.load(inl) if inl.exists() else {}
+        zi = art.load_inliers(stage_dirs["localize"], f)
         for meth in METHODS:
-            q.inliers[meth] = np.asarray(zi[meth], bool) if meth in zi else np.zeros(len(q.xy), bool)
+            q.inliers[meth] = zi[meth] if meth in zi else np.zeros(len(q.xy), bool)
             rows = results[(results.frame_id == f) & (results.method == meth)]
-            q.poses[meth] = _pose_from_row(rows.iloc[0]) if len(rows) else None
+            q.poses[meth] = art.pose_from_row(rows.iloc[0]) if len(rows) else None
         queries[f] = q
-    errors = pd.read_csv(stage_dirs["evaluate"] / "errors.csv")
+    errors = art.read_errors(stage_dirs["evaluate"])
     return RunData(ds, np.asarray(m["xyz"], float), np.asarray(m["error_px"], float),
                    np.asarray(obs_point, int), np.asarray(obs_frame, int), obs_xy, queries, errors,
                    dict(localize_cfg or {}), obs_scale)

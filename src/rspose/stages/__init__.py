@@ -5,7 +5,7 @@
 * :mod:`.runtime`   running one cached stage (timing, peak memory)
 * :mod:`.executor`  per-frame work on a local process pool or a Dask cluster
 * :mod:`.context`   the dataset of a folder, loaded once per process
-* :mod:`.tum`       TUM trajectory writer
+* :mod:`.artifacts` file names, columns, readers and writers of every stage output (TUM too)
 
 The stages themselves are the modules of the top-level ``pipeline/`` package.
 """

@@ -1,77 +1,171 @@
-"""Pipeline configuration: ``configs/pipeline.yaml`` plus ``section.key=value`` overrides.
+"""Pipeline configuration: typed frozen dataclasses hold every default; YAML and ``--set`` only override.
 
 Contract
 --------
-:func:`load_config` returns a plain dict with the sections ``features``,
-``map``, ``match``, ``localize``, ``evaluate``, ``report`` and the integer
-``seed``; unknown top-level sections raise :class:`ConfigError`.
-:func:`stage_config` returns what a stage's cache key depends on: its own
-section plus ``seed``. Executor settings (workers, scheduler) never enter a
-cache key, since they do not change results.
+:class:`PipelineConfig` has one section per stage (``features``, ``map``, ``match``, ``localize``,
+``evaluate``, ``report``) and ``seed``; attribute paths are the YAML key paths
+(``cfg.map.matching.ratio`` is ``map: matching: ratio:``). The dataclass defaults below (and the
+option classes they compose, :class:`rspose.sfm.sift.SiftOptions`,
+:class:`rspose.localize.LocalizerOptions`) are the one place a default lives.
+
+:func:`load_config` reads a YAML file (default ``configs/pipeline.yaml``) and ``section.key=value``
+overrides, all checked by :mod:`rspose.config`: an unknown key, a wrong type, a missing file or a bad
+override is a one-line :class:`ConfigError` naming the key and the file.
+:func:`stage_config` is what a stage's cache key hashes: ``{"seed": seed, section: to_dict(section)}``.
+Executor settings (workers, scheduler) never enter a cache key: they do not change results.
+
+CLI: ``python -m rspose.stages.config show [--config FILE] [--set KEY=VALUE ...]`` prints the full
+effective configuration.
 """
 
 from __future__ import annotations
 
-import copy
+import argparse
+import dataclasses
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Literal
 
-import yaml
+from ..config import ConfigError, dump_yaml, load, to_dict
+from ..localize import LocalizerOptions
+from ..sfm.sift import SiftOptions
+
+__all__ = ["ConfigError", "PipelineConfig", "load_config", "stage_config", "to_dict", "SECTIONS", "DEFAULT_CONFIG"]
 
 SECTIONS = ("features", "map", "match", "localize", "evaluate", "report")
 DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "configs" / "pipeline.yaml"
 
-
-class ConfigError(ValueError):
-    """Invalid pipeline configuration."""
+Method = Literal["rs", "rs_refined", "gs_refined"]
 
 
-def load_config(path: str | Path | None = None, overrides: list[str] | None = None) -> dict:
-    path = Path(path) if path else DEFAULT_CONFIG
+@dataclass(frozen=True)
+class PairsConfig:
+    """Image pairs of the map frames, chosen from their GPS/INS poses."""
+
+    max_pairs_per_frame: int = 4
+    max_distance_m: float = 30.0
+    max_view_angle_deg: float = 60.0
+
+
+@dataclass(frozen=True)
+class MatchingConfig:
+    """SIFT matching of a map pair: Lowe's ratio test, mutual nearest neighbours."""
+
+    ratio: float = 0.8
+    mutual: bool = True
+
+
+@dataclass(frozen=True)
+class VerificationConfig:
+    """Geometric verification of a map pair's matches; a threshold of 0 turns that check off."""
+
+    fundamental_px: float = 4.0   # USAC fundamental matrix on undistorted points (loose: RS bends epipolar lines)
+    known_pose_px: float = 2.0    # Sampson distance with the GPS/INS poses of each match's two scanlines
+    min_inliers: int = 15         # a pair with fewer verified matches contributes nothing
+
+
+@dataclass(frozen=True)
+class TriangulationConfig:
+    """Triangulation of the map tracks (paper: reprojection error > 1 px discarded)."""
+
+    pose: Literal["scanline", "image"] = "scanline"  # GPS/INS pose of each observation's scanline, or one per image
+    image_pose_s: float = 0.0     # pose: image -- seconds after the first row
+    max_reproj_px: float = 1.0
+    min_angle_deg: float = 1.0
+    min_track_length: int = 2
+
+
+@dataclass(frozen=True)
+class RetrievalConfig:
+    """VLAD vocabulary of the map frames (appearance retrieval in the match stage)."""
+
+    n_words: int = 64
+    max_samples: int = 100_000
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    pairs: PairsConfig = field(default_factory=PairsConfig)
+    matching: MatchingConfig = field(default_factory=MatchingConfig)
+    verification: VerificationConfig = field(default_factory=VerificationConfig)
+    triangulation: TriangulationConfig = field(default_factory=TriangulationConfig)
+    retrieval: RetrievalConfig = field(default_factory=RetrievalConfig)
+
+
+@dataclass(frozen=True)
+class MatchConfig:
+    """2D-3D matching of the query frames against the map (no ground truth, no temporal neighbours)."""
+
+    ratio: float = 0.7
+    mutual: bool = False
+    retrieval_top_k: int = 10                  # map frames searched per query, chosen by appearance ...
+    retrieval_min_descriptors: int = 50_000    # ... when the map has more observations than this
+
+
+@dataclass(frozen=True)
+class LocalizeConfig:
+    """Localisation of the query frames. ``min_matches`` (paper: 20) is the one used: it replaces
+    ``localizer.min_matches`` (see :meth:`options`). The pipeline's RANSAC threshold is 2 px (raw
+    pixels); the library default of :class:`~rspose.localize.LocalizerOptions` is 3 px."""
+
+    methods: tuple[Method, ...] = ("rs", "rs_refined", "gs_refined")
+    min_matches: int = LocalizerOptions.min_matches
+    localizer: LocalizerOptions = field(default_factory=lambda: LocalizerOptions(threshold_px=2.0))
+
+    def options(self) -> LocalizerOptions:
+        """The options passed to :func:`rspose.localize.localize_frame`."""
+        return dataclasses.replace(self.localizer, min_matches=self.min_matches)
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    n_scanlines: int = 0             # scanlines averaged in Eq. 10/11; 0 = every scanline
+    motion_check_samples: int = 33   # scanlines sampled for the Figure-2 motion-model check
+
+
+@dataclass(frozen=True)
+class ReportConfig:
+    hist_bins: int = 20
+    rot_hist_max_rad: float = 0.002  # the last histogram bin is open to infinity (paper Figure 6)
+    trans_hist_max_m: float = 0.05
+    speed_hist_max_kmh: float = 5.0
+    example_method: Method = "rs_refined"
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    seed: int = 0
+    features: SiftOptions = field(default_factory=SiftOptions)
+    map: MapConfig = field(default_factory=MapConfig)
+    match: MatchConfig = field(default_factory=MatchConfig)
+    localize: LocalizeConfig = field(default_factory=LocalizeConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+    report: ReportConfig = field(default_factory=ReportConfig)
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] | None = ()) -> PipelineConfig:
+    """The configuration of ``path`` (None: ``configs/pipeline.yaml``) with ``overrides`` applied."""
+    return load(PipelineConfig, Path(path) if path else DEFAULT_CONFIG, tuple(overrides or ()))
+
+
+def stage_config(cfg: PipelineConfig, section: str) -> dict:
+    """What the cache key of stage ``section`` depends on: its section and the seed, as plain data."""
+    return {"seed": cfg.seed, section: to_dict(getattr(cfg, section))}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m rspose.stages.config",
+                                description="Print the full effective pipeline configuration (every default).")
+    p.add_argument("command", choices=["show"])
+    p.add_argument("--config", default=None, help="pipeline YAML (default: configs/pipeline.yaml)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    a = p.parse_args(argv)
     try:
-        cfg = yaml.safe_load(path.read_text()) or {}
-    except OSError as e:
-        raise ConfigError(f"cannot read pipeline config {path}: {e}") from e
-    if not isinstance(cfg, dict):
-        raise ConfigError(f"{path}: top level must be a mapping")
-    unknown = set(cfg) - set(SECTIONS) - {"seed"}
-    if unknown:
-        raise ConfigError(f"{path}: unknown sections {sorted(unknown)}; expected {SECTIONS} and seed")
-    for s in SECTIONS:
-        cfg.setdefault(s, {})
-        if not isinstance(cfg[s], dict):
-            raise ConfigError(f"{path}: section {s!r} must be a mapping")
-    cfg.setdefault("seed", 0)
-    for ov in overrides or []:
-        set_value(cfg, ov)
-    return cfg
+        print(dump_yaml(load_config(a.config, a.overrides)), end="")
+    except ConfigError as e:
+        raise SystemExit(f"error: {e}") from None
+    return 0
 
 
-def set_value(cfg: dict, assignment: str) -> None:
-    """Apply ``a.b.c=value`` (value parsed as YAML) in place."""
-    if "=" not in assignment:
-        raise ConfigError(f"override {assignment!r} must look like section.key=value")
-    dotted, raw = assignment.split("=", 1)
-    keys = dotted.strip().split(".")
-    node = cfg
-    for k in keys[:-1]:
-        if not isinstance(node.get(k), dict):
-            raise ConfigError(f"override {assignment!r}: {k!r} is not a section")
-        node = node[k]
-    node[keys[-1]] = yaml.safe_load(raw)
-
-
-def with_values(cfg: dict, **assignments: Any) -> dict:
-    """Copy of ``cfg`` with ``section__key=value`` style keyword overrides (for tests)."""
-    out = copy.deepcopy(cfg)
-    for dotted, value in assignments.items():
-        keys = dotted.split("__")
-        node = out
-        for k in keys[:-1]:
-            node = node[k]
-        node[keys[-1]] = value
-    return out
-
-
-def stage_config(cfg: dict, section: str) -> dict:
-    return {"seed": int(cfg.get("seed", 0)), section: copy.deepcopy(cfg.get(section, {}))}
+if __name__ == "__main__":
+    main()

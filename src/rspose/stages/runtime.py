@@ -10,6 +10,10 @@ may return a JSON-able summary (stored as ``summary.json``); the directory is
 then published atomically (see :mod:`.cache`). It always prints the stage's
 wall time and the peak resident memory of this process and of its finished
 child processes.
+
+:func:`expected_key` is the key a stage's output has when it and every upstream stage ran with a
+given configuration on a given dataset (the keys chain); :func:`require_inputs` checks a stage's
+inputs against it, for running one stage on its own.
 """
 
 from __future__ import annotations
@@ -76,3 +80,28 @@ def run_cached(
 def read_summary(out_dir: Path) -> dict:
     p = Path(out_dir) / "summary.json"
     return json.loads(p.read_text()) if p.exists() else {}
+
+
+def expected_key(stage: str, cfg, dataset_hash: str) -> str:
+    """The cache key stage ``stage`` has when it and its upstream stages ran with ``cfg`` on the dataset."""
+    from .artifacts import INPUTS, SCHEMA
+    from .config import stage_config
+
+    inputs = {"dataset": dataset_hash, **{u: expected_key(u, cfg, dataset_hash) for u in INPUTS[stage]}}
+    return stage_key(stage, SCHEMA[stage], stage_config(cfg, stage), inputs)
+
+
+def require_inputs(stage: str, cfg, ds, dirs: dict[str, Path], make_args: str = "") -> None:
+    """Raise :class:`~.cache.CacheError` (one line naming the ``make`` target to run) unless every input
+    stage of ``stage`` has a complete output in ``dirs`` made with ``cfg`` from the dataset ``ds``."""
+    from .artifacts import INPUTS
+    from .cache import CacheError
+
+    for u in INPUTS[stage]:
+        m = read_manifest(dirs[u])
+        if m is None or not is_valid(dirs[u], verify_hashes=False):
+            raise CacheError(f"{stage}: input stage {u!r} has no complete output in {dirs[u]}; "
+                             f"run `make {u}{make_args}` first")
+        if m["key"] != expected_key(u, cfg, ds.hash()):
+            raise CacheError(f"{stage}: input stage {u!r} in {dirs[u]} is stale (another configuration or "
+                             f"dataset); run `make {u}{make_args}` first")
