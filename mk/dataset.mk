@@ -1,6 +1,8 @@
 # Datasets: render (scripts/make_dataset.py) and check (python -m rspose.dataset check).
 # make dataset PRESET=tiny OUT=data/tiny [SEED=N] [EFFECTS="angular_velocity=0.5 ins_noise=0.1"] [TRUTH=data/tiny.truth.npz]
-PRESET ?= default
+# PRESET is target-specific (each target that takes one names its own default), so the capability
+# files do not shadow each other's defaults.
+dataset dataset-check: PRESET ?= default
 OUT ?= data/$(PRESET)
 DATASET_ARGS = --preset $(PRESET) --out $(OUT) $(if $(SEED),--seed $(SEED)) \
 	$(foreach e,$(EFFECTS),--effect $(e)) $(if $(TRUTH),--truth-out $(TRUTH))

@@ -8,7 +8,7 @@ diagnose: pipeline-dataset  ## diagnose the sim-to-real gap of DATASET -> report
 validate-diagnosis: $(STAMP)  ## validate the diagnosis on rendered datasets with withheld effects, in [2x floor, max]
 	$(PY) scripts/validate_diagnosis.py --protocol configs/validation.yaml --trials 3 --jobs $(WORKERS)
 
-PRESET ?= diag
+measure-floors: PRESET ?= diag
 measure-floors: $(STAMP)  ## a validation round uniform in the realistic ranges on PRESET: its detection_floors.csv
 	$(PY) scripts/validate_diagnosis.py --mode rendered --preset $(PRESET) --trials 4 --jobs $(WORKERS) \
 		--out reports/diagnosis_validation/floors_$(PRESET)
