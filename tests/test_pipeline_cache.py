@@ -20,7 +20,8 @@ import pytest
 from pipeline import STAGES
 from pipeline.run import run_pipeline, stage_dirs
 from rspose.stages.cache import CacheError, input_key, is_valid, read_manifest
-from rspose.stages.config import load_config, with_values
+from rspose.config import replace
+from rspose.stages.config import load_config
 from rspose.stages.executor import DaskExecutor, make_executor
 from rspose.dataset.subset import subset_dataset
 
@@ -70,7 +71,7 @@ def test_unchanged_config_reuses_every_stage(mini):
 def test_config_change_reruns_exactly_downstream(mini):
     dirs = mini["dirs"]
     before = _state(dirs)
-    cfg = with_values(mini["cfg"], match__ratio=0.75)
+    cfg = replace(mini["cfg"], **{"match.ratio": 0.75})
     run_pipeline(cfg, mini["ds"], mini["build"], mini["reports"], executor=mini["ex"])
     after = _state(dirs)
     for s in ("features", "map"):
@@ -78,7 +79,7 @@ def test_config_change_reruns_exactly_downstream(mini):
     for s in ("match", "localize", "evaluate", "report"):
         assert after[s][0] != before[s][0], f"{s} should be rerun with a new key"
     # A localisation-only change leaves features, map and match alone.
-    cfg2 = with_values(cfg, localize__localizer={**cfg["localize"]["localizer"], "threshold_px": 2.5})
+    cfg2 = replace(cfg, **{"localize.localizer.threshold_px": 2.5})
     run_pipeline(cfg2, mini["ds"], mini["build"], mini["reports"], executor=mini["ex"])
     after2 = _state(dirs)
     for s in ("features", "map", "match"):
@@ -191,7 +192,7 @@ def test_appearance_retrieval_finds_the_neighbouring_map_frames(mini, tmp_path):
     d = stage_dirs("mini", build)
     for s in ("features", "map"):
         shutil.copytree(mini["dirs"][s], d[s])
-    cfg = with_values(mini["cfg"], match__retrieval_min_descriptors=0, match__retrieval_top_k=2)
+    cfg = replace(mini["cfg"], **{"match.retrieval_min_descriptors": 0, "match.retrieval_top_k": 2})
     run_pipeline(cfg, mini["ds"], build, tmp_path / "reports", until="localize", executor=mini["ex"])
     assert read_manifest(d["map"]) == read_manifest(mini["dirs"]["map"])  # reused
     for f in (3, 5, 7):
@@ -206,3 +207,40 @@ def test_appearance_retrieval_finds_the_neighbouring_map_frames(mini, tmp_path):
 def test_stage_cli_help(stage):
     r = subprocess.run([sys.executable, "-m", f"pipeline.{stage}", "--help"], cwd=REPO, capture_output=True, text=True)
     assert r.returncode == 0 and "--dataset" in r.stdout and "--force" in r.stdout
+
+
+def test_expected_keys_equal_the_keys_of_a_run(mini):
+    """The key a stage would have under a config (used to check a single stage's inputs) is the key
+    the orchestrated run wrote, for every stage."""
+    from rspose.stages import context
+    from rspose.stages.runtime import expected_key
+
+    h = context.dataset(mini["ds"]).hash()
+    for s in STAGES:
+        assert read_manifest(mini["dirs"][s])["key"] == expected_key(s, mini["cfg"], h), s
+    other = replace(mini["cfg"], **{"match.ratio": 0.75})
+    assert expected_key("map", other, h) == expected_key("map", mini["cfg"], h)
+    assert expected_key("localize", other, h) != expected_key("localize", mini["cfg"], h)
+
+
+def test_one_stage_cli_reads_its_inputs_from_the_cache(mini, tmp_path):
+    """python -m pipeline.<stage> runs that stage only: a missing or stale input is a one-line error
+    naming the make target; with fresh inputs it reuses or runs just that stage."""
+    import shutil
+
+    build = tmp_path / "build"
+    d = stage_dirs("mini", build)
+    base = [sys.executable, "-m", "pipeline.match", "--dataset", str(mini["ds"]), "--build", str(build),
+            "--reports", str(tmp_path / "reports"), "--workers", "1", "--quiet"]
+    r = subprocess.run(base, cwd=REPO, capture_output=True, text=True)
+    assert r.returncode != 0 and "`make features" in r.stderr and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    for s in ("features", "map"):
+        shutil.copytree(mini["dirs"][s], d[s])
+    r = subprocess.run(base + ["--set", "map.matching.ratio=0.75"], cwd=REPO, capture_output=True, text=True)
+    assert r.returncode != 0 and "stale" in r.stderr and "`make map" in r.stderr, r.stderr
+    r = subprocess.run(base + ["--set", "features.max_num_featurs=100"], cwd=REPO, capture_output=True, text=True)
+    assert r.returncode != 0 and "features.max_num_featurs" in r.stderr, r.stderr
+    r = subprocess.run(base, cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert read_manifest(d["match"])["key"] == read_manifest(mini["dirs"]["match"])["key"]
+    assert not d["localize"].exists()

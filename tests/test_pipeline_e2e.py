@@ -13,12 +13,11 @@ import pandas as pd  # noqa: E402
 import pycolmap  # noqa: E402
 import pytest  # noqa: E402
 
-from pipeline.report import FRAMES_COLS, TABLE_COLS  # noqa: E402
+from rspose.stages.artifacts import FRAMES_COLS, TABLE_COLS, read_tum  # noqa: E402
 from pipeline.run import run_pipeline  # noqa: E402
 from rspose.dataset import load_dataset  # noqa: E402
 from rspose.stages.config import load_config  # noqa: E402
 from rspose.stages.executor import make_executor  # noqa: E402
-from rspose.stages.tum import read_tum  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 KITTI = REPO.parent / "shared" / "datasets" / "kitti-seq1"
@@ -116,10 +115,10 @@ def test_tiny_preset_end_to_end(tmp_path):
     assert "global shutter" not in (dirs["report"] / "notes.txt").read_text()
     # The single-pose-per-image variant (diagnosis option): a map triangulated with one pose per image
     # ignores the motion during the readout (~0.6 m here); the map shifts and the localisation with it.
-    from rspose.stages.config import with_values
+    from rspose.config import replace
     from rspose.stages.runtime import read_summary
 
-    cfg = with_values(load_config(), map__triangulation={**load_config()["map"]["triangulation"], "pose": "image"})
+    cfg = replace(load_config(), **{"map.triangulation.pose": "image"})
     ex = make_executor(2, quiet=True)
     try:
         d1 = run_pipeline(cfg, data, tmp_path / "build1", tmp_path / "reports1", until="evaluate", executor=ex)

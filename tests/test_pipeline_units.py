@@ -23,7 +23,7 @@ from rspose.sfm.pairs import select_pairs
 from rspose.sfm.retrieval import build_vocabulary, top_k, vlad_vectors
 from rspose.sfm.tracks import build_tracks
 from rspose.sfm.triangulation import triangulate_filtered
-from rspose.stages.tum import read_tum, write_tum
+from rspose.stages.artifacts import read_tum, write_tum
 from rspose.sfm.verification import known_pose_inliers, sampson_px
 
 
