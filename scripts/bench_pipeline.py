@@ -15,7 +15,6 @@ import tempfile
 import time
 from pathlib import Path
 
-
 from pipeline import STAGES  # noqa: E402
 from pipeline.run import run_pipeline  # noqa: E402
 from rspose.stages.artifacts import read_results  # noqa: E402
