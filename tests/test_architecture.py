@@ -73,3 +73,17 @@ def reachable(name: str, folder: Path) -> set[str]:
 
 def test_every_stage_has_a_module():
     assert {p.stem for p in PIPELINE.glob("*.py")} >= set(STAGES)
+
+
+@pytest.mark.parametrize("target,preset", [("measure-floors", "diag"), ("dataset", "default")])
+def test_make_variables_do_not_shadow_each_other(target, preset):
+    """Each target that takes PRESET gets its own default, whatever order the mk/ files load in."""
+    import shutil
+    import subprocess
+
+    if shutil.which("make") is None:
+        pytest.skip("make not installed")
+    r = subprocess.run(["make", "-n", "-o", ".venv/.installed", target], cwd=PIPELINE.parent,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert f"--preset {preset} " in r.stdout, r.stdout
