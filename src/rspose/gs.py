@@ -7,16 +7,17 @@ focal_px`` in normalised units).
 
 Two backends:
 
-* ``"numba"`` (default): our P3P (:mod:`rspose.solvers.p3p`) in the same
-  LO-RANSAC as :func:`rspose.ransac.ransac_rs`: uniform seeded 3-point
+* ``"numba"`` (default): our P3P (:mod:`rspose.solvers.p3p`) as an estimator
+  of the LO-RANSAC driver :func:`rspose.ransac.lo_ransac` that
+  :func:`rspose.ransac.ransac_rs` runs too: uniform seeded 3-point
   samples, every solution scored with the inlier rule of ``ransac.py`` (in
   front of the camera and ``|pi(Y) - x| < threshold``, MSAC tie-break) in
   random point order with early rejection (by default Wald's SPRT, with the
   stopping rule that accounts for its false rejections, ``(1 - w^3)^k_0
   (1 - w^3 (1 - 1/A))^k_1 < 1 - confidence``; see :mod:`rspose.ransac`;
   ``sprt=False``: the previous rate rule and ``(1 - w^3)^k < 1 - confidence``),
-  Gauss-Newton on ``(R, t)`` over the inliers whenever a better model is
-  found, and a final polish.
+  Gauss-Newton on ``(R, t)`` (:mod:`rspose.solvers.refit_gs`) over the
+  inliers whenever a better model is found, and a final polish.
 * ``"pycolmap"``: pycolmap's ``estimate_absolute_pose`` (P3P LO-RANSAC) through
   an ideal pinhole camera of focal ``focal_px`` and principal point (0, 0);
   it does not report its iteration count (``n_iterations = -1``).
@@ -30,142 +31,27 @@ import numpy as np
 from numba import njit
 
 from .model import RSPose
-from .ransac import (SPRT_A, RansacResult, _inlier_mask, _log_miss, _sample, _score, _score_sprt, _sprt_delta,
-                     _sprt_design)
+from .ransac import REFIT_TYPE, SOLVER_TYPE, Estimator, RansacResult, lo_ransac
 from .solvers.p3p import MAX_SOLUTIONS, WORK_SIZE, p3p_solve
+from .solvers.refit_gs import gauss_newton_gs
 
-SAMPLE_SIZE = 3
 BACKENDS = ("numba", "pycolmap")
 
 
-@njit(cache=True, error_model="numpy")
-def _gauss_newton_rt(x, X, mask, R, t, iters):
-    """Gauss-Newton on the reprojection error of ``x ~ pi(R X + t)`` over ``mask``.
-
-    Parameters ``(d, t)`` with ``R <- expm([d]_x) R`` re-linearised each step;
-    ``dY/dd = -[R X]_x``, ``dY/dt = I``. Updates R, t in place; stops early once
-    the step is negligible.
-    """
-    n = x.shape[0]
-    H = np.empty((6, 6))
-    g = np.empty(6)
-    J0 = np.empty(6)
-    J1 = np.empty(6)
-    E = np.empty((3, 3))
-    Rn = np.empty((3, 3))
-    for _ in range(iters):
-        for a in range(6):
-            g[a] = 0.0
-            for b in range(6):
-                H[a, b] = 0.0
-        m = 0
-        for i in range(n):
-            if not mask[i]:
-                continue
-            rx0 = R[0, 0] * X[i, 0] + R[0, 1] * X[i, 1] + R[0, 2] * X[i, 2]
-            rx1 = R[1, 0] * X[i, 0] + R[1, 1] * X[i, 1] + R[1, 2] * X[i, 2]
-            rx2 = R[2, 0] * X[i, 0] + R[2, 1] * X[i, 1] + R[2, 2] * X[i, 2]
-            y0 = rx0 + t[0]
-            y1 = rx1 + t[1]
-            y2 = rx2 + t[2]
-            if y2 <= 0.0:
-                continue
-            m += 1
-            iz = 1.0 / y2
-            r0 = y0 * iz - x[i, 0]
-            r1 = y1 * iz - x[i, 1]
-            a0 = -y0 * iz * iz
-            a1 = -y1 * iz * iz
-            # dpi/dY = [[iz, 0, a0], [0, iz, a1]];  dY/dd = -[RX]_x.
-            J0[0] = a0 * rx1
-            J0[1] = iz * rx2 - a0 * rx0
-            J0[2] = -iz * rx1
-            J1[0] = -iz * rx2 + a1 * rx1
-            J1[1] = -a1 * rx0
-            J1[2] = iz * rx0
-            J0[3] = iz
-            J0[4] = 0.0
-            J0[5] = a0
-            J1[3] = 0.0
-            J1[4] = iz
-            J1[5] = a1
-            for a in range(6):
-                g[a] += J0[a] * r0 + J1[a] * r1
-                for b in range(a, 6):
-                    H[a, b] += J0[a] * J0[b] + J1[a] * J1[b]
-        if m < 4:
-            return
-        for a in range(6):
-            for b in range(a):
-                H[a, b] = H[b, a]
-            H[a, a] *= 1.0 + 1e-9
-        delta = np.linalg.solve(H, -g)
-        if not np.all(np.isfinite(delta)):
-            return
-        th = np.sqrt(delta[0] ** 2 + delta[1] ** 2 + delta[2] ** 2)
-        kx, ky, kz = delta[0], delta[1], delta[2]
-        if th > 1e-12:
-            sa = np.sin(th) / th
-            sb = (1.0 - np.cos(th)) / (th * th)
-        else:
-            sa = 1.0
-            sb = 0.5
-        E[0, 0] = 1.0 - sb * (ky * ky + kz * kz)
-        E[0, 1] = -sa * kz + sb * kx * ky
-        E[0, 2] = sa * ky + sb * kx * kz
-        E[1, 0] = sa * kz + sb * kx * ky
-        E[1, 1] = 1.0 - sb * (kx * kx + kz * kz)
-        E[1, 2] = -sa * kx + sb * ky * kz
-        E[2, 0] = -sa * ky + sb * kx * kz
-        E[2, 1] = sa * kx + sb * ky * kz
-        E[2, 2] = 1.0 - sb * (kx * kx + ky * ky)
-        for a in range(3):
-            for b in range(3):
-                Rn[a, b] = E[a, 0] * R[0, b] + E[a, 1] * R[1, b] + E[a, 2] * R[2, b]
-        R[:, :] = Rn
-        dt = 0.0
-        tn = 0.0
-        for k in range(3):
-            t[k] += delta[3 + k]
-            dt += delta[3 + k] ** 2
-            tn += t[k] ** 2
-        if th < 1e-13 and dt < 1e-26 * (1.0 + tn):
-            return  # converged
+@njit(SOLVER_TYPE, cache=True, error_model="numpy")
+def _p3p_solve(xs, Xs, ss, Rs, ts, vs, work):
+    """P3P (:func:`rspose.solvers.p3p.p3p_solve`); ``ss`` unused, ``vs`` left zero."""
+    return p3p_solve(xs, Xs, Rs, ts, work)
 
 
-@njit(cache=True, error_model="numpy")
-def _lo_step_rt(x, X, s0, v0, thr2, mask, bestR, bestt, best_count, best_cost, iters, bail_count, rel_gain):
-    """One local-optimisation step on (R, t): Gauss-Newton on the best model's inliers, kept if it scores better.
-
-    Returns (accepted, best_count, best_cost); the best model is updated in place when accepted.
-    """
-    _inlier_mask(x, X, s0, bestR, bestt, v0, thr2, mask)
-    Rl = bestR.copy()
-    tl = bestt.copy()
-    _gauss_newton_rt(x, X, mask, Rl, tl, iters)
-    c, cost = _score(x, X, s0, Rl, tl, v0, thr2, bail_count)
-    if c > best_count or (c == best_count and cost < best_cost - rel_gain * abs(best_cost)):
-        bestR[:, :] = Rl
-        bestt[:] = tl
-        return True, c, cost
-    return False, best_count, best_cost
+@njit(REFIT_TYPE, cache=True, error_model="numpy")
+def _p3p_refit(x, X, s, mask, R, t, v, iters):
+    """Gauss-Newton on ``(R, t)`` (:func:`rspose.solvers.refit_gs.gauss_newton_gs`); ``s``, ``v`` unused."""
+    gauss_newton_gs(x, X, mask, R, t, iters)
 
 
-@njit(cache=True, error_model="numpy")
-def _required_iterations_p3(w, confidence, max_iter):
-    """Smallest k with ``(1 - w^3)^k < 1 - confidence``, capped at ``max_iter``."""
-    if w <= 0.0:
-        return max_iter
-    p = w**SAMPLE_SIZE
-    if p >= 1.0:
-        return 1
-    denom = np.log1p(-p)
-    if denom == 0.0:
-        return max_iter
-    k = np.log(1.0 - confidence) / denom
-    if not np.isfinite(k) or k > max_iter:
-        return max_iter
-    return int(np.ceil(k))
+P3P_ESTIMATOR = Estimator(sample_size=3, max_solutions=MAX_SOLUTIONS, min_refit=4, work_size=WORK_SIZE,
+                          solve=_p3p_solve, refit=_p3p_refit)
 
 
 @njit(cache=True, error_model="numpy")
@@ -231,94 +117,6 @@ def _prepare(x, X, seed, rel_tol):
     return order, xf, Xf, off <= rel_tol * rel_tol * dmax * dmax
 
 
-@njit(cache=True, error_model="numpy")
-def _ransac_p3p(x, X, thr, max_iter, confidence, seed, lo_rounds, bestR, bestt, sprt):
-    np.random.seed(seed)
-    n = x.shape[0]
-    thr2 = thr * thr
-    s0 = np.zeros(n)       # the shared scoring helpers take times and a velocity: both zero here
-    v0 = np.zeros(3)
-    Rs = np.empty((MAX_SOLUTIONS, 3, 3))
-    ts = np.empty((MAX_SOLUTIONS, 3))
-    work = np.empty(WORK_SIZE)
-    idx = np.empty(SAMPLE_SIZE, dtype=np.int64)
-    xs = np.empty((SAMPLE_SIZE, 2))
-    Xs = np.empty((SAMPLE_SIZE, 3))
-    best_count = 0
-    best_cost = np.inf
-    mask = np.zeros(n, dtype=np.bool_)
-    required = max_iter
-    it = 0
-    n_hyp = 0
-    # SPRT state (see rspose.ransac): delta estimate, samples scored without / with the test.
-    log_eta = np.log(1.0 - confidence)
-    log_A = np.log(SPRT_A)
-    delta_sum = 0.0
-    delta_n = 0.0
-    delta = _sprt_delta(delta_sum, delta_n)
-    k_plain = 0
-    k_sprt = 0
-    n_sc = 1
-    c_sc = 0
-    while it < max_iter:
-        if sprt:
-            if _log_miss(best_count / n, SAMPLE_SIZE, k_plain, k_sprt) <= log_eta:
-                break
-        elif it >= required:
-            break
-        it += 1
-        _sample(n, idx, SAMPLE_SIZE)
-        for j in range(SAMPLE_SIZE):
-            xs[j, 0] = x[idx[j], 0]
-            xs[j, 1] = x[idx[j], 1]
-            Xs[j, 0] = X[idx[j], 0]
-            Xs[j, 1] = X[idx[j], 1]
-            Xs[j, 2] = X[idx[j], 2]
-        nsol = p3p_solve(xs, Xs, Rs, ts, work)
-        improved = False
-        use, log_in, log_out = _sprt_design(best_count, n, delta)
-        if use and sprt:
-            k_sprt += 1
-        else:
-            k_plain += 1
-        for q in range(nsol):
-            n_hyp += 1
-            if sprt:
-                c, cost, n_sc, c_sc = _score_sprt(x, X, s0, Rs[q], ts[q], v0, thr2, best_count, use,
-                                                  log_in, log_out, log_A)
-            else:
-                c, cost = _score(x, X, s0, Rs[q], ts[q], v0, thr2, best_count)
-            if c > best_count or (c == best_count and c > 0 and cost < best_cost):
-                best_count = c
-                best_cost = cost
-                bestR[:, :] = Rs[q]
-                bestt[:] = ts[q]
-                improved = True
-            elif sprt:
-                delta_sum += c_sc / n_sc
-                delta_n += 1.0
-        if sprt:
-            delta = _sprt_delta(delta_sum, delta_n)
-        if improved and lo_rounds > 0 and best_count >= 4:
-            for _ in range(lo_rounds):
-                ok, best_count, best_cost = _lo_step_rt(x, X, s0, v0, thr2, mask, bestR, bestt, best_count,
-                                                        best_cost, 3, best_count, 0.0)
-                if not ok:
-                    break
-        if improved:
-            required = _required_iterations_p3(best_count / n, confidence, max_iter)
-    if best_count >= 4 and lo_rounds > 0:
-        # Final polish: iterate inlier set <-> Gauss-Newton until the score stops improving.
-        for _ in range(10):
-            ok, best_count, best_cost = _lo_step_rt(x, X, s0, v0, thr2, mask, bestR, bestt, best_count, best_cost,
-                                                    5, 0, 1e-12)
-            if not ok:
-                break
-    if best_count > 0:
-        _inlier_mask(x, X, s0, bestR, bestt, v0, thr2, mask)
-    return best_count, it, n_hyp, mask
-
-
 def ransac_gs(
     x: np.ndarray,
     X: np.ndarray,
@@ -361,11 +159,9 @@ def ransac_gs(
     idx, xf, Xf, degenerate = _prepare(np.ascontiguousarray(x), np.ascontiguousarray(X), perm_seed, 1e-9)
     if degenerate:
         return RansacResult(None, mask, 0, time.perf_counter() - t0)
-    R = np.eye(3)
-    t = np.zeros(3)
-    count, iters, n_hyp, mask_f = _ransac_p3p(
-        xf, Xf, threshold_px / focal_px, int(max_iterations), float(confidence), seed31, 3, R, t, bool(sprt),
-    )
+    count, iters, n_hyp, mask_f, R, t, _ = lo_ransac(
+        P3P_ESTIMATOR, xf, Xf, np.zeros(len(xf)), thr=threshold_px / focal_px, max_iterations=max_iterations,
+        min_iterations=0, confidence=confidence, seed=seed31, lo_rounds=3, sprt=sprt)
     if count < min_inliers:
         return RansacResult(None, mask, int(iters), time.perf_counter() - t0, int(n_hyp))
     mask[idx] = mask_f

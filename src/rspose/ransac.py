@@ -1,74 +1,76 @@
-"""RANSAC with the 5-point rolling-shutter solver (paper III-C), in numba.
+"""One LO-RANSAC driver over estimator parts, with MSAC scoring and Wald's SPRT; its rolling-shutter instance.
 
-Every hypothesis yields up to eight solutions; the one with the most inliers
-is kept (ties broken by the truncated squared error, MSAC). A correspondence
-``i`` is an inlier of ``(R, t, v)`` when ``Y = R X_i + t - s_i v`` is in front
-of the camera and ``|pi(Y) - x_i| < threshold`` in normalised units
-(``threshold_px / focal_px``). Sampling is seeded.
-Optional local optimisation (LO): whenever a better model is found,
-Gauss-Newton steps on the reprojection error of its inliers (same linear-
-velocity model) are taken and kept while they improve the score.
+Estimator. An :class:`Estimator` gives the sample size ``m``, the minimal
+solver (up to ``max_solutions`` models ``(R, t, v)`` per sample), the
+non-minimal count ``min_refit`` and the local-optimisation refit (Gauss-Newton
+over an inlier mask). :func:`lo_ransac` runs any of them;
+:func:`ransac_rs` is the 5-point rolling-shutter instance (paper III-C),
+:func:`rspose.gs.ransac_gs` the P3P one (``s = 0``, ``v = 0``).
 
-Scoring and early rejection (:func:`_score_sprt`, shared with the P3P RANSAC
-of :mod:`rspose.gs`). Points are scored in a fixed random order; a hypothesis
-is dropped as soon as (a) it cannot reach the best count even if every
-remaining point is an inlier, or (b) Wald's sequential probability ratio test
-(SPRT; Matas & Chum, "Randomized RANSAC with sequential probability ratio
-test", ICCV 2005) decides it is bad: with ``eps`` the inlier ratio of the best
-model so far (a lower bound of a good model's) and ``delta`` the probability
-that a point is consistent with a bad model, the likelihood ratio
-``lambda = prod p(x_r | bad) / p(x_r | good)`` is multiplied by
-``delta / eps`` for every inlier and by ``(1 - delta) / (1 - eps)`` for every
-other point, and the model is rejected once ``lambda > A``. Wald's bound gives
-a good model (inlier ratio >= ``eps``, whatever ``delta`` is) a false-rejection
-probability ``alpha <= 1 / A``; we use the fixed ``A = SPRT_A = 100``
-(``alpha <= 1 %``) rather than the paper's time-optimal ``A*`` (``A* = 1 +
-t_M C / m_S + ln A*``, ``C = (1 - delta) ln((1 - delta) / (1 - eps)) + delta
-ln(delta / eps)``, ``t_M`` the solver time in point verifications, ``m_S``
-the solutions per sample). Measured at ``eps = 0.1``, ``delta = 0.0025``:
-``A*`` ~ 70-110 for the 5-point solver (``t_M`` ~ 3,000-4,400, ``m_S`` ~ 4),
-so 100 is near optimal there, and ~15-25 for P3P (``t_M`` ~ 300, ``m_S`` ~
-1.8), where the smaller ``A*`` would save < 0.2 us per sample but reject
-4-7 % of good models, which costs samples when the iteration cap binds.
-``delta`` starts at ``SPRT_DELTA0 = 0.01`` and is the running mean (the start
-value counted as one model) of the inlier fraction, over the points scored, of every hypothesis that did not
-become the best model (rejected by the SPRT or by (a), or fully scored and
-not better), clipped below at ``1e-4``. While ``delta >= 0.9 eps`` (or no
-model exists yet) the test cannot discriminate and is skipped; the older
-rule is used instead: after k >= 50 points a count more than
-``4 sqrt(e) + 4`` below the best model's ``e = best_count k / n`` rejects (this
-rule alone is used with ``sprt=False``; its false-rejection probability is far
-below 1e-4 and is not accounted for). ``eps`` and ``delta`` are fixed within
-one sample's solutions and updated after it.
+Inliers. Correspondence ``i`` is an inlier of ``(R, t, v)`` when
+``Y = R X_i + t - s_i v`` has ``Y3 > 0`` and ``|pi(Y) - x_i| < threshold``
+(normalised units, ``threshold_px / focal_px``). Of the models of a sample the
+one with the most inliers is kept, ties broken by the truncated squared error
+(MSAC). Sampling is seeded.
 
-Adaptive stopping. Sampling stops once the probability of never having drawn
-an all-inlier sample whose model survived the test falls below
-``1 - confidence``: with ``P = w^m`` (``w`` the best inlier ratio, ``m`` the
-sample size), ``k_0`` samples scored without the SPRT and ``k_1`` with it,
-``(1 - P)^k_0 (1 - P (1 - 1 / A))^k_1 < 1 - confidence``. So ``confidence``
-keeps its meaning (the probability that a good model was found and kept,
-assuming an all-inlier sample gives a model with at least the best inlier
-ratio); the SPRT costs up to ~1 % more samples. Without the SPRT the rule is
-``(1 - w^m)^k < 1 - confidence`` as before. ``max_iterations`` caps ``k``.
+Local optimisation. Whenever a better model is found and it has at least
+``min_refit`` inliers, up to ``lo_rounds`` refits (3 Gauss-Newton steps on its
+inliers) are taken and kept while they score better; at the end up to 10
+refits of 5 steps each polish the model while its score improves (count up,
+or cost down by more than ``1e-12`` relative).
+
+Early rejection. Points are scored in a fixed random order; a model is
+dropped as soon as (a) it cannot reach the best count even if every remaining
+point is an inlier, or (b) Wald's SPRT (Matas & Chum, ICCV 2005) decides it
+is bad: with ``eps`` the best model's inlier ratio and ``delta`` the
+probability that a point is consistent with a bad model, the log likelihood
+ratio gains ``log(delta / eps)`` per inlier and ``log((1 - delta) / (1 -
+eps))`` per other point; the model is rejected once it exceeds ``log A``,
+``A = SPRT_A``, so a good model (inlier ratio >= ``eps``) is falsely rejected
+with probability ``alpha <= 1 / A``. ``delta`` is the running mean of the
+inlier fraction, over the points scored, of every model that did not become the
+best (``SPRT_DELTA0`` counted as one model), clipped below at
+``SPRT_DELTA_MIN``. While ``delta >= SPRT_DELTA_MAX_FRAC eps`` (or there is no
+model yet) the test is skipped and the rate rule is used: after ``k >= 50``
+points (every 16th), a count below ``e - 4 sqrt(e) - 4``, ``e = best_count k /
+n``, rejects. With ``sprt=False`` only the rate rule is used. ``eps`` and
+``delta`` are fixed within one sample's models.
+
+Stopping. With ``w`` the best inlier ratio, ``P = w^m``, ``k_0`` samples scored
+without the SPRT and ``k_1`` with it, sampling stops once ``(1 - P)^k_0 (1 -
+P (1 - 1 / A))^k_1 < 1 - confidence`` (after ``min_iterations``); without the
+SPRT once ``(1 - w^m)^k < 1 - confidence``. ``max_iterations`` caps ``k``.
+
+Design notes and measurements (the choice of ``A``, timings): docs/ransac.md.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from .model import RSPose
 from .solvers import _rs_kernel as K
+from .solvers.refit_rs import gauss_newton_rs
 from .solvers.rs import degenerate_points
 
-SAMPLE_SIZE = 5
 SPRT_A = 100.0          # SPRT decision threshold: a good model is falsely rejected with probability <= 1 / A
 SPRT_DELTA0 = 0.01      # initial probability that a point is consistent with a bad model
 SPRT_DELTA_MIN = 1e-4
 SPRT_DELTA_MAX_FRAC = 0.9  # the test is skipped while delta >= this fraction of eps
+
+# Numba types of the estimator parts (first-class functions: one compiled driver serves every estimator).
+_F1 = types.float64[::1]
+_F2 = types.float64[:, ::1]
+_F3 = types.float64[:, :, ::1]
+SOLVER_TYPE = types.int64(_F2, _F2, _F1, _F3, _F2, _F2, _F1)
+"""``solve(xs, Xs, ss, Rs, ts, vs, work) -> n``: the models of one sample into ``Rs[:n], ts[:n], vs[:n]``."""
+REFIT_TYPE = types.none(_F2, _F2, _F1, types.boolean[::1], _F2, _F1, _F1, types.int64)
+"""``refit(x, X, s, mask, R, t, v, iters)``: ``iters`` Gauss-Newton steps over ``mask``, in place."""
 
 
 @dataclass
@@ -88,6 +90,17 @@ class RansacResult:
     @property
     def success(self) -> bool:
         return self.pose is not None
+
+
+class Estimator(NamedTuple):
+    """The parts :func:`lo_ransac` runs: sample size, solver, refit (module docstring)."""
+
+    sample_size: int
+    max_solutions: int
+    min_refit: int       # fewest inliers the refit needs (and local optimisation is tried with)
+    work_size: int       # scratch floats for the solver
+    solve: object        # njit function of type SOLVER_TYPE
+    refit: object        # njit function of type REFIT_TYPE
 
 
 @njit(cache=True, inline="always")
@@ -221,116 +234,6 @@ def _inlier_mask(x, X, s, R, t, v, thr2, mask):
 
 
 @njit(cache=True, error_model="numpy")
-def _gauss_newton_linear(x, X, s, mask, R, t, v, iters):
-    """Gauss-Newton on the reprojection error of the linear-velocity model over ``mask``.
-
-    Parameters ``(d, t, v)`` with ``R <- expm([d]_x) R`` re-linearised each step;
-    ``dY/dd = -[R X]_x``, ``dY/dt = I``, ``dY/dv = -s I``. Updates R, t, v in place.
-    """
-    n = x.shape[0]
-    H = np.empty((9, 9))
-    g = np.empty(9)
-    Jrow = np.empty((2, 9))
-    for _ in range(iters):
-        for a in range(9):
-            g[a] = 0.0
-            for b in range(9):
-                H[a, b] = 0.0
-        m = 0
-        for i in range(n):
-            if not mask[i]:
-                continue
-            rx0 = R[0, 0] * X[i, 0] + R[0, 1] * X[i, 1] + R[0, 2] * X[i, 2]
-            rx1 = R[1, 0] * X[i, 0] + R[1, 1] * X[i, 1] + R[1, 2] * X[i, 2]
-            rx2 = R[2, 0] * X[i, 0] + R[2, 1] * X[i, 1] + R[2, 2] * X[i, 2]
-            y0 = rx0 + t[0] - s[i] * v[0]
-            y1 = rx1 + t[1] - s[i] * v[1]
-            y2 = rx2 + t[2] - s[i] * v[2]
-            if y2 <= 0.0:
-                continue
-            m += 1
-            iz = 1.0 / y2
-            r0 = y0 * iz - x[i, 0]
-            r1 = y1 * iz - x[i, 1]
-            # dpi/dY rows: (iz, 0, -y0 iz^2), (0, iz, -y1 iz^2); dY/dd = -[RX]_x.
-            a0 = -y0 * iz * iz
-            a1 = -y1 * iz * iz
-            # columns of -[RX]_x: d/dd_k of RX = e_k x RX
-            # -[RX]_x = [[0, rx2, -rx1], [-rx2, 0, rx0], [rx1, -rx0, 0]]
-            Jrow[0, 0] = a0 * rx1
-            Jrow[0, 1] = iz * rx2 - a0 * rx0
-            Jrow[0, 2] = -iz * rx1
-            Jrow[1, 0] = -iz * rx2 + a1 * rx1
-            Jrow[1, 1] = -a1 * rx0
-            Jrow[1, 2] = iz * rx0
-            Jrow[0, 3] = iz
-            Jrow[0, 4] = 0.0
-            Jrow[0, 5] = a0
-            Jrow[1, 3] = 0.0
-            Jrow[1, 4] = iz
-            Jrow[1, 5] = a1
-            for k in range(3):
-                Jrow[0, 6 + k] = -s[i] * Jrow[0, 3 + k]
-                Jrow[1, 6 + k] = -s[i] * Jrow[1, 3 + k]
-            for a in range(9):
-                g[a] += Jrow[0, a] * r0 + Jrow[1, a] * r1
-                for b in range(a, 9):
-                    H[a, b] += Jrow[0, a] * Jrow[0, b] + Jrow[1, a] * Jrow[1, b]
-        if m < 6:
-            return
-        for a in range(9):
-            for b in range(a):
-                H[a, b] = H[b, a]
-            H[a, a] *= 1.0 + 1e-9
-        delta = np.linalg.solve(H, -g)
-        if not np.all(np.isfinite(delta)):
-            return
-        th = np.sqrt(delta[0] ** 2 + delta[1] ** 2 + delta[2] ** 2)
-        kx, ky, kz = delta[0], delta[1], delta[2]
-        if th > 1e-12:
-            a = np.sin(th) / th
-            b = (1.0 - np.cos(th)) / (th * th)
-        else:
-            a = 1.0
-            b = 0.5
-        E = np.empty((3, 3))
-        E[0, 0] = 1.0 + b * (-(ky * ky + kz * kz))
-        E[0, 1] = -a * kz + b * kx * ky
-        E[0, 2] = a * ky + b * kx * kz
-        E[1, 0] = a * kz + b * kx * ky
-        E[1, 1] = 1.0 + b * (-(kx * kx + kz * kz))
-        E[1, 2] = -a * kx + b * ky * kz
-        E[2, 0] = -a * ky + b * kx * kz
-        E[2, 1] = a * kx + b * ky * kz
-        E[2, 2] = 1.0 + b * (-(kx * kx + ky * ky))
-        Rn = E @ R
-        R[:, :] = Rn
-        for k in range(3):
-            t[k] += delta[3 + k]
-            v[k] += delta[6 + k]
-
-
-@njit(cache=True, error_model="numpy")
-def _lo_step(x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_cost, iters, bail_count, rel_gain):
-    """One local-optimisation step: Gauss-Newton on the best model's inliers, kept if it scores better.
-
-    Returns (accepted, best_count, best_cost); the best model is updated in place when accepted.
-    """
-    _inlier_mask(x, X, s, bestR, bestt, bestv, thr2, mask)
-    Rl = bestR.copy()
-    tl = bestt.copy()
-    vl = bestv.copy()
-    _gauss_newton_linear(x, X, s, mask, Rl, tl, vl, iters)
-    c, cost = _score(x, X, s, Rl, tl, vl, thr2, bail_count)
-    if c > best_count or (c == best_count and cost < best_cost - rel_gain * abs(best_cost)):
-        bestR[:, :] = Rl
-        bestt[:] = tl
-        bestv[:] = vl
-        return True, c, cost
-    return False, best_count, best_cost
-
-
-@njit(cache=True, error_model="numpy")
 def _sample(n, idx, k):
     """k distinct indices of range(n) into idx (partial Fisher-Yates via rejection)."""
     for j in range(k):
@@ -347,10 +250,11 @@ def _sample(n, idx, k):
 
 
 @njit(cache=True, error_model="numpy")
-def _required_iterations(w, confidence, max_iter):
+def _required_iterations(w, m, confidence, max_iter):
+    """Smallest ``k`` with ``(1 - w^m)^k < 1 - confidence``, capped at ``max_iter``."""
     if w <= 0.0:
         return max_iter
-    p = w**SAMPLE_SIZE
+    p = w**m
     if p >= 1.0:
         return 1
     denom = np.log1p(-p)
@@ -363,25 +267,55 @@ def _required_iterations(w, confidence, max_iter):
 
 
 @njit(cache=True, error_model="numpy")
-def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds,
-               bestR, bestt, bestv, sprt):
+def _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_cost, iters, bail_count, rel_gain):
+    """One local-optimisation step: ``refit`` on the best model's inliers, kept if it scores better.
+
+    Better: more inliers, or as many with a cost below ``best_cost - rel_gain |best_cost|``.
+    Returns (accepted, best_count, best_cost); the best model is updated in place when accepted.
+    """
+    _inlier_mask(x, X, s, bestR, bestt, bestv, thr2, mask)
+    Rl = bestR.copy()
+    tl = bestt.copy()
+    vl = bestv.copy()
+    refit(x, X, s, mask, Rl, tl, vl, iters)
+    c, cost = _score(x, X, s, Rl, tl, vl, thr2, bail_count)
+    if c > best_count or (c == best_count and cost < best_cost - rel_gain * abs(best_cost)):
+        bestR[:, :] = Rl
+        bestt[:] = tl
+        bestv[:] = vl
+        return True, c, cost
+    return False, best_count, best_cost
+
+
+_DRIVER_TYPE = types.Tuple((types.int64, types.int64, types.int64, types.boolean[::1]))(
+    _F2, _F2, _F1, types.float64, types.int64, types.int64, types.float64, types.int64, types.int64,
+    _F2, _F1, _F1, types.boolean,
+    types.int64, types.int64, types.int64, _F1, types.FunctionType(SOLVER_TYPE), types.FunctionType(REFIT_TYPE))
+
+
+@njit(_DRIVER_TYPE, cache=True, error_model="numpy")
+def _lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
+               sample_size, max_solutions, min_refit, work, solve, refit):
+    """The driver (module docstring). Returns ``(best_count, iterations, hypotheses, inlier mask)``;
+    the best model is written into ``bestR, bestt, bestv``. The points must be in random order."""
     np.random.seed(seed)
     n = x.shape[0]
     thr2 = thr * thr
-    Rs = np.empty((8, 3, 3))
-    ts = np.empty((8, 3))
-    vs = np.empty((8, 3))
-    idx = np.empty(SAMPLE_SIZE, dtype=np.int64)
-    xs = np.empty((SAMPLE_SIZE, 2))
-    Xs = np.empty((SAMPLE_SIZE, 3))
-    ss = np.empty(SAMPLE_SIZE)
+    m = sample_size
+    Rs = np.empty((max_solutions, 3, 3))
+    ts = np.empty((max_solutions, 3))
+    vs = np.zeros((max_solutions, 3))     # solvers without a velocity leave it zero
+    idx = np.empty(m, dtype=np.int64)
+    xs = np.empty((m, 2))
+    Xs = np.empty((m, 3))
+    ss = np.empty(m)
     best_count = 0
     best_cost = np.inf
     mask = np.zeros(n, dtype=np.bool_)
     required = max_iter
     it = 0
     n_hyp = 0
-    # SPRT state (module docstring): delta estimate, samples scored without / with the test.
+    # SPRT state: delta estimate, samples scored without / with the test.
     log_eta = np.log(1.0 - confidence)
     log_A = np.log(SPRT_A)
     delta_sum = 0.0
@@ -393,20 +327,20 @@ def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds,
     c_sc = 0
     while it < max_iter:
         if sprt:
-            if it >= min_iter and _log_miss(best_count / n, SAMPLE_SIZE, k_plain, k_sprt) <= log_eta:
+            if it >= min_iter and _log_miss(best_count / n, m, k_plain, k_sprt) <= log_eta:
                 break
         elif it >= max(required, min_iter):
             break
         it += 1
-        _sample(n, idx, SAMPLE_SIZE)
-        for j in range(SAMPLE_SIZE):
+        _sample(n, idx, m)
+        for j in range(m):
             xs[j, 0] = x[idx[j], 0]
             xs[j, 1] = x[idx[j], 1]
             Xs[j, 0] = X[idx[j], 0]
             Xs[j, 1] = X[idx[j], 1]
             Xs[j, 2] = X[idx[j], 2]
             ss[j] = s[idx[j]]
-        nsol = K.solve_minimal(xs, Xs, ss, Rs, ts, vs)
+        nsol = solve(xs, Xs, ss, Rs, ts, vs, work)
         improved = False
         use, log_in, log_out = _sprt_design(best_count, n, delta)
         if use and sprt:
@@ -432,25 +366,60 @@ def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds,
                 delta_n += 1.0
         if sprt:
             delta = _sprt_delta(delta_sum, delta_n)
-        if improved and lo_rounds > 0 and best_count >= 6:
-            # Local optimisation: Gauss-Newton on the inliers of the best model, kept if it scores better.
+        if improved and lo_rounds > 0 and best_count >= min_refit:
             for _ in range(lo_rounds):
-                ok, best_count, best_cost = _lo_step(x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_cost,
-                                                     3, best_count, 0.0)
+                ok, best_count, best_cost = _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count,
+                                                     best_cost, 3, best_count, 0.0)
                 if not ok:
                     break
         if improved:
-            required = _required_iterations(best_count / n, confidence, max_iter)
-    if best_count >= 6 and lo_rounds > 0:
-        # Final polish: iterate inlier set <-> Gauss-Newton until the score stops improving.
+            required = _required_iterations(best_count / n, m, confidence, max_iter)
+    if best_count >= min_refit and lo_rounds > 0:
+        # Final polish: iterate inlier set <-> refit until the score stops improving.
         for _ in range(10):
-            ok, best_count, best_cost = _lo_step(x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_cost,
-                                                 5, 0, 1e-12)
+            ok, best_count, best_cost = _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count,
+                                                 best_cost, 5, 0, 1e-12)
             if not ok:
                 break
     if best_count > 0:
         _inlier_mask(x, X, s, bestR, bestt, bestv, thr2, mask)
     return best_count, it, n_hyp, mask
+
+
+def lo_ransac(est: Estimator, x, X, s, *, thr: float, max_iterations: int, min_iterations: int,
+              confidence: float, seed: int, lo_rounds: int, sprt: bool):
+    """Run :func:`_lo_ransac` for ``est`` on C-contiguous float arrays ``x`` (n,2), ``X`` (n,3), ``s`` (n,)
+    in random order, ``thr`` in normalised units, ``seed`` in [0, 2^31).
+
+    Returns ``(count, iterations, hypotheses, mask, R, t, v)``.
+    """
+    R = np.eye(3)
+    t = np.zeros(3)
+    v = np.zeros(3)
+    count, iters, n_hyp, mask = _lo_ransac(
+        x, X, s, float(thr), int(max_iterations), int(min_iterations), float(confidence), int(seed),
+        int(lo_rounds), R, t, v, bool(sprt), int(est.sample_size), int(est.max_solutions), int(est.min_refit),
+        np.empty(max(int(est.work_size), 1)), est.solve, est.refit)
+    return count, iters, n_hyp, mask, R, t, v
+
+
+# --- the rolling-shutter estimator: 5-point solver (rspose.solvers.rs), Gauss-Newton on (R, t, v) ---
+
+@njit(SOLVER_TYPE, cache=True, error_model="numpy")
+def _rs_solve(xs, Xs, ss, Rs, ts, vs, work):
+    """The 5-point rolling-shutter minimal solver (:func:`rspose.solvers._rs_kernel.solve_minimal`)."""
+    return K.solve_minimal(xs, Xs, ss, Rs, ts, vs)
+
+
+@njit(REFIT_TYPE, cache=True, error_model="numpy")
+def _rs_refit(x, X, s, mask, R, t, v, iters):
+    """Gauss-Newton on ``(R, t, v)`` (:func:`rspose.solvers.refit_rs.gauss_newton_rs`)."""
+    gauss_newton_rs(x, X, s, mask, R, t, v, iters)
+
+
+RS_ESTIMATOR = Estimator(sample_size=5, max_solutions=K.MAX_SOLUTIONS, min_refit=6, work_size=0,
+                         solve=_rs_solve, refit=_rs_refit)
+SAMPLE_SIZE = RS_ESTIMATOR.sample_size
 
 
 def ransac_rs(
@@ -493,13 +462,10 @@ def ransac_rs(
     idx = idx[np.random.default_rng(seed).permutation(len(idx))]
     if degenerate_points(x[idx], X[idx]):
         return RansacResult(None, empty, 0, time.perf_counter() - t0)
-    R = np.eye(3)
-    t = np.zeros(3)
-    v = np.zeros(3)
-    count, iters, n_hyp, mask_f = _ransac_rs(
-        x[idx], X[idx], s[idx], threshold_px / focal_px, int(max_iterations), int(min_iterations),
-        float(confidence), int(seed) % (2**31), int(lo_rounds), R, t, v, bool(sprt),
-    )
+    count, iters, n_hyp, mask_f, R, t, v = lo_ransac(
+        RS_ESTIMATOR, x[idx], X[idx], s[idx], thr=threshold_px / focal_px, max_iterations=max_iterations,
+        min_iterations=min_iterations, confidence=confidence, seed=int(seed) % (2**31), lo_rounds=lo_rounds,
+        sprt=sprt)
     mask = empty.copy()
     mask[idx] = mask_f
     pose = RSPose(R, t, v) if count >= min_inliers else None
