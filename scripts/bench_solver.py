@@ -27,12 +27,25 @@ the synthetic-study trial workload (``rspose.study.protocol.run_trial`` with
 settings, ``--study-trials`` trials each, both ways: seconds of ``run_trial``,
 of the RS RANSAC and of the GS RANSAC + refinement, and the median rotation
 errors of ``rs_refined`` / ``gs_refined``.
+
+Every figure is also printed as a ``RESULT key=value`` line. ``--compare
+GITREF`` runs this script twice per round in subprocesses, once with
+``PYTHONPATH`` at a copy of GITREF's ``src/`` (from ``git ls-tree`` / ``git
+show``, kept under ``build/bench_solver_compare/`` so its numba cache is reused)
+and once at the working tree's, alternating the order over ``--rounds``
+rounds, and prints the median of every figure for both and the ratio
+working tree / GITREF.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import re
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -48,6 +61,12 @@ from rspose.solvers import _rs_kernel as K
 from rspose.solvers.p3p import WORK_SIZE, p3p, p3p_kernel, p3p_solve
 
 DIRECTIONS = ["top_to_bottom", "left_to_right"]
+TIMED_UNITS = ("_us", "_ms", "_s")   # RESULT keys ending so are timings (ratios printed); others are checks
+
+
+def result(key: str, value: float) -> None:
+    """One machine-readable figure (parsed by ``--compare``)."""
+    print(f"RESULT {key}={value:.6g}", flush=True)
 
 
 def make_instances(n: int, seed: int):
@@ -74,7 +93,15 @@ def main() -> None:
     ap.add_argument("--sprt-only", action="store_true", help="run only the SPRT on/off section")
     ap.add_argument("--sprt-repeats", type=int, default=10, help="RANSAC repeats per case in the SPRT section")
     ap.add_argument("--study-trials", type=int, default=3, help="trials per setting in the SPRT study workload")
-    args = ap.parse_args()
+    ap.add_argument("--compare", default=None, metavar="GITREF",
+                    help="time GITREF's solver / RANSAC / refinement and the working tree's in the same run")
+    ap.add_argument("--rounds", type=int, default=3, help="--compare: rounds, each running both trees (default 3)")
+    args, rest = ap.parse_known_args()
+    if rest:
+        ap.error(f"unrecognised arguments: {' '.join(rest)}")
+    if args.compare:
+        compare(args)
+        return
     if not args.sprt_only:
         if not args.p3p_only:
             bench_rs(args)
@@ -117,6 +144,10 @@ def bench_rs(args) -> None:
     print(f"batched, amortised (2 threads) {batch_us:8.1f} us/solve   (target <= 15)")
     print(f"mean number of real solutions  {counts.mean():8.3f}")
     print(f"failure rate (truth > 1e-6)    {100.0 * fails / args.n:8.3f} %    (target <= 0.1 %)")
+    result("rs5p_single_us", single_us)
+    result("rs5p_kernel_us", kernel_us)
+    result("rs5p_batch_us", batch_us)
+    result("rs5p_failure_pct", 100.0 * fails / args.n)
 
     rng = np.random.default_rng(args.seed + 1)
     cam = paper_camera("top_to_bottom")
@@ -136,6 +167,10 @@ def bench_rs(args) -> None:
     print(f"RANSAC + refinement, 2000 matches, 50 % inliers: {1e3 * np.median(times):.1f} ms median "
           f"(RANSAC {1e3 * np.median(r_times):.1f} ms, refinement {1e3 * np.median(f_times):.1f} ms; "
           f"target <= 30); inlier classification accuracy {100 * np.mean(errs):.2f} %")
+    result("ransac_rs_refine_2000_ms", 1e3 * np.median(times))
+    result("ransac_rs_2000_ms", 1e3 * np.median(r_times))
+    result("refine_rs_2000_ms", 1e3 * np.median(f_times))
+    result("ransac_rs_2000_accuracy_pct", 100 * np.mean(errs))
 
 
 def make_p3p_instances(n: int, seed: int):
@@ -189,6 +224,9 @@ def bench_p3p(args) -> None:
     print(f"P3P inside numba (as in RANSAC) {loop_us:8.2f} us/solve")
     print(f"P3P mean number of solutions    {np.mean([len(ss) for ss in sols]):8.3f}")
     print(f"P3P failure rate (truth > 1e-8) {100.0 * fails / args.n:8.3f} %")
+    result("p3p_single_us", single_us)
+    result("p3p_kernel_us", kernel_us)
+    result("p3p_loop_us", loop_us)
 
     cam = paper_camera("top_to_bottom")
     for inlier_ratio in (0.25, 1.0):
@@ -214,6 +252,9 @@ def bench_p3p(args) -> None:
         print(f"ransac_gs, 1000 matches, {100 * inlier_ratio:3.0f} % inliers: numba {tn:7.2f} ms, "
               f"pycolmap {tp:7.2f} ms median; ratio pycolmap/numba {tp / tn:5.1f}x "
               f"(numba iterations {np.median(iters):.0f}; inlier masks agree {100 * np.mean(agree):.2f} %)")
+        result(f"ransac_gs_{100 * inlier_ratio:.0f}pct_numba_ms", tn)
+        result(f"ransac_gs_{100 * inlier_ratio:.0f}pct_pycolmap_ms", tp)
+        result(f"ransac_gs_{100 * inlier_ratio:.0f}pct_iterations", float(np.median(iters)))
 
 
 def bench_sprt(args) -> None:
@@ -255,6 +296,10 @@ def bench_sprt(args) -> None:
                   f"median rot err {1e3 * np.median(out[False]['rot']):.4f} / {1e3 * np.median(out[True]['rot']):.4f} "
                   f"mrad; inlier set found {100 * np.mean(out[False]['ok']):.0f} / "
                   f"{100 * np.mean(out[True]['ok']):.0f} %")
+            for f, tag in ((False, "off"), (True, "on")):
+                key = f"sprt_{name}_{100 * inlier_ratio:.0f}pct_{tag}"
+                result(key + "_ms", 1e3 * np.median(out[f]["t"]))
+                result(key + "_iterations", float(np.median(out[f]["it"])))
     bench_sprt_study(args)
 
 
@@ -308,6 +353,54 @@ def bench_sprt_study(args) -> None:
               f"{1e3 * np.nanmedian(on['rot_rs']):.4f} mrad, gs_refined {1e3 * np.nanmedian(off['rot_gs']):.4f} / "
               f"{1e3 * np.nanmedian(on['rot_gs']):.4f} mrad; median inliers rs {np.median(off['inl_rs']):.0f} / "
               f"{np.median(on['inl_rs']):.0f}, gs {np.median(off['inl_gs']):.0f} / {np.median(on['inl_gs']):.0f}")
+        for flag, tag in ((off, "off"), (on, "on")):
+            result(f"study_{fig}_{tag}_run_trial_s", flag["total"])
+            result(f"study_{fig}_{tag}_rs_ransac_s", flag["rs"])
+            result(f"study_{fig}_{tag}_gs_ransac_refine_s", flag["gs"])
+            result(f"study_{fig}_{tag}_rs_refined_rot_err_mrad", 1e3 * float(np.nanmedian(flag["rot_rs"])))
+
+
+def _ref_src(root: Path, ref: str) -> Path:
+    """A copy of ``ref``'s ``src/`` under ``build/bench_solver_compare/<commit>/`` (files rewritten only
+    when they differ, so numba's cache of that copy stays valid)."""
+    git = lambda *a: subprocess.run(["git", *a], cwd=root, check=True, capture_output=True).stdout  # noqa: E731
+    sha = git("rev-parse", "--verify", f"{ref}^{{commit}}").decode().strip()
+    base = root / "build" / "bench_solver_compare" / sha[:12]
+    for f in git("ls-tree", "-r", "--name-only", sha, "src").decode().split():
+        data = git("show", f"{sha}:{f}")
+        out = base / f
+        if not (out.is_file() and out.read_bytes() == data):
+            out.parent.mkdir(parents=True, exist_ok=True)
+            out.write_bytes(data)
+    return base / "src"
+
+
+def compare(args) -> None:
+    """Run this benchmark against GITREF's library and the working tree's, alternating; print the medians."""
+    root = Path(__file__).resolve().parents[1]
+    trees = {args.compare: _ref_src(root, args.compare), "working tree": root / "src"}
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--n", str(args.n), "--seed", str(args.seed),
+           "--repeats", str(args.repeats), "--sprt-repeats", str(args.sprt_repeats),
+           "--study-trials", str(args.study_trials)] + (["--p3p-only"] if args.p3p_only else []) \
+        + (["--sprt-only"] if args.sprt_only else [])
+    figures: dict[str, dict[str, list[float]]] = {label: {} for label in trees}
+    for r in range(args.rounds):
+        order = list(trees) if r % 2 == 0 else list(trees)[::-1]
+        for label in order:
+            print(f"--- round {r + 1}/{args.rounds}: {label}", flush=True)
+            env = {**os.environ, "PYTHONPATH": str(trees[label])}  # the subprocess imports rspose from there
+            out = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env, cwd=root).stdout
+            print("\n".join(ln for ln in out.splitlines() if not ln.startswith("RESULT")), flush=True)
+            for key, value in re.findall(r"^RESULT (\w+)=(\S+)$", out, flags=re.M):
+                figures[label].setdefault(key, []).append(float(value))
+    ref, new = figures[args.compare], figures["working tree"]
+    print(f"\nmedian over {args.rounds} rounds: {args.compare} vs working tree (ratio = working tree / {args.compare})")
+    print(f"{'figure':44s} {args.compare:>12s} {'working':>12s} {'ratio':>7s}")
+    for key in new:
+        a, b = float(np.median(ref.get(key, [np.nan]))), float(np.median(new[key]))
+        timed = key.endswith(TIMED_UNITS)
+        ratio = f"{b / a:7.3f}" if timed and a > 0 else ("  same" if a == b else "  DIFF")
+        print(f"{key:44s} {a:12.4g} {b:12.4g} {ratio}")
 
 
 if __name__ == "__main__":

@@ -35,9 +35,9 @@ class CityParams:
     pole_spacing: float = 22.0
     ground_contrast: float = 0.7  # contrast of the asphalt photograph
     ground_mix: float = 0.0  # weight of a second photograph on the ground (0: off, saves a texture fetch)
-    facade_scale: tuple = (45.0, 160.0)  # texels per metre of the main facade photograph
-    facade_mix: tuple = (0.3, 0.6)  # weight of the second photograph
-    facade_contrast: tuple = (0.9, 1.3)
+    facade_scale: tuple[float, ...] = (45.0, 160.0)  # texels per metre of the main facade photograph
+    facade_mix: tuple[float, ...] = (0.3, 0.6)  # weight of the second photograph
+    facade_contrast: tuple[float, ...] = (0.9, 1.3)
 
 
 def _photo_ids(bank: TextureBank, names) -> list[int]:

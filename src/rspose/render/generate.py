@@ -34,6 +34,7 @@ import numpy as np
 import yaml
 
 from ..camera import RollingShutterCamera
+from ..config import ConfigError, build, read_yaml
 from ..dataset.writer import write_metadata
 from ..geometry import compose_rigid, invert_rigid, rotmat_to_quat, so3_exp
 from .city import CityParams, build_city
@@ -52,21 +53,12 @@ INS_ROT_PER_M = 0.01  # orientation sigma (rad) per metre of position sigma
 RENDER_VERSION = 2  # bump when the pixels of a given configuration change (resume must not mix versions)
 
 
-class PresetError(ValueError):
-    pass
+class PresetError(ConfigError):
+    """A preset is missing, or a key or value of it is invalid (one line naming the key and the file)."""
 
 
 def _rng(seed: int, *stream: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), *map(int, stream)]))
-
-
-def _fill(cls, d: dict[str, Any] | None, what: str):
-    d = dict(d or {})
-    names = {f.name for f in fields(cls)}
-    bad = sorted(set(d) - names)
-    if bad:
-        raise PresetError(f"{what}: unknown keys {bad}; allowed: {sorted(names)}")
-    return cls(**d)
 
 
 @dataclass
@@ -84,7 +76,7 @@ class RigSpec:
     yaw_deg: float = 0.0
     pitch_deg: float = 4.0
     roll_deg: float = 0.0
-    position_in_ins: list = field(default_factory=lambda: [0.35, 0.0, 0.45])
+    position_in_ins: list[float] = field(default_factory=lambda: [0.35, 0.0, 0.45])
 
 
 @dataclass
@@ -112,20 +104,14 @@ class Preset:
     render: RenderSpec = field(default_factory=RenderSpec)
 
     @staticmethod
-    def from_dict(d: dict[str, Any]) -> "Preset":
-        d = deepcopy(d)
-        sub = {"camera": CameraSpec, "rig": RigSpec, "city": CityParams, "drive": DriveParams,
-               "sensor": SensorParams, "render": RenderSpec}
-        kw = {}
-        for k, cls in sub.items():
-            kw[k] = _fill(cls, d.pop(k, None), k)
-        top = {f.name for f in fields(Preset)} - set(sub)
-        bad = sorted(set(d) - top)
-        if bad:
-            raise PresetError(f"unknown preset keys {bad}")
-        if "name" not in d:
-            raise PresetError("preset needs a name")
-        return Preset(**d, **kw)
+    def from_dict(d: dict[str, Any], source: str = "<preset>") -> "Preset":
+        """A preset from a nested mapping, checked by :func:`rspose.config.build` (``name`` is required)."""
+        if not isinstance(d, dict) or "name" not in d:
+            raise PresetError(f"{source}: preset needs a name")
+        try:
+            return build(Preset, d, source)
+        except ConfigError as e:
+            raise PresetError(str(e)) from None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -139,7 +125,11 @@ def load_preset(name_or_path: str | Path) -> Preset:
     if not p.is_file():
         avail = sorted(x.stem for x in PRESET_DIR.glob("*.yaml"))
         raise PresetError(f"preset {name_or_path!r} not found (available: {', '.join(avail)})")
-    return Preset.from_dict(yaml.safe_load(p.read_text()))
+    try:
+        data = read_yaml(p)
+    except ConfigError as e:
+        raise PresetError(str(e)) from None
+    return Preset.from_dict(data, str(p))
 
 
 # ------------------------------------------------------------------ the world
