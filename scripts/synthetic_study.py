@@ -26,10 +26,11 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import pandas as pd  # noqa: E402
+import yaml  # noqa: E402
 
 from rspose.study import METHOD_LABELS  # noqa: E402
 from rspose.study.claims import check_claims  # noqa: E402
-from rspose.study.config import FIGURES, load_config, run_key  # noqa: E402
+from rspose.study.config import FIGURES, ConfigError, load_config, run_key  # noqa: E402
 from rspose.study.plots import plot_figure  # noqa: E402
 from rspose.study.protocol import sweep_points  # noqa: E402
 from rspose.study.runner import collect_trials, complete_rounds, plan_chunks, run_chunks  # noqa: E402
@@ -96,9 +97,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--diagnose", type=int, default=0, metavar="N",
                     help="only run the diagnostics (rspose.study.diagnostics) on N trials per point "
                          "-> <out>/diagnostics.csv")
+    ap.add_argument("--print-config", action="store_true",
+                    help="print the effective configuration (defaults of rspose.study.config + the file) and exit")
     args = ap.parse_args(argv)
 
-    cfg = load_config(args.config, quick=args.quick)
+    try:
+        cfg = load_config(args.config, quick=args.quick)
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if args.print_config:
+        print(yaml.safe_dump(cfg, sort_keys=False, default_flow_style=None), end="")
+        return 0
     if args.trials is not None:
         cfg["trials"] = int(args.trials)
     out = Path(args.out or ("build/synthetic_quick" if args.quick else "reports/synthetic"))

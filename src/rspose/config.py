@@ -8,7 +8,8 @@ sections are dataclass-typed fields. That dataclass is the one place a default l
 * :func:`build` turns a nested mapping (parsed YAML) into an instance. Every key must name a field
   (an unknown key is a :class:`ConfigError` naming the dotted key and the source), every value must
   have the field's type (``int`` is accepted for ``float``; ``None`` only where the annotation
-  allows it; ``Literal[...]`` lists the allowed values), and missing keys take the defaults.
+  allows it; ``Literal[...]`` lists the allowed values), and missing keys take the defaults (a
+  missing key of a field without a default is an error).
 * :func:`load` reads a YAML file (a missing or unparsable file is a one-line :class:`ConfigError`),
   applies ``section.key=value`` overrides (the value parsed as YAML, checked against the same
   schema, the error naming the override) and builds the instance.
@@ -129,6 +130,11 @@ def _build(cls: type[T], data: Any, where: str) -> T:
     if unknown:
         key = f"{where}.{unknown[0]}" if where else str(unknown[0])
         raise ConfigError(f"unknown key {key!r} (known keys here: {', '.join(names)})")
+    missing = [f.name for f in dataclasses.fields(cls) if f.init and f.name not in data
+               and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    if missing:
+        key = f"{where}.{missing[0]}" if where else missing[0]
+        raise ConfigError(f"missing key {key!r} (it has no default)")
     kw = {k: _coerce(hints[k], v, f"{where}.{k}" if where else k) for k, v in data.items()}
     return cls(**kw)
 

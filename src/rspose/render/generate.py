@@ -106,8 +106,6 @@ class Preset:
     @staticmethod
     def from_dict(d: dict[str, Any], source: str = "<preset>") -> "Preset":
         """A preset from a nested mapping, checked by :func:`rspose.config.build` (``name`` is required)."""
-        if not isinstance(d, dict) or "name" not in d:
-            raise PresetError(f"{source}: preset needs a name")
         try:
             return build(Preset, d, source)
         except ConfigError as e:
