@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from .model import RSPose
-from .ransac import REFIT_TYPE, SOLVER_TYPE, Estimator, RansacResult, lo_ransac
+from .ransac import REFIT_TYPE, SOLVER_TYPE, RansacResult, lo_ransac
 from .solvers.p3p import MAX_SOLUTIONS, WORK_SIZE, p3p_solve
 from .solvers.refit_gs import gauss_newton_gs
 
@@ -50,8 +50,18 @@ def _p3p_refit(x, X, s, mask, R, t, v, iters):
     gauss_newton_gs(x, X, mask, R, t, iters)
 
 
-P3P_ESTIMATOR = Estimator(sample_size=3, max_solutions=MAX_SOLUTIONS, min_refit=4, work_size=WORK_SIZE,
-                          solve=_p3p_solve, refit=_p3p_refit)
+SAMPLE_SIZE = 3
+MIN_REFIT = 4
+
+
+@njit(cache=True, error_model="numpy")
+def _ransac_p3p(x, X, thr, max_iter, confidence, seed, lo_rounds, bestR, bestt, sprt):
+    """:func:`rspose.ransac.lo_ransac` with the P3P parts bound (3 points, up to 4 models, refit from 4,
+    ``s = 0``, ``v = 0``, no minimum iteration count)."""
+    bestv = np.zeros(3)
+    return lo_ransac(x, X, np.zeros(x.shape[0]), thr, max_iter, 0, confidence, seed, lo_rounds, bestR, bestt,
+                      bestv, sprt, SAMPLE_SIZE, MAX_SOLUTIONS, MIN_REFIT, np.empty(WORK_SIZE), _p3p_solve,
+                      _p3p_refit)
 
 
 @njit(cache=True, error_model="numpy")
@@ -159,9 +169,11 @@ def ransac_gs(
     idx, xf, Xf, degenerate = _prepare(np.ascontiguousarray(x), np.ascontiguousarray(X), perm_seed, 1e-9)
     if degenerate:
         return RansacResult(None, mask, 0, time.perf_counter() - t0)
-    count, iters, n_hyp, mask_f, R, t, _ = lo_ransac(
-        P3P_ESTIMATOR, xf, Xf, np.zeros(len(xf)), thr=threshold_px / focal_px, max_iterations=max_iterations,
-        min_iterations=0, confidence=confidence, seed=seed31, lo_rounds=3, sprt=sprt)
+    R = np.eye(3)
+    t = np.zeros(3)
+    count, iters, n_hyp, mask_f = _ransac_p3p(
+        xf, Xf, threshold_px / focal_px, int(max_iterations), float(confidence), seed31, 3, R, t, bool(sprt),
+    )
     if count < min_inliers:
         return RansacResult(None, mask, int(iters), time.perf_counter() - t0, int(n_hyp))
     mask[idx] = mask_f

@@ -1,11 +1,14 @@
 """One LO-RANSAC driver over estimator parts, with MSAC scoring and Wald's SPRT; its rolling-shutter instance.
 
-Estimator. An :class:`Estimator` gives the sample size ``m``, the minimal
-solver (up to ``max_solutions`` models ``(R, t, v)`` per sample), the
-non-minimal count ``min_refit`` and the local-optimisation refit (Gauss-Newton
-over an inlier mask). :func:`lo_ransac` runs any of them;
-:func:`ransac_rs` is the 5-point rolling-shutter instance (paper III-C),
-:func:`rspose.gs.ransac_gs` the P3P one (``s = 0``, ``v = 0``).
+Estimator. The driver :func:`lo_ransac` takes an estimator's parts: the
+sample size ``m``, the minimal solver (``SOLVER_TYPE``: up to
+``max_solutions`` models ``(R, t, v)`` per sample), the count ``min_refit``
+from which the local-optimisation refit (``REFIT_TYPE``: Gauss-Newton over an
+inlier mask) is tried, and the solver's scratch buffer. An estimator is an
+njit function binding its parts into the driver: :func:`_ransac_rs` (the
+5-point rolling-shutter solver, paper III-C; :func:`ransac_rs`) and
+:func:`rspose.gs._ransac_p3p` (P3P with ``s = 0``, ``v = 0``;
+:func:`rspose.gs.ransac_gs`).
 
 Inliers. Correspondence ``i`` is an inlier of ``(R, t, v)`` when
 ``Y = R X_i + t - s_i v`` has ``Y3 > 0`` and ``|pi(Y) - x_i| < threshold``
@@ -48,7 +51,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from numba import njit, types
@@ -63,7 +65,7 @@ SPRT_DELTA0 = 0.01      # initial probability that a point is consistent with a 
 SPRT_DELTA_MIN = 1e-4
 SPRT_DELTA_MAX_FRAC = 0.9  # the test is skipped while delta >= this fraction of eps
 
-# Numba types of the estimator parts (first-class functions: one compiled driver serves every estimator).
+# Numba signatures of the estimator parts (each part is compiled with it, which checks the interface).
 _F1 = types.float64[::1]
 _F2 = types.float64[:, ::1]
 _F3 = types.float64[:, :, ::1]
@@ -90,17 +92,6 @@ class RansacResult:
     @property
     def success(self) -> bool:
         return self.pose is not None
-
-
-class Estimator(NamedTuple):
-    """The parts :func:`lo_ransac` runs: sample size, solver, refit (module docstring)."""
-
-    sample_size: int
-    max_solutions: int
-    min_refit: int       # fewest inliers the refit needs (and local optimisation is tried with)
-    work_size: int       # scratch floats for the solver
-    solve: object        # njit function of type SOLVER_TYPE
-    refit: object        # njit function of type REFIT_TYPE
 
 
 @njit(cache=True, inline="always")
@@ -266,7 +257,7 @@ def _required_iterations(w, m, confidence, max_iter):
     return int(np.ceil(k))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(inline="always", error_model="numpy")
 def _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_cost, iters, bail_count, rel_gain):
     """One local-optimisation step: ``refit`` on the best model's inliers, kept if it scores better.
 
@@ -287,17 +278,14 @@ def _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_c
     return False, best_count, best_cost
 
 
-_DRIVER_TYPE = types.Tuple((types.int64, types.int64, types.int64, types.boolean[::1]))(
-    _F2, _F2, _F1, types.float64, types.int64, types.int64, types.float64, types.int64, types.int64,
-    _F2, _F1, _F1, types.boolean,
-    types.int64, types.int64, types.int64, _F1, types.FunctionType(SOLVER_TYPE), types.FunctionType(REFIT_TYPE))
-
-
-@njit(_DRIVER_TYPE, cache=True, error_model="numpy")
-def _lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
+@njit(inline="always", error_model="numpy")
+def lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
                sample_size, max_solutions, min_refit, work, solve, refit):
     """The driver (module docstring). Returns ``(best_count, iterations, hypotheses, inlier mask)``;
-    the best model is written into ``bestR, bestt, bestv``. The points must be in random order."""
+    the best model is written into ``bestR, bestt, bestv``. The points must be in random order.
+
+    ``solve`` (``SOLVER_TYPE``) and ``refit`` (``REFIT_TYPE``) are njit functions; the driver is inlined
+    into each estimator's binding, which calls them directly and is cached on its own."""
     np.random.seed(seed)
     n = x.shape[0]
     thr2 = thr * thr
@@ -386,23 +374,6 @@ def _lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, be
     return best_count, it, n_hyp, mask
 
 
-def lo_ransac(est: Estimator, x, X, s, *, thr: float, max_iterations: int, min_iterations: int,
-              confidence: float, seed: int, lo_rounds: int, sprt: bool):
-    """Run :func:`_lo_ransac` for ``est`` on C-contiguous float arrays ``x`` (n,2), ``X`` (n,3), ``s`` (n,)
-    in random order, ``thr`` in normalised units, ``seed`` in [0, 2^31).
-
-    Returns ``(count, iterations, hypotheses, mask, R, t, v)``.
-    """
-    R = np.eye(3)
-    t = np.zeros(3)
-    v = np.zeros(3)
-    count, iters, n_hyp, mask = _lo_ransac(
-        x, X, s, float(thr), int(max_iterations), int(min_iterations), float(confidence), int(seed),
-        int(lo_rounds), R, t, v, bool(sprt), int(est.sample_size), int(est.max_solutions), int(est.min_refit),
-        np.empty(max(int(est.work_size), 1)), est.solve, est.refit)
-    return count, iters, n_hyp, mask, R, t, v
-
-
 # --- the rolling-shutter estimator: 5-point solver (rspose.solvers.rs), Gauss-Newton on (R, t, v) ---
 
 @njit(SOLVER_TYPE, cache=True, error_model="numpy")
@@ -417,9 +388,15 @@ def _rs_refit(x, X, s, mask, R, t, v, iters):
     gauss_newton_rs(x, X, s, mask, R, t, v, iters)
 
 
-RS_ESTIMATOR = Estimator(sample_size=5, max_solutions=K.MAX_SOLUTIONS, min_refit=6, work_size=0,
-                         solve=_rs_solve, refit=_rs_refit)
-SAMPLE_SIZE = RS_ESTIMATOR.sample_size
+SAMPLE_SIZE = 5
+MIN_REFIT = 6
+
+
+@njit(cache=True, error_model="numpy")
+def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt):
+    """:func:`lo_ransac` with the rolling-shutter parts bound (5 points, up to 8 models, refit from 6)."""
+    return lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
+                      SAMPLE_SIZE, K.MAX_SOLUTIONS, MIN_REFIT, np.empty(1), _rs_solve, _rs_refit)
 
 
 def ransac_rs(
@@ -462,10 +439,13 @@ def ransac_rs(
     idx = idx[np.random.default_rng(seed).permutation(len(idx))]
     if degenerate_points(x[idx], X[idx]):
         return RansacResult(None, empty, 0, time.perf_counter() - t0)
-    count, iters, n_hyp, mask_f, R, t, v = lo_ransac(
-        RS_ESTIMATOR, x[idx], X[idx], s[idx], thr=threshold_px / focal_px, max_iterations=max_iterations,
-        min_iterations=min_iterations, confidence=confidence, seed=int(seed) % (2**31), lo_rounds=lo_rounds,
-        sprt=sprt)
+    R = np.eye(3)
+    t = np.zeros(3)
+    v = np.zeros(3)
+    count, iters, n_hyp, mask_f = _ransac_rs(
+        x[idx], X[idx], s[idx], threshold_px / focal_px, int(max_iterations), int(min_iterations),
+        float(confidence), int(seed) % (2**31), int(lo_rounds), R, t, v, bool(sprt),
+    )
     mask = empty.copy()
     mask[idx] = mask_f
     pose = RSPose(R, t, v) if count >= min_inliers else None
