@@ -30,7 +30,7 @@ errors of ``rs_refined`` / ``gs_refined``.
 
 Every figure is also printed as a ``RESULT key=value`` line. ``--compare
 GITREF`` runs this script twice per round in subprocesses, once with
-``PYTHONPATH`` at a copy of GITREF's ``src/`` (from ``git ls-tree`` / ``git
+``PYTHONPATH`` at a copy of GITREF's ``src/`` (and its ``configs/synthetic.yaml``; from ``git ls-tree`` / ``git
 show``, kept under ``build/bench_solver_compare/`` so its numba cache is reused)
 and once at the working tree's, alternating the order over ``--rounds``
 rounds, and prints the median of every figure for both and the ratio
@@ -93,6 +93,8 @@ def main() -> None:
     ap.add_argument("--sprt-only", action="store_true", help="run only the SPRT on/off section")
     ap.add_argument("--sprt-repeats", type=int, default=10, help="RANSAC repeats per case in the SPRT section")
     ap.add_argument("--study-trials", type=int, default=3, help="trials per setting in the SPRT study workload")
+    ap.add_argument("--study-config", default=str(Path(__file__).resolve().parents[1] / "configs" / "synthetic.yaml"),
+                    help="the synthetic-study configuration of the study workload (default configs/synthetic.yaml)")
     ap.add_argument("--compare", default=None, metavar="GITREF",
                     help="time GITREF's solver / RANSAC / refinement and the working tree's in the same run")
     ap.add_argument("--rounds", type=int, default=3, help="--compare: rounds, each running both trees (default 3)")
@@ -306,12 +308,11 @@ def bench_sprt(args) -> None:
 def bench_sprt_study(args) -> None:
     """The synthetic study's trial workload with the SPRT on and off (run_trial's RANSACs patched)."""
     import functools
-    from pathlib import Path
 
     import rspose.study.protocol as proto
     from rspose.study.config import load_config
 
-    cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "synthetic.yaml")
+    cfg = load_config(args.study_config)
     points = [p for p in proto.sweep_points(cfg)
               if (p.figure, p.sweep_value) in (("fig3", 12.0), ("fig5", 2.2))]
     orig = proto.ransac_rs, proto.ransac_gs
@@ -360,25 +361,25 @@ def bench_sprt_study(args) -> None:
             result(f"study_{fig}_{tag}_rs_refined_rot_err_mrad", 1e3 * float(np.nanmedian(flag["rot_rs"])))
 
 
-def _ref_src(root: Path, ref: str) -> Path:
-    """A copy of ``ref``'s ``src/`` under ``build/bench_solver_compare/<commit>/`` (files rewritten only
+def _ref_tree(root: Path, ref: str) -> Path:
+    """A copy of ``ref``'s ``src/`` and ``configs/`` under ``build/bench_solver_compare/<commit>/`` (files rewritten only
     when they differ, so numba's cache of that copy stays valid)."""
     git = lambda *a: subprocess.run(["git", *a], cwd=root, check=True, capture_output=True).stdout  # noqa: E731
     sha = git("rev-parse", "--verify", f"{ref}^{{commit}}").decode().strip()
     base = root / "build" / "bench_solver_compare" / sha[:12]
-    for f in git("ls-tree", "-r", "--name-only", sha, "src").decode().split():
+    for f in git("ls-tree", "-r", "--name-only", sha, "src", "configs").decode().split():
         data = git("show", f"{sha}:{f}")
         out = base / f
         if not (out.is_file() and out.read_bytes() == data):
             out.parent.mkdir(parents=True, exist_ok=True)
             out.write_bytes(data)
-    return base / "src"
+    return base
 
 
 def compare(args) -> None:
     """Run this benchmark against GITREF's library and the working tree's, alternating; print the medians."""
     root = Path(__file__).resolve().parents[1]
-    trees = {args.compare: _ref_src(root, args.compare), "working tree": root / "src"}
+    trees = {args.compare: _ref_tree(root, args.compare), "working tree": root}
     cmd = [sys.executable, str(Path(__file__).resolve()), "--n", str(args.n), "--seed", str(args.seed),
            "--repeats", str(args.repeats), "--sprt-repeats", str(args.sprt_repeats),
            "--study-trials", str(args.study_trials)] + (["--p3p-only"] if args.p3p_only else []) \
@@ -388,8 +389,12 @@ def compare(args) -> None:
         order = list(trees) if r % 2 == 0 else list(trees)[::-1]
         for label in order:
             print(f"--- round {r + 1}/{args.rounds}: {label}", flush=True)
-            env = {**os.environ, "PYTHONPATH": str(trees[label])}  # the subprocess imports rspose from there
-            out = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env, cwd=root).stdout
+            env = {**os.environ, "PYTHONPATH": str(trees[label] / "src")}  # the subprocess imports rspose from there
+            study_cfg = ["--study-config", str(trees[label] / "configs" / "synthetic.yaml")]
+            proc = subprocess.run(cmd + study_cfg, capture_output=True, text=True, env=env, cwd=root)
+            if proc.returncode != 0:
+                sys.exit(f"{label}: the benchmark failed:\n{proc.stderr[-3000:]}")
+            out = proc.stdout
             print("\n".join(ln for ln in out.splitlines() if not ln.startswith("RESULT")), flush=True)
             for key, value in re.findall(r"^RESULT (\w+)=(\S+)$", out, flags=re.M):
                 figures[label].setdefault(key, []).append(float(value))

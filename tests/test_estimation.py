@@ -294,3 +294,36 @@ def test_localize_frame_reuses_a_ransac_result():
     np.testing.assert_allclose(shared.pose.R, fresh.pose.R, atol=1e-9)
     np.testing.assert_allclose(shared.pose.v, fresh.pose.v, atol=1e-6)
     assert shared.runtime_s >= rs.ransac.runtime_s
+
+
+# (frame, method, sprt) -> (iterations, hypotheses, inliers, t[0]) recorded with the two separate RANSAC loops
+# that the shared driver rspose.ransac.lo_ransac replaced (commit 60db079); the driver must reproduce them.
+RECORDED_RUNS = {
+    (1, "rs", True): (375, 1330, 27, 10.57555475106), (1, "rs", False): (371, 1318, 27, 10.57555475106),
+    (1, "gs", True): (1000, 1431, 10, 10.177724949917), (1, "gs", False): (1000, 1431, 10, 10.177724949917),
+    (2, "rs", True): (26, 94, 150, 3.667548122709), (2, "gs", True): (1000, 1479, 37, 3.511623781308),
+    (5, "rs", True): (220, 786, 500, -2.577520855666), (5, "rs", False): (218, 782, 500, -2.577520855666),
+    (5, "gs", True): (1000, 1410, 86, -1.625286668179),
+}
+
+
+@pytest.mark.parametrize("frame", [1, 2, 5])
+def test_shared_driver_reproduces_the_recorded_runs(frame):
+    from rspose.simulate import random_pose
+
+    rng = np.random.default_rng(1000 + frame)
+    cam = paper_camera(("top_to_bottom", "left_to_right")[frame % 2])
+    gt = random_pose(rng, speed_mps=(0.0, 30.0))
+    n = int(rng.choice([60, 200, 1000]))
+    outl = float(rng.choice([0.0, 0.25, 0.5, 0.75, 0.9]))
+    c = make_correspondences(rng, cam, gt, n, depth=(5.0, 60.0), noise_px=0.5, outlier_ratio=outl)
+    for (f, method, sprt), (iters, hyps, inl, t0) in RECORDED_RUNS.items():
+        if f != frame:
+            continue
+        if method == "rs":
+            r = ransac_rs(c.x, c.X, c.s, threshold_px=2.0, focal_px=cam.focal_px, seed=f, sprt=sprt,
+                          max_iterations=1000)
+        else:
+            r = ransac_gs(c.x, c.X, threshold_px=2.0, focal_px=cam.focal_px, seed=f, sprt=sprt, max_iterations=1000)
+        assert (r.n_iterations, r.n_hypotheses, r.n_inliers) == (iters, hyps, inl), (f, method, sprt)
+        assert r.pose.t[0] == pytest.approx(t0, abs=1e-9)

@@ -227,3 +227,32 @@ def test_diag_long_preset_doubles_the_diag_drive():
     yaw = np.unwrap(np.arctan2(R[:, 1, 0], R[:, 0, 0]))
     assert np.abs(np.diff(yaw)).sum() > 1.0
     assert np.linalg.norm(np.diff(p, axis=0), axis=1).sum() > 70.0
+
+
+@pytest.mark.parametrize("text, message", [
+    ("name: x\ncity: {n_x: 4, n_yy: 3}\n", "unknown key 'city.n_yy'"),
+    ("name: x\ndrive: {length_m: long}\n", "drive.length_m: expected float, got 'long'"),
+    ("name: x\nframes: 2.5\n", "frames: expected int"),
+    ("name: x\nspeed: 3\n", "unknown key 'speed'"),
+    ("seed: 3\n", "missing key 'name'"),
+])
+def test_preset_errors_name_the_key_and_the_file(tmp_path, text, message):
+    """Presets go through rspose.config: one-line errors naming the key and the file."""
+    from rspose.render.generate import PresetError
+
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(PresetError) as e:
+        load_preset(path)
+    assert str(e.value).startswith(f"{path}: ") and message in str(e.value) and "\n" not in str(e.value)
+
+
+def test_preset_defaults_come_from_the_dataclasses():
+    """A key a preset leaves out takes the dataclass default; tuples and lists keep their element types."""
+    from rspose.render.city import CityParams
+    from rspose.render.trajectory import DriveParams
+
+    P = load_preset("tiny")
+    assert P.city.n_x == 4 and P.city.block_min == CityParams().block_min
+    assert P.drive.accel == DriveParams().accel and isinstance(P.drive.length_m, float)
+    assert P.city.facade_scale == CityParams().facade_scale and P.rig.position_in_ins == [0.35, 0.0, 0.45]

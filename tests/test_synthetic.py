@@ -134,3 +134,44 @@ def test_diagnostics_known_w_bound_and_reselection():
     assert r["reselect_rot_rad"] < 0.3 * r["paper_rot_rad"] and r["reselect_inliers"] > r["ransac_inliers"]
     with pytest.raises(ValueError):
         reselect_refinement(cfg, [1.1], 1, method="p4p")
+
+
+@pytest.mark.parametrize("text, message", [
+    ("methods: {confidnce: 0.9}\n", "unknown key 'methods.confidnce'"),
+    ("protocol: {n_points: many}\n", "protocol.n_points: expected int, got 'many'"),
+    ("sweeps: {fig3: {param: speed_mps, values: [1.0]}}\n", "missing key 'sweeps.fig3.fixed'"),
+    ("protocol: {settings: [[horizontal, sideways], [diagonal, forward]]}\n", "protocol.settings"),
+])
+def test_study_config_errors_name_the_key_and_the_file(tmp_path, text, message):
+    from rspose.study.config import ConfigError
+
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_config(path)
+    assert str(e.value).startswith(f"{path}: ") and message in str(e.value)
+
+
+def test_study_config_quick_overrides_are_checked(tmp_path):
+    from rspose.study.config import ConfigError
+
+    path = tmp_path / "q.yaml"
+    path.write_text("quick: {trails: 2}\n")
+    load_config(path)                      # the quick section applies only with quick=True
+    with pytest.raises(ConfigError, match=r"\(quick\): unknown key 'trails'"):
+        load_config(path, quick=True)
+
+
+def test_study_defaults_are_the_published_study():
+    """configs/synthetic.yaml only overrides: its effective configuration is the dataclass defaults."""
+    from rspose.config import to_dict
+    from rspose.study.config import StudyConfig, run_key
+
+    cfg = load_config(ROOT / "configs" / "synthetic.yaml")
+    defaults = to_dict(StudyConfig())
+    defaults.pop("quick")
+    assert cfg == defaults and cfg["trials"] == 1000 and cfg["sweeps"]["fig4"]["values"] == [0.0, 0.5, 1.0, 1.5, 2.0]
+    quick = load_config(ROOT / "configs" / "synthetic.yaml", quick=True)
+    assert (quick["trials"], quick["block_size"], quick["bound"]["draws_per_trial"]) == (2, 2, 10)
+    # the chunk cache keys of the study before it was typed (reports/synthetic and build/synthetic_quick)
+    assert (run_key(cfg), run_key(quick)) == ("a614fcf2be66", "ce3fe65d35b6")
