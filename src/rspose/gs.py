@@ -60,8 +60,8 @@ def _ransac_p3p(x, X, thr, max_iter, confidence, seed, lo_rounds, bestR, bestt, 
     ``s = 0``, ``v = 0``, no minimum iteration count)."""
     bestv = np.zeros(3)
     return lo_ransac(x, X, np.zeros(x.shape[0]), thr, max_iter, 0, confidence, seed, lo_rounds, bestR, bestt,
-                      bestv, sprt, SAMPLE_SIZE, MAX_SOLUTIONS, MIN_REFIT, np.empty(WORK_SIZE), _p3p_solve,
-                      _p3p_refit)
+                     bestv, sprt, SAMPLE_SIZE, MAX_SOLUTIONS, MIN_REFIT, np.empty(WORK_SIZE), _p3p_solve,
+                     _p3p_refit)
 
 
 @njit(cache=True, error_model="numpy")

@@ -280,7 +280,7 @@ def _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_c
 
 @njit(inline="always", error_model="numpy")
 def lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
-               sample_size, max_solutions, min_refit, work, solve, refit):
+              sample_size, max_solutions, min_refit, work, solve, refit):
     """The driver (module docstring). Returns ``(best_count, iterations, hypotheses, inlier mask)``;
     the best model is written into ``bestR, bestt, bestv``. The points must be in random order.
 
@@ -396,7 +396,7 @@ MIN_REFIT = 6
 def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt):
     """:func:`lo_ransac` with the rolling-shutter parts bound (5 points, up to 8 models, refit from 6)."""
     return lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
-                      SAMPLE_SIZE, K.MAX_SOLUTIONS, MIN_REFIT, np.empty(1), _rs_solve, _rs_refit)
+                     SAMPLE_SIZE, K.MAX_SOLUTIONS, MIN_REFIT, np.empty(1), _rs_solve, _rs_refit)
 
 
 def ransac_rs(

@@ -5,6 +5,10 @@
 ``rs_mpoint(x, X, s)``: the same from m >= 5 correspondences (least squares on
 the linear system, then the same polynomial step).
 ``rs5p_batch``: many minimal problems at once (parallel over samples).
+Also here, one solver a module: :mod:`.p3p` (global-shutter P3P),
+:mod:`.refit_rs` / :mod:`.refit_gs` (Gauss-Newton refits of ``(R, t, v)`` /
+``(R, t)`` over inliers, the local optimisation of the RANSACs) and
+:mod:`.polynomial` (real roots).
 """
 
 from .rs import RSSolverInputError, degenerate_points, rs5p, rs5p_batch, rs_mpoint
