@@ -33,8 +33,8 @@ GITREF`` runs this script twice per round in subprocesses, once with
 ``PYTHONPATH`` at a copy of GITREF's ``src/`` (and its ``configs/synthetic.yaml``; from ``git ls-tree`` / ``git
 show``, kept under ``build/bench_solver_compare/`` so its numba cache is reused)
 and once at the working tree's, alternating the order over ``--rounds``
-rounds, and prints the median of every figure for both and the ratio
-working tree / GITREF.
+rounds, and prints for both the best round and the median of every timing and
+their ratios working tree / GITREF (non-timing figures: equal or not).
 """
 
 from __future__ import annotations
@@ -399,13 +399,18 @@ def compare(args) -> None:
             for key, value in re.findall(r"^RESULT (\w+)=(\S+)$", out, flags=re.M):
                 figures[label].setdefault(key, []).append(float(value))
     ref, new = figures[args.compare], figures["working tree"]
-    print(f"\nmedian over {args.rounds} rounds: {args.compare} vs working tree (ratio = working tree / {args.compare})")
-    print(f"{'figure':44s} {args.compare:>12s} {'working':>12s} {'ratio':>7s}")
+    print(f"\n{args.rounds} rounds: {args.compare} vs working tree; timings: the best round (least disturbed by other "
+          f"load) and the median; ratio = working tree / {args.compare}")
+    print(f"{'figure':40s} {args.compare + ' best':>12s} {'work best':>10s} {'ratio':>6s}   "
+          f"{args.compare + ' med':>11s} {'work med':>9s} {'ratio':>6s}")
     for key in new:
-        a, b = float(np.median(ref.get(key, [np.nan]))), float(np.median(new[key]))
-        timed = key.endswith(TIMED_UNITS)
-        ratio = f"{b / a:7.3f}" if timed and a > 0 else ("  same" if a == b else "  DIFF")
-        print(f"{key:44s} {a:12.4g} {b:12.4g} {ratio}")
+        a, b = ref.get(key, [np.nan]), new[key]
+        if key.endswith(TIMED_UNITS):
+            a0, b0, a1, b1 = min(a), min(b), float(np.median(a)), float(np.median(b))
+            print(f"{key:40s} {a0:12.4g} {b0:10.4g} {b0 / a0:6.3f}   {a1:11.4g} {b1:9.4g} {b1 / a1:6.3f}")
+        else:
+            same = "same" if sorted(a) == sorted(b) else "DIFF"
+            print(f"{key:40s} {float(np.median(a)):12.4g} {float(np.median(b)):10.4g} {same:>6s}")
 
 
 if __name__ == "__main__":
