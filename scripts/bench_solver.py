@@ -30,9 +30,10 @@ errors of ``rs_refined`` / ``gs_refined``.
 
 Every figure is also printed as a ``RESULT key=value`` line. ``--compare
 GITREF`` runs this script twice per round in subprocesses, once with
-``PYTHONPATH`` at a copy of GITREF's ``src/`` (and its ``configs/synthetic.yaml``; from ``git ls-tree`` / ``git
-show``, kept under ``build/bench_solver_compare/`` so its numba cache is reused)
-and once at the working tree's, alternating the order over ``--rounds``
+``PYTHONPATH`` at a copy of GITREF's ``src/`` (with its
+``configs/synthetic.yaml``; from ``git ls-tree`` / ``git show``, kept under
+``build/bench_solver_compare/`` so its numba cache is reused) and once at the
+working tree's, alternating the order over ``--rounds``
 rounds, and prints for both the best round and the median of every timing and
 their ratios working tree / GITREF (non-timing figures: equal or not).
 """
@@ -362,8 +363,8 @@ def bench_sprt_study(args) -> None:
 
 
 def _ref_tree(root: Path, ref: str) -> Path:
-    """A copy of ``ref``'s ``src/`` and ``configs/`` under ``build/bench_solver_compare/<commit>/`` (files rewritten only
-    when they differ, so numba's cache of that copy stays valid)."""
+    """A copy of ``ref``'s ``src/`` and ``configs/`` under ``build/bench_solver_compare/<commit>/`` (files
+    rewritten only when they differ, so numba's cache of that copy stays valid)."""
     git = lambda *a: subprocess.run(["git", *a], cwd=root, check=True, capture_output=True).stdout  # noqa: E731
     sha = git("rev-parse", "--verify", f"{ref}^{{commit}}").decode().strip()
     base = root / "build" / "bench_solver_compare" / sha[:12]

@@ -1,6 +1,6 @@
 """Synthetic study of paper Section IV-A (Figures 3, 4, 5) with the Cramer-Rao accuracy limit.
 
-Modules: :mod:`.config` (configs/synthetic.yaml), :mod:`.protocol` (one trial),
+Modules: :mod:`.config` (typed defaults; configs/synthetic.yaml overrides), :mod:`.protocol` (one trial),
 :mod:`.crb` (the accuracy limit), :mod:`.runner` (parallel, resumable chunks),
 :mod:`.summary` (medians), :mod:`.claims` (the paper's claims as rules),
 :mod:`.plots` (figures laid out like the paper's).
