@@ -3,38 +3,37 @@
 Runs the pipeline up to ``evaluate`` if needed (cached stages are reused),
 then :func:`rspose.diagnosis.diagnose.diagnose_run`, and writes
 ``reports/<name>/diagnosis.json`` and ``diagnosis.pdf``. Reads only the
-dataset folder and the pipeline's outputs.
+dataset folder and the pipeline's outputs. ``--set diagnosis.KEY=VALUE``
+overrides one diagnosis key (checked like the file); every other ``--set``
+goes to the pipeline.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 
-import yaml
-
 from pipeline._common import parser
-from pipeline.run import run_pipeline
-from rspose.dataset import load_dataset
-from rspose.diagnosis.diagnose import DEFAULTS, diagnose_run
+from rspose.config import ConfigError
+from rspose.diagnosis.config import DiagnosisConfig, load_diagnosis_config
+from rspose.diagnosis.diagnose import diagnose_run
+from rspose.diagnosis.pipeline_access import load_pipeline_config, pipeline_run
 from rspose.diagnosis.report import verdict_text, write_json, write_pdf
-from rspose.diagnosis.rundata import load_run
-from rspose.stages.config import load_config
 from rspose.stages.executor import make_executor
 from rspose.stages.runtime import peak_rss_mib
 
+DIAGNOSIS_PREFIX = "diagnosis."
 
-def main(cfg: dict, dataset: str | Path, diag_cfg: dict | None = None, build_root: str | Path = "build",
+
+def main(cfg, dataset: str | Path, diag_cfg: DiagnosisConfig | None = None, build_root: str | Path = "build",
          reports_root: str | Path = "reports", executor=None, quiet: bool = False) -> Path:
     """Diagnose ``dataset``; returns the path of ``diagnosis.json``."""
     t0 = time.perf_counter()
-    dirs = run_pipeline(cfg, dataset, build_root, reports_root, until="evaluate", executor=executor)
-    ds = load_dataset(dataset)
-    loc = {**cfg.get("localize", {}).get("localizer", {}), "min_matches": cfg.get("localize", {}).get("min_matches", 20)}
-    run = load_run(ds, dirs, loc)
+    run, map_cfg = pipeline_run(cfg, dataset, build_root, reports_root, executor)
     say = (lambda m: None) if quiet else (lambda m: print(f"[diagnose] {m} ({time.perf_counter() - t0:.0f} s)", flush=True))
-    diag = diagnose_run(run, diag_cfg, map_cfg=cfg.get("map", {}).get("triangulation", {}), progress=say)
-    out = Path(reports_root) / ds.name
+    diag = diagnose_run(run, diag_cfg, map_cfg=map_cfg, progress=say)
+    out = Path(reports_root) / run.dataset.name
     out.mkdir(parents=True, exist_ok=True)
     js = write_json(diag.report, out / "diagnosis.json")
     write_pdf(diag, out / "diagnosis.pdf")
@@ -45,14 +44,22 @@ def main(cfg: dict, dataset: str | Path, diag_cfg: dict | None = None, build_roo
     return js
 
 
+def split_overrides(overrides: list[str]) -> tuple[list[str], list[str]]:
+    """``(pipeline, diagnosis)`` overrides: ``diagnosis.KEY=VALUE`` ones lose their prefix."""
+    diag = [o[len(DIAGNOSIS_PREFIX):] for o in overrides if o.startswith(DIAGNOSIS_PREFIX)]
+    return [o for o in overrides if not o.startswith(DIAGNOSIS_PREFIX)], diag
+
+
 def cli(argv: list[str] | None = None) -> Path:
     p = parser("diagnose", __doc__.splitlines()[0])
-    p.add_argument("--diagnosis-config", default="configs/diagnosis.yaml", help="diagnosis YAML")
+    p.add_argument("--diagnosis-config", default="configs/diagnosis.yaml", help="diagnosis YAML (overrides only)")
     args = p.parse_args(argv)
-    cfg = load_config(args.config, args.overrides)
-    dcfg = dict(DEFAULTS)
-    if args.diagnosis_config and Path(args.diagnosis_config).exists():
-        dcfg.update(yaml.safe_load(Path(args.diagnosis_config).read_text()) or {})
+    pipe_sets, diag_sets = split_overrides(args.overrides)
+    try:
+        dcfg = load_diagnosis_config(args.diagnosis_config, diag_sets)
+    except ConfigError as e:
+        sys.exit(f"error: {e}")
+    cfg = load_pipeline_config(args.config, pipe_sets)
     ex = make_executor(args.workers, args.scheduler, quiet=args.quiet)
     try:
         return main(cfg, args.dataset, dcfg, args.build, args.reports, ex, args.quiet)

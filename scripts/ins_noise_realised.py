@@ -86,12 +86,13 @@ def main(argv=None) -> int:
 
     from validate_diagnosis import _trial_run, saved_trials_of, trial_tag
 
-    from rspose.diagnosis.diagnose import DEFAULTS, _twin_stats_for_fits
+    from rspose.diagnosis.config import DiagnosisConfig
+    from rspose.diagnosis.diagnose import _twin_stats_for_fits
     from rspose.diagnosis.fit import fit_ins_noise
     from rspose.diagnosis.twin import ins_world, nominal_world, run_twin, synthesize_run
     from rspose.render.generate import Rendering, load_preset
 
-    c = DEFAULTS
+    c = DiagnosisConfig().as_dict()
     trials = saved_trials_of(args.pairs, "ins_noise")
     if not trials:
         ap.error("no saved ins_noise trials in the given runs")

@@ -80,12 +80,13 @@ def main(argv=None) -> int:
     from validate_diagnosis import _trial_run, saved_trials_of, trial_tag
 
     from rspose.diagnosis.bias import bootstrap_ins_noise, ins_noise_refits
-    from rspose.diagnosis.diagnose import DEFAULTS, _twin_stats_for_fits
+    from rspose.diagnosis.config import DiagnosisConfig
+    from rspose.diagnosis.diagnose import _twin_stats_for_fits
     from rspose.diagnosis.effects import CATALOGUE
     from rspose.diagnosis.fit import fit_ins_noise
     from rspose.diagnosis.twin import ins_world, nominal_world, run_twin
 
-    c, eff = DEFAULTS, CATALOGUE["ins_noise"]
+    c, eff = DiagnosisConfig().as_dict(), CATALOGUE["ins_noise"]
     trials = saved_trials_of(args.pairs, None if args.controls else "ins_noise")
     if not trials:
         ap.error(f"no saved {'control' if args.controls else 'ins_noise'} trials in the given runs")

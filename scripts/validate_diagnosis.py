@@ -58,7 +58,8 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from rspose.diagnosis.diagnose import DEFAULTS, decide, diagnose_run  # noqa: E402
+from rspose.diagnosis.config import load_diagnosis_config  # noqa: E402
+from rspose.diagnosis.diagnose import decide, diagnose_run  # noqa: E402
 from rspose.diagnosis.effects import CATALOGUE  # noqa: E402
 
 # Validation magnitudes (renderer units) per effect: realistic ranges.
@@ -213,13 +214,7 @@ def _jsonable(x):
 
 
 def _diag_cfg() -> dict:
-    import yaml
-
-    cfg = dict(DEFAULTS)
-    path = ROOT / "configs" / "diagnosis.yaml"
-    if path.exists():
-        cfg.update(yaml.safe_load(path.read_text()) or {})
-    return cfg
+    return load_diagnosis_config(ROOT / "configs" / "diagnosis.yaml").as_dict()
 
 
 def score(report: dict, name: str | None, value, oracle: dict | None = None) -> dict:

@@ -605,14 +605,14 @@ def test_held_out_evidence_is_cross_fitted_over_both_halves(base):
     the held-out t of a real effect rests on every query frame, each scored by a fit that did not
     see it; with cross_fit off only the fit half's fit is tested (on the held-out half)."""
     from rspose.diagnosis import fit as F
-    from rspose.diagnosis.diagnose import DEFAULTS
+    from rspose.diagnosis.config import as_config
 
     world = CATALOGUE["lens_distortion"].apply(ins_world(base.dataset, NOISE), np.array([0.05]), base.dataset,
                                                np.random.default_rng(5))
     run = synthesize_run(base, world, seed=3)
     q = sorted(run.queries)
     a, b = q[0::2], q[1::2]
-    cfg = {**DEFAULTS, **CFG}
+    cfg = as_config(CFG).as_dict()
     stats = {"residual_rms_px": np.full(len(a), NOISE * np.sqrt(2.0)), "centre_scatter_m": 0.0}
     eff = CATALOGUE["lens_distortion"]
     bw = ins_world(run.dataset, NOISE, float("inf"))

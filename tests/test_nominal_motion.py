@@ -60,9 +60,9 @@ def test_angular_accel_of_reads_the_recorded_curvature(slow_wobble):
 
 def test_curvature_follows_the_config(slow_wobble):
     """The diagnosis bends its nominal twin by default (+-0.1 s); a config without the key, or 0, does not."""
-    from rspose.diagnosis.diagnose import DEFAULTS
+    from rspose.diagnosis.config import DiagnosisConfig
 
-    assert DEFAULTS["nominal_curvature_window_s"] == 0.1
+    assert DiagnosisConfig().nominal_curvature_window_s == 0.1
     ds = slow_wobble.dataset
     cfg = {"nominal_noise_px": 0.23, "motion_window_s": 0.1}
     off = nominal_twin_world(ds, {**cfg, "nominal_curvature_window_s": 0.0})

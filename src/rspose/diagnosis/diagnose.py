@@ -49,7 +49,7 @@ import numpy as np
 import pandas as pd
 
 from . import gap as G
-from .blur import DEFAULT_ACROSS_RATIO, DEFAULT_ONSET_PX, DEFAULT_SLOPE
+from .config import RESIDUAL_MODES, TIE_BREAKS, DiagnosisConfig, as_config
 from .bias import bootstrap_correct, bootstrap_ins_noise
 from .correct import CORRECTABLE, corrected_errors, corrected_world, median_errors, rerun
 from .effects import CATALOGUE, TWIN_PARAM_KEYS
@@ -59,50 +59,7 @@ from .systematic import add_systematic
 from .stats import GAP_QUANTITIES, RESIDUAL_QUANTITY, STAGES, frame_table_real, frame_table_twin, samples
 from .twin import ins_world, merge_profiles, nominal_twin_world, residual_profile, run_twin, synthesize_run
 
-RESIDUAL_MODES = ("always", "fallback", "not_with_consistency_alone")
-TIE_BREAKS = ("consistency", "explained")
 TESTABLE_KINDS = ("geometric", "discrete", "per_frame")   # kinds with a held-out consistency test
-
-DEFAULTS: dict[str, Any] = {
-    "nominal_noise_px": 0.23,
-    "nominal_noise_dof": 3.0,
-    "nominal_core_noise_px": None,     # the nominal twin's core keypoint noise (None: nominal_noise_px)
-    "nominal_unstable_share": 0.0,     # share of tracks that are unstable features in the nominal twin
-    "nominal_unstable_px": 0.0,        # their error, RMS per axis in every view
-    "image_noise_px_at_10_grey": 0.305,
-    "image_noise_exponent": 0.341,
-    "image_noise_calibration_log_sd": 0.096,
-    "motion_window_s": 0.1,
-    "nominal_curvature_window_s": 0.1,  # the nominal twin's rotation bends as the GPS/INS records (0: off)
-    "shake_warp_px": 0.103,            # keypoint noise of a sheared image (angular_velocity), px per axis, saturated
-    "shake_warp_half_shear": 0.0088,   # the shear at which it is half that
-    "blur_noise_slope": DEFAULT_SLOPE,           # keypoint noise of a blurred image (motion_blur):
-    "blur_noise_onset_px": DEFAULT_ONSET_PX,     # k_b max(L - L_0, 0) px along the motion (L the blur
-    "blur_across_ratio": DEFAULT_ACROSS_RATIO,   # length, px), r_b times that across it (.blur)
-    "loss_scale_px": 1.0,
-    "n_twin_seeds": 3,
-    "pooled_twin": True,               # the held-out gap against all twin runs pooled (gap.pool), else the first
-    "z_threshold": 3.0,
-    "gap_factor": 2.0,
-    "min_explained": 0.5,
-    "ambiguity_margin": 0.15,
-    "ambiguity_correlation": 0.7,
-    "ambiguity_tie_break": "consistency",
-    "z_consistency": 3.0,
-    "min_consistency_gain": 0.01,
-    "residual_gap_factor": 3.0,
-    "residual_component": "not_with_consistency_alone",
-    "cross_fit": True,
-    "min_magnitude": {},
-    "bootstrap_replicates": 2,
-    "bootstrap_noise_dof": float("inf"),
-    "ins_noise_bootstrap_replicates": 8,
-    "ins_noise_response": "piecewise",
-    "systematic_rel": {"geometric": 0.03, "per_frame": 0.04},
-    "residual_attenuation": {},
-    "seed": 0,
-}
-
 
 @dataclass
 class Diagnosis:
@@ -150,7 +107,7 @@ def _blur_twin(run: RunData, nominal, map_cfg):
 
 def diagnose_run(run: RunData, cfg: dict | None = None, map_cfg: dict | None = None,
                  progress=None) -> Diagnosis:
-    c = {**DEFAULTS, **(cfg or {})}
+    c = as_config(cfg).as_dict()
     t_start = time.perf_counter()
     ds = run.dataset
     q = run.query_ids
@@ -387,7 +344,7 @@ def decide(report: dict, cfg: dict | None = None) -> dict:
     ``residual_attenuation``, ``systematic_rel``), which also re-derives ``significant`` and
     ``identifiable``.
     """
-    c = {**DEFAULTS, **(cfg or {})}
+    c = as_config(cfg).as_dict()
     effects, stages, gap = report["effects"], report["stages"], report["gap"]
     add_systematic(effects, c["systematic_rel"], c["residual_attenuation"])
     for s in stages:

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .diagnose import DEFAULTS, first_gap_stage, stage_gaps, z_worse
+from .config import as_config
+from .diagnose import first_gap_stage, stage_gaps, z_worse
 from .effects import CATALOGUE, TWIN_PARAM_KEYS
 from .rundata import RunData
 from .stats import frame_table_twin, samples
@@ -33,7 +34,7 @@ def where_oracle(run: RunData, effect: str, theta, cfg: dict | None = None, map_
 
     ``twin_samples``: the nominal twins' samples of a diagnosis of the same run and config
     (:attr:`.diagnose.Diagnosis.twin_samples`), which are then not run again."""
-    c = {**DEFAULTS, **(cfg or {})}
+    c = as_config(cfg).as_dict()
     ds = run.dataset
     nominal = nominal_twin_world(ds, c)
     nominal.params.update({k: c[k] for k in TWIN_PARAM_KEYS})

@@ -1,0 +1,46 @@
+"""The diagnosis's one access to the pipeline and its configuration.
+
+Everything the diagnosis and its validation take from the pipeline goes through these functions:
+loading the pipeline configuration, running the stages up to ``evaluate`` (cached stages are
+reused), and reading the run back with the localizer and triangulation settings it ran with.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .rundata import RunData, load_run
+
+
+def load_pipeline_config(path: str | Path | None = None, overrides: list[str] | tuple[str, ...] = ()):
+    """The pipeline configuration (``configs/pipeline.yaml`` when ``path`` is None) with overrides."""
+    from ..stages.config import load_config
+
+    return load_config(path, list(overrides))
+
+
+def localizer_config(cfg) -> dict:
+    """The localizer settings of a pipeline configuration, with its ``min_matches``."""
+    return {**cfg["localize"]["localizer"], "min_matches": cfg["localize"]["min_matches"]}
+
+
+def triangulation_config(cfg) -> dict:
+    """The map's triangulation settings of a pipeline configuration (the twin's map uses them)."""
+    return cfg["map"]["triangulation"]
+
+
+def run_until_evaluate(cfg, dataset: str | Path, build_root: str | Path, reports_root: str | Path,
+                       executor=None) -> dict:
+    """Run (or reuse from the cache) the pipeline stages up to ``evaluate``; their output folders."""
+    from pipeline.run import run_pipeline
+
+    return run_pipeline(cfg, dataset, build_root, reports_root, until="evaluate", executor=executor)
+
+
+def pipeline_run(cfg, dataset: str | Path, build_root: str | Path, reports_root: str | Path,
+                 executor=None) -> tuple[RunData, dict]:
+    """The pipeline's run of ``dataset`` as :class:`RunData` and its triangulation settings."""
+    from ..dataset import load_dataset
+
+    dirs = run_until_evaluate(cfg, dataset, build_root, reports_root, executor)
+    return load_run(load_dataset(dataset), dirs, localizer_config(cfg)), triangulation_config(cfg)
