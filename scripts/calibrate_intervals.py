@@ -36,14 +36,12 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
 
 
 def saved_trials(dirs: list[str], kinds: tuple[str, ...] = ("geometric",)) -> list[dict]:
     """``{name, truth, effect}`` (the truth magnitude, the report's effect entry) of the saved trials of
     an effect of ``kinds`` in ``dirs`` (a run's ``reports/`` or a round's ``trials.csv``)."""
-    from rspose.diagnosis.effects import CATALOGUE
+    from rspose.diagnosis.registry import CATALOGUE
 
     out = []
     for d in dirs:
@@ -72,7 +70,7 @@ def _table_trials(path: Path, kinds: tuple[str, ...]) -> list[dict]:
     fit before calibration (rounds older than it, or an effect not fitted) are skipped."""
     import pandas as pd
 
-    from rspose.diagnosis.effects import CATALOGUE
+    from rspose.diagnosis.registry import CATALOGUE
 
     t = pd.read_csv(path)
     need = {"truth", "true_magnitude", "fitted_uncalibrated", "interval_stat_lo", "interval_stat_hi"}

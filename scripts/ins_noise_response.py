@@ -38,10 +38,6 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import chi2
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "scripts"))
-sys.path.insert(0, str(ROOT / "src"))
-sys.path.insert(0, str(ROOT))
 
 CHI2_3_MEDIAN = float(chi2.median(3))
 STATISTICS = ("clipped", "mean", "median")
@@ -51,7 +47,7 @@ def scatter_sigmas(run, frames, twin_dt) -> dict[str, float]:
     """Per-axis sigma of the refined centres about their median, net of the twin's scatter, by three
     statistics of the squared deviations: ``clipped`` (the fit's, :func:`clipped_sigma_3d`), the plain
     ``mean`` (the fit's before) and the ``median`` (/ 2.366, the median of chi-square with 3 dof)."""
-    from rspose.diagnosis.fit import centre_errors, clipped_sigma_3d
+    from rspose.diagnosis.fitters.noise import centre_errors, clipped_sigma_3d
 
     e = centre_errors(run, frames)
     d2 = np.sum((e - np.median(e, axis=0)) ** 2, axis=1)
@@ -77,13 +73,13 @@ def main(argv=None) -> int:
                     help="the control trials' raw fits by the three statistics instead (the reporting floor)")
     args = ap.parse_args(argv)
 
-    from validate_diagnosis import _trial_run, saved_trials_of, trial_tag
+    from rspose.validation.trials import saved_trials_of, trial_run, trial_tag
 
     from rspose.diagnosis.bias import bootstrap_ins_noise, ins_noise_refits
     from rspose.diagnosis.config import DiagnosisConfig
-    from rspose.diagnosis.diagnose import _twin_stats_for_fits
-    from rspose.diagnosis.effects import CATALOGUE
-    from rspose.diagnosis.fit import fit_ins_noise
+    from rspose.diagnosis.fitting import twin_calibration
+    from rspose.diagnosis.registry import CATALOGUE
+    from rspose.diagnosis.fitters.noise import fit_ins_noise
     from rspose.diagnosis.twin import ins_world, nominal_world, run_twin
 
     c, eff = DiagnosisConfig().as_dict(), CATALOGUE["ins_noise"]
@@ -93,12 +89,12 @@ def main(argv=None) -> int:
     rows = []
     for f, t, work in trials:
         with contextlib.redirect_stdout(io.StringIO()):
-            run, map_cfg = _trial_run(work / trial_tag(t["seed"], t["truth"]), work)
+            run, map_cfg = trial_run(work / trial_tag(t["seed"], t["truth"]), work)
         ds = run.dataset
         fit_frames = run.query_ids[0::2]
         nominal = nominal_world(ds, c["nominal_noise_px"], c["motion_window_s"], c["nominal_noise_dof"])
         twin = run_twin(run, nominal, seed=1000, map_cfg=map_cfg)
-        stats = _twin_stats_for_fits(run, twin.frames, fit_frames)
+        stats = twin_calibration(run, twin.frames, fit_frames)
         tt = twin.frames[twin.frames.frame_id.isin(fit_frames) & (twin.frames.method == "rs_refined")]
         sigmas = scatter_sigmas(run, fit_frames, tt.dt_m.dropna().to_numpy())
         if args.controls:
@@ -108,11 +104,11 @@ def main(argv=None) -> int:
             continue
         truth = float(t["value"])
         base = ins_world(ds, c["nominal_noise_px"], c["bootstrap_noise_dof"])
-        curve = {m: float(np.mean(ins_noise_refits(run, eff, base, fit_frames, stats["centre_scatter_m"], m * truth,
+        curve = {m: float(np.mean(ins_noise_refits(run, eff, base, fit_frames, stats.centre_scatter_m, m * truth,
                                                    args.replicates, 0, map_cfg))) / (m * truth)
                  for m in args.multiples}
-        raw = fit_ins_noise(run, fit_frames, stats["centre_scatter_m"])
-        fixed = bootstrap_ins_noise(raw, run, eff, base, fit_frames, stats["centre_scatter_m"], map_cfg=map_cfg,
+        raw = fit_ins_noise(run, fit_frames, stats.centre_scatter_m)
+        fixed = bootstrap_ins_noise(raw, run, eff, base, fit_frames, stats.centre_scatter_m, map_cfg=map_cfg,
                                     replicates=args.bootstrap_replicates or int(c["ins_noise_bootstrap_replicates"]),
                                     seed=int(c["seed"]), response=args.response or c["ins_noise_response"])
         covered = bool(fixed.interval[0] <= truth <= fixed.interval[1])

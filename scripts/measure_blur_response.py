@@ -41,12 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
-sys.path.insert(0, str(ROOT / "scripts"))
-
-from measure_shake_warp_noise import pair_keypoints  # noqa: E402
-from rspose.diagnosis.blur import blur_noise_px, fit_blur_law  # noqa: E402
+from rspose.diagnosis.blur import blur_noise_px, fit_blur_law
+from rspose.diagnosis.paired_renders import pair_keypoints, stream_rng
 
 LENGTH_BINS = (0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 1e9)
 BOX_FACTOR = 1.0 / np.sqrt(12.0)
@@ -91,7 +87,7 @@ def render_pairs(a) -> "pd.DataFrame":
 
     from rspose.stages.config import load_config
     from rspose.sfm.sift import extract_sift
-    from rspose.render.generate import STREAM, Rendering, _rng, load_preset
+    from rspose.render.generate import STREAM, Rendering, load_preset
     from rspose.render.raster import cast_points, project_rs, render_frame
     from rspose.render.sensor import expose
 
@@ -109,8 +105,8 @@ def render_pairs(a) -> "pd.DataFrame":
             def image(W, exposure_s):
                 fb = render_frame(W.scene, cam, lambda s: W.world_from_cam_true(t0 + s), edge_aa=preset.render.edge_aa,
                                   exposure_s=exposure_s, blur_samples=preset.render.blur_samples)
-                return expose(fb.value, preset.sensor, _rng(W.seed, STREAM["noise"], k), 0.0,
-                              _rng(W.seed, STREAM["extra_noise"], k))
+                return expose(fb.value, preset.sensor, stream_rng(W.seed, STREAM["noise"], k), 0.0,
+                              stream_rng(W.seed, STREAM["extra_noise"], k))
 
             kA, dA = extract_sift(image(WA, 0.0), fcfg)
             kC, dC = extract_sift(image(WC, 0.0), fcfg)

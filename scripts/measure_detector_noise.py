@@ -35,8 +35,6 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
 
 
 def associate(ref: np.ndarray, kps: np.ndarray, radius: float) -> np.ndarray:
@@ -96,14 +94,13 @@ def pipeline_response(preset: str, seeds: list[int], levels: list[float], work: 
     import pandas as pd
     from tqdm import tqdm
 
-    from rspose.diagnosis.fit import residual_excess_px
-    from rspose.diagnosis.stats import _residual_rms
+    from rspose.diagnosis.fitters.noise import residual_excess_px
+    from rspose.diagnosis.stats import residual_rms
     from rspose.diagnosis.twin import nominal_world, run_twin
 
-    sys.path.insert(0, str(ROOT / "scripts"))
-    from validate_diagnosis import _diag_cfg, _trial_run, render_dataset
+    from rspose.validation.trials import diagnosis_config, render_dataset, trial_run
 
-    cfg = _diag_cfg()
+    cfg = diagnosis_config()
     sigma0 = float(cfg["nominal_noise_px"])
     work.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -111,11 +108,11 @@ def pipeline_response(preset: str, seeds: list[int], levels: list[float], work: 
         for g in tqdm(levels, desc=f"seed {seed}"):
             tag = f"noisecal{seed}-g{g:g}".replace(".", "p")
             ds_dir = render_dataset(preset, tag, seed, work, "image_noise" if g > 0 else None, g)
-            run, map_cfg = _trial_run(ds_dir, work)
+            run, map_cfg = trial_run(ds_dir, work)
             nominal = nominal_world(run.dataset, sigma0, cfg["motion_window_s"], cfg["nominal_noise_dof"])
             twin = run_twin(run, nominal, seed=1000, map_cfg=map_cfg)
             t = twin.frames[twin.frames.method == "rs_refined"].residual_px.to_numpy(float)
-            r = np.array([_residual_rms(run, f, "rs_refined") for f in run.query_ids], float)
+            r = np.array([residual_rms(run, f, "rs_refined") for f in run.query_ids], float)
             rho, f = residual_excess_px(r, t, sigma0)
             rows.append({"seed": seed, "grey": g, "rho": rho, "excess_px": f, "n_frames": int(np.isfinite(r).sum())})
     return pd.DataFrame(rows)

@@ -42,43 +42,15 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
-
-from rspose.diagnosis.warp import shake_shear, warp_noise_px  # noqa: E402
+from rspose.diagnosis.paired_renders import pair_keypoints, robust_sigma, stream_rng
+from rspose.diagnosis.warp import shake_shear, warp_noise_px
 
 SHEAR_BINS = (0.0, 0.0025, 0.005, 0.0075, 0.01, 0.0125, 0.015, 0.02, 0.03, 0.045, 0.06, 0.08, 0.12, 1.0)
 
 
 
-def robust_sigma(d: np.ndarray) -> float:
-    """Per-axis MAD sigma of (n, 2) differences, averaged over the two axes."""
-    if len(d) < 2:
-        return np.nan
-    return float(np.mean(1.4826 * np.median(np.abs(d - np.median(d, axis=0)), axis=0)))
 
 
-def pair_keypoints(kA: np.ndarray, dA: np.ndarray, kB: np.ndarray, dB: np.ndarray, pred: np.ndarray,
-                   radius: float) -> np.ndarray:
-    """(m, 2) index pairs (into A, into B): for each A keypoint with a finite prediction, the B keypoint
-    within ``radius`` px of it whose scale is within 15 % and whose descriptor is closest (L2 < 100)."""
-    from scipy.spatial import cKDTree
-
-    if len(kB) == 0:
-        return np.zeros((0, 2), int)
-    tree = cKDTree(kB[:, :2])
-    out = []
-    for i in np.flatnonzero(np.isfinite(pred).all(axis=1)):
-        best = None
-        for j in tree.query_ball_point(pred[i], radius):
-            if abs(np.log(kB[j, 2] / kA[i, 2])) > 0.15:
-                continue
-            dd = float(np.linalg.norm(dA[i].astype(float) - dB[j].astype(float)))
-            if dd < 100 and (best is None or dd < best[0]):
-                best = (dd, j)
-        if best is not None:
-            out.append((i, best[1]))
-    return np.array(out, int).reshape(-1, 2)
 
 
 def fit_saturating_law(shear: np.ndarray, excess: np.ndarray, n: np.ndarray, min_n: int = 200,
@@ -117,7 +89,7 @@ def main(argv=None) -> int:
 
     from rspose.stages.config import load_config
     from rspose.sfm.sift import extract_sift
-    from rspose.render.generate import STREAM, Rendering, _rng, load_preset
+    from rspose.render.generate import STREAM, Rendering, load_preset
     from rspose.render.raster import cast_points, project_rs, render_frame
     from rspose.render.sensor import expose
 
@@ -135,8 +107,8 @@ def main(argv=None) -> int:
 
             def image(W, stream):
                 fb = render_frame(W.scene, cam, lambda s: W.world_from_cam_true(t0 + s), edge_aa=preset.render.edge_aa)
-                return expose(fb.value, preset.sensor, _rng(W.seed, stream, k), 0.0,
-                              _rng(W.seed, STREAM["extra_noise"], k))
+                return expose(fb.value, preset.sensor, stream_rng(W.seed, stream, k), 0.0,
+                              stream_rng(W.seed, STREAM["extra_noise"], k))
 
             # A, the turned frame C and their pairing do not depend on the magnitude
             kA, dA = extract_sift(image(WA, STREAM["noise"]), fcfg)

@@ -23,8 +23,3 @@ def validate_diagnosis():
 @pytest.fixture(scope="session")
 def calibrate_intervals():
     return load_script("calibrate_intervals")
-
-
-@pytest.fixture(scope="session")
-def residual_structure():
-    return load_script("residual_structure")

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from rspose.diagnosis.blur import blur_noise_px, fit_blur_law
-from rspose.diagnosis.fit import blur_chi_square_fit
+from rspose.diagnosis.fitters.motion_blur import blur_chi_square_fit
 
 
 def test_blur_law_fit_recovers_its_parameters():

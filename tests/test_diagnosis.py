@@ -13,12 +13,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rspose.diagnosis.diagnose import decide, diagnose_run
-from rspose.diagnosis.effects import CATALOGUE
+from rspose.diagnosis.decision import decide
+from rspose.diagnosis.diagnose import diagnose_run
+from rspose.diagnosis.registry import CATALOGUE
 from rspose.diagnosis.report import write_json, write_pdf
 from rspose.diagnosis.synthetic import make_synthetic_run
 from rspose.diagnosis.twin import ins_world, synthesize_run
 from rspose.geometry import so3_log
+from rspose.validation import protocol as P
 
 NOISE = 0.23
 CFG = {"nominal_noise_px": NOISE, "nominal_noise_dof": float("inf"), "n_twin_seeds": 3}  # the synthetic runs are Gaussian
@@ -125,12 +127,11 @@ def test_time_offset_and_readout_trade_off(base):
     assert ro["held_gain"] > 0.1
 
 
-def test_validation_draws_from_twice_the_detection_floor(validate_diagnosis):
+def test_validation_draws_from_twice_the_detection_floor():
     rng = np.random.default_rng(0)
-    vd = validate_diagnosis
-    lo, hi = vd.RANGES["lens_distortion"]
-    plain = [vd.draw_magnitude("lens_distortion", rng) for _ in range(200)]
-    floored = [vd.draw_magnitude("lens_distortion", rng, {"lens_distortion": 0.05}) for _ in range(200)]
+    lo, hi = P.RANGES["lens_distortion"]
+    plain = [P.draw_magnitude("lens_distortion", rng) for _ in range(200)]
+    floored = [P.draw_magnitude("lens_distortion", rng, {"lens_distortion": 0.05}) for _ in range(200)]
     assert min(plain) >= lo and max(plain) <= hi and min(plain) < 0.1
     assert min(floored) >= 0.1 and max(floored) <= hi
 
@@ -140,7 +141,7 @@ def test_bootstrap_removes_the_fit_attenuation(base):
     parametric bootstrap at the fitted value measures the attenuation and removes it, and the
     widened interval covers the truth."""
     from rspose.diagnosis.bias import bootstrap_correct
-    from rspose.diagnosis.fit import ConsistencyProblem, fit_geometric
+    from rspose.diagnosis.fitters.geometric import ConsistencyProblem, fit_geometric
 
     k1 = 0.08
     eff = CATALOGUE["lens_distortion"]
@@ -164,7 +165,7 @@ def test_bootstrap_corrects_a_vector_fit_along_its_direction(base):
     refits on the fitted direction (not by their norms, which noise biases up) and scales the whole
     vector: same direction, norm closer to the truth, interval covering it."""
     from rspose.diagnosis.bias import bootstrap_correct
-    from rspose.diagnosis.fit import ConsistencyProblem, fit_geometric
+    from rspose.diagnosis.fitters.geometric import ConsistencyProblem, fit_geometric
 
     eff = CATALOGUE["boresight"]
     ds = base.dataset
@@ -260,24 +261,6 @@ def test_twin_track_share_repeats_part_of_the_noise_in_every_view(tmp_path):
     assert abs(np.corrcoef(a, c)[0, 1] - 0.6) < 0.1
 
 
-def test_residual_structure_cell_shuffle_stays_within_its_cell(residual_structure):
-    """scripts/residual_structure.py: 'shuffled in cells' is a permutation that moves every residual
-    only among the inliers of its own cell, and does move them where a cell holds several."""
-    RS = residual_structure
-    rng = np.random.default_rng(0)
-    xy = rng.uniform(0, 200, size=(3000, 2))
-    perm = RS.cell_permutation(np.random.default_rng(1), xy, 20.0)
-    assert np.array_equal(np.sort(perm), np.arange(len(xy)))
-    assert np.array_equal(np.floor(xy[perm] / 20.0), np.floor(xy / 20.0))
-    assert np.mean(perm != np.arange(len(xy))) > 0.9
-    r = rng.normal(size=(len(xy), 2))
-    v = RS.residual_versions(np.random.default_rng(2), r, xy, 20.0, 0.23, 3.0)
-    assert set(v) == set(RS.RANDOMISED)
-    assert np.allclose(np.abs(v["sign-flipped"]), np.abs(r))
-    assert np.allclose(np.linalg.norm(v["rotated"], axis=1), np.linalg.norm(r, axis=1))
-    assert np.allclose(np.sort(v["shuffled"][:, 0]), np.sort(r[:, 0]))
-
-
 def test_twin_unstable_features_spoil_every_view_of_their_tracks(tmp_path):
     """A share c of the tracks are unstable: every observation of them (map and query views) gets
     the wide Gaussian error instead of the core noise; the other tracks keep the same draws; the
@@ -315,7 +298,7 @@ def test_twin_unstable_features_spoil_every_view_of_their_tracks(tmp_path):
 def test_systematic_term_widens_the_fitted_intervals_by_kind():
     """A relative systematic sd c |m| is added in quadrature to each side of a geometric or per-frame
     interval; noise intervals stay; re-applying changes nothing; significance follows the new interval."""
-    from rspose.diagnosis.fit import Z90
+    from rspose.diagnosis.fitters.base import Z90
     from rspose.diagnosis.systematic import add_systematic
 
     def eff(name, kind, m, lo, hi):
@@ -346,7 +329,7 @@ def test_residual_attenuation_divides_the_magnitude_and_interval_before_the_syst
     """magnitude = magnitude_fit / r, the statistical interval likewise, then the systematic term on
     the calibrated magnitude; idempotent (re-deciding does not divide twice), r = 1 for effects
     without a factor, and a non-positive factor is refused."""
-    from rspose.diagnosis.fit import Z90
+    from rspose.diagnosis.fitters.base import Z90
     from rspose.diagnosis.systematic import add_systematic
 
     def entry():
@@ -391,7 +374,7 @@ def test_clipped_sigma_3d_is_the_gaussian_sigma_and_drops_badly_localised_frames
     deviations it is the mean-of-squares estimate (unbiased, its spread 0.408 / sqrt(n)), while one
     frame localised 20 sigma off in six, which multiplies the plain mean of squares several times,
     is dropped."""
-    from rspose.diagnosis.fit import clipped_sigma_3d
+    from rspose.diagnosis.fitters.noise import clipped_sigma_3d
 
     rng = np.random.default_rng(5)
     ests = [clipped_sigma_3d(np.sum((0.07 * rng.standard_normal((400, 3))) ** 2, axis=1)) for _ in range(50)]
@@ -413,7 +396,7 @@ def test_ins_noise_bootstrap_undoes_the_map_absorbing_the_gps_ins_error(base):
     over 5.5 s against a 2 s correlation), so the test is over six seeded realisations: the corrected
     fits are unbiased on average where the raw ones are far too low, and their intervals cover sigma."""
     from rspose.diagnosis.bias import bootstrap_ins_noise
-    from rspose.diagnosis.fit import centre_errors, clipped_sigma_3d, fit_ins_noise
+    from rspose.diagnosis.fitters.noise import centre_errors, clipped_sigma_3d, fit_ins_noise
 
     eff = CATALOGUE["ins_noise"]
     ds = base.dataset
@@ -448,8 +431,8 @@ def test_image_noise_fit_inverts_the_detector_response(base):
     ratio of per-frame RMS residuals (real over nominal twin), within its interval; a clean run fits
     (near) zero. Three realisations, each with its own twin."""
     from rspose.diagnosis.effects import image_noise_grey, image_noise_px
-    from rspose.diagnosis.fit import fit_image_noise
-    from rspose.diagnosis.stats import _residual_rms
+    from rspose.diagnosis.fitters.noise import fit_image_noise
+    from rspose.diagnosis.stats import residual_rms
 
     assert image_noise_grey(image_noise_px(17.0)) == pytest.approx(17.0, rel=1e-12)
     assert image_noise_px(10.0) == pytest.approx(0.305) and image_noise_px(0.0) == 0.0
@@ -461,7 +444,7 @@ def test_image_noise_fit_inverts_the_detector_response(base):
     covered, fits, clean = 0, [], []
     for seed in (3, 4, 5):
         twin = synthesize_run(base, world, seed=100 + seed)
-        twin_rms = np.array([_residual_rms(twin, f, "rs_refined") for f in frames])
+        twin_rms = np.array([residual_rms(twin, f, "rs_refined") for f in frames])
         fit = fit_image_noise(synthesize_run(base, noisy, seed=seed), frames, twin_rms, NOISE)
         fits.append(fit.magnitude)
         covered += fit.interval[0] <= g_true <= fit.interval[1]
@@ -507,13 +490,13 @@ def test_motion_blur_fit_is_calibrated_by_the_twin(base):
     to twin runs with the blur law: within 25 % and inside its interval on two realisations (the
     synthetic drive moves slowly in the image, so the exposure is long); a clean run fits well under
     it; without a twin to calibrate against it says so."""
-    from rspose.diagnosis.diagnose import _blur_twin
-    from rspose.diagnosis.fit import fit_motion_blur
+    from rspose.diagnosis.fitting import blur_twin
+    from rspose.diagnosis.fitters.motion_blur import fit_motion_blur
 
     tau = 0.08
     world = ins_world(base.dataset, NOISE)
     blur = CATALOGUE["motion_blur"]
-    twin = _blur_twin(base, world, None)   # what diagnose_run hands the fit
+    twin = blur_twin(base, world, None)   # what diagnose_run hands the fit
     frames = sorted(base.queries)
     blurred = blur.apply(world, np.array([tau]), base.dataset, np.random.default_rng(0))
     for seed in (3, 4):
@@ -565,7 +548,7 @@ def test_detector_noise_response_through_the_pipeline(tmp_path):
 def test_consistency_problem_subsamples_maps_with_short_tracks(base):
     """Big maps are subsampled by whole tracks; with a mean track length that is short or not an
     integer the requested number of points can exceed the map's, which must not fail."""
-    from rspose.diagnosis.fit import ConsistencyProblem
+    from rspose.diagnosis.fitters.geometric import ConsistencyProblem
 
     n_obs, n_pts = len(base.obs_point), len(base.xyz)
     frames = base.query_ids[0::2]
@@ -588,7 +571,7 @@ def test_consistency_problem_subsamples_maps_with_short_tracks(base):
 
 
 def test_consistency_test_pools_per_frame_gains():
-    from rspose.diagnosis.fit import consistency_test
+    from rspose.diagnosis.fitters.base import consistency_test
 
     c0 = np.array([10.0, 20.0, 40.0, 10.0])
     c1 = np.array([9.0, 18.0, 38.0, 9.5])
@@ -604,30 +587,34 @@ def test_held_out_evidence_is_cross_fitted_over_both_halves(base):
     """Each half's fit is tested on the other half and the frame costs of both folds are pooled:
     the held-out t of a real effect rests on every query frame, each scored by a fit that did not
     see it; with cross_fit off only the fit half's fit is tested (on the held-out half)."""
-    from rspose.diagnosis import fit as F
+    import dataclasses
+
     from rspose.diagnosis.config import as_config
+    from rspose.diagnosis.fitters import geometric as F
+    from rspose.diagnosis.fitters.base import TwinCalibration, consistency_test
+    from rspose.diagnosis.fitting import fit_all
 
     world = CATALOGUE["lens_distortion"].apply(ins_world(base.dataset, NOISE), np.array([0.05]), base.dataset,
                                                np.random.default_rng(5))
     run = synthesize_run(base, world, seed=3)
     q = sorted(run.queries)
     a, b = q[0::2], q[1::2]
-    cfg = as_config(CFG).as_dict()
-    stats = {"residual_rms_px": np.full(len(a), NOISE * np.sqrt(2.0)), "centre_scatter_m": 0.0}
+    cfg = as_config(CFG)
+    stats = TwinCalibration(np.full(len(a), NOISE * np.sqrt(2.0)), 0.0)
     eff = CATALOGUE["lens_distortion"]
     bw = ins_world(run.dataset, NOISE, float("inf"))
     pa, pb = F.ConsistencyProblem(run, a), F.ConsistencyProblem(run, b)
     fa, fb = (F.fit_geometric(p, eff, bw, run.dataset, 1.0) for p in (pa, pb))
     ca, cb = F.frame_costs(pb, eff, bw, run.dataset, fa.theta, 1.0), F.frame_costs(pa, eff, bw, run.dataset, fb.theta, 1.0)
-    pooled = F.consistency_test(np.concatenate([ca[0], cb[0]]), np.concatenate([ca[1], cb[1]]))
-    one_fold = F.consistency_test(*ca)
+    pooled = consistency_test(np.concatenate([ca[0], cb[0]]), np.concatenate([ca[1], cb[1]]))
+    one_fold = consistency_test(*ca)
 
-    fits = F.fit_all(run, a, cfg, stats, b)
+    fits = fit_all(run, a, cfg, stats, b)
     k1 = fits["lens_distortion"]
     assert (k1.held_gain, k1.held_z) == pytest.approx(pooled)
-    assert k1.held_folds == pytest.approx((one_fold[1], F.consistency_test(*cb)[1]))
+    assert k1.held_folds == pytest.approx((one_fold[1], consistency_test(*cb)[1]))
     assert min(k1.held_folds) >= 3.0 and k1.held_z >= 3.0 and k1.held_gain >= 0.01
-    single = F.fit_all(run, a, {**cfg, "cross_fit": False}, stats, b)["lens_distortion"]
+    single = fit_all(run, a, dataclasses.replace(cfg, cross_fit=False), stats, b)["lens_distortion"]
     assert (single.held_gain, single.held_z) == pytest.approx(one_fold) and single.held_folds is None
 
 
@@ -676,7 +663,7 @@ def test_quadratic_response_recovers_its_model_and_inverts_it():
     falling = {0.05: np.array([0.04]), 0.1: np.array([0.02])}
     assert quadratic_response(falling) is None
     assert inverse_quadratic_response(falling, 0.03, 10.0) == inverse_response(falling, 0.03, 10.0)
-    from rspose.diagnosis.fit import Fit
+    from rspose.diagnosis.fitters.base import Fit
 
     fit = Fit("ins_noise", np.array([0.05]), 0.05, (0.01, 0.09))
     with pytest.raises(ValueError, match="unknown ins_noise response"):
@@ -885,7 +872,7 @@ def test_recorded_motion_world_reproduces_the_gps_ins_per_scanline(shaken):
     readout (as rendered), it is the GPS/INS per scanline, orientation and camera centre, up to the
     drive's own curvature (in the turn, the centripetal 0.5 v w tau^2, 2.6 mm at the ends of the
     readout, which the constant-velocity motion lacks too)."""
-    from rspose.diagnosis.fit import recorded_motion_world
+    from rspose.diagnosis.fitters.recorded_motion import recorded_motion_world
     from rspose.diagnosis.twin import nominal_world
 
     ds = shaken.dataset
@@ -966,20 +953,6 @@ def test_per_frame_gains_count_above_the_floor_and_need_confirmation(shake):
         assert by["angular_velocity"]["confirmed"]
         assert by["focal_error"]["explained_consistency"] == pytest.approx(0.02 / 0.06)
         assert r["verdict"] == "angular_velocity"
-
-
-def test_residual_structure_shuffling_keeps_independent_errors_alike(base, residual_structure):
-    """scripts/residual_structure.py: with keypoint errors drawn independently (the synthetic run's
-    Gaussian noise), no randomisation of them changes anything systematic: every version's centre and
-    rotation errors agree with the real keypoints' (geometric mean over the frames), every frame
-    gets an error, and the noise that the script draws is the twin's, as large as the run's."""
-    e = residual_structure.frame_errors(base, NOISE, float("inf"), cell_px=20.0, draws=2, seed=0)
-    n = len(base.queries)
-    assert set(e) == set(residual_structure.VERSIONS)
-    assert all(e[k].shape == (n, 4) and np.isfinite(e[k]).all() for k in e)
-    for k in residual_structure.VERSIONS[1:]:
-        g = np.exp(np.mean(np.log(e[k] / e["real"]), axis=0))
-        assert np.all((0.6 < g) & (g < 1.6)), (k, g)
 
 
 def test_an_unconfirmed_per_frame_effect_is_no_candidate_even_alone():

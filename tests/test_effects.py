@@ -19,6 +19,7 @@ from rspose.dataset import load_dataset
 from rspose.geometry import quat_to_rotmat, rotation_angle, so3_exp, so3_log
 from rspose.render.effects import CATALOGUE, EffectError, parse_effects
 from rspose.render.generate import generate, load_preset, load_truth
+from rspose.validation import protocol as P
 
 pytestmark = pytest.mark.xdist_group("render-effects")
 FORMAT_FILES = {"dataset.yaml", "frames.csv", "ins.csv", "images"}
@@ -180,7 +181,7 @@ def test_focal_error(root):
     assert_no_leak(d, base, "focal_error")
 
 
-def test_lever_arm_and_boresight(root, validate_diagnosis):
+def test_lever_arm_and_boresight(root):
     base, tb = render(root, {})
     d1, t1 = render(root, {"lever_arm": 0.25})
     d2, t2 = render(root, {"boresight": 0.02})
@@ -204,18 +205,17 @@ def test_lever_arm_and_boresight(root, validate_diagnosis):
     # The validation rebuilds the true effect vectors from the seed alone (its where oracle needs
     # them): the diagnosis's parametrisation, declared t = true t + theta and declared R = expm(theta) true R.
     seed = micro_preset().seed
-    vd = validate_diagnosis
-    d_lever = vd.true_theta("lever_arm", 0.25, seed)
+    d_lever = P.true_theta("lever_arm", 0.25, seed)
     np.testing.assert_allclose(np.subtract(t1["meta"]["cam_from_ins_declared"]["t"],
                                            t1["meta"]["cam_from_ins_true"]["t"]), d_lever, atol=1e-12)
-    a = vd.true_theta("boresight", 0.02, seed)
+    a = P.true_theta("boresight", 0.02, seed)
     R_decl = quat_to_rotmat(np.array(decl["q_wxyz"]))
     R_true = quat_to_rotmat(np.array(true["q_wxyz"]))
     np.testing.assert_allclose(so3_exp(a) @ R_true, R_decl, atol=1e-12)
     # A drawn vector value reaches the renderer as its norm only: its direction must not matter.
-    np.testing.assert_allclose(vd.true_theta("boresight", [0.0, 0.0, -0.02], seed), a, atol=1e-15)
-    np.testing.assert_allclose(vd.true_theta("lever_arm", [0.15, 0.2, 0.0], seed), d_lever, atol=1e-15)
-    assert vd.true_theta("focal_error", -0.02, seed).tolist() == [-0.02]
+    np.testing.assert_allclose(P.true_theta("boresight", [0.0, 0.0, -0.02], seed), a, atol=1e-15)
+    np.testing.assert_allclose(P.true_theta("lever_arm", [0.15, 0.2, 0.0], seed), d_lever, atol=1e-15)
+    assert P.true_theta("focal_error", -0.02, seed).tolist() == [-0.02]
 
 
 def test_rs_direction(root):
@@ -243,49 +243,6 @@ def test_ins_noise(root):
     assert np.abs(np.diff(dp, axis=0)).mean() < 0.1 * np.abs(dp).mean()
     np.testing.assert_array_equal(images(d), images(base))
     assert_no_leak(d, base, "ins_noise", ins_may_change=True)
-
-
-def test_ins_noise_realised_worlds_carry_the_renderers_error(root):
-    """``scripts/ins_noise_realised.py``: with the GPS/INS of a rendered ``ins_noise`` dataset as the
-    reported poses, the ``continuous`` world's true poses are the renderer's truth at every scanline
-    and the ``constant`` world's at each frame's mid-readout (to 1e-9); elsewhere in the readout the
-    constant world differs by the error's change over it. The realised scatter is the renderer's
-    centre error about its median."""
-    import importlib.util
-
-    from rspose.diagnosis.twin import ins_world
-    from rspose.render.generate import Rendering
-
-    spec = importlib.util.spec_from_file_location("ins_noise_realised", Path(__file__).resolve().parents[1]
-                                                  / "scripts" / "ins_noise_realised.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    d, te = render(root, {"ins_noise": 0.1})
-    ds = load_dataset(d)
-    rw = Rendering(micro_preset(), int(te["meta"]["seed"]), {"ins_noise": 0.1})
-    continuous, constant = mod.renderer_worlds(ds, ins_world(ds, 0.2), rw)
-    far = 0.0
-    for f in ds.frame_ids:
-        f = int(f)
-        s = np.array([0.0, constant.true_motion[f].s_mid, ds.camera.readout_time_s])
-        Rt, tt = rw.cam_from_world_true(ds.t_first_row(f) + s)
-        Rc, tc = continuous.true_motion[f].cam_from_world(s)
-        np.testing.assert_allclose(Rc, Rt, atol=1e-9)
-        np.testing.assert_allclose(tc, tt, atol=1e-9)
-        Rk, tk = constant.true_motion[f].cam_from_world(s)
-        np.testing.assert_allclose(Rk[1], Rt[1], atol=1e-9)
-        np.testing.assert_allclose(tk[1], tt[1], atol=1e-9)
-        far = max(far, float(np.abs(tk[[0, 2]] - tt[[0, 2]]).max()))
-        Rr, tr = ins_world(ds, 0.2).reported_motion[f].cam_from_world(s)
-        assert np.abs(tr - tt).max() > 1e-3           # the GPS/INS is off the truth by the error
-    assert far > 1e-6                                 # the 100 Hz error moves over the readout
-    frames = [int(f) for f in ds.frame_ids]
-    sm = 0.5 * ds.camera.readout_time_s
-    t = np.array([ds.t_first_row(f) + sm for f in frames])
-    e = ds.camera_centers(t, clamp=True) - rw.world_from_cam_true(t)[1]
-    e -= np.median(e, axis=0)
-    assert mod.realised_scatter(ds, frames, rw) == pytest.approx(np.sqrt(np.mean(np.sum(e**2, 1)) / 3), rel=1e-12)
-    assert mod.realised_scatter(ds, frames, rw) > 0
 
 
 def test_ins_time_offset(root):

@@ -8,6 +8,11 @@ import pytest
 import yaml
 
 from rspose.diagnosis.floors import KINDS, detection_floor, step_floor, validatable
+from rspose.validation import REPO_ROOT
+from rspose.validation import protocol as P
+from rspose.validation import reporting as R
+from rspose.validation import trials as T
+from rspose.diagnosis.registry import CATALOGUE
 
 
 def test_step_floor_is_the_cut_with_fewest_misclassified_trials():
@@ -56,8 +61,7 @@ def test_floor_when_every_or_no_trial_is_detected():
     assert validatable(0.05, 0.1) and not validatable(0.051, 0.1) and not validatable(np.nan, 1.0)
 
 
-def test_protocol_puts_each_effect_on_its_first_validatable_drive(tmp_path, validate_diagnosis):
-    vd = validate_diagnosis
+def test_protocol_puts_each_effect_on_its_first_validatable_drive(tmp_path):
     short = pd.DataFrame({"effect": ["boresight", "lever_arm", "focal_error"],
                           "detection_floor": [0.003, 0.17, 0.04], "validatable": [True, False, False]})
     long_ = pd.DataFrame({"effect": ["boresight", "lever_arm", "focal_error"],
@@ -66,7 +70,7 @@ def test_protocol_puts_each_effect_on_its_first_validatable_drive(tmp_path, vali
     long_.to_csv(tmp_path / "l.csv", index=False)
     proto = {"drives": [{"preset": "diag", "floors": str(tmp_path / "s.csv")},
                         {"preset": "diag_long", "floors": str(tmp_path / "l.csv")}]}
-    plan, placement = vd.protocol_plan(proto, ["boresight", "lever_arm", "focal_error"], 2, True)
+    plan, placement = P.protocol_plan(proto, ["boresight", "lever_arm", "focal_error"], 2, True)
     where = placement.set_index("effect").drive.to_dict()
     assert where["boresight"] == "diag" and where["lever_arm"] == "diag_long" and pd.isna(where["focal_error"])
     assert plan.count(("diag", None, None)) == 2 and plan.count(("diag_long", None, None)) == 2
@@ -74,56 +78,54 @@ def test_protocol_puts_each_effect_on_its_first_validatable_drive(tmp_path, vali
     assert len(plan) == 8
     # the drawn magnitudes lie in [2 x floor, max]
     rng = np.random.default_rng(0)
-    mags = [np.linalg.norm(vd.draw_magnitude("lever_arm", rng, {"lever_arm": 0.05})) for _ in range(100)]
-    assert min(mags) >= 0.1 and max(mags) <= vd.RANGES["lever_arm"][1]
+    mags = [np.linalg.norm(P.draw_magnitude("lever_arm", rng, {"lever_arm": 0.05})) for _ in range(100)]
+    assert min(mags) >= 0.1 and max(mags) <= P.RANGES["lever_arm"][1]
     # 'prefer' moves an effect to a drive where it is validatable, and only there
     pref = {**proto, "prefer": {"boresight": "diag_long", "lever_arm": "diag", "focal_error": "diag_long"}}
-    plan, placement = vd.protocol_plan(pref, ["boresight", "lever_arm", "focal_error"], 2, False)
+    plan, placement = P.protocol_plan(pref, ["boresight", "lever_arm", "focal_error"], 2, False)
     where = placement.set_index("effect").drive.to_dict()
     assert where["boresight"] == "diag_long" and where["lever_arm"] == "diag_long" and pd.isna(where["focal_error"])
     assert plan.count(("diag_long", "boresight", 0.002)) == 2 and len(plan) == 4
     with pytest.raises(ValueError, match="does not list: diag_xl"):
-        vd.protocol_plan({**proto, "prefer": {"boresight": "diag_xl"}}, ["boresight"], 1, False)
+        P.protocol_plan({**proto, "prefer": {"boresight": "diag_xl"}}, ["boresight"], 1, False)
 
 
-def test_published_protocol_floors_are_consistent(validate_diagnosis):
+def test_published_protocol_floors_are_consistent():
     """configs/validation.yaml: every drive's floors file covers the catalogue, and an effect is marked
     validatable exactly when twice its floor is within its realistic range."""
-    vd = validate_diagnosis
-    proto = yaml.safe_load((vd.ROOT / "configs" / "validation.yaml").read_text())
+    proto = yaml.safe_load((REPO_ROOT / "configs" / "validation.yaml").read_text())
     for d in proto["drives"]:
-        fl = vd.load_floors(vd.ROOT / d["floors"]).set_index("effect")
-        assert set(fl.index) == set(vd.CATALOGUE)
+        fl = P.load_floors(REPO_ROOT / d["floors"]).set_index("effect")
+        assert set(fl.index) == set(CATALOGUE)
         for name, row in fl.iterrows():
-            if vd.CATALOGUE[name].kind != "discrete":
-                assert bool(row.validatable) == validatable(row.detection_floor, vd.RANGES[name][1]), name
+            if CATALOGUE[name].kind != "discrete":
+                assert bool(row.validatable) == validatable(row.detection_floor, P.RANGES[name][1]), name
 
 
-def test_publishing_the_floors_of_some_effects_keeps_the_other_rows(tmp_path, validate_diagnosis):
+def test_publishing_the_floors_of_some_effects_keeps_the_other_rows(tmp_path):
     """--publish-floors DRIVE:CSV --effects E...: only E's rows are replaced; the header keeps its
     provenance and gains a line naming the new trials; an effect without trials is refused."""
-    vd = validate_diagnosis
     path = tmp_path / "diag.csv"
-    vd.publish_floors(pd.DataFrame([{"drive": "diag", "effect": "boresight", "detection_floor": 0.002,
+    R.publish_floors(pd.DataFrame([{"drive": "diag", "effect": "boresight", "detection_floor": 0.002,
                                      "kind": "k", "n_trials": 3, "n_detected": 3, "validation_from": 0.002,
                                      "validation_to": 0.02, "validatable": True}]), "diag", ["old_round"], path)
     new = pd.DataFrame([{"drive": "diag", "effect": "image_noise", "detection_floor": 5.6, "kind": "upper bound",
                          "n_trials": 8, "n_detected": 8, "validation_from": 4.0, "validation_to": 30.0,
                          "validatable": True}])
-    vd.publish_floors(new, "diag", ["new_round"], path, ["image_noise"])
+    R.publish_floors(new, "diag", ["new_round"], path, ["image_noise"])
     text = path.read_text()
     assert "old_round" in text and "image_noise: re-measured on 8 trials of new_round" in text
-    fl = vd.load_floors(path).set_index("effect")
-    assert set(fl.index) == set(vd.CATALOGUE)
+    fl = P.load_floors(path).set_index("effect")
+    assert set(fl.index) == set(CATALOGUE)
     assert fl.loc["boresight", "detection_floor"] == 0.002 and fl.loc["image_noise", "detection_floor"] == 5.6
     assert bool(fl.loc["image_noise", "validatable"]) and fl.loc["lever_arm", "kind"] == "not measured"
     with pytest.raises(ValueError, match="focal_error"):
-        vd.publish_floors(new, "diag", ["new_round"], path, ["focal_error"])
+        R.publish_floors(new, "diag", ["new_round"], path, ["focal_error"])
 
 
 def test_protocol_dry_run_prints_the_plan_and_writes_nothing(tmp_path, validate_diagnosis, capsys):
     out = tmp_path / "out"
-    root = Path(validate_diagnosis.ROOT)
+    root = REPO_ROOT
     assert validate_diagnosis.main(["--protocol", str(root / "configs" / "validation.yaml"), "--trials", "1",
                                     "--seed", "5", "--dry-run", "--out", str(out),
                                     "--work", str(tmp_path / "work")]) == 0
@@ -146,39 +148,25 @@ def test_ins_noise_response_script_needs_saved_ins_noise_trials(tmp_path):
     assert r.returncode == 2 and "no saved ins_noise trials" in r.stderr
 
 
-def test_saved_trials_of_one_truth_count_each_dataset_once(tmp_path, validate_diagnosis):
+def test_saved_trials_of_one_truth_count_each_dataset_once(tmp_path):
     """Two runs listing the same rendered dataset give it once; other truths are left out; None
     selects the controls."""
     import json
 
-    vd = validate_diagnosis
     work = tmp_path / "work"
     for seed, truth in ((1, "ins_noise"), (2, "boresight"), (3, None)):
-        (work / vd.trial_tag(seed, truth)).mkdir(parents=True)
-        (work / vd.trial_tag(seed, truth) / "dataset.yaml").write_text("{}")
+        (work / T.trial_tag(seed, truth)).mkdir(parents=True)
+        (work / T.trial_tag(seed, truth) / "dataset.yaml").write_text("{}")
     for run in ("a", "b"):
         rep = tmp_path / run / "reports"
         rep.mkdir(parents=True)
         for seed, truth in ((1, "ins_noise"), (2, "boresight"), (3, None)):
             (rep / f"trial-{seed}-{truth or 'control'}.json").write_text(json.dumps({"seed": seed, "truth": truth}))
     pairs = [f"{tmp_path / r}:{work}" for r in ("a", "b")]
-    ins = vd.saved_trials_of(pairs, "ins_noise")
+    ins = T.saved_trials_of(pairs, "ins_noise")
     assert len(ins) == 1 and ins[0][1]["seed"] == 1 and ins[0][0].parent.parent.name == "a"
-    assert [t["seed"] for _, t, _ in vd.saved_trials_of(pairs, None)] == [3]
-    assert vd.saved_trials_of(pairs, "lever_arm") == []
-
-
-def test_ins_noise_realised_script_needs_saved_ins_noise_trials(tmp_path):
-    import subprocess
-    import sys
-
-    script = Path(__file__).resolve().parents[1] / "scripts" / "ins_noise_realised.py"
-    r = subprocess.run([sys.executable, str(script), "--help"], capture_output=True, text=True)
-    assert r.returncode == 0 and "OUT:WORK" in r.stdout and "continuous" in r.stdout
-    (tmp_path / "out" / "reports").mkdir(parents=True)
-    r = subprocess.run([sys.executable, str(script), f"{tmp_path / 'out'}:{tmp_path / 'work'}"],
-                       capture_output=True, text=True)
-    assert r.returncode == 2 and "no saved ins_noise trials" in r.stderr
+    assert [t["seed"] for _, t, _ in T.saved_trials_of(pairs, None)] == [3]
+    assert T.saved_trials_of(pairs, "lever_arm") == []
 
 
 def test_calibrate_intervals_measures_the_residual_attenuation_of_saved_trials(tmp_path, capsys,

@@ -81,7 +81,7 @@ def test_twin_adds_the_warp_noise_only_to_shaken_frames(tmp_path):
     isotropic noise of k shear / (shear + s) per axis on top of the same draws as without it, and the
     stream goes on as without it (common random numbers); a frame without a rate is unchanged; the
     angular_velocity forward model takes k and s from the twin's params."""
-    from rspose.diagnosis.effects import CATALOGUE
+    from rspose.diagnosis.registry import CATALOGUE
     from rspose.diagnosis.motion import project_exact
     from rspose.diagnosis.synthetic import make_synthetic_run
     from rspose.diagnosis.twin import _noisy_projection, nominal_world

@@ -1,6 +1,6 @@
 """Parametric-bootstrap bias correction of a geometric fit.
 
-The consistency fit (:func:`.fit.fit_geometric`) is attenuated: the map it
+The consistency fit (:func:`.fitters.geometric.fit_geometric`) is attenuated: the map it
 re-triangulates is made from noisy observations, so part of an effect is
 absorbed by the map (errors in variables), by 2-5 % on the rendered data.
 The attenuation is a property of the estimator, so the twin measures it:
@@ -77,9 +77,11 @@ import numpy as np
 from scipy.stats import t as student_t
 
 from .effects import EffectModel
-from .fit import Z90, ConsistencyProblem, Fit, fit_geometric, fit_ins_noise
+from .fitters.base import Z90, Fit
+from .fitters.geometric import ConsistencyProblem, fit_geometric
+from .fitters.noise import fit_ins_noise
 from .rundata import RunData
-from .twin import TwinWorld, synthesize_run
+from .twin import TwinWorld, ins_world, synthesize_run
 
 RESPONSES = ("quadratic", "piecewise")   # models of the ins_noise response g(sigma) (bootstrap_ins_noise)
 MAX_CORRECTION = 0.25   # an attenuation outside [1 - this, 1 + this] is a model mismatch: keep the fit
@@ -236,3 +238,33 @@ def _corrected(fit: Fit, refits: np.ndarray, nonnegative: bool) -> Fit:
     return replace(fit, theta=np.atleast_1d(np.asarray(fit.theta, float)) / r, magnitude=float(corrected),
                    interval=(max(0.0, lo) if nonnegative else lo, corrected + Z90 * sd),
                    note=note + f": attenuation {r:.4f}, corrected", attenuation=r)
+
+
+def correct_attenuation(fits: dict[str, Fit], run: RunData, cfg, fit_frames: list[int], twin_scatter_m: float,
+                        map_cfg: dict | None = None, say=None) -> dict[str, Fit]:
+    """The fits freed of their attenuation, in place (also returned): every geometric fit the
+    held-out test confirms (significant, not at its bound) by :func:`bootstrap_correct`; a
+    significant ``ins_noise`` fit at or above its reporting floor by :func:`bootstrap_ins_noise`
+    (under it, it is no candidate whatever its correction, so the runs are saved). ``cfg`` is a
+    :class:`.config.DiagnosisConfig`."""
+    from .registry import CATALOGUE
+
+    say = say or (lambda msg: None)
+    base = ins_world(run.dataset, cfg.nominal_noise_px, cfg.bootstrap_noise_dof)
+    for name, fit in fits.items():
+        confirmed = bool(np.isfinite(fit.held_z) and fit.held_z >= cfg.z_consistency
+                         and fit.held_gain >= cfg.min_consistency_gain)
+        if confirmed and fit.significant() and not fit.at_bound:
+            say(f"bootstrap bias of {name}")
+            fits[name] = bootstrap_correct(fit, run, CATALOGUE[name], base, fit_frames, cfg.loss_scale_px,
+                                           map_cfg=map_cfg, replicates=cfg.bootstrap_replicates, seed=cfg.seed)
+        elif name == "ins_noise" and fit.significant() and cfg.ins_noise_bootstrap_replicates >= 2:
+            if fit.magnitude < float(cfg.min_magnitude.get(name, 0.0)):
+                fits[name] = replace(fit, note=(fit.note + "; " if fit.note else "")
+                                     + "raw fit under the reporting floor: not bias-corrected")
+                continue
+            say("bootstrap attenuation of ins_noise")
+            fits[name] = bootstrap_ins_noise(fit, run, CATALOGUE[name], base, fit_frames, twin_scatter_m,
+                                             map_cfg=map_cfg, replicates=cfg.ins_noise_bootstrap_replicates,
+                                             seed=cfg.seed, response=cfg.ins_noise_response)
+    return fits

@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from ..localize import localize_frame
-from .effects import CATALOGUE
+from .registry import CATALOGUE
 from .rundata import METHODS, RunData
 from .twin import TwinWorld, ins_world, pose_errors, speed_of, triangulate_tracks
 

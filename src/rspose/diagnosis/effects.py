@@ -1,4 +1,4 @@
-"""Forward models of the effects catalogue, added to a twin :class:`~.twin.TwinWorld`.
+"""Forward models of the effects, added to a twin :class:`~.twin.TwinWorld` (the registry: :mod:`.registry`).
 
 The definitions follow the renderer's (:mod:`rspose.render.effects`); the
 reported motion (the GPS/INS) stays as the dataset gives it and the *true*
@@ -59,9 +59,9 @@ from ..camera import RollingShutterCamera
 from ..geometry import so3_exp
 from ..render.effects import OPPOSITE, OTHER_AXIS
 from .blur import BLUR_KEYS
-from .twin import TwinWorld, per_frame_excess_vectors
+from .twin import TwinWorld, nominal_twin_world, per_frame_excess_vectors
 
-# The recorded shake pattern (_angular): the twin's constant-velocity window, and the RMS excess
+# The recorded shake pattern (apply_angular_velocity): the twin's constant-velocity window, and the RMS excess
 # rate under which the GPS/INS is taken to record none (rad/s).
 RECORDED_WINDOW_S = 0.1
 MIN_RECORDED_RATE = 1e-3
@@ -74,8 +74,13 @@ class EffectModel:
     name: str
     n_params: int
     realistic_range: tuple[float, float]   # magnitude range used by the validation
-    apply: Callable[[TwinWorld, np.ndarray, "object", np.random.Generator], TwinWorld]
+    apply: Callable[[TwinWorld, np.ndarray, "object", np.random.Generator], TwinWorld]  # forward model
     kind: str                              # "geometric" | "per_frame" | "noise" | "discrete"
+    unit: str = ""                         # of the magnitude, as the report prints it
+    fitter: Callable | None = None         # (FitContext, EffectModel) -> Fit (.fitters)
+    refit: Callable | None = None          # (FitContext, ConsistencyProblem, EffectModel) -> Fit: the
+                                           #   other cross-fitting fold (geometric, discrete)
+    rolling_shutter_only: str = ""         # not fitted on a global shutter: the note it gets there
 
     def magnitude(self, theta: np.ndarray) -> float:
         theta = np.atleast_1d(np.asarray(theta, dtype=float))
@@ -120,7 +125,7 @@ def camera_with(cam: RollingShutterCamera, *, focal_scale: float = 1.0, k1_add: 
                                        cam.readout_time_s * readout_scale, direction or cam.direction)
 
 
-def _left_all(world: TwinWorld, left_of_frame: Callable[[int], tuple[np.ndarray, np.ndarray]]) -> dict:
+def left_multiply_all(world: TwinWorld, left_of_frame: Callable[[int], tuple[np.ndarray, np.ndarray]]) -> dict:
     out = {}
     for f, m in world.true_motion.items():
         Rl, tl = left_of_frame(f)
@@ -131,30 +136,30 @@ def _left_all(world: TwinWorld, left_of_frame: Callable[[int], tuple[np.ndarray,
     return out
 
 
-def _readout(world, th, ds, rng):
+def apply_readout_time_error(world, th, ds, rng):
     return world.with_changes(true_camera=camera_with(world.true_camera, readout_scale=1.0 + float(th[0])))
 
 
-def _distortion(world, th, ds, rng):
+def apply_lens_distortion(world, th, ds, rng):
     return world.with_changes(true_camera=camera_with(world.true_camera, k1_add=float(th[0])))
 
 
-def _focal(world, th, ds, rng):
+def apply_focal_error(world, th, ds, rng):
     return world.with_changes(true_camera=camera_with(world.true_camera, focal_scale=1.0 / (1.0 + float(th[0]))))
 
 
-def _lever(world, th, ds, rng):
+def apply_lever_arm(world, th, ds, rng):
     d = np.asarray(th, dtype=float)
-    return world.with_changes(true_motion=_left_all(world, lambda f: (np.eye(3), -d)))
+    return world.with_changes(true_motion=left_multiply_all(world, lambda f: (np.eye(3), -d)))
 
 
-def _boresight(world, th, ds, rng):
+def apply_boresight(world, th, ds, rng):
     E = so3_exp(np.asarray(th, dtype=float))
     t_d = ds.cam_from_ins[1]
-    return world.with_changes(true_motion=_left_all(world, lambda f: (E.T, t_d - E.T @ t_d)))
+    return world.with_changes(true_motion=left_multiply_all(world, lambda f: (E.T, t_d - E.T @ t_d)))
 
 
-def _time_offset(world, th, ds, rng):
+def apply_ins_time_offset(world, th, ds, rng):
     m = float(th[0])
     return world.with_changes(true_motion={f: mo.shifted(time_shift=mo.time_shift + m)
                                            for f, mo in world.true_motion.items()})
@@ -173,7 +178,7 @@ def gauss_markov(times: np.ndarray, sigma: float, rng: np.random.Generator, dims
     return out
 
 
-def _ins_noise(world, th, ds, rng):
+def apply_ins_noise(world, th, ds, rng):
     sigma = abs(float(th[0]))
     frames = sorted(world.true_motion)
     times = np.array([ds.t_first_row(f) for f in frames])
@@ -192,7 +197,7 @@ def _ins_noise(world, th, ds, rng):
         # reported centre = true + e_p  ->  true cam = E (reported cam + R_rep e_p)
         return E, E @ (R_rep @ e_p[i])
 
-    return world.with_changes(true_motion=_left_all(world, left))
+    return world.with_changes(true_motion=left_multiply_all(world, left))
 
 
 def _random_unit(rng):
@@ -212,7 +217,7 @@ def recorded_rate_pattern(ds, frames, window_s: float = RECORDED_WINDOW_S) -> di
     return {f: r / rms for f, r in zip(frames, rates)}
 
 
-def _angular(world, th, ds, rng):
+def apply_angular_velocity(world, th, ds, rng):
     """Shake of magnitude M: each frame's extra rate is M times its rate in the pattern the GPS/INS
     records (:func:`recorded_rate_pattern`: axes and relative sizes per frame, RMS 1), or about a
     random axis when the recording has none."""
@@ -230,7 +235,7 @@ def _angular(world, th, ds, rng):
                               warp_half_shear=float(world.params.get("shake_warp_half_shear", world.warp_half_shear)))
 
 
-def _acceleration(world, th, ds, rng):
+def apply_acceleration(world, th, ds, rng):
     M = float(th[0])
     a_cam = ds.cam_from_ins[0] @ np.array([M, 0.0, 0.0])
     new_true = {f: m.shifted(extra_accel=a_cam) for f, m in world.true_motion.items()}
@@ -266,11 +271,11 @@ def image_noise_grey(px, params: dict | None = None):
     return 10.0 * (np.maximum(np.asarray(px, float), 0.0) / k) ** (1.0 / e)
 
 
-def _image_noise(world, th, ds, rng):
+def apply_image_noise(world, th, ds, rng):
     return world.with_changes(extra_noise_px=float(image_noise_px(float(th[0]), world.params)))
 
 
-def _blur(world, th, ds, rng):
+def apply_motion_blur(world, th, ds, rng):
     p = world.params
     return world.with_changes(blur_s=abs(float(th[0])),
                               blur_slope=float(p.get("blur_noise_slope", world.blur_slope)),
@@ -278,7 +283,7 @@ def _blur(world, th, ds, rng):
                               blur_across_ratio=float(p.get("blur_across_ratio", world.blur_across_ratio)))
 
 
-def _direction(world, th, ds, rng):
+def apply_rs_direction(world, th, ds, rng):
     code = int(round(float(th[0])))
     decl = world.declared_camera.direction
     if code == 1:
@@ -290,17 +295,9 @@ def _direction(world, th, ds, rng):
     return world.with_changes(true_camera=camera_with(world.true_camera, direction=true_dir))
 
 
-CATALOGUE: dict[str, EffectModel] = {e.name: e for e in [
-    EffectModel("angular_velocity", 1, (0.1, 1.0), _angular, "per_frame"),
-    EffectModel("readout_time_error", 1, (0.05, 0.3), _readout, "geometric"),
-    EffectModel("lens_distortion", 1, (0.02, 0.15), _distortion, "geometric"),
-    EffectModel("ins_noise", 1, (0.02, 0.2), _ins_noise, "noise"),
-    EffectModel("ins_time_offset", 1, (0.005, 0.05), _time_offset, "geometric"),
-    EffectModel("lever_arm", 3, (0.02, 0.2), _lever, "geometric"),
-    EffectModel("boresight", 3, (0.002, 0.02), _boresight, "geometric"),
-    EffectModel("focal_error", 1, (0.005, 0.05), _focal, "geometric"),
-    EffectModel("acceleration", 1, (1.0, 5.0), _acceleration, "per_frame"),
-    EffectModel("image_noise", 1, (4.0, 30.0), _image_noise, "noise"),
-    EffectModel("motion_blur", 1, (0.002, 0.01), _blur, "noise"),
-    EffectModel("rs_direction", 1, (1.0, 2.0), _direction, "discrete"),
-]}
+def nominal_twin_with_params(ds, cfg: dict) -> TwinWorld:
+    """The nominal twin of ``ds`` (:func:`.twin.nominal_twin_world`) carrying the config keys its
+    forward models read (:data:`TWIN_PARAM_KEYS`) in its ``params``."""
+    world = nominal_twin_world(ds, cfg)
+    world.params.update({k: cfg[k] for k in TWIN_PARAM_KEYS})
+    return world

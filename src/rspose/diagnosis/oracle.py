@@ -21,11 +21,12 @@ from __future__ import annotations
 import numpy as np
 
 from .config import as_config
-from .diagnose import first_gap_stage, stage_gaps, z_worse
-from .effects import CATALOGUE, TWIN_PARAM_KEYS
+from .where import first_gap_stage, stage_gaps, z_worse
+from .effects import nominal_twin_with_params
+from .registry import CATALOGUE
 from .rundata import RunData
 from .stats import frame_table_twin, samples
-from .twin import nominal_twin_world, run_twin
+from .twin import run_twin
 
 
 def where_oracle(run: RunData, effect: str, theta, cfg: dict | None = None, map_cfg: dict | None = None,
@@ -36,8 +37,7 @@ def where_oracle(run: RunData, effect: str, theta, cfg: dict | None = None, map_
     (:attr:`.diagnose.Diagnosis.twin_samples`), which are then not run again."""
     c = as_config(cfg).as_dict()
     ds = run.dataset
-    nominal = nominal_twin_world(ds, c)
-    nominal.params.update({k: c[k] for k in TWIN_PARAM_KEYS})
+    nominal = nominal_twin_with_params(ds, c)
     twin_s = twin_samples
     if twin_s is None:
         twins = [run_twin(run, nominal, seed=1000 * (k + 1), map_cfg=map_cfg) for k in range(int(c["n_twin_seeds"]))]

@@ -21,12 +21,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
+from .registry import UNITS  # noqa: E402
 from .stats import STAGES  # noqa: E402
 
-UNITS = {"angular_velocity": "rad/s", "readout_time_error": "(rel.)", "lens_distortion": "(k1)",
-         "ins_noise": "m", "ins_time_offset": "s", "lever_arm": "m", "boresight": "rad",
-         "focal_error": "(rel.)", "acceleration": "m/s^2", "image_noise": "grey", "motion_blur": "s",
-         "rs_direction": "(code)"}
 
 
 def _clean(obj):

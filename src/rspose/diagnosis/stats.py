@@ -34,7 +34,7 @@ RESIDUAL_QUANTITY = "residual_refined_px"
 GAP_QUANTITIES = ["dtheta_rad", "dt_m", "speed_err_kmh", "gt_residual_px", "residual_refined_px", "inlier_ratio"]
 
 
-def _residual_rms(run: RunData, f: int, method: str) -> float:
+def residual_rms(run: RunData, f: int, method: str) -> float:
     q = run.queries[f]
     p = q.poses.get(method)
     m = q.inliers.get(method)
@@ -70,8 +70,8 @@ def frame_table_real(run: RunData) -> pd.DataFrame:
         rows.append({
             "frame_id": f,
             "inlier_ratio": float(r["n_inliers"]) / n_m if r is not None and n_m > 0 else np.nan,
-            "residual_rs_px": _residual_rms(run, f, "rs"),
-            "residual_refined_px": _residual_rms(run, f, "rs_refined"),
+            "residual_rs_px": residual_rms(run, f, "rs"),
+            "residual_refined_px": residual_rms(run, f, "rs_refined"),
             "dtheta_rad": float(r["dtheta_rad"]) if r is not None else np.nan,
             "dt_m": float(r["dt_m"]) if r is not None else np.nan,
             "speed_err_kmh": float(r["speed_err_kmh"]) if r is not None else np.nan,

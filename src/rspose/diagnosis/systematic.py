@@ -36,8 +36,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .effects import CATALOGUE
-from .fit import Z90
+from .registry import CATALOGUE
+from .fitters.base import Z90
 
 
 def add_systematic(effects: list[dict], systematic_rel: dict[str, float],
@@ -46,7 +46,7 @@ def add_systematic(effects: list[dict], systematic_rel: dict[str, float],
     residual attenuation ``r`` (``magnitude = magnitude_fit / r``; 1 for effects without one), the
     ``interval`` then widened by its kind's systematic, and the ``significant`` / ``identifiable``
     flags re-derived from the widened interval (``significant`` as it was when the interval is not
-    widened: it may come from a detection interval, :class:`.fit.Fit`). The fit's own magnitude is
+    widened: it may come from a detection interval, :class:`.fitters.base.Fit`). The fit's own magnitude is
     kept as ``magnitude_fit``; ``theta`` (the fit's parameters, which the effect twin used) is left
     as it is."""
     for e in effects:
