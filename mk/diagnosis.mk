@@ -8,19 +8,19 @@ diagnose: pipeline-dataset  ## diagnose the sim-to-real gap of DATASET -> report
 validate-diagnosis: $(STAMP)  ## validate the diagnosis on rendered datasets with withheld effects, in [2x floor, max]
 	$(PY) scripts/validate_diagnosis.py --protocol configs/validation.yaml --trials 3 --jobs $(WORKERS)
 
-PRESET ?= diag
-measure-floors: $(STAMP)  ## a validation round uniform in the realistic ranges on PRESET: its detection_floors.csv
-	$(PY) scripts/validate_diagnosis.py --mode rendered --preset $(PRESET) --trials 4 --jobs $(WORKERS) \
-		--out reports/diagnosis_validation/floors_$(PRESET)
+FLOORS_PRESET ?= diag
+measure-floors: $(STAMP)  ## a validation round uniform in the realistic ranges on FLOORS_PRESET: its detection_floors.csv
+	$(PY) scripts/validate_diagnosis.py --mode rendered --preset $(FLOORS_PRESET) --trials 4 --jobs $(WORKERS) \
+		--out reports/diagnosis_validation/floors_$(FLOORS_PRESET)
 
-measure-detector-noise: $(STAMP)  ## the image-noise keypoint response through the pipeline (configs/diagnosis.yaml holds it)
+measure-detector-noise: $(STAMP)  ## the image-noise keypoint response through the pipeline (DiagnosisConfig holds it: docs/diagnosis_constants.md)
 	$(PY) scripts/measure_detector_noise.py --through-pipeline build/detector_noise --levels 0 5 10 18 30 \
 		--csv build/detector_noise/response.csv
 
-measure-shake-warp: $(STAMP)  ## the keypoint noise of a shake-sheared image, on paired renders (configs/diagnosis.yaml holds it)
+measure-shake-warp: $(STAMP)  ## the keypoint noise of a shake-sheared image, on paired renders (DiagnosisConfig holds it: docs/diagnosis_constants.md)
 	$(PY) scripts/measure_shake_warp_noise.py --csv build/shake_warp/paired_renders.csv
 
-measure-blur-response: $(STAMP)  ## the keypoint noise of a motion-blurred image, on paired renders (configs/diagnosis.yaml holds it)
+measure-blur-response: $(STAMP)  ## the keypoint noise of a motion-blurred image, on paired renders (DiagnosisConfig holds it: docs/diagnosis_constants.md)
 	$(PY) scripts/measure_blur_response.py --csv reports/diagnosis_validation/blur_response/paired_renders.csv
 
 validate-diagnosis-quick: $(STAMP)  ## one render-free trial for a few effects

@@ -32,8 +32,6 @@ import argparse
 import contextlib
 import io
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 from scipy.stats import chi2
@@ -80,7 +78,8 @@ def main(argv=None) -> int:
     from rspose.diagnosis.fitting import twin_calibration
     from rspose.diagnosis.registry import CATALOGUE
     from rspose.diagnosis.fitters.noise import fit_ins_noise
-    from rspose.diagnosis.twin import ins_world, nominal_world, run_twin
+    from rspose.diagnosis.twin import ins_world, nominal_world
+    from rspose.diagnosis.twin_run import run_twin
 
     c, eff = DiagnosisConfig().as_dict(), CATALOGUE["ins_noise"]
     trials = saved_trials_of(args.pairs, None if args.controls else "ins_noise")

@@ -30,7 +30,6 @@ the values in use (``image_noise_px_at_10_grey``, ``image_noise_exponent``).
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -96,7 +95,8 @@ def pipeline_response(preset: str, seeds: list[int], levels: list[float], work: 
 
     from rspose.diagnosis.fitters.noise import residual_excess_px
     from rspose.diagnosis.stats import residual_rms
-    from rspose.diagnosis.twin import nominal_world, run_twin
+    from rspose.diagnosis.twin import nominal_world
+    from rspose.diagnosis.twin_run import run_twin
 
     from rspose.validation.trials import diagnosis_config, render_dataset, trial_run
 

@@ -18,7 +18,8 @@ from rspose.diagnosis.diagnose import diagnose_run
 from rspose.diagnosis.registry import CATALOGUE
 from rspose.diagnosis.report import write_json, write_pdf
 from rspose.diagnosis.synthetic import make_synthetic_run
-from rspose.diagnosis.twin import ins_world, synthesize_run
+from rspose.diagnosis.twin import ins_world
+from rspose.diagnosis.twin_run import synthesize_run
 from rspose.geometry import so3_log
 from rspose.validation import protocol as P
 
@@ -186,7 +187,7 @@ def test_bootstrap_corrects_a_vector_fit_along_its_direction(base):
 def test_twin_keypoint_noise_is_heavy_tailed_with_the_requested_rms():
     """Student-t keypoint noise: the requested per-axis RMS, a smaller median radius than a
     Gaussian of the same RMS (what clean SIFT keypoints show), Gaussian for dof = inf."""
-    from rspose.diagnosis.twin import keypoint_noise
+    from rspose.diagnosis.twin_noise import keypoint_noise
 
     rng = np.random.default_rng(0)
     g = keypoint_noise(rng, 200_000, 0.23)
@@ -207,7 +208,8 @@ def test_twin_keypoint_noise_grows_with_the_keypoint_scale(tmp_path):
     """Scale law: RMS noise_px * (max(scale, ref) / ref)^beta per keypoint, through the twin's
     projection; beta = 0 or unknown scales leave the noise as it was (same random stream)."""
     from rspose.diagnosis.motion import project_exact
-    from rspose.diagnosis.twin import _noisy_projection, keypoint_noise_factor, nominal_world
+    from rspose.diagnosis.twin import nominal_world
+    from rspose.diagnosis.twin_noise import keypoint_noise_factor, noisy_projection
     from rspose.diagnosis.synthetic import make_synthetic_run
 
     run = make_synthetic_run(tmp_path / "ds", seed=3)
@@ -223,11 +225,11 @@ def test_twin_keypoint_noise_grows_with_the_keypoint_scale(tmp_path):
     assert np.all(keypoint_noise_factor(law, None, n) == 1.0)
     exact, _ = project_exact(world.true_camera, world.true_motion[f], X)
     rng = lambda: np.random.default_rng(5)  # noqa: E731
-    e_law = _noisy_projection(law, world.true_motion[f], X, rng(), scale) - exact
-    e_nom = _noisy_projection(world, world.true_motion[f], X, rng(), scale) - exact
+    e_law = noisy_projection(law, world.true_motion[f], X, rng(), scale) - exact
+    e_nom = noisy_projection(world, world.true_motion[f], X, rng(), scale) - exact
     assert np.allclose(e_law[0::2], e_nom[0::2], atol=1e-9)                  # factor 1: the same draws
     assert np.allclose(e_law[1::2], np.sqrt(2.0) * e_nom[1::2], atol=1e-9)   # factor sqrt(2)
-    assert np.allclose(_noisy_projection(law, world.true_motion[f], X, rng(), None) - exact, e_nom, atol=1e-9)
+    assert np.allclose(noisy_projection(law, world.true_motion[f], X, rng(), None) - exact, e_nom, atol=1e-9)
     rms = np.sqrt(np.mean(e_nom**2))
     assert abs(rms - 0.2) < 0.02
 
@@ -237,7 +239,8 @@ def test_twin_track_share_repeats_part_of_the_noise_in_every_view(tmp_path):
     correlated by c; c = 0 draws no track errors and leaves the noise as it was."""
     from rspose.diagnosis.motion import project_exact
     from rspose.diagnosis.synthetic import make_synthetic_run
-    from rspose.diagnosis.twin import _noisy_projection, nominal_world, track_offsets
+    from rspose.diagnosis.twin import nominal_world
+    from rspose.diagnosis.twin_noise import noisy_projection, track_offsets
 
     run = make_synthetic_run(tmp_path / "ds", seed=4)
     world = nominal_world(run.dataset, 0.2)
@@ -251,9 +254,9 @@ def test_twin_track_share_repeats_part_of_the_noise_in_every_view(tmp_path):
     for f, seed in ((f0, 1), (f1, 2)):
         m = world.true_motion[f]
         exact, _ = project_exact(world.true_camera, m, X)
-        e.append(_noisy_projection(shared_world, m, X, np.random.default_rng(seed), shared=b) - exact)
-        plain = _noisy_projection(world, m, X, np.random.default_rng(seed)) - exact
-        assert np.allclose(_noisy_projection(world, m, X, np.random.default_rng(seed), shared=b) - exact, plain,
+        e.append(noisy_projection(shared_world, m, X, np.random.default_rng(seed), shared=b) - exact)
+        plain = noisy_projection(world, m, X, np.random.default_rng(seed)) - exact
+        assert np.allclose(noisy_projection(world, m, X, np.random.default_rng(seed), shared=b) - exact, plain,
                            atol=1e-9)
     ok = np.isfinite(e[0]).all(axis=1) & np.isfinite(e[1]).all(axis=1)
     a, c = e[0][ok].ravel(), e[1][ok].ravel()
@@ -267,7 +270,8 @@ def test_twin_unstable_features_spoil_every_view_of_their_tracks(tmp_path):
     nominal twin world takes the share, its width and the core noise from the diagnosis config."""
     from rspose.diagnosis.motion import project_exact
     from rspose.diagnosis.synthetic import make_synthetic_run
-    from rspose.diagnosis.twin import _noisy_projection, nominal_twin_world, nominal_world, unstable_tracks
+    from rspose.diagnosis.twin import nominal_twin_world, nominal_world
+    from rspose.diagnosis.twin_noise import noisy_projection, unstable_tracks
 
     run = make_synthetic_run(tmp_path / "ds", seed=6)
     world = nominal_world(run.dataset, 0.2)
@@ -281,8 +285,8 @@ def test_twin_unstable_features_spoil_every_view_of_their_tracks(tmp_path):
     for f in run.query_ids[:2]:
         m = w.true_motion[f]
         exact, _ = project_exact(w.true_camera, m, X)
-        e = _noisy_projection(w, m, X, np.random.default_rng(f), unstable=u) - exact
-        plain = _noisy_projection(world, m, X, np.random.default_rng(f)) - exact
+        e = noisy_projection(w, m, X, np.random.default_rng(f), unstable=u) - exact
+        plain = noisy_projection(world, m, X, np.random.default_rng(f)) - exact
         ok = np.isfinite(e).all(axis=1)
         assert np.allclose(e[ok & ~u], plain[ok & ~u], atol=1e-9)
         wide_rms.append(np.sqrt(np.mean(e[ok & u] ** 2)))
@@ -458,7 +462,8 @@ def test_twin_blur_noise_follows_the_law_along_and_across_the_image_motion(base)
     """The motion_blur twin adds ``k_b max(L - L_0, 0)`` px along the image motion and r_b times that
     across it, L = |image velocity| x exposure; a world without blur adds nothing."""
     from rspose.diagnosis.blur import blur_noise_px
-    from rspose.diagnosis.twin import _noisy_projection, project_exact
+    from rspose.diagnosis.motion import project_exact
+    from rspose.diagnosis.twin_noise import noisy_projection
 
     tau, k, L0, r = 0.06, 0.056, 0.84, 0.49
     world = ins_world(base.dataset, 0.0)
@@ -473,8 +478,8 @@ def test_twin_blur_noise_follows_the_law_along_and_across_the_image_motion(base)
         xy2, _ = project_exact(world.true_camera, motion.shifted(time_shift=motion.time_shift + 1e-3), X)
         flow = (xy2 - xy) / 1e-3
         sigma = blur_noise_px(np.linalg.norm(flow, axis=1) * tau, k, L0)
-        assert np.allclose(_noisy_projection(world, motion, X, np.random.default_rng(f)), xy, atol=1e-9)
-        d = _noisy_projection(blurred, motion, X, np.random.default_rng(f)) - xy
+        assert np.allclose(noisy_projection(world, motion, X, np.random.default_rng(f)), xy, atol=1e-9)
+        d = noisy_projection(blurred, motion, X, np.random.default_rng(f)) - xy
         u = flow / np.maximum(np.linalg.norm(flow, axis=1, keepdims=True), 1e-12)
         ok = sigma > 0.05
         assert np.allclose(d[~ok & (sigma == 0)], 0.0, atol=1e-9)

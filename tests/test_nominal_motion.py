@@ -14,7 +14,8 @@ import pytest
 from rspose.diagnosis.motion import FrameMotion
 from rspose.diagnosis.stats import frame_table_real, frame_table_twin
 from rspose.diagnosis.synthetic import make_synthetic_run
-from rspose.diagnosis.twin import angular_accel_of, ins_world, nominal_twin_world, nominal_world, run_twin, synthesize_run
+from rspose.diagnosis.twin import angular_accel_of, ins_world, nominal_twin_world, nominal_world
+from rspose.diagnosis.twin_run import run_twin, synthesize_run
 from rspose.geometry import so3_exp
 from rspose.model import RSPose
 

@@ -84,7 +84,8 @@ def test_twin_adds_the_warp_noise_only_to_shaken_frames(tmp_path):
     from rspose.diagnosis.registry import CATALOGUE
     from rspose.diagnosis.motion import project_exact
     from rspose.diagnosis.synthetic import make_synthetic_run
-    from rspose.diagnosis.twin import _noisy_projection, nominal_world
+    from rspose.diagnosis.twin import nominal_world
+    from rspose.diagnosis.twin_noise import noisy_projection
 
     run = make_synthetic_run(tmp_path / "ds", seed=6)
     plain = nominal_world(run.dataset, 0.2)
@@ -95,16 +96,16 @@ def test_twin_adds_the_warp_noise_only_to_shaken_frames(tmp_path):
     on = plain.with_changes(warp_noise_px=0.3, warp_half_shear=0.01)
     exact, _ = project_exact(plain.true_camera, shaken, X)
     r_on, r_off = np.random.default_rng(1), np.random.default_rng(1)
-    e_on = _noisy_projection(on, shaken, X, r_on) - exact
-    e_off = _noisy_projection(plain, shaken, X, r_off) - exact
+    e_on = noisy_projection(on, shaken, X, r_on) - exact
+    e_off = noisy_projection(plain, shaken, X, r_off) - exact
     assert r_on.normal() == r_off.normal()
     ok = np.isfinite(e_on).all(axis=1)
     sigma = warp_noise_px(shake_shear(plain.true_camera, w, exact[ok]), 0.3, 0.01)
     z = (e_on[ok] - e_off[ok]) / sigma[:, None]
     assert ok.sum() > 500 and abs(np.std(z) - 1.0) < 0.05 and abs(np.mean(z)) < 0.05
     still = plain.true_motion[f]
-    np.testing.assert_array_equal(_noisy_projection(on, still, X, np.random.default_rng(1)),
-                                  _noisy_projection(plain, still, X, np.random.default_rng(1)))
+    np.testing.assert_array_equal(noisy_projection(on, still, X, np.random.default_rng(1)),
+                                  noisy_projection(plain, still, X, np.random.default_rng(1)))
     plain.params.update(shake_warp_px=0.07, shake_warp_half_shear=0.02)
     av = CATALOGUE["angular_velocity"].apply(plain, np.array([0.5]), run.dataset, np.random.default_rng(0))
     assert (av.warp_noise_px, av.warp_half_shear) == (0.07, 0.02)

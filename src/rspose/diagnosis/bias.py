@@ -81,7 +81,8 @@ from .fitters.base import Z90, Fit
 from .fitters.geometric import ConsistencyProblem, fit_geometric
 from .fitters.noise import fit_ins_noise
 from .rundata import RunData
-from .twin import TwinWorld, ins_world, synthesize_run
+from .twin import TwinWorld, ins_world
+from .twin_run import synthesize_run
 
 RESPONSES = ("quadratic", "piecewise")   # models of the ins_noise response g(sigma) (bootstrap_ins_noise)
 MAX_CORRECTION = 0.25   # an attenuation outside [1 - this, 1 + this] is a model mismatch: keep the fit

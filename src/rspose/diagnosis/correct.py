@@ -27,7 +27,8 @@ import pandas as pd
 from ..localize import localize_frame
 from .registry import CATALOGUE
 from .rundata import METHODS, RunData
-from .twin import TwinWorld, ins_world, pose_errors, speed_of, triangulate_tracks
+from .twin import TwinWorld, ins_world
+from .twin_run import pose_errors, speed_of, triangulate_tracks
 
 CORRECTABLE = ("readout_time_error", "lens_distortion", "ins_time_offset", "lever_arm", "boresight",
                "focal_error", "rs_direction")

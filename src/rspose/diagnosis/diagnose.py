@@ -61,7 +61,8 @@ from .registry import CATALOGUE
 from .result import DiagnosisReport, EffectEstimate, HeldOutGap
 from .rundata import RunData
 from .stats import GAP_QUANTITIES, RESIDUAL_QUANTITY, frame_table_real, frame_table_twin, samples
-from .twin import TwinWorld, merge_profiles, residual_profile, run_twin
+from .twin import TwinWorld
+from .twin_run import merge_profiles, residual_profile, run_twin
 from .where import stage_gaps
 
 

@@ -25,7 +25,8 @@ from .fitters.recorded_motion import motion_frame_costs
 from .registry import CATALOGUE
 from .rundata import RunData
 from .fitters.noise import clipped_sigma_3d
-from .twin import TwinWorld, ins_world, synthesize_run
+from .twin import TwinWorld, ins_world
+from .twin_run import synthesize_run
 
 TESTABLE_KINDS = ("geometric", "discrete", "per_frame")   # kinds with a held-out consistency test
 

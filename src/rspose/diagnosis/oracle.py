@@ -26,7 +26,7 @@ from .effects import nominal_twin_with_params
 from .registry import CATALOGUE
 from .rundata import RunData
 from .stats import frame_table_twin, samples
-from .twin import run_twin
+from .twin_run import run_twin
 
 
 def where_oracle(run: RunData, effect: str, theta, cfg: dict | None = None, map_cfg: dict | None = None,

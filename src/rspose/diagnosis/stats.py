@@ -48,7 +48,8 @@ def residual_rms(run: RunData, f: int, method: str) -> float:
 
 
 def _gt_residual(run: RunData, f: int) -> float:
-    from .twin import gt_residual_rms, ins_motion
+    from .twin import ins_motion
+    from .twin_run import gt_residual_rms
 
     q = run.queries[f]
     m = np.zeros(len(q.xy), bool)

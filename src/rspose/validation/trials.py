@@ -21,6 +21,7 @@ from ..diagnosis.diagnose import diagnose_run
 from ..diagnosis.pipeline_access import load_pipeline_config, pipeline_run
 from ..diagnosis.registry import CATALOGUE
 from . import REPO_ROOT
+from .protocol import true_theta
 
 
 def diagnosis_config() -> dict:
@@ -29,7 +30,8 @@ def diagnosis_config() -> dict:
 
 
 def synthetic_trial(base, name: str | None, value, seed: int, cfg: dict) -> dict:
-    from rspose.diagnosis.twin import ins_world, synthesize_run
+    from rspose.diagnosis.twin import ins_world
+    from rspose.diagnosis.twin_run import synthesize_run
 
     world = ins_world(base.dataset, cfg["nominal_noise_px"], cfg["nominal_noise_dof"])
     if name:
