@@ -95,15 +95,13 @@ def with_drive(df: pd.DataFrame) -> pd.DataFrame:
     return df.assign(drive=df["drive"].fillna("diag") if "drive" in df else "diag")
 
 
-def write_outputs(df: pd.DataFrame, out: Path) -> None:
+def write_confusion(df: pd.DataFrame, out: Path) -> None:
+    """``confusion.csv`` (true effect x verdict) and its figure (``confusion.pdf``, ``.png``)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    df = with_drive(df)
-    out.mkdir(parents=True, exist_ok=True)
-    df.to_csv(out / "trials.csv", index=False)
     labels = ["none"] + list(CATALOGUE) + ["unexplained"]
     cm = pd.crosstab(df.truth, df.verdict).reindex(index=[l for l in labels if l != "unexplained"], columns=labels,
                                                     fill_value=0)
@@ -123,6 +121,10 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
     fig.savefig(out / "confusion.pdf")
     fig.savefig(out / "confusion.png", dpi=110)
     plt.close(fig)
+
+
+def round_summary(df: pd.DataFrame) -> dict:
+    """The round's scores over its effect trials (and its controls' none rate, its predictivity)."""
     eff = df[df.truth != "none"]
     summary = {
         "trials": int(len(df)),
@@ -169,6 +171,17 @@ def write_outputs(df: pd.DataFrame, out: Path) -> None:
             summary[f"predictivity_{q}_n"] = int(len(ok))
             summary[f"predictivity_{q}_before"] = float(spearmanr(ok[f"{q}_real"], ok[f"{q}_twin"])[0])
             summary[f"predictivity_{q}_after"] = float(spearmanr(ok[f"{q}_real"], ok[f"{q}_twin_fitted"])[0])
+    return summary
+
+
+def write_outputs(df: pd.DataFrame, out: Path) -> None:
+    """Every output of a round of scored trials ``df`` (see the module docstring)."""
+    df = with_drive(df)
+    out.mkdir(parents=True, exist_ok=True)
+    df.to_csv(out / "trials.csv", index=False)
+    write_confusion(df, out)
+    eff = df[df.truth != "none"]
+    summary = round_summary(df)
     pd.DataFrame([summary]).to_csv(out / "summary.csv", index=False)
     if len(eff) and "held_gain" in eff:
         # Detection floor per effect: the 50 % point of its detection curve (rspose.diagnosis.floors).
