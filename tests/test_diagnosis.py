@@ -976,3 +976,60 @@ def test_an_unconfirmed_per_frame_effect_is_no_candidate_even_alone():
     assert tested["gap"]["errors_real"] and tested["effects"][0]["explained"] == pytest.approx(0.95)
     assert tested["verdict"] == "unexplained"
     assert decide(report(None), cfg)["verdict"] == "acceleration"
+
+
+def test_diagnosis_config_is_typed_and_checked(tmp_path):
+    """DiagnosisConfig holds every default; configs/diagnosis.yaml only overrides; an unknown key, a
+    wrong type or a missing file is a one-line error naming the key and the file; ``--set
+    diagnosis.KEY=VALUE`` goes through the same check."""
+    from pipeline.diagnose import split_overrides
+    from rspose.config import ConfigError
+    from rspose.diagnosis.config import DiagnosisConfig, as_config, load_diagnosis_config
+    from rspose.validation import REPO_ROOT
+
+    shipped = load_diagnosis_config(REPO_ROOT / "configs" / "diagnosis.yaml")
+    assert shipped == DiagnosisConfig()
+    assert shipped.systematic_rel == {"geometric": 0.0175, "per_frame": 0.04}
+    assert shipped.min_magnitude["ins_noise"] == 0.015
+    bad = tmp_path / "d.yaml"
+    bad.write_text("z_treshold: 3\n")
+    with pytest.raises(ConfigError, match=r"d.yaml: unknown key 'z_treshold'"):
+        load_diagnosis_config(bad)
+    bad.write_text("n_twin_seeds: three\n")
+    with pytest.raises(ConfigError, match=r"d.yaml: n_twin_seeds: expected int"):
+        load_diagnosis_config(bad)
+    with pytest.raises(ConfigError, match="no such configuration file"):
+        load_diagnosis_config(tmp_path / "missing.yaml")
+    pipe, diag = split_overrides(["map.x=1", "diagnosis.z_threshold=4"])
+    assert pipe == ["map.x=1"] and diag == ["z_threshold=4"]
+    assert load_diagnosis_config(None, diag).z_threshold == 4.0
+    with pytest.raises(ConfigError, match="min_explained"):
+        load_diagnosis_config(None, ["min_explained=lots"])
+    with pytest.raises(ConfigError, match="residual_component"):
+        as_config({"residual_component": "sometimes"})
+
+
+def test_registry_names_every_effects_unit_model_and_fitter():
+    """One registry: every effect has a unit, a forward model and a fitter; the cross-fitted kinds a
+    refit; the renderer knows every effect the diagnosis fits."""
+    from rspose.diagnosis.registry import UNITS
+    from rspose.render.effects import CATALOGUE as RENDERED
+
+    assert set(UNITS) == set(CATALOGUE)
+    for name, e in CATALOGUE.items():
+        assert e.unit and callable(e.apply) and callable(e.fitter), name
+        assert (e.refit is not None) == (e.kind in ("geometric", "discrete")), name
+        assert name in RENDERED, name
+
+
+def test_diagnosis_scripts_import_no_private_names():
+    """The diagnosis's scripts import the library's public names only and never touch sys.path."""
+    import re
+
+    from rspose.validation import REPO_ROOT
+
+    for name in ("validate_diagnosis", "calibrate_intervals", "measure_detector_noise", "measure_shake_warp_noise",
+                 "measure_blur_response", "ins_noise_response"):
+        src = (REPO_ROOT / "scripts" / f"{name}.py").read_text()
+        assert "sys.path" not in src, name
+        assert not re.search(r"import [^\n]*\b_[a-z]\w*", src), name
