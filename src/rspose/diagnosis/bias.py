@@ -47,11 +47,8 @@ evaluated medians). ``ins_noise_response: quadratic`` fits the model
 ``g^2 = A sigma^2 + C`` to the squared medians at every evaluated sigma instead
 (:func:`quadratic_response`; ``A`` the share of the error the map leaves, ``C``
 the keypoint scatter net of the twin's), so that two noisy medians do not set
-the slope the interval's upper end is extrapolated with. It was tried and not
-adopted: on the six saved INS-noise trials of rounds 14-15 it covered 3 where
-the curve covered 2 (point fits within 4 %), but re-diagnosing round 16 with it
-widened one interval to 0-0.59 m, more than twice the realistic range, so that
-fit was no candidate and an image noise was named (top-1 28/30 against 29/30).
+the slope the interval's upper end is extrapolated with (the default is
+``piecewise``: docs/diagnosis_constants.md says why).
 ``g`` is evaluated at ``theta_hat``, at ``theta_hat / r``
 and then at the current root, up to ``evaluations`` times, every evaluation with
 the same ``replicates`` error realisations (scaled to its sigma) and keypoint

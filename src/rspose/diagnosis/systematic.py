@@ -9,8 +9,7 @@ both calibrated on validation trials and tested on fresh ones (README,
 * a **residual attenuation** ``r`` per effect (``residual_attenuation``):
   the consistency fits come out low by a consistent share even after the
   bootstrap (the map they re-triangulate is the real map, built under the
-  wrong hypothesis, and the twin does not reproduce all of that), 3-8 % for
-  boresight, focal and readout error over protocol rounds 1-3. The reported
+  wrong hypothesis, and the twin does not reproduce all of that). The reported
   magnitude and statistical interval are the fit's divided by
   ``r = exp(mean log(fit / truth))`` of the calibration trials (effects with
   fewer than 9 calibration trials keep 1). This is a property of the
@@ -20,12 +19,8 @@ both calibrated on validation trials and tested on fresh ones (README,
 
     lo' = m - sqrt((m - lo)^2 + (z90 c m)^2),   hi' = m + sqrt((hi - m)^2 + (z90 c m)^2).
 
-  With the factors above, the geometric ``c`` is 0.0175, the value (in steps
-  of 0.25 %) whose coverage on the 48 geometric trials of rounds 1-3 is
-  nearest 90 %. Without them the first calibration (val_T1, val_T2) gave
-  0.03, which stays the code default; the per-frame motion fits read off the
-  GPS/INS (4-6 % low: the rate in excess of the +-window rate depends on the
-  shake's time profile) have 0.04. Noise and discrete effects get none.
+  The shipped ``c`` per kind and their calibration are in docs/diagnosis_constants.md.
+  Noise and discrete effects get none.
 
 The fit's magnitude and statistical interval are kept as ``magnitude_fit`` and
 ``interval_stat``; the function is idempotent, so saved reports can be

@@ -107,7 +107,7 @@ def angular_accel_of(ds, frame_id: int, window_s: float, n_samples: int = 21) ->
     A quadratic over +-0.1 s keeps about 80 % of the over-readout curvature of a 1-3 Hz suspension
     and only the even part of a motion: the shake effect (an odd, tapered rate ramp) has none, and
     the curvature a Gauss-Markov GPS/INS error puts in a fit over that window is about a third of the
-    suspension's at the largest realistic error (one-off simulation, session 15)."""
+    suspension's at the largest realistic error (a one-off simulation)."""
     t_m = ds.t_first_row(frame_id) + 0.5 * ds.camera.readout_time_s
     tau = np.linspace(-window_s, window_s, n_samples)
     tau = tau[(t_m + tau >= ds.trajectory.t_min) & (t_m + tau <= ds.trajectory.t_max)]
