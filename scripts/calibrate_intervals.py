@@ -29,82 +29,9 @@ older than it) and the statistical interval (``interval_stat``), and prints
 from __future__ import annotations
 
 import argparse
-import copy
 import json
-from pathlib import Path
 
-import numpy as np
-
-
-
-def saved_trials(dirs: list[str], kinds: tuple[str, ...] = ("geometric",)) -> list[dict]:
-    """``{name, truth, effect}`` (the truth magnitude, the report's effect entry) of the saved trials of
-    an effect of ``kinds`` in ``dirs`` (a run's ``reports/`` or a round's ``trials.csv``)."""
-    from rspose.diagnosis.registry import CATALOGUE
-
-    out = []
-    for d in dirs:
-        files = sorted(Path(d, "reports").glob("trial-*.json"))
-        table = Path(d, "trials.csv")
-        if not files and table.exists():
-            out += _table_trials(table, kinds)
-            continue
-        if not files:
-            raise SystemExit(f"no saved trial reports in {d}/reports and no {d}/trials.csv")
-        for f in files:
-            t = json.loads(f.read_text())
-            name = t["truth"]
-            if not name or CATALOGUE[name].kind not in kinds:
-                continue
-            mag = float(np.linalg.norm(t["value"])) if isinstance(t["value"], list) else float(t["value"])
-            e = next(e for e in t["report"]["effects"] if e["name"] == name)
-            e = copy.deepcopy(e)
-            e.setdefault("magnitude_fit", e["magnitude"])   # reports older than the calibration
-            out.append({"name": name, "truth": mag, "effect": e})
-    return out
-
-
-def _table_trials(path: Path, kinds: tuple[str, ...]) -> list[dict]:
-    """The trials of a published round's ``trials.csv`` as :func:`saved_trials` entries; rows without a
-    fit before calibration (rounds older than it, or an effect not fitted) are skipped."""
-    import pandas as pd
-
-    from rspose.diagnosis.registry import CATALOGUE
-
-    t = pd.read_csv(path)
-    need = {"truth", "true_magnitude", "fitted_uncalibrated", "interval_stat_lo", "interval_stat_hi"}
-    if not need <= set(t.columns):
-        raise SystemExit(f"{path} lacks the columns {sorted(need - set(t.columns))}")
-    out = []
-    for _, row in t.iterrows():
-        name = row["truth"]
-        if not isinstance(name, str) or name not in CATALOGUE or CATALOGUE[name].kind not in kinds:
-            continue
-        vals = [row[k] for k in ("true_magnitude", "fitted_uncalibrated", "interval_stat_lo", "interval_stat_hi")]
-        if not all(np.isfinite(float(v)) for v in vals) or float(row["true_magnitude"]) == 0:
-            continue
-        truth, fit, lo, hi = (float(v) for v in vals)
-        e = {"name": name, "kind": CATALOGUE[name].kind, "magnitude": fit, "magnitude_fit": fit,
-             "interval": [lo, hi], "interval_stat": [lo, hi], "significant_stat": True, "identifiable_stat": True}
-        out.append({"name": name, "truth": truth, "effect": e})
-    return out
-
-
-def coverage(trials: list[dict], c: float, factors: dict[str, float],
-             kinds: tuple[str, ...] = ("geometric",)) -> tuple[int, float, int]:
-    """Trials covered by the calibrated interval, the median relative magnitude error and the trials
-    whose magnitude is within 25 % of the truth."""
-    from rspose.diagnosis.systematic import add_systematic
-
-    hits, errs = 0, []
-    for t in trials:
-        e = copy.deepcopy(t["effect"])
-        add_systematic([e], {k: c for k in kinds}, factors)
-        lo, hi = e["interval"]
-        hits += bool(lo <= t["truth"] <= hi)
-        errs.append(abs(abs(e["magnitude"]) / abs(t["truth"]) - 1))
-    errs = np.asarray(errs, float)
-    return hits, float(np.median(errs)) if len(errs) else float("nan"), int(np.sum(errs <= 0.25))
+from rspose.validation.calibration import attenuations, coverage, saved_trials
 
 
 def main(argv=None) -> int:
@@ -125,14 +52,11 @@ def main(argv=None) -> int:
         raise SystemExit(f"no trials of kinds {', '.join(kinds)} in the calibration runs")
     factors = {}
     print(f"calibration: {len(cal)} trials of kinds {', '.join(kinds)}; test: {len(test)}")
-    for name in sorted({t["name"] for t in cal}):
-        lr = [np.log(abs(t["effect"]["magnitude_fit"]) / abs(t["truth"])) for t in cal if t["name"] == name]
-        # the statistical interval: interval_stat, or interval in reports older than the systematic term
-        r = float(np.exp(np.mean(lr)))
-        use = len(lr) >= args.min_trials
+    for name, (r, sd, n) in attenuations(cal).items():
+        use = n >= args.min_trials
         if use:
             factors[name] = r
-        print(f"  {name:20s} n={len(lr):2d}  residual attenuation {r:.4f} (sd of log {np.std(lr, ddof=1) if len(lr) > 1 else np.nan:.3f})"
+        print(f"  {name:20s} n={n:2d}  residual attenuation {r:.4f} (sd of log {sd:.3f})"
               f"{'' if use else '  -- too few trials, not used'}")
     print("residual_attenuation:", json.dumps({k: round(v, 4) for k, v in factors.items()}))
     best = None

@@ -9,6 +9,7 @@ import yaml
 
 from rspose.diagnosis.floors import KINDS, detection_floor, step_floor, validatable
 from rspose.validation import REPO_ROOT
+from rspose.validation import calibration as CAL
 from rspose.validation import protocol as P
 from rspose.validation import reporting as R
 from rspose.validation import trials as T
@@ -221,10 +222,10 @@ def test_calibrate_intervals_reads_a_published_rounds_table_and_noise_kinds(tmp_
                  "interval_stat_lo": float("nan"), "interval_stat_hi": float("nan")})
     (tmp_path / "round").mkdir()
     pd.DataFrame(rows).to_csv(tmp_path / "round" / "trials.csv", index=False)
-    geo = mod.saved_trials([str(tmp_path / "round")])
+    geo = CAL.saved_trials([str(tmp_path / "round")])
     assert [t["name"] for t in geo] == ["readout_time_error"] and geo[0]["truth"] == -0.12
-    assert mod.coverage(geo, 0.0, {})[0] == 1
-    noise = mod.saved_trials([str(tmp_path / "round")], ("noise",))
+    assert CAL.coverage(geo, 0.0, {})[0] == 1
+    noise = CAL.saved_trials([str(tmp_path / "round")], ("noise",))
     assert len(noise) == 9 and {t["name"] for t in noise} == {"ins_noise"}
     assert mod.main(["--kinds", "noise", "--calibration", str(tmp_path / "round"), "--grid", "0"]) == 0
     out = capsys.readouterr().out
@@ -235,4 +236,4 @@ def test_calibrate_intervals_reads_a_published_rounds_table_and_noise_kinds(tmp_
     (tmp_path / "bad").mkdir()
     pd.DataFrame([{"truth": "ins_noise"}]).to_csv(tmp_path / "bad" / "trials.csv", index=False)
     with pytest.raises(SystemExit, match="lacks the columns"):
-        mod.saved_trials([str(tmp_path / "bad")], ("noise",))
+        CAL.saved_trials([str(tmp_path / "bad")], ("noise",))
