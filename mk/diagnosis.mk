@@ -13,7 +13,7 @@ measure-floors: $(STAMP)  ## a validation round uniform in the realistic ranges 
 	$(PY) scripts/validate_diagnosis.py --mode rendered --preset $(PRESET) --trials 4 --jobs $(WORKERS) \
 		--out reports/diagnosis_validation/floors_$(PRESET)
 
-measure-detector-noise: $(STAMP)  ## the image-noise keypoint response through the pipeline (configs/diagnosis.yaml holds it)
+measure-detector-noise: $(STAMP)  ## the image-noise keypoint response through the pipeline (DiagnosisConfig holds it: docs/diagnosis_constants.md)
 	$(PY) scripts/measure_detector_noise.py --through-pipeline build/detector_noise --levels 0 5 10 18 30 \
 		--csv build/detector_noise/response.csv
 

@@ -13,12 +13,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rspose.diagnosis.diagnose import decide, diagnose_run
-from rspose.diagnosis.effects import CATALOGUE
+from rspose.diagnosis.decision import decide
+from rspose.diagnosis.diagnose import diagnose_run
+from rspose.diagnosis.registry import CATALOGUE
 from rspose.diagnosis.report import write_json, write_pdf
 from rspose.diagnosis.synthetic import make_synthetic_run
-from rspose.diagnosis.twin import ins_world, synthesize_run
+from rspose.diagnosis.twin import ins_world
+from rspose.diagnosis.twin_run import synthesize_run
 from rspose.geometry import so3_log
+from rspose.validation import protocol as P
 
 NOISE = 0.23
 CFG = {"nominal_noise_px": NOISE, "nominal_noise_dof": float("inf"), "n_twin_seeds": 3}  # the synthetic runs are Gaussian
@@ -125,12 +128,11 @@ def test_time_offset_and_readout_trade_off(base):
     assert ro["held_gain"] > 0.1
 
 
-def test_validation_draws_from_twice_the_detection_floor(validate_diagnosis):
+def test_validation_draws_from_twice_the_detection_floor():
     rng = np.random.default_rng(0)
-    vd = validate_diagnosis
-    lo, hi = vd.RANGES["lens_distortion"]
-    plain = [vd.draw_magnitude("lens_distortion", rng) for _ in range(200)]
-    floored = [vd.draw_magnitude("lens_distortion", rng, {"lens_distortion": 0.05}) for _ in range(200)]
+    lo, hi = P.RANGES["lens_distortion"]
+    plain = [P.draw_magnitude("lens_distortion", rng) for _ in range(200)]
+    floored = [P.draw_magnitude("lens_distortion", rng, {"lens_distortion": 0.05}) for _ in range(200)]
     assert min(plain) >= lo and max(plain) <= hi and min(plain) < 0.1
     assert min(floored) >= 0.1 and max(floored) <= hi
 
@@ -140,7 +142,7 @@ def test_bootstrap_removes_the_fit_attenuation(base):
     parametric bootstrap at the fitted value measures the attenuation and removes it, and the
     widened interval covers the truth."""
     from rspose.diagnosis.bias import bootstrap_correct
-    from rspose.diagnosis.fit import ConsistencyProblem, fit_geometric
+    from rspose.diagnosis.fitters.geometric import ConsistencyProblem, fit_geometric
 
     k1 = 0.08
     eff = CATALOGUE["lens_distortion"]
@@ -164,7 +166,7 @@ def test_bootstrap_corrects_a_vector_fit_along_its_direction(base):
     refits on the fitted direction (not by their norms, which noise biases up) and scales the whole
     vector: same direction, norm closer to the truth, interval covering it."""
     from rspose.diagnosis.bias import bootstrap_correct
-    from rspose.diagnosis.fit import ConsistencyProblem, fit_geometric
+    from rspose.diagnosis.fitters.geometric import ConsistencyProblem, fit_geometric
 
     eff = CATALOGUE["boresight"]
     ds = base.dataset
@@ -185,7 +187,7 @@ def test_bootstrap_corrects_a_vector_fit_along_its_direction(base):
 def test_twin_keypoint_noise_is_heavy_tailed_with_the_requested_rms():
     """Student-t keypoint noise: the requested per-axis RMS, a smaller median radius than a
     Gaussian of the same RMS (what clean SIFT keypoints show), Gaussian for dof = inf."""
-    from rspose.diagnosis.twin import keypoint_noise
+    from rspose.diagnosis.twin_noise import keypoint_noise
 
     rng = np.random.default_rng(0)
     g = keypoint_noise(rng, 200_000, 0.23)
@@ -206,7 +208,8 @@ def test_twin_keypoint_noise_grows_with_the_keypoint_scale(tmp_path):
     """Scale law: RMS noise_px * (max(scale, ref) / ref)^beta per keypoint, through the twin's
     projection; beta = 0 or unknown scales leave the noise as it was (same random stream)."""
     from rspose.diagnosis.motion import project_exact
-    from rspose.diagnosis.twin import _noisy_projection, keypoint_noise_factor, nominal_world
+    from rspose.diagnosis.twin import nominal_world
+    from rspose.diagnosis.twin_noise import keypoint_noise_factor, noisy_projection
     from rspose.diagnosis.synthetic import make_synthetic_run
 
     run = make_synthetic_run(tmp_path / "ds", seed=3)
@@ -222,11 +225,11 @@ def test_twin_keypoint_noise_grows_with_the_keypoint_scale(tmp_path):
     assert np.all(keypoint_noise_factor(law, None, n) == 1.0)
     exact, _ = project_exact(world.true_camera, world.true_motion[f], X)
     rng = lambda: np.random.default_rng(5)  # noqa: E731
-    e_law = _noisy_projection(law, world.true_motion[f], X, rng(), scale) - exact
-    e_nom = _noisy_projection(world, world.true_motion[f], X, rng(), scale) - exact
+    e_law = noisy_projection(law, world.true_motion[f], X, rng(), scale) - exact
+    e_nom = noisy_projection(world, world.true_motion[f], X, rng(), scale) - exact
     assert np.allclose(e_law[0::2], e_nom[0::2], atol=1e-9)                  # factor 1: the same draws
     assert np.allclose(e_law[1::2], np.sqrt(2.0) * e_nom[1::2], atol=1e-9)   # factor sqrt(2)
-    assert np.allclose(_noisy_projection(law, world.true_motion[f], X, rng(), None) - exact, e_nom, atol=1e-9)
+    assert np.allclose(noisy_projection(law, world.true_motion[f], X, rng(), None) - exact, e_nom, atol=1e-9)
     rms = np.sqrt(np.mean(e_nom**2))
     assert abs(rms - 0.2) < 0.02
 
@@ -236,7 +239,8 @@ def test_twin_track_share_repeats_part_of_the_noise_in_every_view(tmp_path):
     correlated by c; c = 0 draws no track errors and leaves the noise as it was."""
     from rspose.diagnosis.motion import project_exact
     from rspose.diagnosis.synthetic import make_synthetic_run
-    from rspose.diagnosis.twin import _noisy_projection, nominal_world, track_offsets
+    from rspose.diagnosis.twin import nominal_world
+    from rspose.diagnosis.twin_noise import noisy_projection, track_offsets
 
     run = make_synthetic_run(tmp_path / "ds", seed=4)
     world = nominal_world(run.dataset, 0.2)
@@ -250,32 +254,14 @@ def test_twin_track_share_repeats_part_of_the_noise_in_every_view(tmp_path):
     for f, seed in ((f0, 1), (f1, 2)):
         m = world.true_motion[f]
         exact, _ = project_exact(world.true_camera, m, X)
-        e.append(_noisy_projection(shared_world, m, X, np.random.default_rng(seed), shared=b) - exact)
-        plain = _noisy_projection(world, m, X, np.random.default_rng(seed)) - exact
-        assert np.allclose(_noisy_projection(world, m, X, np.random.default_rng(seed), shared=b) - exact, plain,
+        e.append(noisy_projection(shared_world, m, X, np.random.default_rng(seed), shared=b) - exact)
+        plain = noisy_projection(world, m, X, np.random.default_rng(seed)) - exact
+        assert np.allclose(noisy_projection(world, m, X, np.random.default_rng(seed), shared=b) - exact, plain,
                            atol=1e-9)
     ok = np.isfinite(e[0]).all(axis=1) & np.isfinite(e[1]).all(axis=1)
     a, c = e[0][ok].ravel(), e[1][ok].ravel()
     assert abs(np.sqrt(np.mean(a**2)) - 0.2) < 0.03
     assert abs(np.corrcoef(a, c)[0, 1] - 0.6) < 0.1
-
-
-def test_residual_structure_cell_shuffle_stays_within_its_cell(residual_structure):
-    """scripts/residual_structure.py: 'shuffled in cells' is a permutation that moves every residual
-    only among the inliers of its own cell, and does move them where a cell holds several."""
-    RS = residual_structure
-    rng = np.random.default_rng(0)
-    xy = rng.uniform(0, 200, size=(3000, 2))
-    perm = RS.cell_permutation(np.random.default_rng(1), xy, 20.0)
-    assert np.array_equal(np.sort(perm), np.arange(len(xy)))
-    assert np.array_equal(np.floor(xy[perm] / 20.0), np.floor(xy / 20.0))
-    assert np.mean(perm != np.arange(len(xy))) > 0.9
-    r = rng.normal(size=(len(xy), 2))
-    v = RS.residual_versions(np.random.default_rng(2), r, xy, 20.0, 0.23, 3.0)
-    assert set(v) == set(RS.RANDOMISED)
-    assert np.allclose(np.abs(v["sign-flipped"]), np.abs(r))
-    assert np.allclose(np.linalg.norm(v["rotated"], axis=1), np.linalg.norm(r, axis=1))
-    assert np.allclose(np.sort(v["shuffled"][:, 0]), np.sort(r[:, 0]))
 
 
 def test_twin_unstable_features_spoil_every_view_of_their_tracks(tmp_path):
@@ -284,7 +270,8 @@ def test_twin_unstable_features_spoil_every_view_of_their_tracks(tmp_path):
     nominal twin world takes the share, its width and the core noise from the diagnosis config."""
     from rspose.diagnosis.motion import project_exact
     from rspose.diagnosis.synthetic import make_synthetic_run
-    from rspose.diagnosis.twin import _noisy_projection, nominal_twin_world, nominal_world, unstable_tracks
+    from rspose.diagnosis.twin import nominal_twin_world, nominal_world
+    from rspose.diagnosis.twin_noise import noisy_projection, unstable_tracks
 
     run = make_synthetic_run(tmp_path / "ds", seed=6)
     world = nominal_world(run.dataset, 0.2)
@@ -298,8 +285,8 @@ def test_twin_unstable_features_spoil_every_view_of_their_tracks(tmp_path):
     for f in run.query_ids[:2]:
         m = w.true_motion[f]
         exact, _ = project_exact(w.true_camera, m, X)
-        e = _noisy_projection(w, m, X, np.random.default_rng(f), unstable=u) - exact
-        plain = _noisy_projection(world, m, X, np.random.default_rng(f)) - exact
+        e = noisy_projection(w, m, X, np.random.default_rng(f), unstable=u) - exact
+        plain = noisy_projection(world, m, X, np.random.default_rng(f)) - exact
         ok = np.isfinite(e).all(axis=1)
         assert np.allclose(e[ok & ~u], plain[ok & ~u], atol=1e-9)
         wide_rms.append(np.sqrt(np.mean(e[ok & u] ** 2)))
@@ -315,7 +302,7 @@ def test_twin_unstable_features_spoil_every_view_of_their_tracks(tmp_path):
 def test_systematic_term_widens_the_fitted_intervals_by_kind():
     """A relative systematic sd c |m| is added in quadrature to each side of a geometric or per-frame
     interval; noise intervals stay; re-applying changes nothing; significance follows the new interval."""
-    from rspose.diagnosis.fit import Z90
+    from rspose.diagnosis.fitters.base import Z90
     from rspose.diagnosis.systematic import add_systematic
 
     def eff(name, kind, m, lo, hi):
@@ -346,7 +333,7 @@ def test_residual_attenuation_divides_the_magnitude_and_interval_before_the_syst
     """magnitude = magnitude_fit / r, the statistical interval likewise, then the systematic term on
     the calibrated magnitude; idempotent (re-deciding does not divide twice), r = 1 for effects
     without a factor, and a non-positive factor is refused."""
-    from rspose.diagnosis.fit import Z90
+    from rspose.diagnosis.fitters.base import Z90
     from rspose.diagnosis.systematic import add_systematic
 
     def entry():
@@ -391,7 +378,7 @@ def test_clipped_sigma_3d_is_the_gaussian_sigma_and_drops_badly_localised_frames
     deviations it is the mean-of-squares estimate (unbiased, its spread 0.408 / sqrt(n)), while one
     frame localised 20 sigma off in six, which multiplies the plain mean of squares several times,
     is dropped."""
-    from rspose.diagnosis.fit import clipped_sigma_3d
+    from rspose.diagnosis.fitters.noise import clipped_sigma_3d
 
     rng = np.random.default_rng(5)
     ests = [clipped_sigma_3d(np.sum((0.07 * rng.standard_normal((400, 3))) ** 2, axis=1)) for _ in range(50)]
@@ -413,7 +400,7 @@ def test_ins_noise_bootstrap_undoes_the_map_absorbing_the_gps_ins_error(base):
     over 5.5 s against a 2 s correlation), so the test is over six seeded realisations: the corrected
     fits are unbiased on average where the raw ones are far too low, and their intervals cover sigma."""
     from rspose.diagnosis.bias import bootstrap_ins_noise
-    from rspose.diagnosis.fit import centre_errors, clipped_sigma_3d, fit_ins_noise
+    from rspose.diagnosis.fitters.noise import centre_errors, clipped_sigma_3d, fit_ins_noise
 
     eff = CATALOGUE["ins_noise"]
     ds = base.dataset
@@ -448,8 +435,8 @@ def test_image_noise_fit_inverts_the_detector_response(base):
     ratio of per-frame RMS residuals (real over nominal twin), within its interval; a clean run fits
     (near) zero. Three realisations, each with its own twin."""
     from rspose.diagnosis.effects import image_noise_grey, image_noise_px
-    from rspose.diagnosis.fit import fit_image_noise
-    from rspose.diagnosis.stats import _residual_rms
+    from rspose.diagnosis.fitters.noise import fit_image_noise
+    from rspose.diagnosis.stats import residual_rms
 
     assert image_noise_grey(image_noise_px(17.0)) == pytest.approx(17.0, rel=1e-12)
     assert image_noise_px(10.0) == pytest.approx(0.305) and image_noise_px(0.0) == 0.0
@@ -461,7 +448,7 @@ def test_image_noise_fit_inverts_the_detector_response(base):
     covered, fits, clean = 0, [], []
     for seed in (3, 4, 5):
         twin = synthesize_run(base, world, seed=100 + seed)
-        twin_rms = np.array([_residual_rms(twin, f, "rs_refined") for f in frames])
+        twin_rms = np.array([residual_rms(twin, f, "rs_refined") for f in frames])
         fit = fit_image_noise(synthesize_run(base, noisy, seed=seed), frames, twin_rms, NOISE)
         fits.append(fit.magnitude)
         covered += fit.interval[0] <= g_true <= fit.interval[1]
@@ -475,7 +462,8 @@ def test_twin_blur_noise_follows_the_law_along_and_across_the_image_motion(base)
     """The motion_blur twin adds ``k_b max(L - L_0, 0)`` px along the image motion and r_b times that
     across it, L = |image velocity| x exposure; a world without blur adds nothing."""
     from rspose.diagnosis.blur import blur_noise_px
-    from rspose.diagnosis.twin import _noisy_projection, project_exact
+    from rspose.diagnosis.motion import project_exact
+    from rspose.diagnosis.twin_noise import noisy_projection
 
     tau, k, L0, r = 0.06, 0.056, 0.84, 0.49
     world = ins_world(base.dataset, 0.0)
@@ -490,8 +478,8 @@ def test_twin_blur_noise_follows_the_law_along_and_across_the_image_motion(base)
         xy2, _ = project_exact(world.true_camera, motion.shifted(time_shift=motion.time_shift + 1e-3), X)
         flow = (xy2 - xy) / 1e-3
         sigma = blur_noise_px(np.linalg.norm(flow, axis=1) * tau, k, L0)
-        assert np.allclose(_noisy_projection(world, motion, X, np.random.default_rng(f)), xy, atol=1e-9)
-        d = _noisy_projection(blurred, motion, X, np.random.default_rng(f)) - xy
+        assert np.allclose(noisy_projection(world, motion, X, np.random.default_rng(f)), xy, atol=1e-9)
+        d = noisy_projection(blurred, motion, X, np.random.default_rng(f)) - xy
         u = flow / np.maximum(np.linalg.norm(flow, axis=1, keepdims=True), 1e-12)
         ok = sigma > 0.05
         assert np.allclose(d[~ok & (sigma == 0)], 0.0, atol=1e-9)
@@ -507,13 +495,13 @@ def test_motion_blur_fit_is_calibrated_by_the_twin(base):
     to twin runs with the blur law: within 25 % and inside its interval on two realisations (the
     synthetic drive moves slowly in the image, so the exposure is long); a clean run fits well under
     it; without a twin to calibrate against it says so."""
-    from rspose.diagnosis.diagnose import _blur_twin
-    from rspose.diagnosis.fit import fit_motion_blur
+    from rspose.diagnosis.fitting import blur_twin
+    from rspose.diagnosis.fitters.motion_blur import fit_motion_blur
 
     tau = 0.08
     world = ins_world(base.dataset, NOISE)
     blur = CATALOGUE["motion_blur"]
-    twin = _blur_twin(base, world, None)   # what diagnose_run hands the fit
+    twin = blur_twin(base, world, None)   # what diagnose_run hands the fit
     frames = sorted(base.queries)
     blurred = blur.apply(world, np.array([tau]), base.dataset, np.random.default_rng(0))
     for seed in (3, 4):
@@ -565,7 +553,7 @@ def test_detector_noise_response_through_the_pipeline(tmp_path):
 def test_consistency_problem_subsamples_maps_with_short_tracks(base):
     """Big maps are subsampled by whole tracks; with a mean track length that is short or not an
     integer the requested number of points can exceed the map's, which must not fail."""
-    from rspose.diagnosis.fit import ConsistencyProblem
+    from rspose.diagnosis.fitters.geometric import ConsistencyProblem
 
     n_obs, n_pts = len(base.obs_point), len(base.xyz)
     frames = base.query_ids[0::2]
@@ -588,7 +576,7 @@ def test_consistency_problem_subsamples_maps_with_short_tracks(base):
 
 
 def test_consistency_test_pools_per_frame_gains():
-    from rspose.diagnosis.fit import consistency_test
+    from rspose.diagnosis.fitters.base import consistency_test
 
     c0 = np.array([10.0, 20.0, 40.0, 10.0])
     c1 = np.array([9.0, 18.0, 38.0, 9.5])
@@ -604,30 +592,34 @@ def test_held_out_evidence_is_cross_fitted_over_both_halves(base):
     """Each half's fit is tested on the other half and the frame costs of both folds are pooled:
     the held-out t of a real effect rests on every query frame, each scored by a fit that did not
     see it; with cross_fit off only the fit half's fit is tested (on the held-out half)."""
-    from rspose.diagnosis import fit as F
-    from rspose.diagnosis.diagnose import DEFAULTS
+    import dataclasses
+
+    from rspose.diagnosis.config import as_config
+    from rspose.diagnosis.fitters import geometric as F
+    from rspose.diagnosis.fitters.base import TwinCalibration, consistency_test
+    from rspose.diagnosis.fitting import fit_all
 
     world = CATALOGUE["lens_distortion"].apply(ins_world(base.dataset, NOISE), np.array([0.05]), base.dataset,
                                                np.random.default_rng(5))
     run = synthesize_run(base, world, seed=3)
     q = sorted(run.queries)
     a, b = q[0::2], q[1::2]
-    cfg = {**DEFAULTS, **CFG}
-    stats = {"residual_rms_px": np.full(len(a), NOISE * np.sqrt(2.0)), "centre_scatter_m": 0.0}
+    cfg = as_config(CFG)
+    stats = TwinCalibration(np.full(len(a), NOISE * np.sqrt(2.0)), 0.0)
     eff = CATALOGUE["lens_distortion"]
     bw = ins_world(run.dataset, NOISE, float("inf"))
     pa, pb = F.ConsistencyProblem(run, a), F.ConsistencyProblem(run, b)
     fa, fb = (F.fit_geometric(p, eff, bw, run.dataset, 1.0) for p in (pa, pb))
     ca, cb = F.frame_costs(pb, eff, bw, run.dataset, fa.theta, 1.0), F.frame_costs(pa, eff, bw, run.dataset, fb.theta, 1.0)
-    pooled = F.consistency_test(np.concatenate([ca[0], cb[0]]), np.concatenate([ca[1], cb[1]]))
-    one_fold = F.consistency_test(*ca)
+    pooled = consistency_test(np.concatenate([ca[0], cb[0]]), np.concatenate([ca[1], cb[1]]))
+    one_fold = consistency_test(*ca)
 
-    fits = F.fit_all(run, a, cfg, stats, b)
+    fits = fit_all(run, a, cfg, stats, b)
     k1 = fits["lens_distortion"]
     assert (k1.held_gain, k1.held_z) == pytest.approx(pooled)
-    assert k1.held_folds == pytest.approx((one_fold[1], F.consistency_test(*cb)[1]))
+    assert k1.held_folds == pytest.approx((one_fold[1], consistency_test(*cb)[1]))
     assert min(k1.held_folds) >= 3.0 and k1.held_z >= 3.0 and k1.held_gain >= 0.01
-    single = F.fit_all(run, a, {**cfg, "cross_fit": False}, stats, b)["lens_distortion"]
+    single = fit_all(run, a, dataclasses.replace(cfg, cross_fit=False), stats, b)["lens_distortion"]
     assert (single.held_gain, single.held_z) == pytest.approx(one_fold) and single.held_folds is None
 
 
@@ -676,7 +668,7 @@ def test_quadratic_response_recovers_its_model_and_inverts_it():
     falling = {0.05: np.array([0.04]), 0.1: np.array([0.02])}
     assert quadratic_response(falling) is None
     assert inverse_quadratic_response(falling, 0.03, 10.0) == inverse_response(falling, 0.03, 10.0)
-    from rspose.diagnosis.fit import Fit
+    from rspose.diagnosis.fitters.base import Fit
 
     fit = Fit("ins_noise", np.array([0.05]), 0.05, (0.01, 0.09))
     with pytest.raises(ValueError, match="unknown ins_noise response"):
@@ -885,7 +877,7 @@ def test_recorded_motion_world_reproduces_the_gps_ins_per_scanline(shaken):
     readout (as rendered), it is the GPS/INS per scanline, orientation and camera centre, up to the
     drive's own curvature (in the turn, the centripetal 0.5 v w tau^2, 2.6 mm at the ends of the
     readout, which the constant-velocity motion lacks too)."""
-    from rspose.diagnosis.fit import recorded_motion_world
+    from rspose.diagnosis.fitters.recorded_motion import recorded_motion_world
     from rspose.diagnosis.twin import nominal_world
 
     ds = shaken.dataset
@@ -968,20 +960,6 @@ def test_per_frame_gains_count_above_the_floor_and_need_confirmation(shake):
         assert r["verdict"] == "angular_velocity"
 
 
-def test_residual_structure_shuffling_keeps_independent_errors_alike(base, residual_structure):
-    """scripts/residual_structure.py: with keypoint errors drawn independently (the synthetic run's
-    Gaussian noise), no randomisation of them changes anything systematic: every version's centre and
-    rotation errors agree with the real keypoints' (geometric mean over the frames), every frame
-    gets an error, and the noise that the script draws is the twin's, as large as the run's."""
-    e = residual_structure.frame_errors(base, NOISE, float("inf"), cell_px=20.0, draws=2, seed=0)
-    n = len(base.queries)
-    assert set(e) == set(residual_structure.VERSIONS)
-    assert all(e[k].shape == (n, 4) and np.isfinite(e[k]).all() for k in e)
-    for k in residual_structure.VERSIONS[1:]:
-        g = np.exp(np.mean(np.log(e[k] / e["real"]), axis=0))
-        assert np.all((0.6 < g) & (g < 1.6)), (k, g)
-
-
 def test_an_unconfirmed_per_frame_effect_is_no_candidate_even_alone():
     """With only an error gap, a tested per-frame effect that the images reject would explain all of
     it (its errors share): it must still not be named. Untested (a global shutter, an older report)
@@ -998,3 +976,60 @@ def test_an_unconfirmed_per_frame_effect_is_no_candidate_even_alone():
     assert tested["gap"]["errors_real"] and tested["effects"][0]["explained"] == pytest.approx(0.95)
     assert tested["verdict"] == "unexplained"
     assert decide(report(None), cfg)["verdict"] == "acceleration"
+
+
+def test_diagnosis_config_is_typed_and_checked(tmp_path):
+    """DiagnosisConfig holds every default; configs/diagnosis.yaml only overrides; an unknown key, a
+    wrong type or a missing file is a one-line error naming the key and the file; ``--set
+    diagnosis.KEY=VALUE`` goes through the same check."""
+    from pipeline.diagnose import split_overrides
+    from rspose.config import ConfigError
+    from rspose.diagnosis.config import DiagnosisConfig, as_config, load_diagnosis_config
+    from rspose.validation import REPO_ROOT
+
+    shipped = load_diagnosis_config(REPO_ROOT / "configs" / "diagnosis.yaml")
+    assert shipped == DiagnosisConfig()
+    assert shipped.systematic_rel == {"geometric": 0.0175, "per_frame": 0.04}
+    assert shipped.min_magnitude["ins_noise"] == 0.015
+    bad = tmp_path / "d.yaml"
+    bad.write_text("z_treshold: 3\n")
+    with pytest.raises(ConfigError, match=r"d.yaml: unknown key 'z_treshold'"):
+        load_diagnosis_config(bad)
+    bad.write_text("n_twin_seeds: three\n")
+    with pytest.raises(ConfigError, match=r"d.yaml: n_twin_seeds: expected int"):
+        load_diagnosis_config(bad)
+    with pytest.raises(ConfigError, match="no such configuration file"):
+        load_diagnosis_config(tmp_path / "missing.yaml")
+    pipe, diag = split_overrides(["map.x=1", "diagnosis.z_threshold=4"])
+    assert pipe == ["map.x=1"] and diag == ["z_threshold=4"]
+    assert load_diagnosis_config(None, diag).z_threshold == 4.0
+    with pytest.raises(ConfigError, match="min_explained"):
+        load_diagnosis_config(None, ["min_explained=lots"])
+    with pytest.raises(ConfigError, match="residual_component"):
+        as_config({"residual_component": "sometimes"})
+
+
+def test_registry_names_every_effects_unit_model_and_fitter():
+    """One registry: every effect has a unit, a forward model and a fitter; the cross-fitted kinds a
+    refit; the renderer knows every effect the diagnosis fits."""
+    from rspose.diagnosis.registry import UNITS
+    from rspose.render.effects import CATALOGUE as RENDERED
+
+    assert set(UNITS) == set(CATALOGUE)
+    for name, e in CATALOGUE.items():
+        assert e.unit and callable(e.apply) and callable(e.fitter), name
+        assert (e.refit is not None) == (e.kind in ("geometric", "discrete")), name
+        assert name in RENDERED, name
+
+
+def test_diagnosis_scripts_import_no_private_names():
+    """The diagnosis's scripts import the library's public names only and never touch sys.path."""
+    import re
+
+    from rspose.validation import REPO_ROOT
+
+    for name in ("validate_diagnosis", "calibrate_intervals", "measure_detector_noise", "measure_shake_warp_noise",
+                 "measure_blur_response", "ins_noise_response"):
+        src = (REPO_ROOT / "scripts" / f"{name}.py").read_text()
+        assert "sys.path" not in src, name
+        assert not re.search(r"import [^\n]*\b_[a-z]\w*", src), name

@@ -20,11 +20,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from .diagnose import DEFAULTS, first_gap_stage, stage_gaps, z_worse
-from .effects import CATALOGUE, TWIN_PARAM_KEYS
+from .config import as_config
+from .where import first_gap_stage, stage_gaps, z_worse
+from .effects import nominal_twin_with_params
+from .registry import CATALOGUE
 from .rundata import RunData
 from .stats import frame_table_twin, samples
-from .twin import nominal_twin_world, run_twin
+from .twin_run import run_twin
 
 
 def where_oracle(run: RunData, effect: str, theta, cfg: dict | None = None, map_cfg: dict | None = None,
@@ -33,10 +35,9 @@ def where_oracle(run: RunData, effect: str, theta, cfg: dict | None = None, map_
 
     ``twin_samples``: the nominal twins' samples of a diagnosis of the same run and config
     (:attr:`.diagnose.Diagnosis.twin_samples`), which are then not run again."""
-    c = {**DEFAULTS, **(cfg or {})}
+    c = as_config(cfg).as_dict()
     ds = run.dataset
-    nominal = nominal_twin_world(ds, c)
-    nominal.params.update({k: c[k] for k in TWIN_PARAM_KEYS})
+    nominal = nominal_twin_with_params(ds, c)
     twin_s = twin_samples
     if twin_s is None:
         twins = [run_twin(run, nominal, seed=1000 * (k + 1), map_cfg=map_cfg) for k in range(int(c["n_twin_seeds"]))]

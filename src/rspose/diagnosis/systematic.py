@@ -9,8 +9,7 @@ both calibrated on validation trials and tested on fresh ones (README,
 * a **residual attenuation** ``r`` per effect (``residual_attenuation``):
   the consistency fits come out low by a consistent share even after the
   bootstrap (the map they re-triangulate is the real map, built under the
-  wrong hypothesis, and the twin does not reproduce all of that), 3-8 % for
-  boresight, focal and readout error over protocol rounds 1-3. The reported
+  wrong hypothesis, and the twin does not reproduce all of that). The reported
   magnitude and statistical interval are the fit's divided by
   ``r = exp(mean log(fit / truth))`` of the calibration trials (effects with
   fewer than 9 calibration trials keep 1). This is a property of the
@@ -20,12 +19,8 @@ both calibrated on validation trials and tested on fresh ones (README,
 
     lo' = m - sqrt((m - lo)^2 + (z90 c m)^2),   hi' = m + sqrt((hi - m)^2 + (z90 c m)^2).
 
-  With the factors above, the geometric ``c`` is 0.0175, the value (in steps
-  of 0.25 %) whose coverage on the 48 geometric trials of rounds 1-3 is
-  nearest 90 %. Without them the first calibration (val_T1, val_T2) gave
-  0.03, which stays the code default; the per-frame motion fits read off the
-  GPS/INS (4-6 % low: the rate in excess of the +-window rate depends on the
-  shake's time profile) have 0.04. Noise and discrete effects get none.
+  The shipped ``c`` per kind and their calibration are in docs/diagnosis_constants.md.
+  Noise and discrete effects get none.
 
 The fit's magnitude and statistical interval are kept as ``magnitude_fit`` and
 ``interval_stat``; the function is idempotent, so saved reports can be
@@ -36,8 +31,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .effects import CATALOGUE
-from .fit import Z90
+from .registry import CATALOGUE
+from .fitters.base import Z90
 
 
 def add_systematic(effects: list[dict], systematic_rel: dict[str, float],
@@ -46,7 +41,7 @@ def add_systematic(effects: list[dict], systematic_rel: dict[str, float],
     residual attenuation ``r`` (``magnitude = magnitude_fit / r``; 1 for effects without one), the
     ``interval`` then widened by its kind's systematic, and the ``significant`` / ``identifiable``
     flags re-derived from the widened interval (``significant`` as it was when the interval is not
-    widened: it may come from a detection interval, :class:`.fit.Fit`). The fit's own magnitude is
+    widened: it may come from a detection interval, :class:`.fitters.base.Fit`). The fit's own magnitude is
     kept as ``magnitude_fit``; ``theta`` (the fit's parameters, which the effect twin used) is left
     as it is."""
     for e in effects:
