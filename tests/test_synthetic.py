@@ -139,7 +139,9 @@ def test_diagnostics_known_w_bound_and_reselection():
 @pytest.mark.parametrize("text, message", [
     ("methods: {confidnce: 0.9}\n", "unknown key 'methods.confidnce'"),
     ("protocol: {n_points: many}\n", "protocol.n_points: expected int, got 'many'"),
-    ("sweeps: {fig3: {param: speed_mps, values: [1.0]}}\n", "missing key 'sweeps.fig3.fixed'"),
+    # a partial sweep keeps the default's other values (here fixed: noise_px, angular_rad_s), so
+    # sweeping noise_px with noise_px also fixed is inconsistent
+    ("sweeps: {fig3: {param: noise_px, values: [1.0]}}\n", "sweeps.fig3: param + fixed must give exactly"),
     ("protocol: {settings: [[horizontal, sideways], [diagonal, forward]]}\n", "protocol.settings"),
 ])
 def test_study_config_errors_name_the_key_and_the_file(tmp_path, text, message):
