@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from .config import DiagnosisConfig
+
 # Measured on diag seeds 9401-9402 (make measure-blur-response; configs/diagnosis.yaml holds the values in use).
-DEFAULT_SLOPE = 0.056
-DEFAULT_ONSET_PX = 0.84
-DEFAULT_ACROSS_RATIO = 0.49
+DEFAULT_SLOPE = DiagnosisConfig.blur_noise_slope
+DEFAULT_ONSET_PX = DiagnosisConfig.blur_noise_onset_px
+DEFAULT_ACROSS_RATIO = DiagnosisConfig.blur_across_ratio
 # The diagnosis config keys of that law, which a TwinWorld carries in its params.
 BLUR_KEYS = ("blur_noise_slope", "blur_noise_onset_px", "blur_across_ratio")
 

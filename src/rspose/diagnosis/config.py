@@ -93,3 +93,11 @@ def load_diagnosis_config(path: str | Path | None, overrides: list[str] | tuple[
     """The diagnosis configuration: the file at ``path`` (a missing file is an error; None: the
     defaults) with ``KEY=VALUE`` overrides, every key and value checked."""
     return C.load(DiagnosisConfig, path, list(overrides))
+
+
+def setting(params: Mapping | None, key: str):
+    """``params[key]``, or the :class:`DiagnosisConfig` default of ``key`` when ``params`` lacks it
+    (a twin world built outside the diagnosis carries no or partial ``params``)."""
+    if params is not None and key in params:
+        return params[key]
+    return getattr(DiagnosisConfig(), key)

@@ -59,11 +59,12 @@ from ..camera import RollingShutterCamera
 from ..geometry import so3_exp
 from ..render.effects import OPPOSITE, OTHER_AXIS
 from .blur import BLUR_KEYS
+from .config import DiagnosisConfig, setting
 from .twin import TwinWorld, nominal_twin_world, per_frame_excess_vectors
 
 # The recorded shake pattern (apply_angular_velocity): the twin's constant-velocity window, and the RMS excess
 # rate under which the GPS/INS is taken to record none (rad/s).
-RECORDED_WINDOW_S = 0.1
+RECORDED_WINDOW_S = DiagnosisConfig.motion_window_s
 MIN_RECORDED_RATE = 1e-3
 
 GM_CORRELATION_S = 2.0
@@ -224,7 +225,7 @@ def apply_angular_velocity(world, th, ds, rng):
     M = float(th[0])
     centre = np.asarray(ds.cam_from_ins[1], float)   # the GPS/INS origin in camera coordinates
     pattern = recorded_rate_pattern(ds, sorted(world.true_motion),
-                                    float(world.params.get("motion_window_s", RECORDED_WINDOW_S)))
+                                    float(setting(world.params, "motion_window_s")))
     new_true, new_rep = {}, {}
     for f in sorted(world.true_motion):
         rate = M * (pattern[f] if pattern is not None else _random_unit(rng))
@@ -245,8 +246,8 @@ def apply_acceleration(world, th, ds, rng):
 
 # The keypoint response to extra sensor noise, through the pipeline and the fit's statistic
 # (scripts/measure_detector_noise.py --through-pipeline, twelve diag drives; configs/diagnosis.yaml).
-DEFAULT_PX_AT_10_GREY = 0.305
-DEFAULT_EXPONENT = 0.341
+DEFAULT_PX_AT_10_GREY = DiagnosisConfig.image_noise_px_at_10_grey
+DEFAULT_EXPONENT = DiagnosisConfig.image_noise_exponent
 # The diagnosis config keys of that response, which a twin TwinWorld carries in its params.
 IMAGE_NOISE_KEYS = ("image_noise_px_at_10_grey", "image_noise_exponent")
 # Every diagnosis config key a twin TwinWorld carries in its params (read by the forward models).
@@ -257,17 +258,15 @@ TWIN_PARAM_KEYS = IMAGE_NOISE_KEYS + SHAKE_WARP_KEYS + BLUR_KEYS + ("motion_wind
 def image_noise_px(grey, params: dict | None = None):
     """Keypoint noise (px per axis) added by ``grey`` levels of extra sensor noise:
     ``f(g) = k (g / 10)^p``."""
-    p = params or {}
-    k = float(p.get("image_noise_px_at_10_grey", DEFAULT_PX_AT_10_GREY))
-    e = float(p.get("image_noise_exponent", DEFAULT_EXPONENT))
+    k = float(setting(params, "image_noise_px_at_10_grey"))
+    e = float(setting(params, "image_noise_exponent"))
     return k * (np.abs(np.asarray(grey, float)) / 10.0) ** e
 
 
 def image_noise_grey(px, params: dict | None = None):
     """Inverse of :func:`image_noise_px`: the grey levels that add ``px`` of keypoint noise."""
-    p = params or {}
-    k = float(p.get("image_noise_px_at_10_grey", DEFAULT_PX_AT_10_GREY))
-    e = float(p.get("image_noise_exponent", DEFAULT_EXPONENT))
+    k = float(setting(params, "image_noise_px_at_10_grey"))
+    e = float(setting(params, "image_noise_exponent"))
     return 10.0 * (np.maximum(np.asarray(px, float), 0.0) / k) ** (1.0 / e)
 
 

@@ -29,8 +29,9 @@ import numpy as np
 
 from ..camera import RollingShutterCamera
 from ..geometry import so3_exp, so3_log
-from .blur import DEFAULT_ACROSS_RATIO, DEFAULT_ONSET_PX, DEFAULT_SLOPE
 from ..model import RSPose
+from .blur import DEFAULT_ACROSS_RATIO, DEFAULT_ONSET_PX, DEFAULT_SLOPE
+from .config import setting
 from .motion import FrameMotion
 
 
@@ -183,8 +184,8 @@ def nominal_twin_world(ds, cfg: dict) -> TwinWorld:
     """The diagnosis's nominal twin world from its config: :func:`nominal_world` with the core keypoint
     noise ``nominal_core_noise_px`` (default ``nominal_noise_px``) of ``nominal_noise_dof``, and the
     unstable features ``nominal_unstable_share`` / ``nominal_unstable_px`` (default none)."""
-    core = float(cfg.get("nominal_core_noise_px") or cfg["nominal_noise_px"])
-    world = nominal_world(ds, core, float(cfg.get("motion_window_s", 0.1)), float(cfg.get("nominal_noise_dof", np.inf)),
-                          float(cfg.get("nominal_curvature_window_s") or 0.0))
-    return world.with_changes(noise_contamination=float(cfg.get("nominal_unstable_share", 0.0)),
-                              noise_contamination_px=float(cfg.get("nominal_unstable_px", 0.0)))
+    core = float(setting(cfg, "nominal_core_noise_px") or setting(cfg, "nominal_noise_px"))
+    world = nominal_world(ds, core, float(setting(cfg, "motion_window_s")), float(setting(cfg, "nominal_noise_dof")),
+                          float(setting(cfg, "nominal_curvature_window_s") or 0.0))
+    return world.with_changes(noise_contamination=float(setting(cfg, "nominal_unstable_share")),
+                              noise_contamination_px=float(setting(cfg, "nominal_unstable_px")))

@@ -20,7 +20,9 @@ from ..camera import RollingShutterCamera
 from ..localize import localize_frame
 from ..metrics import scanline_errors
 from ..model import MPS_TO_KMH, RSPose
+from ..config import to_dict
 from ..sfm.triangulation import triangulate_filtered
+from ..stages.config import TriangulationConfig
 from .motion import FrameMotion
 from .rundata import METHODS, QueryData, RunData
 from .twin import TwinWorld
@@ -61,7 +63,8 @@ def triangulate_tracks(point: np.ndarray, frame: np.ndarray, xy: np.ndarray, cam
     """The map stage's triangulation (``triangulate_filtered`` with the map config) of observations
     ``xy`` of real points ``point`` in frames ``frame``, through ``cam`` at the per-scanline poses of
     ``motion``. Returns ``(tri, new_id)``: new_id maps a real point index to its index in ``tri``
-    (-1 where it was dropped)."""
+    (-1 where it was dropped). ``map_cfg`` may be partial: the rest are the pipeline's defaults."""
+    tcfg = {**to_dict(TriangulationConfig()), **map_cfg}
     R = np.empty((len(xy), 3, 3))
     t = np.empty((len(xy), 3))
     s = cam.time_of_pixel(xy)
@@ -69,9 +72,9 @@ def triangulate_tracks(point: np.ndarray, frame: np.ndarray, xy: np.ndarray, cam
         sel = frame == f
         R[sel], t[sel] = motion[int(f)].cam_from_world(s[sel])
     tri = triangulate_filtered(point, cam.undistort(xy), xy, R, t, cam,
-                               max_reproj_px=float(map_cfg.get("max_reproj_px", 1.0)),
-                               min_angle_deg=float(map_cfg.get("min_angle_deg", 1.0)),
-                               min_track_length=int(map_cfg.get("min_track_length", 2)))
+                               max_reproj_px=float(tcfg["max_reproj_px"]),
+                               min_angle_deg=float(tcfg["min_angle_deg"]),
+                               min_track_length=int(tcfg["min_track_length"]))
     new_id = np.full(n_points, -1)
     sel = tri.obs_point >= 0
     new_id[point[sel]] = tri.obs_point[sel]

@@ -7,7 +7,8 @@ the linear system, then the same polynomial step).
 ``rs5p_batch``: many minimal problems at once (parallel over samples).
 Also here, one solver a module: :mod:`.p3p` (global-shutter P3P),
 :mod:`.refit_rs` / :mod:`.refit_gs` (Gauss-Newton refits of ``(R, t, v)`` /
-``(R, t)`` over inliers, the local optimisation of the RANSACs) and
+``(R, t)`` over inliers, the local optimisation of the RANSACs; their shared
+step in :mod:`.gauss_newton`) and
 :mod:`.polynomial` (real roots).
 """
 

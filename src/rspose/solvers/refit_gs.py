@@ -17,6 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .gauss_newton import damped_step, rotation_step_into
+
 
 @njit(cache=True, error_model="numpy")
 def gauss_newton_gs(x, X, mask, R, t, iters):
@@ -75,30 +77,10 @@ def gauss_newton_gs(x, X, mask, R, t, iters):
                     H[a, b] += J0[a] * J0[b] + J1[a] * J1[b]
         if m < 4:
             return
-        for a in range(6):
-            for b in range(a):
-                H[a, b] = H[b, a]
-            H[a, a] *= 1.0 + 1e-9
-        delta = np.linalg.solve(H, -g)
+        delta = damped_step(H, g, 6)
         if not np.all(np.isfinite(delta)):
             return
-        th = np.sqrt(delta[0] ** 2 + delta[1] ** 2 + delta[2] ** 2)
-        kx, ky, kz = delta[0], delta[1], delta[2]
-        if th > 1e-12:
-            sa = np.sin(th) / th
-            sb = (1.0 - np.cos(th)) / (th * th)
-        else:
-            sa = 1.0
-            sb = 0.5
-        E[0, 0] = 1.0 - sb * (ky * ky + kz * kz)
-        E[0, 1] = -sa * kz + sb * kx * ky
-        E[0, 2] = sa * ky + sb * kx * kz
-        E[1, 0] = sa * kz + sb * kx * ky
-        E[1, 1] = 1.0 - sb * (kx * kx + kz * kz)
-        E[1, 2] = -sa * kx + sb * ky * kz
-        E[2, 0] = -sa * ky + sb * kx * kz
-        E[2, 1] = sa * kx + sb * ky * kz
-        E[2, 2] = 1.0 - sb * (kx * kx + ky * ky)
+        th = rotation_step_into(delta[0], delta[1], delta[2], E)
         for a in range(3):
             for b in range(3):
                 Rn[a, b] = E[a, 0] * R[0, b] + E[a, 1] * R[1, b] + E[a, 2] * R[2, b]

@@ -17,6 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .gauss_newton import damped_step, rotation_step_into
+
 
 @njit(cache=True, error_model="numpy")
 def gauss_newton_rs(x, X, s, mask, R, t, v, iters):
@@ -76,31 +78,11 @@ def gauss_newton_rs(x, X, s, mask, R, t, v, iters):
                     H[a, b] += Jrow[0, a] * Jrow[0, b] + Jrow[1, a] * Jrow[1, b]
         if m < 6:
             return
-        for a in range(9):
-            for b in range(a):
-                H[a, b] = H[b, a]
-            H[a, a] *= 1.0 + 1e-9
-        delta = np.linalg.solve(H, -g)
+        delta = damped_step(H, g, 9)
         if not np.all(np.isfinite(delta)):
             return
-        th = np.sqrt(delta[0] ** 2 + delta[1] ** 2 + delta[2] ** 2)
-        kx, ky, kz = delta[0], delta[1], delta[2]
-        if th > 1e-12:
-            a = np.sin(th) / th
-            b = (1.0 - np.cos(th)) / (th * th)
-        else:
-            a = 1.0
-            b = 0.5
         E = np.empty((3, 3))
-        E[0, 0] = 1.0 + b * (-(ky * ky + kz * kz))
-        E[0, 1] = -a * kz + b * kx * ky
-        E[0, 2] = a * ky + b * kx * kz
-        E[1, 0] = a * kz + b * kx * ky
-        E[1, 1] = 1.0 + b * (-(kx * kx + kz * kz))
-        E[1, 2] = -a * kx + b * ky * kz
-        E[2, 0] = -a * ky + b * kx * kz
-        E[2, 1] = a * kx + b * ky * kz
-        E[2, 2] = 1.0 + b * (-(kx * kx + ky * ky))
+        rotation_step_into(delta[0], delta[1], delta[2], E)
         Rn = E @ R
         R[:, :] = Rn
         for k in range(3):

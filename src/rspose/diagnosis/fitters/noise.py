@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..effects import DEFAULT_EXPONENT, image_noise_grey
+from ..config import setting
+from ..effects import image_noise_grey
 from ..rundata import RunData
 from ..stats import residual_rms
 from .base import Z90, Fit, FitContext
@@ -82,9 +83,8 @@ def fit_image_noise(run: RunData, frames: list[int], twin_rms_px: np.ndarray, no
     note = f"residual RMS ratio real/twin {residual_excess_px(real, twin, nominal_px)[0]:.3f}"
     if g <= 0 or lo <= 0:
         return Fit("image_noise", np.array([g]), g, (0.0, hi), note=note, detection_interval=(lo, hi))
-    p = params or {}
-    cal = Z90 * float(p.get("image_noise_calibration_log_sd", 0.0)) / float(
-        p.get("image_noise_exponent", DEFAULT_EXPONENT))
+    cal = Z90 * float(setting(params, "image_noise_calibration_log_sd")) / float(
+        setting(params, "image_noise_exponent"))
     wide = (g * np.exp(-np.hypot(np.log(g / lo), cal)), g * np.exp(np.hypot(np.log(hi / g), cal)))
     return Fit("image_noise", np.array([g]), g, (float(wide[0]), float(wide[1])), note=note,
                detection_interval=(lo, hi))
