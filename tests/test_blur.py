@@ -1,5 +1,5 @@
 """The motion-blur keypoint-noise law of the motion_blur effect (rspose.diagnosis.blur) and its
-measurement on paired renders (scripts/measure_blur_response.py)."""
+measurement on paired renders (rspose.validation.measurements.blur_response, scripts/measure_blur_response.py)."""
 
 from __future__ import annotations
 
@@ -29,14 +29,13 @@ def test_blur_law_fit_recovers_its_parameters():
 def test_blur_response_measurement_on_paired_renders(tmp_path):
     """One rendered frame at a 10 ms exposure: features smeared over a few pixels are lost far more
     often than in the turned unblurred frame, and the survivors stray along the image motion by a
-    fraction of a pixel, more than across it, and far less than a box of that length would."""
+    fraction of a pixel, more than across it, and far less than a box of that length would. The CLI
+    refits the written table without rendering, to the same law."""
     from conftest import load_script
 
-    mb = load_script("measure_blur_response")
-    out = tmp_path / "blur.csv"
-    assert mb.main(["--seeds", "9401", "--frames", "5", "--exposures", "0.01", "--min-pairs", "50",
-                    "--csv", str(out)]) == 0
-    t = pd.read_csv(out)
+    from rspose.validation.measurements import blur_response as br
+
+    t = br.binned_table(br.render_pairs("diag", [9401], [5], [0.01], radius=4.0, baseline_turn=0.003))
     short, long_ = t[t.L_hi <= 1.0], t[(t.L_lo >= 3.0) & (t.n_blur >= 50)]
     assert len(short) == 2 and len(long_) >= 2
     assert ((short.yield_blur / short.yield_base).between(0.9, 1.1)).all()
@@ -44,8 +43,25 @@ def test_blur_response_measurement_on_paired_renders(tmp_path):
     assert (short.excess_along_px < 0.03).all()
     assert (long_.excess_along_px > 0.05).all() and (long_.excess_along_px < 0.5 * long_.box_model_px).all()
     assert long_.excess_along_px.mean() > long_.excess_across_px.mean()
-    # The table refits without rendering.
-    assert mb.main(["--from-csv", str(out), "--min-pairs", "50"]) == 0
+    law = br.fit_law(t, 50)
+    np.testing.assert_allclose(t.law_along_px, blur_noise_px(t.median_L_px.to_numpy(float), *law[:2]))
+    out = tmp_path / "blur.csv"
+    t.to_csv(out, index=False)
+    refit = tmp_path / "refit.csv"
+    assert load_script("measure_blur_response").main(["--from-csv", str(out), "--min-pairs", "50",
+                                                      "--csv", str(refit)]) == 0
+    pd.testing.assert_frame_equal(pd.read_csv(refit), pd.read_csv(out))
+
+
+def test_blur_response_helpers():
+    """Components along and across the image motion, the clipped excess and the 1-D MAD sigma."""
+    from rspose.validation.measurements.blur_response import along_across, excess, mad_sigma
+
+    al, ac = along_across(np.array([[1.0, 2.0], [3.0, 0.0]]), np.array([[2.0, 0.0], [0.0, -5.0]]))
+    np.testing.assert_allclose(al, [1.0, 0.0])
+    np.testing.assert_allclose(ac, [2.0, 3.0])
+    assert excess(0.5, 0.3) == pytest.approx(0.4) and excess(0.2, 0.3) == 0.0 and np.isnan(excess(np.nan, 0.1))
+    assert mad_sigma(np.array([0.0, 1.0, 2.0])) == pytest.approx(1.4826) and np.isnan(mad_sigma(np.array([1.0])))
 
 
 def test_blur_chi_square_fit_inverts_the_twin_curve_and_ignores_empty_bins():

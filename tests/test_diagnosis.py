@@ -514,21 +514,29 @@ def test_motion_blur_fit_is_calibrated_by_the_twin(base):
 
 
 def test_detector_noise_response_grows_with_the_sensor_noise(tmp_path):
-    """scripts/measure_detector_noise.py (detector mode) on one rendered frame: the keypoint excess
-    noise is 0 at level 0 and grows with the grey level; the power law it fits passes through the
-    measured points; a law fitted to exact points is recovered."""
+    """The detector-only measurement (rspose.validation.measurements.detector_noise) on one rendered
+    frame: the keypoint excess noise is 0 at level 0 and grows with the grey level; a law fitted to
+    exact points is recovered; its CLI writes the same table with the fitted law beside it."""
     from conftest import load_script
 
-    mdn = load_script("measure_detector_noise")
+    from rspose.validation.measurements import detector_noise as dn
+
     g = np.array([0.0, 5.0, 10.0, 20.0])
-    k, p = mdn.fit_power_law(g, 0.3 * (g / 10.0) ** 0.4)
+    k, p = dn.fit_power_law(g, 0.3 * (g / 10.0) ** 0.4)
     assert (k, p) == (pytest.approx(0.3), pytest.approx(0.4))
-    out = tmp_path / "response.csv"
-    assert mdn.main(["--frames", "2", "--levels", "0", "8", "30", "--csv", str(out)]) == 0
-    per = pd.read_csv(out).set_index("grey")
-    assert per.loc[0, "excess_px"] == 0.0
-    assert 0.05 < per.loc[8, "excess_px"] < per.loc[30, "excess_px"] < 1.0
+    pts = pd.DataFrame({"grey": g, "excess_px": 0.3 * (g / 10.0) ** 0.4})
+    assert dn.calibration_log_sd(pts, k, p) == pytest.approx(0.0, abs=1e-9)
+    per = dn.detector_response("diag", 7, [2], [0.0, 8.0, 30.0], realisations=2, radius=2.0)
+    assert list(per.grey) == [0.0, 8.0, 30.0] and per.excess_px.iloc[0] == 0.0
+    assert 0.05 < per.excess_px.iloc[1] < per.excess_px.iloc[2] < 1.0
     assert per.n_keypoints.is_monotonic_decreasing
+    out = tmp_path / "response.csv"
+    assert load_script("measure_detector_noise").main(["--frames", "2", "--levels", "0", "8", "30",
+                                                       "--csv", str(out)]) == 0
+    written = pd.read_csv(out)
+    pd.testing.assert_frame_equal(written.drop(columns="power_law_px"), per)
+    k, p = dn.fit_power_law(per.grey.to_numpy(float), per.excess_px.to_numpy(float))
+    np.testing.assert_allclose(written.power_law_px, k * (per.grey / 10.0) ** p)
 
 
 @pytest.mark.heavy
@@ -1023,13 +1031,20 @@ def test_registry_names_every_effects_unit_model_and_fitter():
 
 
 def test_diagnosis_scripts_import_no_private_names():
-    """The diagnosis's scripts import the library's public names only and never touch sys.path."""
+    """The diagnosis's scripts and the measurement modules import the library's public names only and
+    never touch sys.path; the measurement scripts are thin CLIs (their one function is ``main``)."""
     import re
 
     from rspose.validation import REPO_ROOT
 
-    for name in ("validate_diagnosis", "calibrate_intervals", "measure_detector_noise", "measure_shake_warp_noise",
-                 "measure_blur_response", "ins_noise_response"):
+    measurements = ("measure_detector_noise", "measure_shake_warp_noise", "measure_blur_response", "ins_noise_response")
+    sources = [REPO_ROOT / "scripts" / f"{name}.py" for name in ("validate_diagnosis", "calibrate_intervals",
+                                                                   *measurements)]
+    sources += sorted((REPO_ROOT / "src" / "rspose" / "validation" / "measurements").glob("*.py"))
+    for path in sources:
+        src = path.read_text()
+        assert "sys.path" not in src, path.name
+        assert not re.search(r"import [^\n]*\b_[a-z]\w*", src), path.name
+    for name in measurements:
         src = (REPO_ROOT / "scripts" / f"{name}.py").read_text()
-        assert "sys.path" not in src, name
-        assert not re.search(r"import [^\n]*\b_[a-z]\w*", src), name
+        assert re.findall(r"^def (\w+)", src, re.M) == ["main"], name

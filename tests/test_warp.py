@@ -1,5 +1,5 @@
 """The shake-warp keypoint-noise model of the angular_velocity effect (rspose.diagnosis.warp) and its
-measurement (scripts/measure_shake_warp_noise.py)."""
+measurement (rspose.validation.measurements.shake_warp, scripts/measure_shake_warp_noise.py)."""
 
 from __future__ import annotations
 
@@ -115,11 +115,11 @@ def test_twin_adds_the_warp_noise_only_to_shaken_frames(tmp_path):
 def test_shake_warp_fit_and_pairing():
     """fit_saturating_law recovers an exact law; pair_keypoints pairs each keypoint with the nearest
     same-scale keypoint of the closest descriptor within the radius, and drops the rest."""
-    from conftest import load_script
+    from rspose.diagnosis.paired_renders import pair_keypoints
+    from rspose.validation.measurements.shake_warp import fit_saturating_law
 
-    mw = load_script("measure_shake_warp_noise")
     s = np.array([0.004, 0.01, 0.02, 0.05, 0.08])
-    k, half = mw.fit_saturating_law(s, warp_noise_px(s, 0.09, 0.007), np.full(5, 1000))
+    k, half = fit_saturating_law(s, warp_noise_px(s, 0.09, 0.007), np.full(5, 1000))
     assert (k, half) == (pytest.approx(0.09, rel=1e-4), pytest.approx(0.007, rel=1e-3))
     rng = np.random.default_rng(2)
     kA = np.c_[rng.uniform(0, 400, (30, 2)), np.full(30, 2.0), np.zeros(30)]
@@ -129,21 +129,28 @@ def test_shake_warp_fit_and_pairing():
     kB[5, 2] = 3.0          # another scale: not paired
     pred = kA[:, :2].copy()
     pred[7] = np.nan         # no prediction: not paired
-    m = mw.pair_keypoints(kA, dA, kB, dA.copy(), pred, 2.0)
+    m = pair_keypoints(kA, dA, kB, dA.copy(), pred, 2.0)
     assert sorted(m[:, 0]) == [i for i in range(30) if i not in (5, 7)]
     assert np.array_equal(m[:, 0], m[:, 1])
 
 
 def test_shake_warp_measurement_on_paired_renders(tmp_path):
     """One rendered frame at 0.9 rad/s: the shaken keypoints scatter about their points' exact
-    projections more than those of a turned but unsheared frame, by a fraction of a pixel."""
+    projections more than those of a turned but unsheared frame, by a fraction of a pixel. The binned
+    table is the one the CLI writes."""
     from conftest import load_script
 
-    mw = load_script("measure_shake_warp_noise")
-    out = tmp_path / "warp.csv"
-    assert mw.main(["--seeds", "9301", "--frames", "1", "--magnitudes", "0.9", "--csv", str(out)]) == 0
-    t = pd.read_csv(out)
+    from rspose.validation.measurements import shake_warp as sw
+
+    pairs = sw.paired_shake_differences("diag", [9301], [0.9], [1], radius=4.0, baseline_turn=0.003)
+    assert set(pairs.kind) == {"shake", "moved"} and (pairs.shear >= 0).all()
+    t = sw.binned_shear_table(pairs, tail_px=1.0)
+    assert len(t) == len(sw.SHEAR_BINS) - 1 and t.n_shake.sum() == (pairs.kind == "shake").sum()
     used = t[t.n_shake >= 300]
     assert len(used) >= 2 and used.n_moved.min() >= 300
     assert used.sigma_moved_px.between(0.04, 0.2).all()
     assert (used.excess_px > 0.03).all() and (used.excess_px < 0.3).all()
+    out = tmp_path / "warp.csv"
+    assert load_script("measure_shake_warp_noise").main(["--seeds", "9301", "--frames", "1", "--magnitudes", "0.9",
+                                                         "--csv", str(out)]) == 0
+    pd.testing.assert_frame_equal(pd.read_csv(out), t)
