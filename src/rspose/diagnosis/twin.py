@@ -185,7 +185,9 @@ def nominal_twin_world(ds, cfg: dict) -> TwinWorld:
     noise ``nominal_core_noise_px`` (default ``nominal_noise_px``) of ``nominal_noise_dof``, and the
     unstable features ``nominal_unstable_share`` / ``nominal_unstable_px`` (default none)."""
     core = float(setting(cfg, "nominal_core_noise_px") or setting(cfg, "nominal_noise_px"))
-    world = nominal_world(ds, core, float(setting(cfg, "motion_window_s")), float(setting(cfg, "nominal_noise_dof")),
-                          float(setting(cfg, "nominal_curvature_window_s") or 0.0))
+    # A config saved before the noise-dof and curvature keys existed ran with Gaussian noise and no
+    # curvature: their absence means exactly that (--rediagnose of saved rounds).
+    world = nominal_world(ds, core, float(setting(cfg, "motion_window_s")), float(cfg.get("nominal_noise_dof", np.inf)),
+                          float(cfg.get("nominal_curvature_window_s") or 0.0))
     return world.with_changes(noise_contamination=float(setting(cfg, "nominal_unstable_share")),
                               noise_contamination_px=float(setting(cfg, "nominal_unstable_px")))
