@@ -18,5 +18,5 @@ dataset-check: $(STAMP)  ## validate a dataset folder: make dataset-check OUT=da
 bench-render: $(STAMP)  ## full-resolution render time per frame and SIFT features per frame
 	$(PY) scripts/bench_render.py
 
-render-figure: $(STAMP)  ## build/render/rs_vs_gs.png: one frame with rolling vs global shutter (for the README)
+render-figure: $(STAMP)  ## build/render/rs_vs_gs.png: one frame with rolling vs global shutter (for docs/rendering.md)
 	$(PY) scripts/bench_render.py --frames 1 --figure build/render/rs_vs_gs.png

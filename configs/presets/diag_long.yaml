@@ -1,6 +1,6 @@
 # diag_long: the diag preset with twice the frames (48 frames, ~14 s, ~80 m with a turn; 24 map
-# frames and 24 queries, so 12 held-out queries). For effects the 6 s diag drive cannot show (README,
-# "Validation on withheld effects"): scripts/validate_diagnosis.py --preset diag_long. A trial takes
+# frames and 24 queries, so 12 held-out queries). For effects the 6 s diag drive cannot show
+# (docs/diagnosis_validation.md): scripts/validate_diagnosis.py --preset diag_long. A trial takes
 # about twice as long.
 name: diag_long
 seed: 21

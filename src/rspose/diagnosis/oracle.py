@@ -13,7 +13,7 @@ stage reaches it: the effect is then invisible to every stage statistic
 and no ``where`` can be right or wrong.
 
 This replaces a fixed expected stage per effect, which assumes a stage
-regardless of magnitude and dataset (and was wrong for two effects, README).
+regardless of magnitude and dataset (and was wrong for two effects: docs/diagnosis_validation.md).
 """
 
 from __future__ import annotations

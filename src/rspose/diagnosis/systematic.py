@@ -3,8 +3,8 @@
 The statistical interval of a fit (sandwich covariance, frame bootstrap,
 parametric-bootstrap correction) assumes the twin's forward model is exact.
 On rendered trials with a known truth it is not quite. Two corrections,
-both calibrated on validation trials and tested on fresh ones (README,
-"Interval coverage"; ``scripts/calibrate_intervals.py``):
+both calibrated on validation trials and tested on fresh ones
+(docs/diagnosis_constants.md; ``scripts/calibrate_intervals.py``):
 
 * a **residual attenuation** ``r`` per effect (``residual_attenuation``):
   the consistency fits come out low by a consistent share even after the
