@@ -1,8 +1,8 @@
-# Sim-to-real diagnosis (issue 6).
+# Sim-to-real diagnosis.
 .PHONY: diagnose validate-diagnosis validate-diagnosis-quick measure-floors measure-detector-noise measure-shake-warp measure-blur-response
 
 diagnose: pipeline-dataset  ## diagnose the sim-to-real gap of DATASET -> reports/<name>/diagnosis.json, .pdf
-	$(PY) -m pipeline.diagnose --dataset $(DATASET) --config $(CONFIG) --workers $(WORKERS) \
+	$(PY) -m pipeline.diagnose --dataset $(DATASET) --config $(CONFIG) --workers $(WORKERS) $(if $(NAME),--name $(NAME)) \
 		$(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(foreach s,$(SET),--set $(s))
 
 validate-diagnosis: $(STAMP)  ## validate the diagnosis on rendered datasets with withheld effects, in [2x floor, max]

@@ -1,7 +1,7 @@
 # The Streetview pipeline (issue 5): make all | features | map | match | localize | evaluate | report | table
 #   DATASET=<rspose-dataset/1 folder>   (default: the embedded default dataset, rendered if missing)
 #   WORKERS=2  SCHEDULER=tcp://host:port (Dask)  FORCE=1 (rerun the named stage)  CONFIG=configs/pipeline.yaml
-#   SET="section.key=value ..."  (config overrides)   DATASETS="<folder> <folder> ..." (for make table)
+#   SET="section.key=value ..."  (config overrides)   NAME=<run name> (default: the dataset's name)   DATASETS="<folder> <folder> ..." (for make table)
 # The embedded default dataset is rendered by scripts/make_dataset.py on first use.
 DEFAULT_DATASET := data/default
 DATASET ?= $(DEFAULT_DATASET)
@@ -10,10 +10,11 @@ WORKERS ?= 2
 SCHEDULER ?=
 FORCE ?=
 SET ?=
+NAME ?=
 DATASETS ?= $(DATASET)
 
 PIPELINE_STAGES := features map match localize evaluate report
-_PIPE_ARGS = --dataset $(DATASET) --config $(CONFIG) --workers $(WORKERS) \
+_PIPE_ARGS = --dataset $(DATASET) --config $(CONFIG) --workers $(WORKERS) $(if $(NAME),--name $(NAME)) \
 	$(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(foreach s,$(SET),--set $(s))
 # FORCE=1 reruns the stage named on the command line (all stages for `make all FORCE=1`).
 _force = $(if $(filter 1 yes true,$(FORCE)),$(if $(filter $(1) all,$(MAKECMDGOALS)),--force))

@@ -12,15 +12,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 from pathlib import Path
 from typing import Callable
 
-from rspose.config import ConfigError
-from rspose.stages import context
 from rspose.stages.artifacts import INPUTS, stage_dirs
-from rspose.stages.cache import CacheError
 from rspose.stages.config import load_config
+from rspose.stages.entry import checked_dataset, claim_build_folder, guarded
 from rspose.stages.executor import make_executor
 from rspose.stages.runtime import require_inputs
 
@@ -31,6 +28,8 @@ def parser(stage: str, description: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=f"python -m pipeline.{stage}", description=description,
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--dataset", required=True, help="rspose-dataset/1 folder (read only)")
+    p.add_argument("--name", default=None,
+                   help="name of the run's build and report folders (default: the dataset's name)")
     p.add_argument("--config", default=None, help="pipeline YAML (default: configs/pipeline.yaml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override one config value (YAML syntax), repeatable")
@@ -46,12 +45,18 @@ def parser(stage: str, description: str) -> argparse.ArgumentParser:
 
 
 def parse(stage: str, description: str, argv: list[str] | None = None):
-    """(arguments, :class:`~rspose.stages.config.PipelineConfig`); a bad configuration exits with one line."""
+    """(arguments, :class:`~rspose.stages.config.PipelineConfig`); a bad configuration raises
+    :class:`~rspose.config.ConfigError` (run inside :func:`rspose.stages.entry.guarded`)."""
     args = parser(stage, description).parse_args(argv)
-    try:
-        return args, load_config(args.config, args.overrides)
-    except ConfigError as e:
-        sys.exit(f"error: {e}")
+    return args, load_config(args.config, args.overrides)
+
+
+def checked_run(args) -> tuple:
+    """(dataset, run name) after the dataset's full check and the claim of its build folder."""
+    ds = checked_dataset(args.dataset)
+    name = args.name or ds.name
+    claim_build_folder(Path(args.build) / name, ds.root)
+    return ds, name
 
 
 def executor(args):
@@ -61,16 +66,19 @@ def executor(args):
 def run_cli(stage: str, description: str, main: Callable, argv: list[str] | None = None) -> Path:
     """CLI of one stage: ``main(cfg, dataset, *input_dirs, out_dir, overwrite, executor)``, its inputs
     checked in the cache first."""
+    return guarded(lambda: _run_one(stage, description, main, argv))
+
+
+def _run_one(stage: str, description: str, main: Callable, argv: list[str] | None) -> Path:
     args, cfg = parse(stage, description, argv)
-    ds = context.dataset(args.dataset)
-    dirs = stage_dirs(ds.name, args.build, args.reports)
+    ds, name = checked_run(args)
+    dirs = stage_dirs(name, args.build, args.reports)
     make_args = f" DATASET={args.dataset}" + (f" CONFIG={args.config}" if args.config else "")
+    if args.name:
+        make_args += f" NAME={args.name}"
     if args.overrides:
         make_args += ' SET="' + " ".join(args.overrides) + '"'
-    try:
-        require_inputs(stage, cfg, ds, dirs, make_args)
-    except CacheError as e:
-        sys.exit(f"error: {e}")
+    require_inputs(stage, cfg, ds, dirs, make_args)
     ex = executor(args)
     try:
         out = main(cfg, str(ds.root), *[dirs[u] for u in INPUTS[stage]], dirs[stage], args.force, ex)

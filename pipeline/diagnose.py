@@ -10,16 +10,15 @@ goes to the pipeline.
 
 from __future__ import annotations
 
-import sys
 import time
 from pathlib import Path
 
-from pipeline._common import parser
-from rspose.config import ConfigError
+from pipeline._common import checked_run, parser
 from rspose.diagnosis.config import DiagnosisConfig, load_diagnosis_config
 from rspose.diagnosis.diagnose import diagnose_run
 from rspose.diagnosis.pipeline_access import load_pipeline_config, pipeline_run
 from rspose.diagnosis.report import verdict_text, write_json, write_pdf
+from rspose.stages.entry import guarded
 from rspose.stages.executor import make_executor
 from rspose.stages.runtime import peak_rss_mib
 
@@ -27,13 +26,14 @@ DIAGNOSIS_PREFIX = "diagnosis."
 
 
 def main(cfg, dataset: str | Path, diag_cfg: DiagnosisConfig | None = None, build_root: str | Path = "build",
-         reports_root: str | Path = "reports", executor=None, quiet: bool = False) -> Path:
-    """Diagnose ``dataset``; returns the path of ``diagnosis.json``."""
+         reports_root: str | Path = "reports", executor=None, quiet: bool = False, name: str | None = None) -> Path:
+    """Diagnose ``dataset`` (folders named ``name``, default the dataset's); returns the path of
+    ``diagnosis.json``."""
     t0 = time.perf_counter()
-    run, map_cfg = pipeline_run(cfg, dataset, build_root, reports_root, executor)
+    run, map_cfg = pipeline_run(cfg, dataset, build_root, reports_root, executor, name)
     say = (lambda m: None) if quiet else (lambda m: print(f"[diagnose] {m} ({time.perf_counter() - t0:.0f} s)", flush=True))
     diag = diagnose_run(run, diag_cfg, map_cfg=map_cfg, progress=say)
-    out = Path(reports_root) / run.dataset.name
+    out = Path(reports_root) / (name or run.dataset.name)
     out.mkdir(parents=True, exist_ok=True)
     js = write_json(diag.report, out / "diagnosis.json")
     write_pdf(diag, out / "diagnosis.pdf")
@@ -51,18 +51,20 @@ def split_overrides(overrides: list[str]) -> tuple[list[str], list[str]]:
 
 
 def cli(argv: list[str] | None = None) -> Path:
+    return guarded(lambda: _cli(argv))
+
+
+def _cli(argv: list[str] | None) -> Path:
     p = parser("diagnose", __doc__.splitlines()[0])
     p.add_argument("--diagnosis-config", default="configs/diagnosis.yaml", help="diagnosis YAML (overrides only)")
     args = p.parse_args(argv)
     pipe_sets, diag_sets = split_overrides(args.overrides)
-    try:
-        dcfg = load_diagnosis_config(args.diagnosis_config, diag_sets)
-    except ConfigError as e:
-        sys.exit(f"error: {e}")
+    dcfg = load_diagnosis_config(args.diagnosis_config, diag_sets)
     cfg = load_pipeline_config(args.config, pipe_sets)
+    _, name = checked_run(args)
     ex = make_executor(args.workers, args.scheduler, quiet=args.quiet)
     try:
-        return main(cfg, args.dataset, dcfg, args.build, args.reports, ex, args.quiet)
+        return main(cfg, args.dataset, dcfg, args.build, args.reports, ex, args.quiet, name)
     finally:
         ex.close()
 

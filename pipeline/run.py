@@ -37,7 +37,8 @@ def run_stage(stage: str, cfg: PipelineConfig, dataset: str | Path, dirs: dict[s
 
 def run_pipeline(cfg: PipelineConfig, dataset: str | Path, build_root: str | Path = "build",
                  reports_root: str | Path = "reports", until: str = "report", force: set[str] | None = None,
-                 executor=None) -> dict[str, Path]:
+                 executor=None, name: str | None = None) -> dict[str, Path]:
+    """Run (or reuse) the stages up to ``until``; ``name`` names the folders (default: the dataset's)."""
     if until not in STAGES:
         raise ValueError(f"unknown stage {until!r}; stages: {STAGES}")
     if not isinstance(cfg, PipelineConfig):
@@ -45,7 +46,7 @@ def run_pipeline(cfg: PipelineConfig, dataset: str | Path, build_root: str | Pat
     force = set(force or ())
     ex = executor or SerialExecutor()
     ds = context.dataset(dataset)
-    d = stage_dirs(ds.name, build_root, reports_root)
+    d = stage_dirs(name or ds.name, build_root, reports_root)
     out: dict[str, Path] = {}
     for s in STAGES:
         out[s] = run_stage(s, cfg, ds.root, d, s in force, ex)
@@ -55,13 +56,20 @@ def run_pipeline(cfg: PipelineConfig, dataset: str | Path, build_root: str | Pat
 
 
 def cli(argv: list[str] | None = None) -> Path:
-    from pipeline._common import executor, parse
+    from rspose.stages.entry import guarded
+
+    return guarded(lambda: _cli(argv))
+
+
+def _cli(argv: list[str] | None) -> Path:
+    from pipeline._common import checked_run, executor, parse
 
     args, cfg = parse("run", "Run the whole pipeline (features, map, match, localize, evaluate, report).", argv)
+    _, name = checked_run(args)
     ex = executor(args)
     try:
         out = run_pipeline(cfg, args.dataset, args.build, args.reports, force=set(STAGES) if args.force else set(),
-                           executor=ex)["report"]
+                           executor=ex, name=name)["report"]
     finally:
         ex.close()
     print(out)

@@ -15,6 +15,7 @@ import pandas as pd
 
 from rspose.stages import artifacts as art
 from rspose.stages.config import PipelineConfig, load_config
+from rspose.stages.entry import checked_dataset, claim_build_folder, guarded
 from rspose.stages.executor import make_executor
 
 from .run import run_pipeline
@@ -65,11 +66,19 @@ def cli(argv: list[str] | None = None) -> Path:
     p.add_argument("--workers", type=int, default=int(os.environ.get("WORKERS", 2) or 2))
     p.add_argument("--scheduler", default=os.environ.get("SCHEDULER") or None)
     a = p.parse_args(argv)
+    return guarded(lambda: _table(a))
+
+
+def _table(a) -> Path:
     from ._common import REPO_ROOT
 
+    cfg = load_config(a.config, a.overrides)
+    for folder in a.datasets:
+        ds = checked_dataset(folder)
+        claim_build_folder(Path(a.build) / ds.name, ds.root)
     ex = make_executor(a.workers, a.scheduler, sys_paths=[REPO_ROOT])
     try:
-        return main(load_config(a.config, a.overrides), a.datasets, a.reports, a.build, ex)
+        return main(cfg, a.datasets, a.reports, a.build, ex)
     finally:
         ex.close()
 

@@ -32,17 +32,18 @@ def triangulation_config(cfg: PipelineConfig) -> dict:
 
 
 def run_until_evaluate(cfg, dataset: str | Path, build_root: str | Path, reports_root: str | Path,
-                       executor=None) -> dict:
+                       executor=None, name: str | None = None) -> dict:
     """Run (or reuse from the cache) the pipeline stages up to ``evaluate``; their output folders."""
     from pipeline.run import run_pipeline
 
-    return run_pipeline(cfg, dataset, build_root, reports_root, until="evaluate", executor=executor)
+    return run_pipeline(cfg, dataset, build_root, reports_root, until="evaluate", executor=executor, name=name)
 
 
 def pipeline_run(cfg, dataset: str | Path, build_root: str | Path, reports_root: str | Path,
-                 executor=None) -> tuple[RunData, dict]:
-    """The pipeline's run of ``dataset`` as :class:`RunData` and its triangulation settings."""
+                 executor=None, name: str | None = None) -> tuple[RunData, dict]:
+    """The pipeline's run of ``dataset`` (folders named ``name``, default the dataset's) as
+    :class:`RunData` and its triangulation settings."""
     from ..dataset import load_dataset
 
-    dirs = run_until_evaluate(cfg, dataset, build_root, reports_root, executor)
+    dirs = run_until_evaluate(cfg, dataset, build_root, reports_root, executor, name)
     return load_run(load_dataset(dataset), dirs, localizer_config(cfg)), triangulation_config(cfg)

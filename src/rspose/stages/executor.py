@@ -25,6 +25,8 @@ every executor returns the same results.
 
 from __future__ import annotations
 
+import signal
+
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -62,6 +64,11 @@ def _progress(total: int, desc: str, quiet: bool):
     return tqdm(total=total, desc=desc, unit="frame", disable=quiet, leave=False, dynamic_ncols=True)
 
 
+def _ignore_interrupt() -> None:
+    """Worker initialiser: Ctrl-C is the main process's to handle (it stops the pool)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class SerialExecutor:
     name = "serial"
 
@@ -92,7 +99,7 @@ class ProcessExecutor:
 
     def _get_pool(self) -> ProcessPoolExecutor:
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(max_workers=self.workers)
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, initializer=_ignore_interrupt)
         return self._pool
 
     def map(self, fn: Callable, items: Sequence, desc: str = "") -> list[Outcome]:
@@ -102,14 +109,20 @@ class ProcessExecutor:
         futures = {pool.submit(_safe_call, fn, it): i for i, it in enumerate(items)}
         out: list[Outcome | None] = [None] * len(items)
         infra: list[str] = []
-        with _progress(len(items), desc, self.quiet) as bar:
-            for fut in as_completed(futures):
-                i = futures[fut]
-                try:
-                    out[i] = fut.result()
-                except Exception as e:  # the worker process died
-                    infra.append(f"worker failed: {type(e).__name__}: {e}")
-                bar.update()
+        try:
+            with _progress(len(items), desc, self.quiet) as bar:
+                for fut in as_completed(futures):
+                    i = futures[fut]
+                    try:
+                        out[i] = fut.result()
+                    except Exception as e:  # the worker process died
+                        infra.append(f"worker failed: {type(e).__name__}: {e}")
+                    bar.update()
+        except KeyboardInterrupt:
+            # Ctrl-C: drop the queued items; the workers (which ignore SIGINT) end after their current one.
+            pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+            raise
         _raise_on_infrastructure(infra, desc)
         return out  # type: ignore[return-value]
 
@@ -138,6 +151,10 @@ def _remote_call(fn_name: str, sys_paths: list[str], item: Any) -> Outcome:
     for part in qual.split("."):
         fn = getattr(fn, part)
     return _safe_call(fn, item)
+
+
+class ExecutorError(RuntimeError):
+    """The requested executor cannot be made (one-line message)."""
 
 
 class DaskExecutor:
@@ -188,8 +205,16 @@ class DaskExecutor:
 
 
 def make_executor(workers: int = 2, scheduler: Any = None, quiet: bool = False, sys_paths: Sequence[str] = ()):
-    """Dask if ``scheduler`` is given (address, Client or cluster), else processes, else serial."""
+    """Dask if ``scheduler`` is given (address, Client or cluster), else processes, else serial.
+
+    Dask is an optional dependency (``pip install 'rspose[dask]'``); asking for it without it installed
+    raises :class:`ExecutorError`."""
     if scheduler:
+        try:
+            import dask.distributed  # noqa: F401
+        except ImportError:
+            raise ExecutorError("a Dask scheduler was given but dask.distributed is not installed "
+                                "(pip install 'rspose[dask]')") from None
         return DaskExecutor(scheduler, quiet=quiet, sys_paths=sys_paths)
     if workers <= 1:
         return SerialExecutor(quiet=quiet)
