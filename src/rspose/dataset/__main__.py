@@ -1,7 +1,9 @@
-"""``python -m rspose.dataset check <folder>``: validate a dataset and print a summary.
+"""``python -m rspose.dataset check <folder>``: validate a dataset and print a summary;
+``python -m rspose.dataset import kitti|folder ...``: make one from another layout (:mod:`.importers`).
 
-Exit code 0 and a summary if the folder is a valid ``rspose-dataset/1``;
-exit code 1 and one ``file:row:field: message`` line per problem otherwise.
+``check``: exit code 0 and a summary if the folder is a valid ``rspose-dataset/1``; exit code 1 and
+one ``file:row:field: message`` line per problem otherwise. ``import``: exit code 0 and the new
+folder's summary, or exit code 2 and one line naming the input file and row.
 """
 
 from __future__ import annotations
@@ -41,7 +43,28 @@ def main(argv: list[str] | None = None) -> int:
     c = sub.add_parser("check", help="validate a dataset folder and print a summary")
     c.add_argument("folder")
     c.add_argument("--quick", action="store_true", help="check image headers only, do not decode every image")
+    imp = sub.add_parser("import", help="make an rspose-dataset/1 folder from another layout")
+    isub = imp.add_subparsers(dest="layout", required=True)
+    k = isub.add_parser("kitti", help="a KITTI odometry sequence folder (image_N/, calib.txt, times.txt, poses)")
+    k.add_argument("sequence", help="the sequence folder, e.g. dataset/sequences/00")
+    k.add_argument("out", help="the new dataset folder (must not exist)")
+    k.add_argument("--name", required=True, help="the dataset's name (names build/ and reports/ folders)")
+    k.add_argument("--poses", default=None, help="the poses file (default: <sequence>/poses.txt; KITTI ships "
+                                                  "it as dataset/poses/NN.txt)")
+    k.add_argument("--camera", type=int, default=0, help="camera index: image_<k>/ and P<k> of calib.txt")
+    k.add_argument("--link", action="store_true", help="symlink the images instead of copying them")
+    f = isub.add_parser("folder", help="images + frames CSV (image,t_first_row_s) + GPS/INS CSV + camera YAML")
+    f.add_argument("images", help="the folder of images")
+    f.add_argument("out", help="the new dataset folder (must not exist)")
+    f.add_argument("--frames", required=True, help="CSV with columns image,t_first_row_s")
+    f.add_argument("--poses", required=True, help="CSV with columns t_s,tx,ty,tz,qw,qx,qy,qz (world_from_ins)")
+    f.add_argument("--camera", required=True, help="camera YAML: model, width, height, params, readout_time_s, "
+                                                    "direction, cam_from_ins {qw,qx,qy,qz,tx,ty,tz}")
+    f.add_argument("--name", required=True, help="the dataset's name")
+    f.add_argument("--link", action="store_true", help="symlink the images instead of copying them")
     args = p.parse_args(argv)
+    if args.cmd == "import":
+        return _import(args)
     try:
         ds = load_dataset(args.folder, check_images="header" if args.quick else "full")
     except DatasetError as exc:
@@ -49,6 +72,23 @@ def main(argv: list[str] | None = None) -> int:
             print(e)
         print(f"{len(exc.errors)} problem(s) in {args.folder}", file=sys.stderr)
         return 1
+    print(summary(ds))
+    return 0
+
+
+def _import(args) -> int:
+    from .importers import import_image_folder, import_kitti_odometry
+
+    try:
+        if args.layout == "kitti":
+            ds = import_kitti_odometry(args.sequence, args.out, args.name, args.poses, args.camera, args.link)
+        else:
+            ds = import_image_folder(args.images, args.frames, args.poses, args.camera, args.out, args.name,
+                                     args.link)
+    except DatasetError as exc:
+        more = f" (and {len(exc.errors) - 1} more)" if len(exc.errors) > 1 else ""
+        print(f"error: {exc.errors[0]}{more}", file=sys.stderr)
+        return 2
     print(summary(ds))
     return 0
 
