@@ -177,3 +177,70 @@ def test_study_defaults_are_the_published_study():
     assert (quick["trials"], quick["block_size"], quick["bound"]["draws_per_trial"]) == (2, 2, 10)
     # the chunk cache keys of the study before it was typed (reports/synthetic and build/synthetic_quick)
     assert (run_key(cfg), run_key(quick)) == ("a614fcf2be66", "ce3fe65d35b6")
+
+
+def _planar_instance(scene, direction="top_to_bottom", tilt_deg=0.0, seed=0):
+    """A camera moving at 40 km/h along its x axis past a facade 10 m away (640 x 480, f = 500 px)."""
+    from rspose.camera import RollingShutterCamera
+
+    cam = RollingShutterCamera.create("SIMPLE_PINHOLE", 640, 480, [500.0, 320.0, 240.0], 0.072, direction)
+    gt = RSPose(np.eye(3), np.zeros(3), [11.1, 0.0, 0.0], np.zeros(3))
+    a = np.radians(tilt_deg)
+    c = make_correspondences(np.random.default_rng(seed), cam, gt, 400, scene=scene,
+                             plane_normal=(np.sin(a), 0.0, np.cos(a)), plane_depths=(10.0, 14.0))
+    return cam, gt, c
+
+
+@pytest.mark.parametrize("direction", ["top_to_bottom", "left_to_right"])
+def test_planar_scenes_where_the_method_is_and_is_not_determined(direction):
+    """Issue 29: one fronto-parallel plane leaves an exact null direction of (R, t, v, w) (and of the paper's
+    w = 0 model); two planes, random depth or a known velocity direction determine the pose."""
+    from rspose.study.conditioning import conditioning
+
+    rel = {}
+    for scene in ("plane", "two_planes", "depth"):
+        cam, gt, c = _planar_instance(scene, direction)
+        assert c.is_inlier.all() and np.isfinite(c.X).all()
+        for model in ("full", "w0", "vdir", "vdir_w0"):
+            rel[scene, model] = conditioning(gt, c.x, c.X, c.s, 500.0, 10.0, 0.072, model)["relative"]
+    # The points really lie on the plane(s): Y = R X + t has z = 10 (or 14) m.
+    cam, gt, c = _planar_instance("plane", direction)
+    np.testing.assert_allclose(c.X[:, 2], 10.0, atol=1e-9)
+    cam, gt, c2 = _planar_instance("two_planes", direction)
+    assert set(np.round(c2.X[:, 2], 9)) == {10.0, 14.0}
+    # Singular to machine precision on one plane, in both models.
+    assert rel["plane", "full"] < 1e-13 and rel["plane", "w0"] < 1e-13, rel
+    # Determined (relative smallest singular value >= 1 %) on two planes and with random depth.
+    for scene in ("two_planes", "depth"):
+        for model in ("full", "w0"):
+            assert rel[scene, model] > 1e-2, (scene, model, rel[scene, model])
+    # A known velocity direction (a camera on a car) makes the single plane regular.
+    assert rel["plane", "vdir"] > 5e-3 and rel["plane", "vdir_w0"] > 2e-2, rel
+
+
+def test_tilted_facade_is_weak_but_not_singular():
+    """A facade turned 30 degrees (the camera turned 60 degrees from the street): no exact null direction, but
+    the full model is ~100 x weaker than on two planes; the w = 0 model and a known velocity direction help."""
+    from rspose.study.conditioning import conditioning
+
+    cam, gt, c = _planar_instance("plane", tilt_deg=30.0)
+    full = conditioning(gt, c.x, c.X, c.s, 500.0, 10.0, 0.072, "full")["relative"]
+    w0 = conditioning(gt, c.x, c.X, c.s, 500.0, 10.0, 0.072, "w0")["relative"]
+    vdir = conditioning(gt, c.x, c.X, c.s, 500.0, 10.0, 0.072, "vdir")["relative"]
+    assert 1e-5 < full < 2e-3 and w0 > 10 * full and vdir > 10 * full, (full, w0, vdir)
+
+
+def test_default_scene_draws_are_unchanged():
+    """``scene="depth"`` (the default) draws exactly what the published study drew."""
+    cam = paper_camera("top_to_bottom")
+    gt = RSPose(np.eye(3), np.ones(3), [5.0, 0, 0], [0, 0.1, 0])
+    a = make_correspondences(np.random.default_rng(5), cam, gt, 50, depth=(10, 30), noise_px=0.5,
+                             outlier_ratio=0.2)
+    rng = np.random.default_rng(5)
+    xy = np.c_[rng.uniform(1, 999, 50), rng.uniform(1, 999, 50)]
+    d = rng.uniform(10, 30, 50)
+    from rspose.simulate import points_from_pixels
+
+    np.testing.assert_array_equal(a.X, points_from_pixels(cam, gt, xy, d))
+    with pytest.raises(ValueError, match="unknown scene"):
+        make_correspondences(np.random.default_rng(5), cam, gt, 5, scene="planes")

@@ -6,6 +6,16 @@ ray at the time of that pixel, ``s = time_of_pixel(xy)``:
 ``X = R^T (expm(-[w] s) X_cam - t + s v)``. The observation is then ``xy``
 plus Gaussian pixel noise, and its time is computed from the *noisy* pixel,
 as it would be from a measured keypoint.
+
+Scenes (``make_correspondences(scene=...)``): ``"depth"`` (the paper's, the
+default) draws ``d`` uniformly in ``depth``; ``"plane"`` puts every point on the
+plane ``n . Y = c`` and ``"two_planes"`` each point on one of two parallel
+planes ``n . Y = c_k`` (assigned at random), with ``Y = R X + t`` the point in
+the camera frame at ``s = 0``, ``n = plane_normal`` and ``c_k = plane_depths``.
+From ``Y = expm(-[w] s) X_cam + s v`` and ``X_cam = d b``, ``b = (undistort(xy), 1)``,
+the depth that puts the ray on the plane is
+
+    d = (c - s n . v) / (n . expm(-[w] s) b).
 """
 
 from __future__ import annotations
@@ -40,6 +50,27 @@ def points_from_pixels(camera: RollingShutterCamera, pose: RSPose, xy: np.ndarra
     return (Z - pose.t + s[:, None] * pose.v) @ pose.R
 
 
+SCENES = ("depth", "plane", "two_planes")
+
+
+def depth_to_plane(camera: RollingShutterCamera, pose: RSPose, xy: np.ndarray, normal, offset) -> np.ndarray:
+    """Depth along the ray of raw pixels ``xy`` (n,2) to the plane ``normal . Y = offset`` (module docstring).
+
+    ``offset`` is a scalar or one value per pixel (n,); a ray parallel to the plane or hitting it behind the
+    camera raises ``ValueError``.
+    """
+    n = np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
+    s = camera.time_of_pixel(xy)
+    b = np.c_[camera.undistort(xy), np.ones(len(xy))]
+    E = so3_exp(s[:, None] * pose.w)
+    nb = np.einsum("nji,nj,i->n", E, b, n)  # n . E^T b
+    d = (np.asarray(offset, dtype=float) - s * (n @ pose.v)) / nb
+    if not np.all(np.isfinite(d) & (d > 0)):
+        raise ValueError("a ray does not meet the plane in front of the camera")
+    return d
+
+
 def make_correspondences(
     rng: np.random.Generator,
     camera: RollingShutterCamera,
@@ -50,11 +81,27 @@ def make_correspondences(
     noise_px: float = 0.0,
     outlier_ratio: float = 0.0,
     margin_px: float = 1.0,
+    scene: str = "depth",
+    plane_normal: tuple[float, float, float] = (0.0, 0.0, 1.0),
+    plane_depths: tuple[float, ...] = (10.0, 14.0),
 ) -> Correspondences:
-    """``n_points`` uniformly over the image, depths uniform in ``depth``, noise and outliers added."""
+    """``n_points`` uniformly over the image on the ``scene`` (module docstring), noise and outliers added.
+
+    ``scene="depth"``: depths uniform in ``depth`` (the paper's scene; the random draws are the same as
+    before the option existed). ``"plane"``: on ``plane_normal . Y = plane_depths[0]``; ``"two_planes"``:
+    each point on ``plane_depths[0]`` or ``plane_depths[1]`` with probability 1/2.
+    """
+    if scene not in SCENES:
+        raise ValueError(f"unknown scene {scene!r}; expected one of {SCENES}")
     W, H = camera.width, camera.height
     xy_true = np.c_[rng.uniform(margin_px, W - margin_px, n_points), rng.uniform(margin_px, H - margin_px, n_points)]
-    d = rng.uniform(depth[0], depth[1], n_points)
+    if scene == "depth":
+        d = rng.uniform(depth[0], depth[1], n_points)
+    elif scene == "plane":
+        d = depth_to_plane(camera, pose, xy_true, plane_normal, plane_depths[0])
+    else:
+        c = np.where(rng.random(n_points) < 0.5, plane_depths[0], plane_depths[1])
+        d = depth_to_plane(camera, pose, xy_true, plane_normal, c)
     X = points_from_pixels(camera, pose, xy_true, d)
     xy = xy_true + rng.normal(scale=noise_px, size=xy_true.shape) if noise_px > 0 else xy_true.copy()
     is_inlier = np.ones(n_points, dtype=bool)
