@@ -1,0 +1,206 @@
+#!/usr/bin/env python
+"""Issue 29: why a sideways view of a facade determines the rolling-shutter pose poorly (docs/sideways.md).
+
+Writes reports/sideways/: weakest_directions.png, depth_spread.png, tilt_speed.png, sideways.json.
+Seeded; about a minute on one core.
+
+    python scripts/sideways_analysis.py [--out reports/sideways]
+
+Setting: a 640 x 480 camera, f = 500 px, 72 ms readout, moving at 40 km/h along its x axis (a car's camera
+turned 90 degrees), no rotation; 400 points uniform over the image on a facade 10 m away (the plane
+``Y3 = 10`` of the camera frame at s = 0, turned by ``tilt`` about the camera's y axis), or on two planes
+(10 and 10 + spread m), or at random depth in [10, 10 + spread]. Conditioning: ``rspose.study.conditioning``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from rspose.camera import RollingShutterCamera  # noqa: E402
+from rspose.geometry import so3_log  # noqa: E402
+from rspose.model import RSPose  # noqa: E402
+from rspose.ransac import ransac_rs  # noqa: E402
+from rspose.refine import residuals  # noqa: E402
+from rspose.simulate import make_correspondences  # noqa: E402
+from rspose.solvers.rs import rs5p, rs5p_batch  # noqa: E402
+from rspose.study.conditioning import MODELS, conditioning, describe  # noqa: E402
+
+T = 0.072
+F = 500.0
+DEPTH = 10.0
+N = 400
+READOUTS = {"top_to_bottom": "rows (motion across the readout)", "left_to_right": "columns (motion along the readout)"}
+
+
+def camera(direction: str) -> RollingShutterCamera:
+    return RollingShutterCamera.create("SIMPLE_PINHOLE", 640, 480, [F, 320.0, 240.0], T, direction)
+
+
+def pose_at(kmh: float) -> RSPose:
+    return RSPose(np.eye(3), np.zeros(3), [kmh / 3.6, 0.0, 0.0], np.zeros(3))
+
+
+def instance(direction, scene="plane", spread=4.0, tilt_deg=0.0, kmh=40.0, n=N, noise_px=0.0, seed=0):
+    a = np.radians(tilt_deg)
+    gt = pose_at(kmh)
+    c = make_correspondences(np.random.default_rng(seed), camera(direction), gt, n, depth=(DEPTH, DEPTH + spread),
+                             noise_px=noise_px, scene=scene, plane_normal=(np.sin(a), 0.0, np.cos(a)),
+                             plane_depths=(DEPTH, DEPTH + spread))
+    return gt, c
+
+
+def cond(gt, c, model):
+    return conditioning(gt, c.x, c.X, c.s, F, DEPTH, T, model)
+
+
+def weakest_directions(out: Path, res: dict) -> None:
+    fig, axes = plt.subplots(2, 2, figsize=(11, 6), sharey=True)
+    for i, direction in enumerate(READOUTS):
+        gt, c = instance(direction)
+        for j, model in enumerate(("full", "w0")):
+            r = cond(gt, c, model)
+            ax = axes[i, j]
+            ax.bar(range(len(r["names"])), r["weakest"], color="C0" if model == "full" else "C1")
+            ax.set_xticks(range(len(r["names"])), r["names"])
+            ax.axhline(0, color="k", lw=0.5)
+            ax.set_title(f"{READOUTS[direction]}, {model} model: sigma_min/sigma_max = {r['relative']:.1e}",
+                         fontsize=9)
+            res.setdefault("weakest", {})[f"{direction}/{model}"] = {
+                "relative_sigma_min": r["relative"], "direction": describe(r["weakest"], r["names"], 6),
+                "vector": dict(zip(r["names"], np.round(r["weakest"], 4).tolist()))}
+    axes[0, 0].set_ylabel("component (scaled units)")
+    axes[1, 0].set_ylabel("component (scaled units)")
+    fig.suptitle("Null direction of (R, t, v, w) for a fronto-parallel facade 10 m away, 40 km/h sideways "
+                 "(d: rotation; t/Z, vT/Z, wT)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out / "weakest_directions.png", dpi=110)
+    plt.close(fig)
+
+
+def depth_spread(out: Path, res: dict) -> None:
+    spreads = np.array([0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0])
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for ax, direction in zip(axes, READOUTS):
+        for scene, ls in (("two_planes", "-"), ("depth", "--")):
+            for model, col in (("full", "C0"), ("w0", "C1"), ("vdir", "C2")):
+                y = [cond(*instance(direction, scene, spread=float(d)), model)["relative"] for d in spreads]
+                ax.loglog(spreads, y, ls, color=col, marker="o", ms=3, label=f"{scene}, {model}")
+                res.setdefault("depth_spread", {})[f"{direction}/{scene}/{model}"] = dict(
+                    zip(spreads.tolist(), np.array(y).tolist()))
+        for model, col in (("full", "C0"), ("w0", "C1"), ("vdir", "C2")):
+            r = cond(*instance(direction, "plane"), model)["relative"]
+            ax.axhline(max(r, 1e-17), color=col, lw=0.8, ls=":")
+            res["depth_spread"][f"{direction}/plane/{model}"] = r
+        ax.set_title(READOUTS[direction], fontsize=9)
+        ax.set_xlabel("depth spread of the scene (m): two planes 10 and 10+spread m, or uniform in [10, 10+spread]")
+        ax.set_ylim(1e-17, 1)
+    axes[0].set_ylabel("sigma_min / sigma_max (dotted: one plane)")
+    axes[1].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(out / "depth_spread.png", dpi=110)
+    plt.close(fig)
+
+
+def tilt_speed(out: Path, res: dict) -> None:
+    tilts = np.array([0.0, 5.0, 10.0, 20.0, 30.0, 45.0])
+    speeds = np.array([5.0, 10.0, 25.0, 40.0, 50.0, 80.0])
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for direction, ls in zip(READOUTS, ("-", "--")):
+        for model, col in zip(MODELS, ("C0", "C1", "C2", "C3")):
+            y = [max(cond(*instance(direction, "plane", tilt_deg=float(a)), model)["relative"], 1e-17) for a in tilts]
+            axes[0].semilogy(tilts, y, ls, color=col, marker="o", ms=3, label=f"{direction}, {model}")
+            res.setdefault("tilt", {})[f"{direction}/{model}"] = dict(zip(tilts.tolist(), y))
+            y = [max(cond(*instance(direction, "plane", tilt_deg=30.0, kmh=float(k)), model)["relative"], 1e-17)
+                 for k in speeds]
+            axes[1].semilogy(speeds, y, ls, color=col, marker="o", ms=3, label=f"{direction}, {model}")
+            res.setdefault("speed_tilt30", {})[f"{direction}/{model}"] = dict(zip(speeds.tolist(), y))
+    axes[0].set_xlabel("facade tilt (deg; camera turned 90 - tilt from the street)")
+    axes[1].set_xlabel("speed (km/h), facade tilted 30 deg")
+    axes[0].set_ylabel("sigma_min / sigma_max, one plane")
+    axes[1].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(out / "tilt_speed.png", dpi=110)
+    plt.close(fig)
+
+
+def rms_px(pose: RSPose, c, direction: str) -> dict:
+    """RMS pixel residual, in total and along / across the scan axis (y for rows, x for columns)."""
+    p = np.concatenate([np.zeros(3), pose.t, pose.v, pose.w])
+    r = residuals(p, pose.R, c.x, c.X, c.s, F).reshape(-1, 2)
+    k = 1 if direction == "top_to_bottom" else 0
+    return {"all": float(np.sqrt(np.mean(r**2))), "along_scan": float(np.sqrt(np.mean(r[:, k] ** 2))),
+            "across_scan": float(np.sqrt(np.mean(r[:, 1 - k] ** 2)))}
+
+
+def ransac_trace(res: dict) -> None:
+    """Is the truth among the 5-point solutions, and where does the RANSAC's pose come from?"""
+    rows = []
+    for direction in READOUTS:
+        for scene, tilt in (("plane", 0.0), ("plane", 30.0), ("two_planes", 0.0), ("depth", 0.0)):
+            for seed in range(5):
+                gt, c = instance(direction, scene, spread=20.0 if scene == "depth" else 4.0, tilt_deg=tilt, n=300,
+                                 noise_px=0.5, seed=100 + seed)
+                rng = np.random.default_rng(seed)
+                idx = np.array([rng.choice(300, 5, replace=False) for _ in range(200)])
+                Rb, tb, vb, cnt = rs5p_batch(c.x[idx], c.X[idx], c.s[idx])
+                n_single = np.array([len(rs5p(c.x[i], c.X[i], c.s[i])) for i in idx[:50]])
+                found = sum(any(np.linalg.norm(so3_log(Rb[k, q] @ gt.R.T)) < 0.02 for q in range(cnt[k]))
+                            for k in range(len(idx)))
+                row = {"readout": direction, "scene": scene, "tilt_deg": tilt, "seed": seed,
+                       "mean_solutions": float(cnt.mean()), "batch_equals_rs5p": bool(np.all(n_single == cnt[:50])),
+                       "true_among_solutions": int(found), "samples": len(idx), "rms_px_truth": rms_px(gt, c, direction)}
+                for lo in (0, 3):
+                    r = ransac_rs(c.x, c.X, c.s, threshold_px=2.0, focal_px=F, seed=seed, lo_rounds=lo)
+                    key = f"lo{lo}"
+                    if r.pose is None:
+                        row[key] = None
+                        continue
+                    row[key] = {"rot_err_rad": float(np.linalg.norm(so3_log(r.pose.R @ gt.R.T))),
+                                "speed_kmh": float(np.linalg.norm(r.pose.v) * 3.6), "inliers": r.n_inliers,
+                                "hypotheses": r.n_hypotheses, "iterations": r.n_iterations,
+                                "rms_px": rms_px(r.pose, c, direction),
+                                "v": np.round(r.pose.v, 2).tolist()}
+                rows.append(row)
+    res["ransac"] = rows
+    # The speed at which a point moves along the scan axis by one pixel per scanline at depth Z: N Z / (f T).
+    res["synchronous_speed_kmh"] = {d: 3.6 * (480 if d == "top_to_bottom" else 640) * DEPTH / (F * T)
+                                    for d in READOUTS}
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    ap.add_argument("--out", default="reports/sideways")
+    a = ap.parse_args(argv)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    res: dict = {"setting": {"width": 640, "height": 480, "focal_px": F, "readout_s": T, "depth_m": DEPTH,
+                             "points": N, "speed_kmh": 40.0}}
+    weakest_directions(out, res)
+    depth_spread(out, res)
+    tilt_speed(out, res)
+    ransac_trace(res)
+    (out / "sideways.json").write_text(json.dumps(res, indent=1))
+    for k, v in res["weakest"].items():
+        print(f"{k:24s} {v['relative_sigma_min']:.2e}  {v['direction']}")
+    for r in res["ransac"]:
+        def fmt(x):
+            return "no pose" if x is None else (f"{x['rot_err_rad']:.4f} rad {x['speed_kmh']:.0f} km/h "
+                                                f"{x['inliers']} inl, {x['hypotheses']} hyp, rms {x['rms_px']['all']:.2f} px "
+                                                f"(along scan {x['rms_px']['along_scan']:.2f})")
+        print(f"{r['readout']:13s} {r['scene']:10s} tilt {r['tilt_deg']:4.0f} seed {r['seed']}: "
+              f"{r['mean_solutions']:.2f} sols, true in {r['true_among_solutions']}/{r['samples']}, "
+              f"truth rms {r['rms_px_truth']['all']:.2f} px (along scan {r['rms_px_truth']['along_scan']:.2f}) | LO off: {fmt(r['lo0'])} | LO on: {fmt(r['lo3'])}")
+    print("synchronous speed N Z / (f T) (km/h):", res["synchronous_speed_kmh"])
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

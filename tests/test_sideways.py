@@ -1,0 +1,76 @@
+"""Issue 29: the sideways view of a street, end to end on the small preset ``side_tiny`` (640 x 480, camera
+turned 90 degrees towards the facades, rows read top to bottom, 25 km/h), and the full-resolution presets'
+declared geometry (they are not rendered here)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from rspose.render.generate import Rendering, load_preset
+
+REPO = Path(__file__).resolve().parents[1]
+METHODS = ["rs", "rs_refined", "gs_refined"]
+SIDE_PRESETS = ["side60_rows", "side60_cols", "side90_rows", "side90_cols"]
+
+
+@pytest.mark.parametrize("name", SIDE_PRESETS)
+def test_sideways_presets_look_at_the_facades(name):
+    """The camera's optical axis is turned 60 / 90 degrees from the car's forward axis, towards the right-hand
+    facades; readout axis, resolution and speed range are those the issue asks for."""
+    p = load_preset(name)
+    yaw = float(name[4:6])
+    assert (p.camera.width, p.camera.height) == (1944, 2592) and p.camera.readout_time_s == 0.072
+    assert p.camera.direction == ("top_to_bottom" if name.endswith("rows") else "left_to_right")
+    assert (p.drive.v_min_kmh, p.drive.v_max_kmh) == (25.0, 50.0)
+    w = Rendering(p, p.seed, {})
+    R_ci, _ = w.cam_from_ins_declared
+    z_in_ins = R_ci.T @ np.array([0.0, 0.0, 1.0])  # optical axis in INS (x forward, y left, z up)
+    assert np.isclose(np.degrees(np.arctan2(-z_in_ins[1], z_in_ins[0])), yaw, atol=1e-6)
+    t = w.t_first_row
+    _, c = w.world_from_ins_true(t)
+    kmh = 3.6 * np.linalg.norm(np.diff(c, axis=0), axis=1) / np.diff(t)
+    assert kmh.min() > 24.0 and kmh.max() < 51.0, (kmh.min(), kmh.max())
+
+
+@pytest.mark.heavy
+@pytest.mark.xdist_group("pipeline_side_tiny")
+def test_side_tiny_end_to_end(tmp_path):
+    """Render ``side_tiny`` and run the whole pipeline: the map builds from the facades, every query frame comes
+    back once per method with a status, and the pose is found on at least one frame (the others may be wrong:
+    issue 29, a nearly planar scene moving across the image determines the pose poorly)."""
+    from pipeline.run import run_pipeline
+    from rspose.dataset import load_dataset
+    from rspose.stages.config import load_config
+    from rspose.stages.executor import make_executor
+
+    data = tmp_path / "side_tiny"
+    r = subprocess.run([sys.executable, "scripts/make_dataset.py", "--preset", "side_tiny", "--out", str(data),
+                        "--no-progress"], cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    ds = load_dataset(data)
+    assert ds.camera.readout_time_s > 0 and ds.camera.direction == "top_to_bottom"
+    ex = make_executor(2, quiet=True)
+    try:
+        dirs = run_pipeline(load_config(), data, tmp_path / "build", tmp_path / "reports", executor=ex)
+    finally:
+        ex.close()
+    frames = pd.read_csv(dirs["report"] / "frames.csv")
+    table = pd.read_csv(dirs["report"] / "table_I.csv").set_index("method")
+    # The map: every even (map) frame registered, thousands of facade points.
+    assert (table.n_cameras == len(ds.map_frame_ids)).all() and table.n_points3D.iloc[0] > 1000
+    # Every query frame, every method, exactly once, each with a status.
+    q = sorted(int(f) for f in ds.query_frame_ids)
+    for m in METHODS:
+        assert sorted(frames[frames.method == m].frame_id) == q
+    assert frames.status.notna().all() and (frames.status != "").all()
+    # The GPS/INS reference speed is the preset's 25 km/h.
+    assert np.allclose(frames.speed_gt_kmh, 25.0, atol=1.0)
+    # The rolling-shutter pose is found (within 2 mrad and 2 cm) on at least one sideways frame.
+    ok = frames[(frames.method == "rs_refined") & (frames.status == "ok")]
+    assert ((ok.dtheta_rad < 2e-3) & (ok.dt_m < 0.02)).any(), ok
