@@ -95,14 +95,18 @@ def depth_spread(out: Path, res: dict) -> None:
                 ax.loglog(spreads, y, ls, color=col, marker="o", ms=3, label=f"{scene}, {model}")
                 res.setdefault("depth_spread", {})[f"{direction}/{scene}/{model}"] = dict(
                     zip(spreads.tolist(), np.array(y).tolist()))
+        plane = {}
         for model, col in (("full", "C0"), ("w0", "C1"), ("vdir", "C2")):
-            r = cond(*instance(direction, "plane"), model)["relative"]
-            ax.axhline(max(r, 1e-17), color=col, lw=0.8, ls=":")
+            plane[model] = r = cond(*instance(direction, "plane"), model)["relative"]
+            if r > 1e-4:
+                ax.axhline(r, color=col, lw=0.8, ls=":")
             res["depth_spread"][f"{direction}/plane/{model}"] = r
-        ax.set_title(READOUTS[direction], fontsize=9)
-        ax.set_xlabel("depth spread of the scene (m): two planes 10 and 10+spread m, or uniform in [10, 10+spread]")
-        ax.set_ylim(1e-17, 1)
-    axes[0].set_ylabel("sigma_min / sigma_max (dotted: one plane)")
+        ax.set_title(f"{READOUTS[direction]}; one plane: full {plane['full']:.0e}, w0 {plane['w0']:.0e}, "
+                     f"vdir {plane['vdir']:.1e} (dotted)", fontsize=8)
+        ax.set_xlabel("depth spread (m): two planes at 10 and 10 + spread (solid), uniform in between (dashed)",
+                      fontsize=8)
+        ax.set_ylim(1e-4, 1)
+    axes[0].set_ylabel("sigma_min / sigma_max")
     axes[1].legend(fontsize=7, ncol=2)
     fig.tight_layout()
     fig.savefig(out / "depth_spread.png", dpi=110)
