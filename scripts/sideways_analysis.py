@@ -161,9 +161,11 @@ def ransac_trace(res: dict) -> None:
                 row = {"readout": direction, "scene": scene, "tilt_deg": tilt, "seed": seed,
                        "mean_solutions": float(cnt.mean()), "batch_equals_rs5p": bool(np.all(n_single == cnt[:50])),
                        "true_among_solutions": int(found), "samples": len(idx), "rms_px_truth": rms_px(gt, c, direction)}
-                for lo in (0, 3):
-                    r = ransac_rs(c.x, c.X, c.s, threshold_px=2.0, focal_px=F, seed=seed, lo_rounds=lo)
-                    key = f"lo{lo}"
+                # Times from the true pixels (no timing noise): the same noisy x, the noise-free instance's s.
+                s_true = instance(direction, scene, spread=20.0 if scene == "depth" else 4.0, tilt_deg=tilt, n=300,
+                                  noise_px=0.0, seed=100 + seed)[1].s
+                for key, lo, s_obs in (("lo0", 0, c.s), ("lo3", 3, c.s), ("lo3_true_time", 3, s_true)):
+                    r = ransac_rs(c.x, c.X, s_obs, threshold_px=2.0, focal_px=F, seed=seed, lo_rounds=lo)
                     if r.pose is None:
                         row[key] = None
                         continue
@@ -171,7 +173,9 @@ def ransac_trace(res: dict) -> None:
                                 "speed_kmh": float(np.linalg.norm(r.pose.v) * 3.6), "inliers": r.n_inliers,
                                 "hypotheses": r.n_hypotheses, "iterations": r.n_iterations,
                                 "rms_px": rms_px(r.pose, c, direction),
-                                "v": np.round(r.pose.v, 2).tolist()}
+                                "v": np.round(r.pose.v, 2).tolist(),
+                                "centre": np.round(-r.pose.R.T @ r.pose.t, 2).tolist(),
+                                "optical_axis": np.round(r.pose.R[2], 3).tolist()}
                 rows.append(row)
     res["ransac"] = rows
     # The speed at which a point moves along the scan axis by one pixel per scanline at depth Z: N Z / (f T).
@@ -201,7 +205,7 @@ def main(argv=None) -> None:
                                                 f"(along scan {x['rms_px']['along_scan']:.2f})")
         print(f"{r['readout']:13s} {r['scene']:10s} tilt {r['tilt_deg']:4.0f} seed {r['seed']}: "
               f"{r['mean_solutions']:.2f} sols, true in {r['true_among_solutions']}/{r['samples']}, "
-              f"truth rms {r['rms_px_truth']['all']:.2f} px (along scan {r['rms_px_truth']['along_scan']:.2f}) | LO off: {fmt(r['lo0'])} | LO on: {fmt(r['lo3'])}")
+              f"truth rms {r['rms_px_truth']['all']:.2f} px (along scan {r['rms_px_truth']['along_scan']:.2f}) | LO off: {fmt(r['lo0'])} | LO on: {fmt(r['lo3'])} | true times: {fmt(r['lo3_true_time'])}")
     print("synchronous speed N Z / (f T) (km/h):", res["synchronous_speed_kmh"])
     print(f"wrote {out}")
 
