@@ -2,9 +2,14 @@
 """Issue 29: why a sideways view of a facade determines the rolling-shutter pose poorly (docs/sideways.md).
 
 Writes reports/sideways/: weakest_directions.png, depth_spread.png, tilt_speed.png, sideways.json.
-Seeded; about a minute on one core.
+Seeded; about 15 s on one core.
 
     python scripts/sideways_analysis.py [--out reports/sideways]
+        [--rendered BUILD/<dataset> --truth TRUTH.npz --frames REPORTS/<dataset>/frames.csv]
+
+With ``--rendered`` (a pipeline build folder of a dataset rendered with ``--truth-out``) it also writes
+``rendered.json``: per query frame, the conditioning and the Cramer-Rao bound at the true pose on the frame's
+rs_refined inliers (the map's points), beside the frame's errors from ``frames.csv``.
 
 Setting: a 640 x 480 camera, f = 500 px, 72 ms readout, moving at 40 km/h along its x axis (a car's camera
 turned 90 degrees), no rotation; 400 points uniform over the image on a facade 10 m away (the plane
@@ -183,9 +188,69 @@ def ransac_trace(res: dict) -> None:
                                     for d in READOUTS}
 
 
+def true_rs_pose(truth, k: int) -> RSPose:
+    """The constant-velocity pose ``(R, t, v, w)`` of frame index ``k`` fitted to the truth's scanline poses:
+    ``R(s) = expm([w] s) R0``, ``expm(-[w] s) t(s) = t0 - s v`` (least squares over the scanlines)."""
+    from rspose.geometry import so3_exp
+
+    Rs, ts, sl = truth["cam_from_world_R"][k], truth["cam_from_world_t"][k], truth["scanline_s"]
+    w = so3_log(Rs[-1] @ Rs[0].T) / (sl[-1] - sl[0])
+    R0 = so3_exp(-sl[0] * w) @ Rs[0]
+    y = np.einsum("nji,nj->ni", so3_exp(sl[:, None] * w), ts)  # E(s)^T t(s)
+    A = np.c_[np.ones_like(sl), sl]
+    coef, *_ = np.linalg.lstsq(A, y, rcond=None)
+    return RSPose(R0, coef[0], -coef[1], w)
+
+
+def rendered_frames(build: Path, truth_path: Path, frames_csv: Path, out: Path) -> None:
+    import pandas as pd
+
+    from rspose.study.crb import crb_covariance
+
+    truth = dict(np.load(truth_path))
+    meta = json.loads(str(truth["meta_json"]))
+    cam = meta["camera_true"]
+    f = float(cam["camera"]["params"][0])
+    T_ro = float(cam["rolling_shutter"]["readout_time_s"])
+    ids = list(truth["frame_ids"])
+    frames = pd.read_csv(frames_csv)
+    rows = []
+    for path in sorted((build / "match" / "frames").glob("*.npz"), key=lambda p: int(p.stem)):
+        fid = int(path.stem)
+        m = np.load(path)
+        inl = np.load(build / "localize" / "inliers" / path.name)["rs_refined"]
+        x, X, s_obs = m["x_norm"][inl], m["X"][inl], m["s"][inl]
+        gt = true_rs_pose(truth, ids.index(fid))
+        p = np.concatenate([np.zeros(3), gt.t, gt.v, gt.w])
+        r = residuals(p, gt.R, x, X, s_obs, f).reshape(-1, 2)
+        sigma = float(np.sqrt(np.mean(r**2)))
+        Z = float(np.median((X @ gt.R.T + gt.t)[:, 2]))
+        row = {"frame_id": fid, "n_inliers": int(inl.sum()), "median_depth_m": Z, "rms_px_at_truth": sigma}
+        for model in MODELS:
+            row[f"relative_{model}"] = conditioning(gt, x, X, s_obs, f, Z, T_ro, model)["relative"]
+        C = crb_covariance(gt, x, X, s_obs, f, sigma)
+        row["crb_rot_rad"] = float(np.sqrt(np.trace(C[:3, :3])))
+        row["crb_centre_m"] = float(np.sqrt(np.trace(C[3:6, 3:6])))  # of t, ~ the centre for small rotations
+        row["crb_speed_kmh"] = float(3.6 * np.sqrt(gt.v @ C[6:9, 6:9] @ gt.v) / np.linalg.norm(gt.v))
+        for meth in ("rs", "rs_refined"):
+            e = frames[(frames.frame_id == fid) & (frames.method == meth)].iloc[0]
+            row[meth] = {"status": e.status, "dtheta_rad": float(e.dtheta_rad), "dt_m": float(e.dt_m),
+                         "speed_est_kmh": float(e.speed_est_kmh), "speed_gt_kmh": float(e.speed_gt_kmh)}
+        rows.append(row)
+        print(f"frame {fid:3d}: {row['n_inliers']} inl, Z {Z:.1f} m, rms@truth {sigma:.2f} px, "
+              + " ".join(f"{mo} {row[f'relative_{mo}']:.1e}" for mo in MODELS)
+              + f" | CRB rot {row['crb_rot_rad']:.2e} rad, t {row['crb_centre_m']:.3f} m, "
+              f"speed {row['crb_speed_kmh']:.2f} km/h | rs_refined {row['rs_refined']['dtheta_rad']:.2e} rad "
+              f"{row['rs_refined']['speed_est_kmh']:.0f} km/h ({row['rs_refined']['status']})")
+    (out / "rendered.json").write_text(json.dumps(rows, indent=1))
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     ap.add_argument("--out", default="reports/sideways")
+    ap.add_argument("--rendered", help="a pipeline build folder of one dataset (BUILD/<dataset>)")
+    ap.add_argument("--truth", help="the dataset's --truth-out file")
+    ap.add_argument("--frames", help="the dataset's frames.csv")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -207,6 +272,8 @@ def main(argv=None) -> None:
               f"{r['mean_solutions']:.2f} sols, true in {r['true_among_solutions']}/{r['samples']}, "
               f"truth rms {r['rms_px_truth']['all']:.2f} px (along scan {r['rms_px_truth']['along_scan']:.2f}) | LO off: {fmt(r['lo0'])} | LO on: {fmt(r['lo3'])} | true times: {fmt(r['lo3_true_time'])}")
     print("synchronous speed N Z / (f T) (km/h):", res["synchronous_speed_kmh"])
+    if a.rendered:
+        rendered_frames(Path(a.rendered), Path(a.truth), Path(a.frames), out)
     print(f"wrote {out}")
 
 
