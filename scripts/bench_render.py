@@ -22,7 +22,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from rspose.geometry import so3_log  # noqa: E402
-from rspose.render.features import sift  # noqa: E402
+from rspose.render.sift_check import sift  # noqa: E402
 from rspose.render.generate import Rendering, load_preset, render_image  # noqa: E402
 
 

@@ -19,12 +19,12 @@ from rspose.camera import DIRECTIONS, RollingShutterCamera
 from rspose.dataset import load_dataset
 from rspose.geometry import invert_rigid, rotation_angle, so3_log
 from rspose.model import RSPose
-from rspose.render.features import mutual_ratio_matches, sift
+from rspose.render.sift_check import mutual_ratio_matches, sift
 from rspose.render.generate import Rendering, generate, load_preset, load_truth
 from rspose.render.raster import cast_points, project_rs, render_frame
 from rspose.render.sensor import SensorParams, expose
 from rspose.render.targets import checkerboard_scene
-from rspose.render.trajectory import Drive, DriveParams
+from rspose.render.drive import Drive, DriveParams
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.xdist_group("render")
@@ -250,7 +250,7 @@ def test_preset_errors_name_the_key_and_the_file(tmp_path, text, message):
 def test_preset_defaults_come_from_the_dataclasses():
     """A key a preset leaves out takes the dataclass default; tuples and lists keep their element types."""
     from rspose.render.city import CityParams
-    from rspose.render.trajectory import DriveParams
+    from rspose.render.drive import DriveParams
 
     P = load_preset("tiny")
     assert P.city.n_x == 4 and P.city.block_min == CityParams().block_min

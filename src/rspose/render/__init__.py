@@ -1,4 +1,4 @@
-"""Streetview-like rolling-shutter renderer (issue 4).
+"""Streetview-like rolling-shutter renderer.
 
 Modules, one job each:
 
@@ -7,13 +7,13 @@ Modules, one job each:
 * :mod:`.scene`      scene arrays and the uniform-grid acceleration structure
 * :mod:`.kernels`    numba ray casting and shading (one ray per sample, own time)
 * :mod:`.raster`     a frame: pixel rays through the exact lens model, edge AA, motion blur
-* :mod:`.trajectory` the car: route with 90-degree turns, speed profile, smooth pose
+* :mod:`.drive`      the car: route with 90-degree turns, speed profile, smooth pose
 * :mod:`.rig`        camera intrinsics and ``cam_from_ins``
 * :mod:`.sensor`     optics blur, shot/read noise, 8-bit quantisation
 * :mod:`.effects`    the effects catalogue (``--effect NAME=MAGNITUDE``)
 * :mod:`.generate`   presets -> dataset folder + truth file, workers, resume
 * :mod:`.targets`    checkerboard target for geometric tests
-* :mod:`.features`   pycolmap SIFT and matching used to measure the renders
+* :mod:`.sift_check` pycolmap SIFT and matching used to measure the renders
 
 Texture source: the sample photographs bundled *inside* the scikit-image wheel
 (``skimage/data``: brick, gravel, grass, camera, coffee, astronaut, text, ...),

@@ -1,6 +1,6 @@
 """Render a whole ``rspose-dataset/1`` sequence from a preset (quaternions scalar-first).
 
-Pipeline: preset -> city (:mod:`.city`) -> car drive (:mod:`.trajectory`) ->
+Pipeline: preset -> city (:mod:`.city`) -> car drive (:mod:`.drive`) ->
 true motion with the motion effects -> true camera and ``cam_from_ins`` ->
 every frame ray cast at 4 Hz (:mod:`.raster`), exposed (:mod:`.sensor`) and
 written as PNG -> ``ins.csv`` at 100 Hz from the true trajectory (plus INS
@@ -42,7 +42,7 @@ from .effects import true_direction
 from .raster import render_frame
 from .rig import cam_from_ins, make_camera
 from .sensor import SensorParams, expose
-from .trajectory import Drive, DriveParams
+from .drive import Drive, DriveParams
 
 PRESET_DIR = Path(__file__).resolve().parents[3] / "configs" / "presets"
 STREAM = {"city": 1, "drive": 2, "effects": 3, "noise": 4, "extra_noise": 5, "ins_noise": 6}
