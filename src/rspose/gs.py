@@ -57,11 +57,11 @@ MIN_REFIT = 4
 @njit(cache=True, error_model="numpy")
 def _ransac_p3p(x, X, thr, max_iter, confidence, seed, lo_rounds, bestR, bestt, sprt):
     """:func:`rspose.ransac.lo_ransac` with the P3P parts bound (3 points, up to 4 models, refit from 4,
-    ``s = 0``, ``v = 0``, no minimum iteration count)."""
+    ``s = 0``, ``v = 0`` (no speed check), no minimum iteration count)."""
     bestv = np.zeros(3)
     return lo_ransac(x, X, np.zeros(x.shape[0]), thr, max_iter, 0, confidence, seed, lo_rounds, bestR, bestt,
                      bestv, sprt, SAMPLE_SIZE, MAX_SOLUTIONS, MIN_REFIT, np.empty(WORK_SIZE), _p3p_solve,
-                     _p3p_refit)
+                     _p3p_refit, np.inf)
 
 
 @njit(cache=True, error_model="numpy")

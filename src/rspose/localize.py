@@ -10,6 +10,18 @@ With a global-shutter camera (readout time 0) the velocity is unobservable:
 every method then uses P3P and refines R, t only, and ``gs_model`` is True.
 A frame with fewer than ``min_matches`` correspondences is not attempted
 (status ``too_few_matches``, the paper's rule).
+
+Statuses of a frame with an estimate (``pose`` set): ``ok``; ``implausible``
+(after refinement ``|v| > max_speed_mps`` or ``|w| > max_angular_rate_rad_s``);
+``ill_conditioned`` (the per-frame bound, :func:`rspose.bound.frame_bound`, says
+the pose is not determined: a numerically singular information matrix, or a
+bound above ``max_crb_dtheta_rad``, ``max_crb_dt_m`` or ``max_crb_speed_kmh``).
+Implausible takes precedence. Without an estimate: ``too_few_matches``,
+``ransac_failed``, ``refinement_failed``, ``too_few_inliers``. The bound of a
+frame with an estimate is in ``result.bound`` (computed at the estimate from
+its inliers; not counted in ``runtime_s``). The RS RANSAC discards candidate
+models with ``|v| > max_speed_mps`` before scoring (:mod:`rspose.ransac`);
+cheirality is tested at each observation's own scanline time.
 """
 
 from __future__ import annotations
@@ -21,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from . import config as _config
+from .bound import FrameBound, frame_bound
 from .camera import RollingShutterCamera
 from .gs import ransac_gs
 from .model import RSPose
@@ -28,6 +41,10 @@ from .ransac import RansacResult, ransac_rs
 from .refine import refine_rs
 
 METHODS = ("rs", "rs_refined", "gs_refined")
+STATUS_OK = "ok"
+STATUS_ILL = "ill_conditioned"
+STATUS_IMPLAUSIBLE = "implausible"
+ESTIMATED = (STATUS_OK, STATUS_ILL, STATUS_IMPLAUSIBLE)   # statuses with a pose
 
 
 @dataclass(frozen=True)
@@ -44,6 +61,17 @@ class LocalizerOptions:
     refine_loss: str = "huber"           # scipy least_squares loss of the refinement
     refine_loss_scale_px: float = 1.0
     refine_max_evaluations: int = 100
+    # Physical plausibility (library: off, so the synthetic study up to 3.3 rad/s is unchanged;
+    # the pipeline sets a road vehicle's bounds in rspose.stages.config.LocalizeConfig).
+    max_speed_mps: float = float("inf")            # RANSAC model check and status "implausible"
+    max_angular_rate_rad_s: float = float("inf")   # status "implausible" after refinement
+    # Conditioning (status "ill_conditioned"): a singular information matrix always; bound thresholds
+    # off in the library (the pipeline sets them). rcond: rspose.bound.SINGULAR_RCOND.
+    max_crb_dtheta_rad: float = float("inf")
+    max_crb_dt_m: float = float("inf")
+    max_crb_speed_kmh: float = float("inf")
+    singular_rcond: float = 1e-10
+    bound_draws: int = 100                         # seeded draws of the per-frame bound's medians
 
 
 def localizer_options(cfg: LocalizerOptions | dict | None) -> LocalizerOptions:
@@ -65,6 +93,7 @@ class LocalizationResult:
     n_matches: int = 0
     info: dict[str, Any] = field(default_factory=dict)
     ransac: RansacResult | None = None   # the robust estimate this result started from
+    bound: FrameBound | None = None      # per-frame Cramer-Rao bound (with an estimate)
 
     @property
     def n_inliers(self) -> int:
@@ -72,7 +101,7 @@ class LocalizationResult:
 
     @property
     def ok(self) -> bool:
-        return self.status == "ok"
+        return self.status == STATUS_OK
 
 
 def _inliers_full_model(pose: RSPose, x, X, s, thr_norm) -> np.ndarray:
@@ -128,7 +157,7 @@ def localize_frame(
     else:
         rr = ransac_rs(x, X, s, threshold_px=thr, focal_px=focal, confidence=c.confidence,
                        max_iterations=c.max_iterations, seed=seed, lo_rounds=c.lo_rounds,
-                       min_inliers=c.min_inliers)
+                       min_inliers=c.min_inliers, max_speed_mps=c.max_speed_mps)
     if rr.pose is None:
         res = fail("ransac_failed", ransac_iterations=rr.n_iterations)
         res.ransac = rr
@@ -153,4 +182,21 @@ def localize_frame(
         res = fail("too_few_inliers", **info)
         res.ransac = rr
         return res
-    return LocalizationResult(method, "ok", pose, inliers, time.perf_counter() - t0, gs_model, n, info, rr)
+    runtime = time.perf_counter() - t0
+    motion = "none" if gs_model else ("linear" if method == "rs" else "full")
+    scan_s = camera.scanline_times() if not gs_model else np.zeros(1)
+    bound = frame_bound(pose, x[inliers], X[inliers], s[inliers], focal, scan_s, motion=motion,
+                        n_draws=c.bound_draws, seed=seed, singular_rcond=c.singular_rcond)
+    status = frame_status(pose, bound, c, gs_model)
+    return LocalizationResult(method, status, pose, inliers, runtime, gs_model, n, info, rr, bound)
+
+
+def frame_status(pose: RSPose, bound: FrameBound, c: LocalizerOptions, gs_model: bool = False) -> str:
+    """``implausible``, ``ill_conditioned`` or ``ok`` for an estimate (module docstring)."""
+    if not gs_model and (np.linalg.norm(pose.v) > c.max_speed_mps or np.linalg.norm(pose.w) > c.max_angular_rate_rad_s):
+        return STATUS_IMPLAUSIBLE
+    if bound.singular or bound.dtheta_rad > c.max_crb_dtheta_rad or bound.dt_m > c.max_crb_dt_m \
+            or (np.isfinite(bound.speed_kmh) and bound.speed_kmh > c.max_crb_speed_kmh) \
+            or not (np.isfinite(bound.dtheta_rad) and np.isfinite(bound.dt_m)):
+        return STATUS_ILL
+    return STATUS_OK

@@ -16,6 +16,11 @@ Inliers. Correspondence ``i`` is an inlier of ``(R, t, v)`` when
 one with the most inliers is kept, ties broken by the truncated squared error
 (MSAC). Sampling is seeded.
 
+Model check. A model whose velocity exceeds ``max_speed`` (``|v| > max_speed``, world units per
+second; ``inf`` = no check) is discarded before it is scored, and a local-optimisation refit that
+exceeds it is not kept: physically implausible models cannot win. Cheirality is part of the
+inlier test at each observation's own scanline time (``Y3 > 0`` with ``Y`` at ``s_i``).
+
 Local optimisation. Whenever a better model is found and it has at least
 ``min_refit`` inliers, up to ``lo_rounds`` refits (3 Gauss-Newton steps on its
 inliers) are taken and kept while they score better; at the end up to 10
@@ -258,10 +263,12 @@ def _required_iterations(w, m, confidence, max_iter):
 
 
 @njit(inline="always", error_model="numpy")
-def _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_cost, iters, bail_count, rel_gain):
+def _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_cost, iters, bail_count, rel_gain,
+             max_speed2):
     """One local-optimisation step: ``refit`` on the best model's inliers, kept if it scores better.
 
-    Better: more inliers, or as many with a cost below ``best_cost - rel_gain |best_cost|``.
+    Better: more inliers, or as many with a cost below ``best_cost - rel_gain |best_cost|``; a refit
+    with ``|v|^2 > max_speed2`` is not kept.
     Returns (accepted, best_count, best_cost); the best model is updated in place when accepted.
     """
     _inlier_mask(x, X, s, bestR, bestt, bestv, thr2, mask)
@@ -269,6 +276,8 @@ def _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_c
     tl = bestt.copy()
     vl = bestv.copy()
     refit(x, X, s, mask, Rl, tl, vl, iters)
+    if vl[0] * vl[0] + vl[1] * vl[1] + vl[2] * vl[2] > max_speed2:
+        return False, best_count, best_cost
     c, cost = _score(x, X, s, Rl, tl, vl, thr2, bail_count)
     if c > best_count or (c == best_count and cost < best_cost - rel_gain * abs(best_cost)):
         bestR[:, :] = Rl
@@ -280,15 +289,17 @@ def _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_c
 
 @njit(inline="always", error_model="numpy")
 def lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
-              sample_size, max_solutions, min_refit, work, solve, refit):
+              sample_size, max_solutions, min_refit, work, solve, refit, max_speed):
     """The driver (module docstring). Returns ``(best_count, iterations, hypotheses, inlier mask)``;
     the best model is written into ``bestR, bestt, bestv``. The points must be in random order.
 
     ``solve`` (``SOLVER_TYPE``) and ``refit`` (``REFIT_TYPE``) are njit functions; the driver is inlined
-    into each estimator's binding, which calls them directly and is cached on its own."""
+    into each estimator's binding, which calls them directly and is cached on its own. ``max_speed``:
+    the model check (module docstring; ``inf`` = none)."""
     np.random.seed(seed)
     n = x.shape[0]
     thr2 = thr * thr
+    max_speed2 = max_speed * max_speed
     m = sample_size
     Rs = np.empty((max_solutions, 3, 3))
     ts = np.empty((max_solutions, 3))
@@ -337,6 +348,8 @@ def lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bes
             k_plain += 1
         for q in range(nsol):
             n_hyp += 1
+            if vs[q, 0] * vs[q, 0] + vs[q, 1] * vs[q, 1] + vs[q, 2] * vs[q, 2] > max_speed2:
+                continue
             if sprt:
                 c, cost, n_sc, c_sc = _score_sprt(x, X, s, Rs[q], ts[q], vs[q], thr2, best_count, use,
                                                   log_in, log_out, log_A)
@@ -357,7 +370,7 @@ def lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bes
         if improved and lo_rounds > 0 and best_count >= min_refit:
             for _ in range(lo_rounds):
                 ok, best_count, best_cost = _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count,
-                                                     best_cost, 3, best_count, 0.0)
+                                                     best_cost, 3, best_count, 0.0, max_speed2)
                 if not ok:
                     break
         if improved:
@@ -366,7 +379,7 @@ def lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bes
         # Final polish: iterate inlier set <-> refit until the score stops improving.
         for _ in range(10):
             ok, best_count, best_cost = _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count,
-                                                 best_cost, 5, 0, 1e-12)
+                                                 best_cost, 5, 0, 1e-12, max_speed2)
             if not ok:
                 break
     if best_count > 0:
@@ -393,10 +406,11 @@ MIN_REFIT = 6
 
 
 @njit(cache=True, error_model="numpy")
-def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt):
+def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
+               max_speed):
     """:func:`lo_ransac` with the rolling-shutter parts bound (5 points, up to 8 models, refit from 6)."""
     return lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
-                     SAMPLE_SIZE, K.MAX_SOLUTIONS, MIN_REFIT, np.empty(1), _rs_solve, _rs_refit)
+                     SAMPLE_SIZE, K.MAX_SOLUTIONS, MIN_REFIT, np.empty(1), _rs_solve, _rs_refit, max_speed)
 
 
 def ransac_rs(
@@ -413,13 +427,15 @@ def ransac_rs(
     lo_rounds: int = 3,
     min_inliers: int = 6,
     sprt: bool = True,
+    max_speed_mps: float = np.inf,
 ) -> RansacResult:
     """Robust (R, t, v) from correspondences: normalised ``x`` (n,2), world ``X`` (n,3), times ``s`` (n,).
 
     Returns ``pose=None`` (and an all-False mask) when fewer than 5
     correspondences are given or no model reaches ``min_inliers``. ``sprt``:
     early rejection by Wald's SPRT and the matching stopping rule (module
-    docstring); ``False`` restores the previous scoring exactly.
+    docstring); ``False`` restores the previous scoring exactly. ``max_speed_mps``: candidate
+    models with ``|v|`` above it are discarded before scoring (the model check; ``inf`` = none).
     """
     t0 = time.perf_counter()
     x = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(-1, 2))
@@ -444,7 +460,7 @@ def ransac_rs(
     v = np.zeros(3)
     count, iters, n_hyp, mask_f = _ransac_rs(
         x[idx], X[idx], s[idx], threshold_px / focal_px, int(max_iterations), int(min_iterations),
-        float(confidence), int(seed) % (2**31), int(lo_rounds), R, t, v, bool(sprt),
+        float(confidence), int(seed) % (2**31), int(lo_rounds), R, t, v, bool(sprt), float(max_speed_mps),
     )
     mask = empty.copy()
     mask[idx] = mask_f
