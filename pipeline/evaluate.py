@@ -5,7 +5,9 @@ and camera-centre distance averaged over the scanlines (paper Eq. 10, 11,
 :func:`rspose.metrics.scanline_errors`, ground truth
 ``Dataset.gt_scanline_poses``); the estimated speed ``|v|`` and the
 ground-truth speed (``Dataset.speed_gt_mps``), km/h, and their absolute
-difference. With a global-shutter camera the velocity is unobservable from
+difference. Errors are computed for every frame with an estimate (status
+``ok``, ``ill_conditioned``, ``implausible``); the per-frame bound ``crb_*`` is
+passed through from the localisation. With a global-shutter camera the velocity is unobservable from
 one image: ``speed_est_kmh`` and ``speed_err_kmh`` are NaN.
 
 Also the motion-model check of the paper's Figure 2, per query frame: the
@@ -63,6 +65,7 @@ def _evaluate_one(item) -> dict:
     for row in rows:
         r = {c: row[c] for c in ["frame_id", "method", "status", "n_matches", "n_inliers", "runtime_s", "gs_model"]}
         r.update(dtheta_rad=np.nan, dt_m=np.nan, speed_est_kmh=np.nan, speed_gt_kmh=v_gt, speed_err_kmh=np.nan)
+        r.update({c: row.get(c, np.nan) for c in art.CRB_COLS})
         pose = art.pose_from_row(row)
         if pose is not None:
             r["dtheta_rad"], r["dt_m"] = scanline_errors(pose, gt_R, gt_t, s)
@@ -95,7 +98,8 @@ def main(cfg: PipelineConfig, dataset: str | Path, localize_dir: str | Path, out
                 for row in res[res.frame_id == f].to_dict("records"):
                     errors.append({**{c: row.get(c, np.nan) for c in art.ERROR_COLS}, "status": f"error: {out.error}",
                                    "dtheta_rad": np.nan, "dt_m": np.nan, "speed_est_kmh": np.nan,
-                                   "speed_gt_kmh": np.nan, "speed_err_kmh": np.nan})
+                                   "speed_gt_kmh": np.nan, "speed_err_kmh": np.nan,
+                                   **{c: np.nan for c in art.CRB_COLS}})
         df = art.write_errors(tmp, errors)
         art.write_motion(tmp, motion)
         ok = df[df.status == "ok"]

@@ -5,7 +5,9 @@ Methods (``localize.methods``): ``rs`` (5-point rolling-shutter RANSAC),
 plus the same refinement), all from :func:`rspose.localize.localize_frame`.
 A frame with fewer than ``localize.min_matches`` (20, paper) 2D-3D matches
 gets status ``too_few_matches``; a frame whose matching failed keeps that
-status; every query frame appears once per method. With a global-shutter
+status; every query frame appears once per method. A frame with an estimate is
+``ok``, ``ill_conditioned`` or ``implausible`` (:mod:`rspose.localize`; the
+estimate and the per-frame bound ``crb_*`` are kept for all three). With a global-shutter
 camera (``readout_time_s: 0``) the rolling-shutter methods reduce to the
 global-shutter model (``gs_model`` true; the report says so).
 
@@ -56,8 +58,10 @@ def _localize_one(item) -> list[dict]:
             shared.setdefault(family, res.ransac)
         row.update(status=res.status, n_inliers=int(res.n_inliers), runtime_s=float(res.runtime_s),
                    gs_model=bool(res.gs_model), inliers=np.asarray(res.inliers, bool))
-        if res.pose is not None and res.status == "ok":
+        if res.pose is not None and res.status in art.ESTIMATED:
             row.update(art.pose_to_row(res.pose))
+            b = res.bound
+            row.update(crb_dtheta_rad=b.dtheta_rad, crb_dt_m=b.dt_m, crb_speed_kmh=b.speed_kmh, crb_sigma_px=b.sigma_px)
         out.append(row)
     return out
 
@@ -92,6 +96,8 @@ def main(cfg: PipelineConfig, dataset: str | Path, match_dir: str | Path, out_di
         ok = df[df.status == "ok"]
         return {"n_queries": int(mt.shape[0]), "methods": methods,
                 "n_localized": {m: int((ok.method == m).sum()) for m in methods},
+                "n_ill_conditioned": {m: int(((df.method == m) & (df.status == "ill_conditioned")).sum()) for m in methods},
+                "n_implausible": {m: int(((df.method == m) & (df.status == "implausible")).sum()) for m in methods},
                 "median_runtime_s": {m: float(ok[ok.method == m].runtime_s.median()) for m in methods},
                 "gs_model": bool(ds.camera.is_global_shutter)}
 

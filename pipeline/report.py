@@ -3,7 +3,9 @@
 Column lists and file formats are in :mod:`rspose.stages.artifacts`.
 
 * ``frames.csv``: one row per query frame and method, every query present, NaN where not localised.
-* ``table_I.csv``: paper Table I (cameras and points of the map; medians over localised queries).
+* ``table_I.csv``: paper Table I (cameras and points of the map; medians over localised (``ok``)
+  queries; counts of ``ok``, ``ill_conditioned``, ``implausible`` and failed frames; median ratio of
+  error to the per-frame bound).
 * ``trajectory_<method>.txt``: estimated ``world_from_cam`` of each localised query's first
   scanline at ``t_first_row_s``, TUM format.
 * ``report.pdf``: Table I; rotation and translation error histograms per
@@ -37,12 +39,23 @@ def table_rows(ds_name: str, errors: pd.DataFrame, map_summary: dict, length_m: 
     n_q = int(errors.frame_id.nunique())
     for method, g in errors.groupby("method", sort=False):
         ok = g[g.status == "ok"]
+        n_ill = int((g.status == "ill_conditioned").sum())
+        n_imp = int((g.status == "implausible").sum())
+
+        def ratio(err, crb):
+            r = (ok[err] / ok[crb]).replace([np.inf, -np.inf], np.nan) if crb in ok else pd.Series(dtype=float)
+            return float(r.median()) if r.notna().any() else np.nan
+
         rows.append({"dataset": ds_name, "method": method, "n_cameras": int(map_summary.get("n_cameras", 0)),
                      "n_points3D": int(map_summary.get("n_points3D", 0)), "length_m": float(length_m),
                      "n_queries": n_q, "n_localized": int(len(ok)),
                      "median_dtheta_rad": float(ok.dtheta_rad.median()) if len(ok) else np.nan,
                      "median_dt_m": float(ok.dt_m.median()) if len(ok) else np.nan,
-                     "median_speed_err_kmh": float(ok.speed_err_kmh.median()) if ok.speed_err_kmh.notna().any() else np.nan})
+                     "median_speed_err_kmh": float(ok.speed_err_kmh.median()) if ok.speed_err_kmh.notna().any() else np.nan,
+                     "n_ill_conditioned": n_ill, "n_implausible": n_imp, "n_failed": int(len(g) - len(ok) - n_ill - n_imp),
+                     "median_ratio_dtheta": ratio("dtheta_rad", "crb_dtheta_rad"),
+                     "median_ratio_dt": ratio("dt_m", "crb_dt_m"),
+                     "median_ratio_speed": ratio("speed_err_kmh", "crb_speed_kmh")})
     return pd.DataFrame(rows, columns=art.TABLE_COLS)
 
 
@@ -65,7 +78,8 @@ def _table_page(pdf, table: pd.DataFrame, title: str, notes: list[str]):
     ax = fig.add_axes([0.03, 0.35, 0.94, 0.5])
     ax.axis("off")
     shown = table.copy()
-    for c in ("median_dtheta_rad", "median_dt_m", "median_speed_err_kmh", "length_m"):
+    for c in ("median_dtheta_rad", "median_dt_m", "median_speed_err_kmh", "length_m", "median_ratio_dtheta",
+              "median_ratio_dt", "median_ratio_speed"):
         shown[c] = shown[c].map(lambda x: "nan" if not np.isfinite(x) else f"{x:.5g}")
     t = ax.table(cellText=shown.values, colLabels=[c.replace("_", " ") for c in shown.columns], loc="upper center")
     t.auto_set_font_size(False)
@@ -191,7 +205,9 @@ def main(cfg: PipelineConfig, dataset: str | Path, map_dir: str | Path, match_di
                  f"{ds.camera.width}x{ds.camera.height}, readout {ds.camera.readout_time_s} s ({ds.camera.direction})",
                  f"map: {ms.get('n_cameras')} cameras, {ms.get('n_points3D')} points, triangulated with "
                  f"pose per {ms.get('triangulation_pose')}, mean reprojection {ms.get('mean_reproj_px', float('nan')):.3f} px",
-                 "errors: medians over localised queries (status ok); queries with < 20 matches are too_few_matches"]
+                 "errors: medians over localised queries (status ok); queries with < 20 matches are too_few_matches",
+                 "ill_conditioned: the per-frame Cramer-Rao bound says the pose is not determined; implausible: "
+                 "speed or angular rate above the configured bound (estimates kept in frames.csv)"]
         if ds.camera.is_global_shutter:
             notes.append("readout_time_s is 0 (global shutter): rs and rs_refined reduce to the global-shutter "
                          "model (P3P + refinement of R, t); velocity and speed are not observable (NaN).")

@@ -45,7 +45,7 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "evaluate": ("localize",),
     "report": ("map", "match", "localize", "evaluate"),
 }
-SCHEMA = {"features": 2, "map": 2, "match": 2, "localize": 2, "evaluate": 1, "report": 1}
+SCHEMA = {"features": 2, "map": 2, "match": 2, "localize": 3, "evaluate": 2, "report": 2}
 
 
 def stage_dirs(dataset_name: str, build_root: str | Path = "build", reports_root: str | Path = "reports") -> dict[str, Path]:
@@ -175,7 +175,13 @@ def read_matches_table(stage_dir: Path) -> pd.DataFrame:
 RESULTS_CSV = "results.csv"
 INLIERS_DIR = "inliers"
 POSE_COLS = [f"R{i}{j}" for i in range(3) for j in range(3)] + [f"{k}{i}" for k in "tvw" for i in range(3)]
-RESULT_COLS = ["frame_id", "method", "status", "n_matches", "n_inliers", "runtime_s", "gs_model"] + POSE_COLS
+CRB_COLS = ["crb_dtheta_rad", "crb_dt_m", "crb_speed_kmh"]
+"""Per-frame Cramer-Rao bound at the estimate (:func:`rspose.bound.frame_bound`): Eq. 10/11 and speed
+medians; NaN where not localised (speed also with a global-shutter model), inf when singular."""
+RESULT_COLS = (["frame_id", "method", "status", "n_matches", "n_inliers", "runtime_s", "gs_model"] + POSE_COLS
+               + CRB_COLS + ["crb_sigma_px"])
+ESTIMATED = ("ok", "ill_conditioned", "implausible")
+"""Statuses whose row holds an estimate (:mod:`rspose.localize`); every other status has none."""
 
 
 def pose_to_row(pose: RSPose) -> dict[str, float]:
@@ -184,16 +190,16 @@ def pose_to_row(pose: RSPose) -> dict[str, float]:
 
 
 def pose_from_row(row) -> RSPose | None:
-    """The :class:`rspose.model.RSPose` of one ``results.csv`` row, or None if not localised."""
+    """The :class:`rspose.model.RSPose` of one ``results.csv`` row (status in :data:`ESTIMATED`), or None."""
     vals = np.array([row[c] for c in POSE_COLS], float)
-    if row["status"] != "ok" or not np.isfinite(vals).all():
+    if row["status"] not in ESTIMATED or not np.isfinite(vals).all():
         return None
     return RSPose(vals[:9].reshape(3, 3), vals[9:12], vals[12:15], vals[15:18])
 
 
 def write_results(stage_dir: Path, rows: list[dict]) -> pd.DataFrame:
     df = pd.DataFrame(rows)
-    for c in POSE_COLS:
+    for c in POSE_COLS + CRB_COLS + ["crb_sigma_px"]:
         if c not in df:
             df[c] = np.nan
     df = df[RESULT_COLS]
@@ -221,7 +227,7 @@ def load_inliers(stage_dir: Path, frame_id: int) -> dict[str, np.ndarray]:
 ERRORS_CSV = "errors.csv"
 MOTION_CSV = "motion.csv"
 ERROR_COLS = ["frame_id", "method", "status", "n_matches", "n_inliers", "dtheta_rad", "dt_m", "speed_est_kmh",
-              "speed_gt_kmh", "speed_err_kmh", "runtime_s", "gs_model"]
+              "speed_gt_kmh", "speed_err_kmh", "runtime_s", "gs_model"] + CRB_COLS
 MOTION_COLS = ["frame_id", "readout_s", "speed_gt_kmh", "angular_speed_gt_rad_s", "rot_err_max_rad", "pos_err_max_m"]
 
 
@@ -249,9 +255,13 @@ TABLE_CSV = "table_I.csv"
 NOTES_TXT = "notes.txt"
 REPORT_PDF = "report.pdf"
 FRAMES_COLS = ["frame_id", "method", "status", "n_matches", "n_inliers", "dtheta_rad", "dt_m", "speed_est_kmh",
-               "speed_gt_kmh", "runtime_s"]
+               "speed_gt_kmh", "runtime_s"] + CRB_COLS
 TABLE_COLS = ["dataset", "method", "n_cameras", "n_points3D", "length_m", "n_queries", "n_localized",
-              "median_dtheta_rad", "median_dt_m", "median_speed_err_kmh"]
+              "median_dtheta_rad", "median_dt_m", "median_speed_err_kmh", "n_ill_conditioned", "n_implausible",
+              "n_failed", "median_ratio_dtheta", "median_ratio_dt", "median_ratio_speed"]
+"""``n_localized`` counts status ``ok`` (the medians are over those), ``n_ill_conditioned`` and
+``n_implausible`` the estimates flagged, ``n_failed`` the rest; ``median_ratio_*`` the median over
+``ok`` frames of error / per-frame bound."""
 
 
 def write_frames(stage_dir: Path, errors: pd.DataFrame) -> None:
