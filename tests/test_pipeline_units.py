@@ -273,3 +273,27 @@ def test_retrieval_finds_the_image_with_the_same_appearance():
     assert 5 in top_k(V, qv, 1)
     assert list(top_k(V, qv, 3)) == sorted(top_k(V, qv, 3))
     np.testing.assert_array_equal(build_vocabulary(images, n_words=64, seed=0), words)  # seeded
+
+
+def test_table_counts_statuses_apart_and_estimates_are_kept():
+    """Table I: n_localized counts "ok" only (medians over those); ill_conditioned, implausible and
+    failed are counted apart; a flagged row keeps its pose."""
+    import pandas as pd
+
+    from pipeline.report import table_rows
+    from rspose.stages import artifacts as art
+
+    st = ["ok", "ok", "ill_conditioned", "implausible", "ransac_failed"]
+    err = pd.DataFrame({"frame_id": range(5), "method": "rs_refined", "status": st,
+                        "dtheta_rad": [1e-3, 3e-3, 2.0, 1.0, np.nan], "dt_m": [0.01, 0.03, 9.0, 4.0, np.nan],
+                        "speed_err_kmh": [1.0, 1.0, 500.0, 300.0, np.nan],
+                        "crb_dtheta_rad": [1e-3, 1e-3, np.inf, 1e-2, np.nan], "crb_dt_m": [0.01, 0.01, np.inf, 1, np.nan],
+                        "crb_speed_kmh": [0.5, 0.5, np.inf, 1.0, np.nan]})
+    t = table_rows("x", err, {}, 1.0).iloc[0]
+    assert (t.n_queries, t.n_localized, t.n_ill_conditioned, t.n_implausible, t.n_failed) == (5, 2, 1, 1, 1)
+    assert t.median_dtheta_rad == pytest.approx(2e-3) and t.median_ratio_dtheta == pytest.approx(2.0)
+    assert t.median_ratio_speed == pytest.approx(2.0)
+    pose = RSPose(np.eye(3), np.ones(3), np.ones(3), np.zeros(3))
+    for status, kept in [("ok", True), ("ill_conditioned", True), ("implausible", True), ("ransac_failed", False)]:
+        row = {"status": status, **art.pose_to_row(pose)}
+        assert (art.pose_from_row(row) is not None) == kept
