@@ -68,7 +68,7 @@ def test_implausible_best_inlier_solution_is_rejected():
     c = make_correspondences(rng, cam, truth, 300, depth=(10.0, 30.0), noise_px=0.3)
     free = localize_frame("rs_refined", c.x, c.X, c.s, cam, seed=0)
     assert free.status == "ok" and abs(free.pose.speed_kmh - truth.speed_kmh) < 10
-    bounded = LocalizerOptions(max_speed_mps=250 / 3.6, max_angular_rate_rad_s=2.0)
+    bounded = LocalizerOptions(max_speed_mps=250 / 3.6, ransac_max_speed_mps=250 / 3.6, max_angular_rate_rad_s=2.0)
     # the RANSAC discards the 349 km/h models before scoring: what it keeps is within the bound
     # and explains far fewer points
     r = localize_frame("rs", c.x, c.X, c.s, cam, cfg=bounded, seed=0)

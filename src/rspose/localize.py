@@ -20,7 +20,7 @@ Implausible takes precedence. Without an estimate: ``too_few_matches``,
 ``ransac_failed``, ``refinement_failed``, ``too_few_inliers``. The bound of a
 frame with an estimate is in ``result.bound`` (computed at the estimate from
 its inliers; not counted in ``runtime_s``). The RS RANSAC discards candidate
-models with ``|v| > max_speed_mps`` before scoring (:mod:`rspose.ransac`);
+models with ``|v| > ransac_max_speed_mps`` before scoring (:mod:`rspose.ransac`);
 cheirality is tested at each observation's own scanline time.
 """
 
@@ -63,7 +63,8 @@ class LocalizerOptions:
     refine_max_evaluations: int = 100
     # Physical plausibility (library: off, so the synthetic study up to 3.3 rad/s is unchanged;
     # the pipeline sets a road vehicle's bounds in rspose.stages.config.LocalizeConfig).
-    max_speed_mps: float = float("inf")            # RANSAC model check and status "implausible"
+    max_speed_mps: float = float("inf")            # status "implausible" (|v| after refinement)
+    ransac_max_speed_mps: float = float("inf")     # RS RANSAC model check: faster candidates discarded
     max_angular_rate_rad_s: float = float("inf")   # status "implausible" after refinement
     # Conditioning (status "ill_conditioned"): a singular information matrix always; bound thresholds
     # off in the library (the pipeline sets them). rcond: rspose.bound.SINGULAR_RCOND.
@@ -157,7 +158,7 @@ def localize_frame(
     else:
         rr = ransac_rs(x, X, s, threshold_px=thr, focal_px=focal, confidence=c.confidence,
                        max_iterations=c.max_iterations, seed=seed, lo_rounds=c.lo_rounds,
-                       min_inliers=c.min_inliers, max_speed_mps=c.max_speed_mps)
+                       min_inliers=c.min_inliers, max_speed_mps=c.ransac_max_speed_mps)
     if rr.pose is None:
         res = fail("ransac_failed", ransac_iterations=rr.n_iterations)
         res.ransac = rr

@@ -114,7 +114,9 @@ class LocalizeConfig:
     # angular rate (a sharp turn is < 1 rad/s; the margin is vibration and shake of the mount).
     # A frame is ill_conditioned when its per-frame bound exceeds 5 mrad, 0.1 m or 5 km/h: 10-20x
     # the errors of a well-determined frame (kitti-seq1 ~0.3 mrad, ~5 mm), i.e. the observations
-    # do not determine the pose to the accuracy the method is used for.
+    # do not determine the pose to the accuracy the method is used for. The RANSAC's speed model
+    # check (ransac_max_speed_mps) stays off: at 250 km/h it changes the sampling path of 4 of the
+    # default dataset's 20 queries (docs/pipeline.md), and the paper's methods are kept as they were.
     localizer: LocalizerOptions = field(default_factory=lambda: LocalizerOptions(
         threshold_px=2.0, max_speed_mps=250.0 / 3.6, max_angular_rate_rad_s=2.0,
         max_crb_dtheta_rad=5e-3, max_crb_dt_m=0.1, max_crb_speed_kmh=5.0))
