@@ -18,7 +18,9 @@ Files (relative to the stage folder; arrays are numpy, tables CSV):
   = whole map; ``kp`` keypoint indices; ``point`` map point indices; ``xy`` raw px (n,2);
   ``x_norm`` (n,2); ``s`` (n,) s; ``X`` point3D_in_world (n,3)); ``matches.csv`` :data:`MATCHES_COLS`.
 * localize: ``results.csv`` :data:`RESULT_COLS` (pose ``cam_from_world`` of the first scanline as
-  ``R00..R22, t0..t2``, ``v``, ``w`` in that scanline's camera frame; NaN when not localised);
+  ``R00..R22, t0..t2``, ``v``, ``w`` in that scanline's camera frame, and the per-frame bound
+  :data:`CRB_COLS` with its noise estimate ``crb_sigma_px``; NaN without an estimate, i.e. for a
+  status not in :data:`ESTIMATED`);
   ``inliers/<frame_id>.npz`` (one bool array per method).
 * evaluate: ``errors.csv`` :data:`ERROR_COLS`; ``motion.csv`` :data:`MOTION_COLS`.
 * report: ``frames.csv`` :data:`FRAMES_COLS`; ``table_I.csv`` :data:`TABLE_COLS`;
