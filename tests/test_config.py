@@ -13,7 +13,7 @@ import pytest
 from rspose.config import ConfigError, replace, to_dict
 from rspose.localize import LocalizerOptions, localizer_options
 from rspose.sfm.sift import SiftOptions, sift_options
-from rspose.stages.config import DEFAULT_CONFIG, PipelineConfig, load_config, stage_config
+from rspose.stages.config import DEFAULT_CONFIG, PIPELINE_LOCALIZER, PipelineConfig, load_config, stage_config
 from rspose.stages.runtime import expected_key
 
 REPO = Path(__file__).resolve().parents[1]
@@ -90,7 +90,8 @@ def test_shipped_yaml_only_overrides_and_defaults_are_the_dataclasses():
     assert cfg.map.matching.ratio == 0.8 and cfg.map.verification.known_pose_px == 2.0
     assert cfg.localize.localizer.threshold_px == 2.0 and cfg.localize.min_matches == 20
     assert cfg.features.first_octave == "auto" and cfg.features.max_num_features == 8192
-    assert cfg.localize.options() == dataclasses.replace(LocalizerOptions(), threshold_px=2.0)
+    assert cfg.localize.options() == dataclasses.replace(LocalizerOptions(), **PIPELINE_LOCALIZER)
+    assert PIPELINE_LOCALIZER["threshold_px"] == 2.0
 
 
 def test_defaults_equal_what_the_dataclasses_declare():
@@ -106,8 +107,9 @@ def test_defaults_equal_what_the_dataclasses_declare():
     n = 0
     for dotted, f, v in walk(cfg):
         if f.default is not dataclasses.MISSING:
-            if dotted == "localize.localizer.threshold_px":
-                assert v == 2.0  # the pipeline's setting (LocalizeConfig), the library's is 3 px
+            if dotted.startswith("localize.localizer.") and dotted.split(".")[-1] in PIPELINE_LOCALIZER:
+                # the pipeline's settings (LocalizeConfig): 2 px (library 3 px), road-vehicle bounds
+                assert v == PIPELINE_LOCALIZER[dotted.split(".")[-1]], dotted
             else:
                 assert v == f.default, dotted
             n += 1

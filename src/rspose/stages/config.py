@@ -102,6 +102,11 @@ class MatchConfig:
     retrieval_min_descriptors: int = 50_000    # ... when the map has more observations than this
 
 
+PIPELINE_LOCALIZER = {"threshold_px": 2.0, "max_speed_mps": 250.0 / 3.6, "max_angular_rate_rad_s": 2.0,
+                      "max_crb_dtheta_rad": 5e-3, "max_crb_dt_m": 0.1, "max_crb_speed_kmh": 5.0}
+"""The pipeline's settings of :class:`~rspose.localize.LocalizerOptions` (reasons in :class:`LocalizeConfig`)."""
+
+
 @dataclass(frozen=True)
 class LocalizeConfig:
     """Localisation of the query frames. ``min_matches`` (paper: 20) is the one used: it replaces
@@ -117,9 +122,7 @@ class LocalizeConfig:
     # do not determine the pose to the accuracy the method is used for. The RANSAC's speed model
     # check (ransac_max_speed_mps) stays off: at 250 km/h it changes the sampling path of 4 of the
     # default dataset's 20 queries (docs/pipeline.md), and the paper's methods are kept as they were.
-    localizer: LocalizerOptions = field(default_factory=lambda: LocalizerOptions(
-        threshold_px=2.0, max_speed_mps=250.0 / 3.6, max_angular_rate_rad_s=2.0,
-        max_crb_dtheta_rad=5e-3, max_crb_dt_m=0.1, max_crb_speed_kmh=5.0))
+    localizer: LocalizerOptions = field(default_factory=lambda: LocalizerOptions(**PIPELINE_LOCALIZER))
 
     def options(self) -> LocalizerOptions:
         """The options passed to :func:`rspose.localize.localize_frame`."""
