@@ -13,7 +13,7 @@ import pandas as pd  # noqa: E402
 import pycolmap  # noqa: E402
 import pytest  # noqa: E402
 
-from rspose.stages.artifacts import FRAMES_COLS, TABLE_COLS, read_tum  # noqa: E402
+from rspose.stages.artifacts import ESTIMATED, FRAMES_COLS, TABLE_COLS, read_tum  # noqa: E402
 from pipeline.run import run_pipeline  # noqa: E402
 from rspose.dataset import load_dataset  # noqa: E402
 from rspose.stages.config import load_config  # noqa: E402
@@ -42,14 +42,18 @@ def _check_common(dirs: dict, ds) -> tuple[pd.DataFrame, pd.DataFrame]:
     assert len(frames) == len(q) * len(METHODS)
     for m in METHODS:
         assert sorted(frames[frames.method == m].frame_id) == q
-    # NaN exactly where not localised.
-    bad = frames.status != "ok"
-    assert frames.loc[bad, "dtheta_rad"].isna().all() and frames.loc[~bad, "dtheta_rad"].notna().all()
+    # NaN exactly where there is no estimate (ill_conditioned / implausible keep theirs), bound included.
+    bad = ~frames.status.isin(ESTIMATED)
+    for c in ("dtheta_rad", "crb_dtheta_rad", "crb_dt_m"):
+        assert frames.loc[bad, c].isna().all() and frames.loc[~bad, c].notna().all(), c
     # Table I is consistent with frames.csv.
     for m in METHODS:
         t = table[table.method == m].iloc[0]
         ok = frames[(frames.method == m) & (frames.status == "ok")]
         assert t.n_localized == len(ok) and t.n_queries == len(q)
+        g = frames[frames.method == m]
+        assert t.n_ill_conditioned == (g.status == "ill_conditioned").sum()
+        assert t.n_localized + t.n_ill_conditioned + t.n_implausible + t.n_failed == len(q)
         assert np.isclose(t.median_dtheta_rad, ok.dtheta_rad.median(), rtol=1e-6)
         assert np.isclose(t.median_dt_m, ok.dt_m.median(), rtol=1e-6)
         assert np.isclose(t.length_m, ds.trajectory_length_m())
