@@ -7,7 +7,9 @@ Column lists and file formats are in :mod:`rspose.stages.artifacts`.
   queries; counts of ``ok``, ``ill_conditioned``, ``implausible`` and failed frames; median ratio of
   error to the per-frame bound).
 * ``trajectory_<method>.txt``: estimated ``world_from_cam`` of each localised query's first
-  scanline at ``t_first_row_s``, TUM format.
+  scanline at ``t_first_row_s``, TUM format; ``trajectory_gt.txt``: the GPS/INS ``world_from_cam``
+  of every query's first scanline at the same timestamps (``evo_ape tum trajectory_gt.txt
+  trajectory_rs_refined.txt`` compares them).
 * ``report.pdf``: Table I; rotation and translation error histograms per
   method (paper Figure 6, last bin open to infinity); the speed study (paper
   Figure 7); the Figure-2 motion-model check; an example frame with its
@@ -196,6 +198,8 @@ def main(cfg: PipelineConfig, dataset: str | Path, map_dir: str | Path, match_di
         table = table_rows(ds.name, errors, ms, ds.trajectory_length_m())
         art.write_table(tmp / art.TABLE_CSV, table)
         t_of = dict(zip(ds.frames.frame_id.astype(int), ds.frames.t_first_row_s))
+        stamps = np.array([t_of[int(f)] for f in ds.query_frame_ids])
+        art.write_tum(art.trajectory_path(tmp, art.GT_TRAJECTORY), stamps, *ds.cam_from_world(stamps))
         for mth in table.method:
             rows = loc[(loc.method == mth) & (loc.status == "ok")]
             poses = [art.pose_from_row(r) for _, r in rows.iterrows()]

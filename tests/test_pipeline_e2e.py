@@ -60,6 +60,18 @@ def _check_common(dirs: dict, ds) -> tuple[pd.DataFrame, pd.DataFrame]:
         tum = read_tum(rep / f"trajectory_{m}.txt")
         assert len(tum) == len(ok)
         np.testing.assert_allclose(np.linalg.norm(tum[:, 4:8], axis=1), 1.0, atol=1e-9)
+        # trajectory_gt.txt: every query at the same timestamps; its centres are the ground truth the
+        # centre errors of frames.csv are measured against (Eq. 11 at the first scanline is not dt_m,
+        # so only a loose physical check: within the worst centre error of the frame plus 1 cm)
+        gt = read_tum(rep / "trajectory_gt.txt")
+        assert len(gt) == len(q)
+        gt_at = {round(s, 6): row for s, row in zip(gt[:, 0], gt)}
+        fid_at = {round(float(t), 6): int(f) for f, t in zip(ds.frames.frame_id, ds.frames.t_first_row_s)}
+        dt_of = dict(zip(ok.frame_id.astype(int), ok.dt_m))
+        for row in tum:
+            d = np.linalg.norm(row[1:4] - gt_at[round(row[0], 6)][1:4])
+            dt = dt_of[fid_at[round(row[0], 6)]]
+            assert d <= 3 * dt + 0.01, (m, row[0], d, dt)
     # The map: COLMAP model readable by pycolmap with the same counts as Table I.
     rec = pycolmap.Reconstruction(str(dirs["map"] / "colmap"))
     assert rec.num_points3D() == table.n_points3D.iloc[0]

@@ -25,7 +25,8 @@ Files (relative to the stage folder; arrays are numpy, tables CSV):
 * evaluate: ``errors.csv`` :data:`ERROR_COLS`; ``motion.csv`` :data:`MOTION_COLS`.
 * report: ``frames.csv`` :data:`FRAMES_COLS`; ``table_I.csv`` :data:`TABLE_COLS`;
   ``trajectory_<method>.txt`` (TUM: ``timestamp tx ty tz qx qy qz qw``, ``world_from_cam``,
-  scalar-last quaternion as TUM/evo expect; rspose elsewhere is scalar-first).
+  scalar-last quaternion as TUM/evo expect; rspose elsewhere is scalar-first) and
+  ``trajectory_gt.txt`` (the GPS/INS pose of every query's first scanline, same timestamps).
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "evaluate": ("localize",),
     "report": ("map", "match", "localize", "evaluate"),
 }
-SCHEMA = {"features": 2, "map": 2, "match": 2, "localize": 3, "evaluate": 2, "report": 2}
+SCHEMA = {"features": 2, "map": 2, "match": 2, "localize": 3, "evaluate": 2, "report": 3}
 
 
 def stage_dirs(dataset_name: str, build_root: str | Path = "build", reports_root: str | Path = "reports") -> dict[str, Path]:
@@ -277,6 +278,9 @@ def write_table(path: Path, table: pd.DataFrame) -> None:
 
 def read_table(path: Path) -> pd.DataFrame:
     return pd.read_csv(path)
+
+
+GT_TRAJECTORY = "gt"  # trajectory_gt.txt: the GPS/INS poses at the estimates' timestamps
 
 
 def trajectory_path(stage_dir: Path, method: str) -> Path:
