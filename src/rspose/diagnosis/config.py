@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
@@ -100,4 +101,10 @@ def setting(params: Mapping | None, key: str):
     (a twin world built outside the diagnosis carries no or partial ``params``)."""
     if params is not None and key in params:
         return params[key]
-    return getattr(DiagnosisConfig(), key)
+    return getattr(_defaults(), key)
+
+
+@lru_cache(maxsize=1)
+def _defaults() -> DiagnosisConfig:
+    """One default instance for :func:`setting` (read only)."""
+    return DiagnosisConfig()

@@ -245,12 +245,10 @@ def apply_acceleration(world, th, ds, rng):
 
 
 # The keypoint response to extra sensor noise, through the pipeline and the fit's statistic
-# (scripts/measure_detector_noise.py --through-pipeline, twelve diag drives; configs/diagnosis.yaml).
-DEFAULT_PX_AT_10_GREY = DiagnosisConfig.image_noise_px_at_10_grey
-DEFAULT_EXPONENT = DiagnosisConfig.image_noise_exponent
-# The diagnosis config keys of that response, which a twin TwinWorld carries in its params.
+# (scripts/measure_detector_noise.py --through-pipeline, twelve diag drives; the values are DiagnosisConfig's).
+# The diagnosis config keys of that response, which a TwinWorld carries in its params.
 IMAGE_NOISE_KEYS = ("image_noise_px_at_10_grey", "image_noise_exponent")
-# Every diagnosis config key a twin TwinWorld carries in its params (read by the forward models).
+# Every diagnosis config key a TwinWorld carries in its params (read by the forward models).
 SHAKE_WARP_KEYS = ("shake_warp_px", "shake_warp_half_shear")
 TWIN_PARAM_KEYS = IMAGE_NOISE_KEYS + SHAKE_WARP_KEYS + BLUR_KEYS + ("motion_window_s",)
 
