@@ -33,6 +33,7 @@ import numpy as np
 from .model import RSPose
 from .refine import FREE_PARAMS, N_PARAMS, jacobian, residuals
 from .study.crb import bound_errors
+from .vehicle import VehicleMotion
 
 SINGULAR_RCOND = 1e-10   # below: the information matrix is treated as singular
 
@@ -61,12 +62,22 @@ def noise_sigma(pose: RSPose, x: np.ndarray, X: np.ndarray, s: np.ndarray, focal
     return float(np.sqrt(np.sum(r * r) / dof)) if dof > 0 else float("nan")
 
 
+def parameter_basis(pose: RSPose, motion: str, vehicle: VehicleMotion | None = None) -> np.ndarray:
+    """``B`` (12, k): the estimated parameters ``q`` enter the 12 ``p = (dr, t, v, w)`` as ``dp = B dq``
+    (the free columns of the identity, or the vehicle-motion constraint's basis)."""
+    if vehicle is None:
+        return np.eye(N_PARAMS)[:, FREE_PARAMS[motion]]
+    full = np.concatenate([np.zeros(3), pose.t, pose.v, pose.w])
+    return vehicle.parameters(motion, full)[0]
+
+
 def crb_free(pose: RSPose, x: np.ndarray, X: np.ndarray, s: np.ndarray, focal_px: float, sigma_px: float,
-             motion: str = "full") -> tuple[np.ndarray, float]:
-    """(CRB (12, 12) with zeros for the fixed parameters, rcond of the free information block)."""
-    free = FREE_PARAMS[motion]
+             motion: str = "full", vehicle: VehicleMotion | None = None) -> tuple[np.ndarray, float]:
+    """(CRB (12, 12) = ``B F_q^-1 B^T``, zeros for the fixed parameters; rcond of ``F_q``), with
+    ``F_q = (J B)^T (J B) / sigma^2`` and ``B`` from :func:`parameter_basis`."""
+    B = parameter_basis(pose, motion, vehicle)
     p = np.concatenate([np.zeros(3), pose.t, pose.v, pose.w])
-    J = jacobian(p, pose.R, x, X, s, focal_px)[:, free]
+    J = jacobian(p, pose.R, x, X, s, focal_px) @ B
     F = J.T @ J / sigma_px**2
     d = np.sqrt(np.diag(F))
     cov = np.zeros((N_PARAMS, N_PARAMS))
@@ -77,18 +88,19 @@ def crb_free(pose: RSPose, x: np.ndarray, X: np.ndarray, s: np.ndarray, focal_px
     rcond = float(max(ev[0], 0.0) / ev[-1])
     if rcond > 0:
         Ci = np.linalg.inv(C) / np.outer(d, d)
-        cov[np.ix_(free, free)] = 0.5 * (Ci + Ci.T)
+        cov = B @ (0.5 * (Ci + Ci.T)) @ B.T
     return cov, rcond
 
 
 def frame_bound(pose: RSPose, x: np.ndarray, X: np.ndarray, s: np.ndarray, focal_px: float, scan_s: np.ndarray,
                 motion: str = "full", n_draws: int = 100, seed: int = 0, sigma_px: float | None = None,
-                singular_rcond: float = SINGULAR_RCOND) -> FrameBound:
-    """The bound of one frame (module docstring); ``sigma_px`` None = estimated from the residuals."""
+                singular_rcond: float = SINGULAR_RCOND, vehicle: VehicleMotion | None = None) -> FrameBound:
+    """The bound of one frame (module docstring); ``sigma_px`` None = estimated from the residuals;
+    ``vehicle``: the bound of the vehicle-motion-constrained problem (:mod:`rspose.vehicle`)."""
     x = np.asarray(x, float).reshape(-1, 2)
     X = np.asarray(X, float).reshape(-1, 3)
     s = np.asarray(s, float).reshape(-1)
-    n_free = int(FREE_PARAMS[motion].sum())
+    n_free = parameter_basis(pose, motion, vehicle).shape[1]
     dof = 2 * len(x) - n_free
     sig = noise_sigma(pose, x, X, s, focal_px, n_free) if sigma_px is None else float(sigma_px)
     nan = float("nan")
@@ -96,7 +108,7 @@ def frame_bound(pose: RSPose, x: np.ndarray, X: np.ndarray, s: np.ndarray, focal
         return FrameBound(nan, nan, nan, sig, dof, 0.0, True)
     if sig == 0.0:
         sig = 1e-12   # noise-free data: the bound is ~0, the conditioning still counts
-    cov, rcond = crb_free(pose, x, X, s, focal_px, sig, motion)
+    cov, rcond = crb_free(pose, x, X, s, focal_px, sig, motion, vehicle)
     if rcond < singular_rcond:
         return FrameBound(np.inf, np.inf, np.inf if motion != "none" else nan, sig, dof, rcond, True, cov)
     rng = np.random.default_rng(seed)

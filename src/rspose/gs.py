@@ -45,7 +45,7 @@ def _p3p_solve(xs, Xs, ss, Rs, ts, vs, work):
 
 
 @njit(REFIT_TYPE, cache=True, error_model="numpy")
-def _p3p_refit(x, X, s, mask, R, t, v, iters):
+def _p3p_refit(x, X, s, mask, R, t, v, iters, work):
     """Gauss-Newton on ``(R, t)`` (:func:`rspose.solvers.refit_gs.gauss_newton_gs`); ``s``, ``v`` unused."""
     gauss_newton_gs(x, X, mask, R, t, iters)
 

@@ -39,6 +39,7 @@ from .gs import ransac_gs
 from .model import RSPose
 from .ransac import RansacResult, ransac_rs
 from .refine import refine_rs
+from .vehicle import VehicleMotion
 
 METHODS = ("rs", "rs_refined", "gs_refined")
 STATUS_OK = "ok"
@@ -122,6 +123,7 @@ def localize_frame(
     cfg: LocalizerOptions | dict[str, Any] | None = None,
     seed: int = 0,
     ransac: RansacResult | None = None,
+    vehicle: VehicleMotion | None = None,
 ) -> LocalizationResult:
     """Localise one image: ``x`` (n,2) normalised undistorted, ``X`` (n,3) world, ``s`` (n,) seconds.
 
@@ -129,6 +131,11 @@ def localize_frame(
     instead of running RANSAC again (``rs_refined`` can reuse the ``rs``
     result: they share the 5-point RANSAC); its runtime is counted in this
     result's ``runtime_s``. ``cfg``: :class:`LocalizerOptions` or a dict of some of its fields.
+
+    ``vehicle`` (:class:`rspose.vehicle.VehicleMotion`): the vehicle-motion constraint
+    ``v = lam d + w x o`` in the RANSAC (the known-direction solver, with the model check at
+    ``min(ransac_max_speed_mps, max_speed_mps)``), the refinement and the bound; ignored for a
+    global-shutter camera. ``result.info["vehicle_motion"]`` says whether it was used.
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
@@ -149,6 +156,11 @@ def localize_frame(
     focal = camera.focal_px
     thr = c.threshold_px
     use_p3p = gs_model or method == "gs_refined"
+    if gs_model:
+        vehicle = None
+    info: dict[str, Any] = {"vehicle_motion": vehicle is not None}
+    vdir = None if vehicle is None else vehicle.direction
+    model_check = c.ransac_max_speed_mps if vehicle is None else min(c.ransac_max_speed_mps, c.max_speed_mps)
     if ransac is not None:
         rr = ransac
         t0 -= rr.runtime_s
@@ -158,19 +170,18 @@ def localize_frame(
     else:
         rr = ransac_rs(x, X, s, threshold_px=thr, focal_px=focal, confidence=c.confidence,
                        max_iterations=c.max_iterations, seed=seed, lo_rounds=c.lo_rounds,
-                       min_inliers=c.min_inliers, max_speed_mps=c.ransac_max_speed_mps)
+                       min_inliers=c.min_inliers, max_speed_mps=model_check, velocity_direction=vdir)
     if rr.pose is None:
         res = fail("ransac_failed", ransac_iterations=rr.n_iterations)
         res.ransac = rr
         return res
-    info: dict[str, Any] = {"ransac_iterations": rr.n_iterations, "ransac_inliers": rr.n_inliers,
-                            "ransac_runtime_s": rr.runtime_s}
+    info.update(ransac_iterations=rr.n_iterations, ransac_inliers=rr.n_inliers, ransac_runtime_s=rr.runtime_s)
     pose, inliers = rr.pose, rr.inliers
     if method != "rs" or gs_model:
         ref = refine_rs(pose, x[inliers], X[inliers], s[inliers], focal_px=focal,
                         loss=c.refine_loss, loss_scale_px=c.refine_loss_scale_px,
                         motion="none" if gs_model else "full",
-                        max_evaluations=c.refine_max_evaluations)
+                        max_evaluations=c.refine_max_evaluations, vehicle=vehicle)
         info.update(refine_cost_initial=ref.initial_cost, refine_cost_final=ref.final_cost,
                     refine_evaluations=ref.n_evaluations)
         if not ref.success:
@@ -187,7 +198,7 @@ def localize_frame(
     motion = "none" if gs_model else ("linear" if method == "rs" else "full")
     scan_s = camera.scanline_times() if not gs_model else np.zeros(1)
     bound = frame_bound(pose, x[inliers], X[inliers], s[inliers], focal, scan_s, motion=motion,
-                        n_draws=c.bound_draws, seed=seed, singular_rcond=c.singular_rcond)
+                        n_draws=c.bound_draws, seed=seed, singular_rcond=c.singular_rcond, vehicle=vehicle)
     status = frame_status(pose, bound, c, gs_model)
     return LocalizationResult(method, status, pose, inliers, runtime, gs_model, n, info, rr, bound)
 

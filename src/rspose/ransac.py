@@ -6,9 +6,10 @@ sample size ``m``, the minimal solver (``SOLVER_TYPE``: up to
 from which the local-optimisation refit (``REFIT_TYPE``: Gauss-Newton over an
 inlier mask) is tried, and the solver's scratch buffer. An estimator is an
 njit function binding its parts into the driver: :func:`_ransac_rs` (the
-5-point rolling-shutter solver, paper III-C; :func:`ransac_rs`) and
-:func:`rspose.gs._ransac_p3p` (P3P with ``s = 0``, ``v = 0``;
-:func:`rspose.gs.ransac_gs`).
+5-point rolling-shutter solver, paper III-C; :func:`ransac_rs`), :func:`_ransac_vdir`
+(the 5-point solver with a known velocity direction, ``v = lam d``, :mod:`rspose.solvers.rs_vdir`;
+``ransac_rs(..., velocity_direction=d)``) and :func:`rspose.gs._ransac_p3p` (P3P with ``s = 0``,
+``v = 0``; :func:`rspose.gs.ransac_gs`).
 
 Inliers. Correspondence ``i`` is an inlier of ``(R, t, v)`` when
 ``Y = R X_i + t - s_i v`` has ``Y3 > 0`` and ``|pi(Y) - x_i| < threshold``
@@ -63,6 +64,10 @@ from numba import njit, types
 from .model import RSPose
 from .solvers import _rs_kernel as K
 from .solvers.refit_rs import gauss_newton_rs
+from .solvers.refit_vdir import gauss_newton_vdir
+from .solvers.rs_vdir import MAX_SOLUTIONS as VDIR_MAX_SOLUTIONS
+from .solvers.rs_vdir import SAMPLE_SIZE as VDIR_SAMPLE_SIZE
+from .solvers.rs_vdir import rs_vdir_solve
 from .solvers.rs import degenerate_points
 
 SPRT_A = 100.0          # SPRT decision threshold: a good model is falsely rejected with probability <= 1 / A
@@ -76,8 +81,9 @@ _F2 = types.float64[:, ::1]
 _F3 = types.float64[:, :, ::1]
 SOLVER_TYPE = types.int64(_F2, _F2, _F1, _F3, _F2, _F2, _F1)
 """``solve(xs, Xs, ss, Rs, ts, vs, work) -> n``: the models of one sample into ``Rs[:n], ts[:n], vs[:n]``."""
-REFIT_TYPE = types.none(_F2, _F2, _F1, types.boolean[::1], _F2, _F1, _F1, types.int64)
-"""``refit(x, X, s, mask, R, t, v, iters)``: ``iters`` Gauss-Newton steps over ``mask``, in place."""
+REFIT_TYPE = types.none(_F2, _F2, _F1, types.boolean[::1], _F2, _F1, _F1, types.int64, _F1)
+"""``refit(x, X, s, mask, R, t, v, iters, work)``: ``iters`` Gauss-Newton steps over ``mask``, in place
+(``work``: the solver's buffer, which may hold the estimator's constants)."""
 
 
 @dataclass
@@ -264,7 +270,7 @@ def _required_iterations(w, m, confidence, max_iter):
 
 @njit(inline="always", error_model="numpy")
 def _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_cost, iters, bail_count, rel_gain,
-             max_speed2):
+             max_speed2, work):
     """One local-optimisation step: ``refit`` on the best model's inliers, kept if it scores better.
 
     Better: more inliers, or as many with a cost below ``best_cost - rel_gain |best_cost|``; a refit
@@ -275,7 +281,7 @@ def _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_c
     Rl = bestR.copy()
     tl = bestt.copy()
     vl = bestv.copy()
-    refit(x, X, s, mask, Rl, tl, vl, iters)
+    refit(x, X, s, mask, Rl, tl, vl, iters, work)
     if vl[0] * vl[0] + vl[1] * vl[1] + vl[2] * vl[2] > max_speed2:
         return False, best_count, best_cost
     c, cost = _score(x, X, s, Rl, tl, vl, thr2, bail_count)
@@ -370,7 +376,7 @@ def lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bes
         if improved and lo_rounds > 0 and best_count >= min_refit:
             for _ in range(lo_rounds):
                 ok, best_count, best_cost = _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count,
-                                                     best_cost, 3, best_count, 0.0, max_speed2)
+                                                     best_cost, 3, best_count, 0.0, max_speed2, work)
                 if not ok:
                     break
         if improved:
@@ -379,7 +385,7 @@ def lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bes
         # Final polish: iterate inlier set <-> refit until the score stops improving.
         for _ in range(10):
             ok, best_count, best_cost = _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count,
-                                                 best_cost, 5, 0, 1e-12, max_speed2)
+                                                 best_cost, 5, 0, 1e-12, max_speed2, work)
             if not ok:
                 break
     if best_count > 0:
@@ -396,7 +402,7 @@ def _rs_solve(xs, Xs, ss, Rs, ts, vs, work):
 
 
 @njit(REFIT_TYPE, cache=True, error_model="numpy")
-def _rs_refit(x, X, s, mask, R, t, v, iters):
+def _rs_refit(x, X, s, mask, R, t, v, iters, work):
     """Gauss-Newton on ``(R, t, v)`` (:func:`rspose.solvers.refit_rs.gauss_newton_rs`)."""
     gauss_newton_rs(x, X, s, mask, R, t, v, iters)
 
@@ -411,6 +417,34 @@ def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, be
     """:func:`lo_ransac` with the rolling-shutter parts bound (5 points, up to 8 models, refit from 6)."""
     return lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
                      SAMPLE_SIZE, K.MAX_SOLUTIONS, MIN_REFIT, np.empty(1), _rs_solve, _rs_refit, max_speed)
+
+
+# --- the known-direction estimator: 5-point solver of (R, t, lam) (rspose.solvers.rs_vdir), v = lam d ---
+
+@njit(SOLVER_TYPE, cache=True, error_model="numpy")
+def _vdir_solve(xs, Xs, ss, Rs, ts, vs, work):
+    """The 5-point solver with the velocity along ``work[0:3]`` (:func:`rspose.solvers.rs_vdir.rs_vdir_solve`)."""
+    return rs_vdir_solve(xs, Xs, ss, work[0:3], Rs, ts, vs)
+
+
+@njit(REFIT_TYPE, cache=True, error_model="numpy")
+def _vdir_refit(x, X, s, mask, R, t, v, iters, work):
+    """Gauss-Newton on ``(R, t, lam)`` with ``v = lam work[0:3]`` (:func:`rspose.solvers.refit_vdir.gauss_newton_vdir`)."""
+    gauss_newton_vdir(x, X, s, mask, R, t, v, iters, work[0:3])
+
+
+VDIR_MIN_REFIT = 6
+
+
+@njit(cache=True, error_model="numpy")
+def _ransac_vdir(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
+                 max_speed, d):
+    """:func:`lo_ransac` with the known-direction parts bound (5 points, up to 4 models, refit from 6;
+    the direction ``d`` travels in the solver's buffer)."""
+    work = np.empty(3)
+    work[:] = d
+    return lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
+                     VDIR_SAMPLE_SIZE, VDIR_MAX_SOLUTIONS, VDIR_MIN_REFIT, work, _vdir_solve, _vdir_refit, max_speed)
 
 
 def ransac_rs(
@@ -428,6 +462,7 @@ def ransac_rs(
     min_inliers: int = 6,
     sprt: bool = True,
     max_speed_mps: float = np.inf,
+    velocity_direction: np.ndarray | None = None,
 ) -> RansacResult:
     """Robust (R, t, v) from correspondences: normalised ``x`` (n,2), world ``X`` (n,3), times ``s`` (n,).
 
@@ -436,6 +471,8 @@ def ransac_rs(
     early rejection by Wald's SPRT and the matching stopping rule (module
     docstring); ``False`` restores the previous scoring exactly. ``max_speed_mps``: candidate
     models with ``|v|`` above it are discarded before scoring (the model check; ``inf`` = none).
+    ``velocity_direction``: ``d`` (3,) in the camera frame: the model is ``v = lam d``, estimated with
+    the known-direction solver (:mod:`rspose.solvers.rs_vdir`) and its refit; None: ``v`` free.
     """
     t0 = time.perf_counter()
     x = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(-1, 2))
@@ -458,10 +495,15 @@ def ransac_rs(
     R = np.eye(3)
     t = np.zeros(3)
     v = np.zeros(3)
-    count, iters, n_hyp, mask_f = _ransac_rs(
-        x[idx], X[idx], s[idx], threshold_px / focal_px, int(max_iterations), int(min_iterations),
-        float(confidence), int(seed) % (2**31), int(lo_rounds), R, t, v, bool(sprt), float(max_speed_mps),
-    )
+    args = (x[idx], X[idx], s[idx], threshold_px / focal_px, int(max_iterations), int(min_iterations),
+            float(confidence), int(seed) % (2**31), int(lo_rounds), R, t, v, bool(sprt), float(max_speed_mps))
+    if velocity_direction is None:
+        count, iters, n_hyp, mask_f = _ransac_rs(*args)
+    else:
+        d = np.asarray(velocity_direction, dtype=float).reshape(3)
+        if not np.linalg.norm(d) > 0:
+            raise ValueError("velocity_direction must be a nonzero 3-vector")
+        count, iters, n_hyp, mask_f = _ransac_vdir(*args, np.ascontiguousarray(d / np.linalg.norm(d)))
     mask = empty.copy()
     mask[idx] = mask_f
     pose = RSPose(R, t, v) if count >= min_inliers else None

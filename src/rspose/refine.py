@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
@@ -24,6 +25,9 @@ from scipy.optimize import least_squares
 
 from .geometry import hat, so3_exp, so3_right_jacobian
 from .model import RSPose
+
+if TYPE_CHECKING:
+    from .vehicle import VehicleMotion
 
 N_PARAMS = 12
 
@@ -354,6 +358,7 @@ def refine_rs(
     motion: str = "full",
     max_evaluations: int = 100,
     solver: str = "auto",
+    vehicle: "VehicleMotion | None" = None,
 ) -> RefineResult:
     """Refine ``pose`` on the correspondences (typically the RANSAC inliers).
 
@@ -365,6 +370,10 @@ def refine_rs(
     e.g. readout time 0). ``loss`` is any ``least_squares`` loss ('linear',
     'huber', 'cauchy', ...) with scale ``loss_scale_px``. With fewer residuals
     than parameters the pose is returned unchanged, ``success=False``.
+
+    ``vehicle`` (:class:`rspose.vehicle.VehicleMotion`): the velocity is constrained to
+    ``v = lam d + w x o`` (``motion`` 'full' or 'linear'); the refinement then runs over the
+    constrained parameters ``q``, ``p = base + B q``, with ``scipy.optimize.least_squares``.
     """
     t0 = time.perf_counter()
     if motion not in FREE_PARAMS:
@@ -372,6 +381,9 @@ def refine_rs(
     x = np.asarray(x, dtype=float).reshape(-1, 2)
     X = np.asarray(X, dtype=float).reshape(-1, 3)
     s = np.asarray(s, dtype=float).reshape(-1)
+    if vehicle is not None:
+        return _refine_constrained(pose, x, X, s, float(focal_px), loss, loss_scale_px, motion, max_evaluations,
+                                   vehicle, t0)
     free = FREE_PARAMS[motion]
     n_par = int(free.sum())
     if len(x) * 2 < n_par:
@@ -405,3 +417,31 @@ def refine_rs(
     final = 0.5 * float(np.sum(residuals(p, R0, x, X, s, float(focal_px)) ** 2))
     ok = bool(np.isfinite(final)) and sol.status >= 0
     return RefineResult(out, 0.5 * float(r0 @ r0), final, int(sol.nfev), ok, time.perf_counter() - t0, sol.message)
+
+
+def _refine_constrained(pose, x, X, s, focal, loss, loss_scale_px, motion, max_evaluations, vehicle, t0):
+    """:func:`refine_rs` over ``q`` with ``p = base + B q`` (:meth:`rspose.vehicle.VehicleMotion.parameters`)."""
+    R0 = pose.R.copy()
+    full0 = np.concatenate([np.zeros(3), pose.t, pose.v, pose.w])
+    B, base, q0 = vehicle.parameters(motion, full0)
+    if len(x) * 2 < B.shape[1]:
+        return RefineResult(pose.copy(), np.nan, np.nan, 0, False, time.perf_counter() - t0, "too few points")
+
+    def res(q):
+        return residuals(base + B @ q, R0, x, X, s, focal)
+
+    def jac(q):
+        return jacobian(base + B @ q, R0, x, X, s, focal) @ B
+
+    r0 = res(q0)
+    if not np.all(np.isfinite(r0)):
+        return RefineResult(pose.copy(), np.inf, np.inf, 0, False, time.perf_counter() - t0,
+                            "initial pose puts points behind the camera")
+    method = "lm" if loss == "linear" and len(r0) >= len(q0) else "trf"
+    sol = least_squares(res, q0, jac=jac, method=method, loss=loss, f_scale=loss_scale_px, x_scale="jac",
+                        max_nfev=max_evaluations, xtol=1e-12, ftol=1e-12, gtol=1e-12)
+    p = base + B @ sol.x
+    final = 0.5 * float(np.sum(residuals(p, R0, x, X, s, focal) ** 2))
+    ok = bool(np.isfinite(final)) and sol.status >= 0
+    return RefineResult(_unpack(p, R0), 0.5 * float(r0 @ r0), final, int(sol.nfev), ok, time.perf_counter() - t0,
+                        sol.message)
