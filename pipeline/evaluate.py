@@ -63,7 +63,8 @@ def _evaluate_one(item) -> dict:
     v_gt = 3.6 * ds.speed_gt_mps(fid)
     out = []
     for row in rows:
-        r = {c: row[c] for c in ["frame_id", "method", "status", "n_matches", "n_inliers", "runtime_s", "gs_model"]}
+        r = {c: row[c] for c in ["frame_id", "method", "status", "n_matches", "n_inliers", "runtime_s", "gs_model",
+                                 "vehicle_motion"]}
         r.update(dtheta_rad=np.nan, dt_m=np.nan, speed_est_kmh=np.nan, speed_gt_kmh=v_gt, speed_err_kmh=np.nan)
         r.update({c: row.get(c, np.nan) for c in art.CRB_COLS})
         pose = art.pose_from_row(row)

@@ -9,7 +9,9 @@ status; every query frame appears once per method. A frame with an estimate is
 ``ok``, ``ill_conditioned`` or ``implausible`` (:mod:`rspose.localize`; the
 estimate and the per-frame bound ``crb_*`` are kept for all three). With a global-shutter
 camera (``readout_time_s: 0``) the rolling-shutter methods reduce to the
-global-shutter model (``gs_model`` true; the report says so).
+global-shutter model (``gs_model`` true; the report says so). A dataset that declares
+``platform: car`` gets the vehicle-motion constraint in every method (``localize.vehicle_motion``,
+:mod:`rspose.vehicle`; column ``vehicle_motion``, ``summary.json`` gives its direction).
 
 Output ``<out_dir>/`` (formats in :mod:`rspose.stages.artifacts`): ``results.csv`` (every query
 frame and method; the pose ``cam_from_world`` of the first scanline and ``v``, ``w``, see
@@ -24,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from rspose.localize import localize_frame
+from rspose.vehicle import VehicleMotion
 from rspose.stages import artifacts as art
 from rspose.stages import context
 from rspose.stages.cache import input_key
@@ -34,6 +37,15 @@ from rspose.stages.runtime import run_cached
 STAGE = "localize"
 
 
+def vehicle_motion(ds, lcfg: LocalizeConfig) -> VehicleMotion | None:
+    """The vehicle-motion constraint of a dataset that declares ``platform: car`` (None otherwise, with
+    ``localize.vehicle_motion: false``, or with a global shutter)."""
+    if not lcfg.vehicle_motion or ds.platform is None or ds.platform.type != "car" or ds.camera.is_global_shutter:
+        return None
+    R_ci, t_ci = ds.cam_from_ins
+    return VehicleMotion.from_cam_from_ins(R_ci, t_ci, ds.platform.forward_in_ins)
+
+
 def _localize_one(item) -> list[dict]:
     root, match_dir, fid, lcfg, seed = item
     lcfg: LocalizeConfig
@@ -42,6 +54,7 @@ def _localize_one(item) -> list[dict]:
     n = len(m["kp"])
     min_matches = lcfg.min_matches
     loc_cfg = lcfg.options()
+    vehicle = vehicle_motion(ds, lcfg)
     out = []
     shared = {}  # rs and rs_refined share one 5-point RANSAC (the same seed)
     for method in lcfg.methods:
@@ -53,11 +66,12 @@ def _localize_one(item) -> list[dict]:
         family = "gs" if method == "gs_refined" else "rs"
         res = localize_frame(method, m["x_norm"], m["X"], m["s"], ds.camera, cfg=loc_cfg,
                              seed=int(seed) * 1_000_003 + int(fid) * 101 + (2 if family == "gs" else 0),
-                             ransac=shared.get(family))
+                             ransac=shared.get(family), vehicle=vehicle)
         if res.ransac is not None:
             shared.setdefault(family, res.ransac)
         row.update(status=res.status, n_inliers=int(res.n_inliers), runtime_s=float(res.runtime_s),
-                   gs_model=bool(res.gs_model), inliers=np.asarray(res.inliers, bool))
+                   gs_model=bool(res.gs_model), inliers=np.asarray(res.inliers, bool),
+                   vehicle_motion=bool(res.info.get("vehicle_motion", False)))
         if res.pose is not None and res.status in art.ESTIMATED:
             row.update(art.pose_to_row(res.pose))
             b = res.bound
@@ -94,7 +108,10 @@ def main(cfg: PipelineConfig, dataset: str | Path, match_dir: str | Path, out_di
                       "runtime_s": np.nan, "gs_model": ds.camera.is_global_shutter} for mth in methods]
         df = art.write_results(tmp, rows)
         ok = df[df.status == "ok"]
+        vm = vehicle_motion(ds, lcfg)
         return {"n_queries": int(mt.shape[0]), "methods": methods,
+                "vehicle_motion": None if vm is None else {"direction_in_cam": vm.direction.tolist(),
+                                                           "ins_origin_in_cam": vm.ins_origin_in_cam.tolist()},
                 "n_localized": {m: int((ok.method == m).sum()) for m in methods},
                 "n_ill_conditioned": {m: int(((df.method == m) & (df.status == "ill_conditioned")).sum()) for m in methods},
                 "n_implausible": {m: int(((df.method == m) & (df.status == "implausible")).sum()) for m in methods},

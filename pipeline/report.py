@@ -57,7 +57,8 @@ def table_rows(ds_name: str, errors: pd.DataFrame, map_summary: dict, length_m: 
                      "n_ill_conditioned": n_ill, "n_implausible": n_imp, "n_failed": int(len(g) - len(ok) - n_ill - n_imp),
                      "median_ratio_dtheta": ratio("dtheta_rad", "crb_dtheta_rad"),
                      "median_ratio_dt": ratio("dt_m", "crb_dt_m"),
-                     "median_ratio_speed": ratio("speed_err_kmh", "crb_speed_kmh")})
+                     "median_ratio_speed": ratio("speed_err_kmh", "crb_speed_kmh"),
+                     "vehicle_motion": bool(g.vehicle_motion.astype(bool).any())})
     return pd.DataFrame(rows, columns=art.TABLE_COLS)
 
 
@@ -212,6 +213,11 @@ def main(cfg: PipelineConfig, dataset: str | Path, map_dir: str | Path, match_di
                  "errors: medians over localised queries (status ok); queries with < 20 matches are too_few_matches",
                  "ill_conditioned: the per-frame Cramer-Rao bound says the pose is not determined; implausible: "
                  "speed or angular rate above the configured bound (estimates kept in frames.csv)"]
+        vm = read_summary(localize_dir).get("vehicle_motion")
+        if vm is not None:
+            notes.append("vehicle-motion constraint on (dataset platform: car): v = lam d + w x o with d = "
+                         f"{np.round(vm['direction_in_cam'], 4).tolist()} (camera frame), INS origin o = "
+                         f"{np.round(vm['ins_origin_in_cam'], 3).tolist()} m; SET=localize.vehicle_motion=false to compare")
         if ds.camera.is_global_shutter:
             notes.append("readout_time_s is 0 (global shutter): rs and rs_refined reduce to the global-shutter "
                          "model (P3P + refinement of R, t); velocity and speed are not observable (NaN).")

@@ -48,7 +48,7 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "evaluate": ("localize",),
     "report": ("map", "match", "localize", "evaluate"),
 }
-SCHEMA = {"features": 2, "map": 2, "match": 2, "localize": 3, "evaluate": 2, "report": 3}
+SCHEMA = {"features": 2, "map": 2, "match": 2, "localize": 4, "evaluate": 3, "report": 4}
 
 
 def stage_dirs(dataset_name: str, build_root: str | Path = "build", reports_root: str | Path = "reports") -> dict[str, Path]:
@@ -181,8 +181,9 @@ POSE_COLS = [f"R{i}{j}" for i in range(3) for j in range(3)] + [f"{k}{i}" for k 
 CRB_COLS = ["crb_dtheta_rad", "crb_dt_m", "crb_speed_kmh"]
 """Per-frame Cramer-Rao bound at the estimate (:func:`rspose.bound.frame_bound`): Eq. 10/11 and speed
 medians; NaN where not localised (speed also with a global-shutter model), inf when singular."""
-RESULT_COLS = (["frame_id", "method", "status", "n_matches", "n_inliers", "runtime_s", "gs_model"] + POSE_COLS
-               + CRB_COLS + ["crb_sigma_px"])
+RESULT_COLS = (["frame_id", "method", "status", "n_matches", "n_inliers", "runtime_s", "gs_model", "vehicle_motion"]
+               + POSE_COLS + CRB_COLS + ["crb_sigma_px"])
+"""``vehicle_motion``: the estimate used the vehicle-motion constraint (:mod:`rspose.vehicle`)."""
 ESTIMATED = ("ok", "ill_conditioned", "implausible")
 """Statuses whose row holds an estimate (:mod:`rspose.localize`); every other status has none."""
 
@@ -205,6 +206,7 @@ def write_results(stage_dir: Path, rows: list[dict]) -> pd.DataFrame:
     for c in POSE_COLS + CRB_COLS + ["crb_sigma_px"]:
         if c not in df:
             df[c] = np.nan
+    df["vehicle_motion"] = df["vehicle_motion"].fillna(False).astype(bool) if "vehicle_motion" in df else False
     df = df[RESULT_COLS]
     df.to_csv(Path(stage_dir) / RESULTS_CSV, index=False, float_format="%.17g")
     return df
@@ -230,7 +232,7 @@ def load_inliers(stage_dir: Path, frame_id: int) -> dict[str, np.ndarray]:
 ERRORS_CSV = "errors.csv"
 MOTION_CSV = "motion.csv"
 ERROR_COLS = ["frame_id", "method", "status", "n_matches", "n_inliers", "dtheta_rad", "dt_m", "speed_est_kmh",
-              "speed_gt_kmh", "speed_err_kmh", "runtime_s", "gs_model"] + CRB_COLS
+              "speed_gt_kmh", "speed_err_kmh", "runtime_s", "gs_model", "vehicle_motion"] + CRB_COLS
 MOTION_COLS = ["frame_id", "readout_s", "speed_gt_kmh", "angular_speed_gt_rad_s", "rot_err_max_rad", "pos_err_max_m"]
 
 
@@ -261,10 +263,11 @@ FRAMES_COLS = ["frame_id", "method", "status", "n_matches", "n_inliers", "dtheta
                "speed_gt_kmh", "runtime_s"] + CRB_COLS
 TABLE_COLS = ["dataset", "method", "n_cameras", "n_points3D", "length_m", "n_queries", "n_localized",
               "median_dtheta_rad", "median_dt_m", "median_speed_err_kmh", "n_ill_conditioned", "n_implausible",
-              "n_failed", "median_ratio_dtheta", "median_ratio_dt", "median_ratio_speed"]
+              "n_failed", "median_ratio_dtheta", "median_ratio_dt", "median_ratio_speed", "vehicle_motion"]
 """``n_localized`` counts status ``ok`` (the medians are over those), ``n_ill_conditioned`` and
 ``n_implausible`` the estimates flagged, ``n_failed`` the rest; ``median_ratio_*`` the median over
-``ok`` frames of error / per-frame bound."""
+``ok`` frames of error / per-frame bound; ``vehicle_motion`` whether the method ran with the
+vehicle-motion constraint."""
 
 
 def write_frames(stage_dir: Path, errors: pd.DataFrame) -> None:

@@ -123,6 +123,11 @@ class LocalizeConfig:
     # check (ransac_max_speed_mps) stays off: at 250 km/h it changes the sampling path of 4 of the
     # default dataset's 20 queries (docs/pipeline.md), and the paper's methods are kept as they were.
     localizer: LocalizerOptions = field(default_factory=lambda: LocalizerOptions(**PIPELINE_LOCALIZER))
+    # The vehicle-motion constraint (rspose.vehicle) when the dataset declares `platform: car`:
+    # every method then estimates v = lam d + w x o (d the car's forward axis in the camera frame from
+    # the declared cam_from_ins, o the INS origin), with the RANSAC's speed check at max_speed_mps.
+    # false: the paper's free v, to compare. A dataset without a platform never gets it.
+    vehicle_motion: bool = True
 
     def options(self) -> LocalizerOptions:
         """The options passed to :func:`rspose.localize.localize_frame`."""
