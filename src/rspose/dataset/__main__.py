@@ -1,9 +1,11 @@
 """``python -m rspose.dataset check <folder>``: validate a dataset and print a summary;
 ``python -m rspose.dataset import kitti|folder ...``: make one from another layout (:mod:`.importers`).
 
-``check``: exit code 0 and a summary if the folder is a valid ``rspose-dataset/1``; exit code 1 and
-one ``file:row:field: message`` line per problem otherwise. ``import``: exit code 0 and the new
-folder's summary, or exit code 2 and one line naming the input file and row.
+``check``: exit code 0 and a summary if the folder is a valid ``rspose-dataset/1`` or ``/1.1`` (a
+declared platform is one line of it); exit code 1 and one ``file:row:field: message`` line per problem
+otherwise. ``import``: exit code 0 and the new folder's summary, or exit code 2 and one line naming
+the input file and row (or the option). ``--platform car [--forward-in-ins X,Y,Z]`` declares the
+vehicle (format 1.1); without it no platform is written.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import sys
 import numpy as np
 
 from . import DatasetError, load_dataset
+from .platform import PLATFORM_TYPES, Platform
 
 
 def summary(ds) -> str:
@@ -34,6 +37,10 @@ def summary(ds) -> str:
         f"shutter      " + ("global" if cam.is_global_shutter else f"rolling, readout {cam.readout_time_s * 1e3:.3f} ms, {cam.direction}"),
         f"hash         {ds.hash()[:16]}",
     ]
+    if ds.platform is not None:
+        fc = ds.car_forward_in_cam()
+        in_cam = "" if fc is None else f"; in the camera frame [{', '.join(f'{x:.4f}' for x in fc)}]"
+        lines.insert(-1, f"platform     {ds.platform.describe()}{in_cam}")
     return "\n".join(lines)
 
 
@@ -43,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     c = sub.add_parser("check", help="validate a dataset folder and print a summary")
     c.add_argument("folder")
     c.add_argument("--quick", action="store_true", help="check image headers only, do not decode every image")
-    imp = sub.add_parser("import", help="make an rspose-dataset/1 folder from another layout")
+    imp = sub.add_parser("import", help="make an rspose-dataset/1 (or /1.1) folder from another layout")
     isub = imp.add_subparsers(dest="layout", required=True)
     k = isub.add_parser("kitti", help="a KITTI odometry sequence folder (image_N/, calib.txt, times.txt, poses)")
     k.add_argument("sequence", help="the sequence folder, e.g. dataset/sequences/00")
@@ -53,6 +60,7 @@ def main(argv: list[str] | None = None) -> int:
                                                   "it as dataset/poses/NN.txt)")
     k.add_argument("--camera", type=int, default=0, help="camera index: image_<k>/ and P<k> of calib.txt")
     k.add_argument("--link", action="store_true", help="symlink the images instead of copying them")
+    _platform_options(k, "for KITTI the INS frame is the camera itself: a car's forward axis is 0,0,1")
     f = isub.add_parser("folder", help="images + frames CSV (image,t_first_row_s) + GPS/INS CSV + camera YAML")
     f.add_argument("images", help="the folder of images")
     f.add_argument("out", help="the new dataset folder (must not exist)")
@@ -62,6 +70,7 @@ def main(argv: list[str] | None = None) -> int:
                                                     "direction, cam_from_ins {qw,qx,qy,qz,tx,ty,tz}")
     f.add_argument("--name", required=True, help="the dataset's name")
     f.add_argument("--link", action="store_true", help="symlink the images instead of copying them")
+    _platform_options(f, "x forward, y left, z up: 1,0,0")
     args = p.parse_args(argv)
     if args.cmd == "import":
         return _import(args)
@@ -76,15 +85,42 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _platform_options(p: argparse.ArgumentParser, axis_hint: str) -> None:
+    p.add_argument("--platform", choices=PLATFORM_TYPES, default=None,
+                   help="declare the vehicle (format rspose-dataset/1.1; default: none, no vehicle-motion prior)")
+    p.add_argument("--forward-in-ins", default=None, metavar="X,Y,Z",
+                   help=f"the vehicle's forward axis in the INS body frame (default 1,0,0; {axis_hint}; "
+                        "a leading minus needs the = form: --forward-in-ins=-1,0,0)")
+
+
+def platform_from_args(kind: str | None, forward: str | None) -> Platform | None:
+    """The ``--platform`` / ``--forward-in-ins`` options as a :class:`Platform` (None: not given);
+    a bad value is a one-line :class:`DatasetError` naming the option."""
+    if kind is None:
+        if forward is not None:
+            raise DatasetError("--forward-in-ins: needs --platform")
+        return None
+    if forward is None:
+        return Platform(kind)
+    try:
+        axis = [float(x) for x in forward.split(",")]
+        return Platform(kind, axis)
+    except ValueError as e:
+        msg = str(e) if str(e).startswith("must") else f"must be three numbers X,Y,Z, got {forward!r}"
+        raise DatasetError(f"--forward-in-ins: {msg}") from None
+
+
 def _import(args) -> int:
     from .importers import import_image_folder, import_kitti_odometry
 
     try:
+        platform = platform_from_args(args.platform, args.forward_in_ins)
         if args.layout == "kitti":
-            ds = import_kitti_odometry(args.sequence, args.out, args.name, args.poses, args.camera, args.link)
+            ds = import_kitti_odometry(args.sequence, args.out, args.name, args.poses, args.camera, args.link,
+                                       platform=platform)
         else:
             ds = import_image_folder(args.images, args.frames, args.poses, args.camera, args.out, args.name,
-                                     args.link)
+                                     args.link, platform=platform)
     except DatasetError as exc:
         more = f" (and {len(exc.errors) - 1} more)" if len(exc.errors) > 1 else ""
         print(f"error: {exc.errors[0]}{more}", file=sys.stderr)

@@ -1,4 +1,4 @@
-"""A loaded ``rspose-dataset/1`` folder with ground-truth poses per scanline.
+"""A loaded ``rspose-dataset/1`` (or ``/1.1``) folder with ground-truth poses per scanline.
 
 Quaternions are scalar-first ``(qw, qx, qy, qz)``. Ground truth (format spec):
 
@@ -16,6 +16,10 @@ model ``X_cam = expm([w]_x s) (R X + t - s v)`` of :mod:`rspose.model`:
 
 With a global shutter (readout 0) both come from central differences of the
 INS over ``+-GS_DIFF_S`` so that the speed is still meaningful.
+
+``platform`` is the declared vehicle (:class:`~.platform.Platform`, None when the
+dataset declares none); ``car_forward_in_cam()`` its forward axis in the camera
+frame (declared calibration, not ground truth).
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ import pandas as pd
 from ..camera import RollingShutterCamera
 from ..geometry import compose_rigid, invert_rigid, quat_to_rotmat, so3_log
 from ..model import RSPose
+from .platform import Platform
 from .reader import RawDataset, read_folder
 from .trajectory import InsTrajectory
 
@@ -59,10 +64,27 @@ class Dataset:
         self.ins_positions = raw.ins[:, 1:4].copy()
         self.ins_quats = raw.ins[:, 4:8] / np.linalg.norm(raw.ins[:, 4:8], axis=1, keepdims=True)
         self.trajectory = InsTrajectory(self.ins_times, self.ins_positions, self.ins_quats)
+        self.platform: Platform | None = raw.platform
         self._hash: str | None = None
 
     def __repr__(self) -> str:
         return f"Dataset({self.name!r}, {len(self.frames)} frames, {self.root})"
+
+    # --------------------------------------------------------------- platform
+    def car_forward_in_cam(self) -> np.ndarray | None:
+        """The car's forward axis in the camera frame, ``R_cam_from_ins @ forward_in_ins`` (unit (3,)),
+        or None when no car is declared.
+
+        It is the direction, in the camera frame, along which the INS origin moves for a car without
+        side slip: ``dp/dt = R_world_from_ins (speed f)`` gives ``R_cam_from_world dp/dt = speed
+        R_cam_from_ins f``. The camera centre moves along it up to the lever-arm term: in the
+        velocity ``v = R_cam_from_world dC/dt`` of :mod:`rspose.model`,
+        ``v = speed R_cam_from_ins f + R_cam_from_ins (omega_ins x c_ins)``, with ``omega_ins`` the
+        body-frame angular velocity and ``c_ins`` the camera centre in the INS frame."""
+        if self.platform is None or self.platform.type != "car":
+            return None
+        d = self.cam_from_ins[0] @ self.platform.forward_in_ins
+        return d / np.linalg.norm(d)
 
     # ----------------------------------------------------------------- frames
     @property

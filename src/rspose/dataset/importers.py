@@ -1,4 +1,5 @@
-"""Turn the layouts users have into ``rspose-dataset/1`` folders (``python -m rspose.dataset import``).
+"""Turn the layouts users have into ``rspose-dataset/1`` folders (``python -m rspose.dataset import``),
+``/1.1`` when a ``platform`` is declared.
 
 * :func:`import_kitti_odometry`: a KITTI odometry sequence folder: ``image_0/`` (or ``--camera
   image_2`` ...) with ``NNNNNN.png``, ``calib.txt`` (``P0: ...`` 3x4 rectified projection
@@ -7,7 +8,8 @@
   frame). The camera is ``PINHOLE`` with ``fx, fy, cx, cy`` from ``P<k>``; the images are
   rectified and global shutter (readout 0). The poses are those of camera 0, so ``ins.csv`` holds
   them with ``cam_from_ins`` the identity for camera 0; for another camera ``k`` its offset along
-  the rectified baseline, ``t_k = P<k>[:, 3] / fx``, is declared in ``cam_from_ins``.
+  the rectified baseline, ``t_k = P<k>[:, 3] / fx``, is declared in ``cam_from_ins``. The INS frame
+  is thus camera 0 itself (x right, y down, z forward): a car's ``forward_in_ins`` is ``[0, 0, 1]``.
 * :func:`import_image_folder`: a folder of images, a CSV of GPS/INS poses (``t_s,tx,ty,tz,qw,qx,
   qy,qz``: ``world_from_ins``, scalar-first) and a camera YAML (``model``, ``width``, ``height``,
   ``params`` in COLMAP's order, ``readout_time_s``, ``direction``, ``cam_from_ins`` with ``qw, qx,
@@ -16,7 +18,8 @@
 
 Both number the frames 0, 1, 2, ... in time order (even frames build the map, odd are queries),
 copy (or, with ``link=True``, symlink) the images into ``<out>/images/`` and write the metadata with
-:mod:`.writer`; the result is then checked with the loader. An input problem is a one-line
+:mod:`.writer` (with ``platform``, a :class:`~.platform.Platform`, if given; none by default); the
+result is then checked with the loader. An input problem is a one-line
 :class:`~.errors.DatasetError` naming the file and row.
 """
 
@@ -33,6 +36,7 @@ from ..camera import RollingShutterCamera
 from ..geometry import quat_to_rotmat, rotmat_to_quat
 from .dataset import Dataset, load_dataset
 from .errors import DatasetError, issue
+from .platform import Platform
 from .writer import write_metadata
 
 
@@ -86,7 +90,7 @@ def _image_size(path: Path) -> tuple[int, int]:
 
 
 def import_kitti_odometry(sequence: str | Path, out: str | Path, name: str, poses: str | Path | None = None,
-                          camera: int = 0, link: bool = False) -> Dataset:
+                          camera: int = 0, link: bool = False, platform: Platform | None = None) -> Dataset:
     """A KITTI odometry sequence folder as an ``rspose-dataset/1`` folder ``out`` (see module docstring)."""
     seq, out = Path(sequence), Path(out)
     if out.exists():
@@ -120,7 +124,8 @@ def import_kitti_odometry(sequence: str | Path, out: str | Path, name: str, pose
         _place(src, out / "images" / src.name, link)
         names.append(src.name)
     write_metadata(out, name, cam, (np.eye(3), t_k), range(n), names, times, times, positions, quats,
-                   license=f"imported from the KITTI odometry sequence {seq.name} (image_{camera})")
+                   license=f"imported from the KITTI odometry sequence {seq.name} (image_{camera})",
+                   platform=platform)
     return load_dataset(out, check_images="header")
 
 
@@ -154,7 +159,7 @@ def _camera_from_yaml(path: Path) -> tuple[RollingShutterCamera, tuple[np.ndarra
 
 
 def import_image_folder(images: str | Path, frames: str | Path, poses: str | Path, camera: str | Path,
-                        out: str | Path, name: str, link: bool = False) -> Dataset:
+                        out: str | Path, name: str, link: bool = False, platform: Platform | None = None) -> Dataset:
     """Images + a frames CSV + a GPS/INS CSV + a camera YAML as an ``rspose-dataset/1`` folder."""
     import pandas as pd
 
@@ -183,5 +188,5 @@ def import_image_folder(images: str | Path, frames: str | Path, poses: str | Pat
     q = ins[["qw", "qx", "qy", "qz"]].to_numpy(float)
     write_metadata(out, name, cam, cam_from_ins, range(len(fr)), [Path(i).name for i in fr.image],
                    fr.t_first_row_s.to_numpy(float), ins.t_s.to_numpy(float),
-                   ins[["tx", "ty", "tz"]].to_numpy(float), q, license=None)
+                   ins[["tx", "ty", "tz"]].to_numpy(float), q, license=None, platform=platform)
     return load_dataset(out, check_images="header")

@@ -1,4 +1,4 @@
-"""Strict reader of an ``rspose-dataset/1`` folder (see ``DATASET_FORMAT.md``).
+"""Strict reader of an ``rspose-dataset/1`` or ``/1.1`` folder (see ``docs/dataset_format.md``).
 
 ``read_folder(root, check_images)`` parses and validates ``dataset.yaml``,
 ``frames.csv``, ``ins.csv`` and the images, collecting every problem as a
@@ -9,6 +9,11 @@ one-line ``file:row:field: message`` (:mod:`.errors`), and raises one
 ``check_images``: ``"none"`` (existence only is not even checked), ``"header"``
 (file exists, PNG/JPEG header parses, size equals the camera's) or ``"full"``
 (additionally decodes every image with OpenCV).
+
+Versions (:data:`FORMATS`, oldest first): ``rspose-dataset/1.1`` is ``/1`` plus the optional
+top-level keys of :data:`KEYS_SINCE`; a key used under an older ``format`` is an error.
+:func:`required_format` is the oldest version that allows a set of top-level keys (the writer's
+choice).
 """
 
 from __future__ import annotations
@@ -26,8 +31,12 @@ import yaml
 from ..camera import DIRECTIONS, SUPPORTED_MODELS, RollingShutterCamera
 from .errors import DatasetError, issue
 from .imageinfo import image_size
+from .platform import PLATFORM_KEY, Platform, parse_platform
 
 FORMAT = "rspose-dataset/1"
+FORMAT_1_1 = "rspose-dataset/1.1"
+FORMATS = (FORMAT, FORMAT_1_1)
+KEYS_SINCE = {PLATFORM_KEY: FORMAT_1_1}  # optional top-level key -> the first version that allows it
 YAML_NAME = "dataset.yaml"
 NAME_PATTERN = re.compile(r"^[a-z0-9_-]+$")
 QUAT_NORM_TOL = 1e-6
@@ -36,7 +45,7 @@ FRAMES_COLUMNS = ["frame_id", "image", "t_first_row_s"]
 INS_COLUMNS = ["t_s", "tx", "ty", "tz", "qw", "qx", "qy", "qz"]
 POSE_KEYS = ["qw", "qx", "qy", "qz", "tx", "ty", "tz"]
 TOP_KEYS = {"format", "name", "camera", "rolling_shutter", "ins", "frames", "images_dir"}
-OPTIONAL_TOP_KEYS = {"license", "description"}
+OPTIONAL_TOP_KEYS = {"license", "description"} | set(KEYS_SINCE)
 CHECK_IMAGES = ("none", "header", "full")
 
 
@@ -56,7 +65,14 @@ class RawDataset:
     images: list[str]
     t_first_row: np.ndarray
     ins: np.ndarray  # (n, 8): t_s, tx, ty, tz, qw, qx, qy, qz
+    platform: Platform | None = None  # the declared vehicle (format 1.1); None: none declared
     errors: list[str] = field(default_factory=list)
+
+
+def required_format(keys) -> str:
+    """The oldest of :data:`FORMATS` that allows every top-level key in ``keys``."""
+    need = [FORMATS.index(KEYS_SINCE[k]) for k in keys if k in KEYS_SINCE]
+    return FORMATS[max(need, default=0)]
 
 
 # ------------------------------------------------------------------ YAML lines
@@ -125,7 +141,7 @@ def _read_yaml(root: Path, iss: _Issues) -> tuple[dict[str, Any] | None, dict[st
 
 def _check_yaml(meta: dict[str, Any], lines: dict[str, int], iss: _Issues) -> dict[str, Any]:
     """Validate the keys of ``dataset.yaml``; returns the parsed pieces (None where invalid)."""
-    out: dict[str, Any] = {"camera": None, "quat": None, "t": None}
+    out: dict[str, Any] = {"camera": None, "quat": None, "t": None, "platform": None}
 
     def line(key: str) -> int:
         while key and key not in lines:
@@ -140,8 +156,17 @@ def _check_yaml(meta: dict[str, Any], lines: dict[str, int], iss: _Issues) -> di
     for k in sorted(set(meta) - TOP_KEYS - OPTIONAL_TOP_KEYS):
         bad(str(k), f"unknown key (allowed: {sorted(TOP_KEYS | OPTIONAL_TOP_KEYS)})")
 
-    if "format" in meta and meta["format"] != FORMAT:
-        bad("format", f"expected {FORMAT!r}, got {meta['format']!r}")
+    fmt = meta.get("format")
+    if "format" in meta and fmt not in FORMATS:
+        bad("format", f"expected one of {', '.join(FORMATS)}, got {fmt!r}")
+    elif "format" in meta:
+        for k in sorted(set(meta) & set(KEYS_SINCE)):
+            if FORMATS.index(KEYS_SINCE[k]) > FORMATS.index(fmt):
+                bad(k, f"needs format: {KEYS_SINCE[k]} (this file declares {fmt})")
+    if PLATFORM_KEY in meta:
+        out["platform"], problems = parse_platform(meta[PLATFORM_KEY])
+        for key, msg in problems:
+            bad(key, msg)
     if "name" in meta and not (isinstance(meta["name"], str) and NAME_PATTERN.match(meta["name"])):
         bad("name", f"must match [a-z0-9_-]+, got {meta['name']!r}")
 
@@ -425,6 +450,7 @@ def read_folder(root: Path | str, check_images: str = "header") -> RawDataset:
         cam_from_ins_quat=parsed["quat"], cam_from_ins_t=parsed["t"],
         frames_file=frames_file, ins_file=ins_file, images_dir=images_dir,
         frame_ids=ids[order], images=[images[i] for i in order], t_first_row=times[order], ins=ins,
+        platform=parsed["platform"],
     )
 
 

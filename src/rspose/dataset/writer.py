@@ -1,7 +1,9 @@
-"""Write an ``rspose-dataset/1`` folder (the inverse of :mod:`.reader`).
+"""Write an ``rspose-dataset/1`` folder, or ``/1.1`` with a ``platform`` (the inverse of :mod:`.reader`).
 
 Quaternions are scalar-first ``(qw, qx, qy, qz)``. Numbers are written with
-fixed formats so that the same inputs always give the same bytes.
+fixed formats so that the same inputs always give the same bytes. ``format`` is
+the oldest version that holds what is written (:func:`.reader.required_format`):
+without a platform the text is exactly that of format ``/1``.
 """
 
 from __future__ import annotations
@@ -14,18 +16,20 @@ import yaml
 
 from ..camera import RollingShutterCamera
 from ..geometry import rotmat_to_quat
-from .reader import FORMAT, FRAMES_COLUMNS, INS_COLUMNS, YAML_NAME
+from .platform import PLATFORM_KEY, Platform
+from .reader import FRAMES_COLUMNS, INS_COLUMNS, YAML_NAME, required_format
 
 
 def dataset_yaml(name: str, camera: RollingShutterCamera, cam_from_ins: tuple[np.ndarray, np.ndarray],
                  license: str | None = None, frames_file: str = "frames.csv", ins_file: str = "ins.csv",
-                 images_dir: str = "images") -> str:
-    """Text of ``dataset.yaml``; ``cam_from_ins`` is ``(R (3,3), t (3,))``."""
+                 images_dir: str = "images", platform: Platform | None = None) -> str:
+    """Text of ``dataset.yaml``; ``cam_from_ins`` is ``(R (3,3), t (3,))``; ``platform`` (optional)
+    is written after the ``ins`` block."""
     R, t = cam_from_ins
     q = rotmat_to_quat(np.asarray(R, dtype=float))
     d = camera.to_dict()
     meta = {
-        "format": FORMAT,
+        "format": required_format([PLATFORM_KEY] if platform is not None else []),
         "name": name,
         "camera": {
             "model": d["camera"]["model"],
@@ -45,9 +49,10 @@ def dataset_yaml(name: str, camera: RollingShutterCamera, cam_from_ins: tuple[np
                 "tx": float(f"{t[0]:.9f}"), "ty": float(f"{t[1]:.9f}"), "tz": float(f"{t[2]:.9f}"),
             },
         },
-        "frames": {"file": frames_file},
-        "images_dir": images_dir,
     }
+    if platform is not None:
+        meta[PLATFORM_KEY] = platform.to_yaml()
+    meta.update({"frames": {"file": frames_file}, "images_dir": images_dir})
     if license:
         meta["license"] = license
     return yaml.safe_dump(meta, sort_keys=False, default_flow_style=None, width=100)
@@ -73,11 +78,14 @@ def ins_csv(times: np.ndarray, positions: np.ndarray, quats: np.ndarray) -> str:
 def write_metadata(folder: Path | str, name: str, camera: RollingShutterCamera,
                    cam_from_ins: tuple[np.ndarray, np.ndarray], frame_ids: Sequence[int],
                    images: Sequence[str], t_first_row_s: Sequence[float], ins_times: np.ndarray,
-                   ins_positions: np.ndarray, ins_quats: np.ndarray, license: str | None = None) -> Path:
-    """Write ``dataset.yaml``, ``frames.csv`` and ``ins.csv`` (images are written by the caller)."""
+                   ins_positions: np.ndarray, ins_quats: np.ndarray, license: str | None = None,
+                   platform: Platform | None = None) -> Path:
+    """Write ``dataset.yaml``, ``frames.csv`` and ``ins.csv`` (images are written by the caller);
+    ``platform`` makes it format 1.1 (:func:`dataset_yaml`)."""
     folder = Path(folder)
     (folder / "images").mkdir(parents=True, exist_ok=True)
-    (folder / YAML_NAME).write_text(dataset_yaml(name, camera, cam_from_ins, license))
+    (folder / YAML_NAME).write_text(dataset_yaml(name, camera, cam_from_ins, license,
+                                                      platform=platform))
     (folder / "frames.csv").write_text(frames_csv(frame_ids, images, t_first_row_s))
     (folder / "ins.csv").write_text(ins_csv(ins_times, ins_positions, ins_quats))
     return folder

@@ -4,7 +4,9 @@ Pipeline: preset -> city (:mod:`.city`) -> car drive (:mod:`.drive`) ->
 true motion with the motion effects -> true camera and ``cam_from_ins`` ->
 every frame ray cast at 4 Hz (:mod:`.raster`), exposed (:mod:`.sensor`) and
 written as PNG -> ``ins.csv`` at 100 Hz from the true trajectory (plus INS
-noise / clock offset) -> ``dataset.yaml`` with the *declared* calibration.
+noise / clock offset) -> ``dataset.yaml`` with the *declared* calibration and
+the platform :data:`.rig.PLATFORM` (format 1.1; it is not part of the
+configuration hash: metadata only).
 The true values go to ``truth_out`` only (never inside the dataset folder).
 
 Seeds: every random stream is ``SeedSequence([seed, stream, ...])`` so the
@@ -40,7 +42,7 @@ from ..geometry import compose_rigid, invert_rigid, rotmat_to_quat, so3_exp
 from .city import CityParams, build_city
 from .effects import true_direction
 from .raster import render_frame
-from .rig import cam_from_ins, make_camera
+from .rig import PLATFORM, cam_from_ins, make_camera
 from .sensor import SensorParams, expose
 from .drive import Drive, DriveParams
 
@@ -414,7 +416,7 @@ def generate(preset: Preset, out: str | Path, seed: int | None = None, effects: 
 
     t_ins, p_ins, q_ins = world.ins_rows()
     write_metadata(out, preset.name, world.camera_declared, world.cam_from_ins_declared, world.frame_ids, names,
-                   world.t_first_row, t_ins, p_ins, q_ins, license=preset.license)
+                   world.t_first_row, t_ins, p_ins, q_ins, license=preset.license, platform=PLATFORM)
     if truth_out is not None:
         Path(truth_out).parent.mkdir(parents=True, exist_ok=True)
         with open(truth_out, "wb") as fh:

@@ -7,6 +7,8 @@ camera coordinates (x right, y down, z forward). The camera sits at
 
     ins_from_cam = Rz(-yaw) Ry(pitch) R0,   R0 = [[0, 0, 1], [-1, 0, 0], [0, -1, 0]]
     cam_from_ins = (ins_from_cam^T, -ins_from_cam^T position_in_ins)
+
+Every rendered dataset declares :data:`PLATFORM`: a car whose forward axis is the INS body x.
 """
 
 from __future__ import annotations
@@ -14,9 +16,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..camera import RollingShutterCamera
+from ..dataset.platform import Platform
 from ..geometry import so3_exp
 
 R0_INS_FROM_CAM = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+PLATFORM = Platform("car", np.array([1.0, 0.0, 0.0]))  # the drive moves the INS origin along body x
 
 
 def cam_from_ins(yaw_deg: float = 0.0, pitch_deg: float = 4.0, roll_deg: float = 0.0,
