@@ -81,6 +81,13 @@ def test_image_folder_round_trip(tmp_path):
     assert p.returncode == 0, p.stderr
     new = load_dataset(tmp_path / "out", check_images="full")
     assert new.name == "folder-import" and list(new.frames.image) == list(ds.frames.image)
+    assert new.platform is None and "platform" not in p.stdout
+    p = subprocess.run([*cmd[:6], str(tmp_path / "out-car"), *cmd[7:], "--platform", "car"], capture_output=True,
+                       text=True, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    car = load_dataset(tmp_path / "out-car")
+    assert car.meta["format"] == "rspose-dataset/1.1" and car.platform.type == "car"
+    np.testing.assert_array_equal(car.platform.forward_in_ins, [1.0, 0.0, 0.0])  # the default axis
     _same_geometry(ds, new, np.linspace(0.0, 5.0, 23))
     bad = dict(cam, colour="blue")
     (tmp_path / "bad.yaml").write_text(yaml.safe_dump(bad))
@@ -89,3 +96,34 @@ def test_image_folder_round_trip(tmp_path):
             "--camera", str(tmp_path / "bad.yaml"), "--name", "x"]
     p = subprocess.run(cmd2, capture_output=True, text=True, cwd=ROOT)
     assert p.returncode == 2 and p.stderr.count("\n") == 1 and "colour" in p.stderr, p.stderr
+
+
+def test_kitti_import_declares_a_car_platform(tmp_path):
+    """--platform car --forward-in-ins 0,0,1: KITTI's INS frame is the left camera (z forward)."""
+    ds = load_dataset(KITTI)
+    _kitti_layout(ds, tmp_path / "seq")
+    run = lambda out, *opts: subprocess.run(
+        [sys.executable, "-m", "rspose.dataset", "import", "kitti", str(tmp_path / "seq"), str(tmp_path / out),
+         "--name", "kitti-car", "--link", *opts], capture_output=True, text=True, cwd=ROOT)
+    p = run("car", "--platform", "car", "--forward-in-ins", "0,0,2")
+    assert p.returncode == 0, p.stderr
+    assert "platform     car, forward_in_ins [0.0000, 0.0000, 1.0000]" in p.stdout
+    new = load_dataset(tmp_path / "car")
+    assert new.meta["format"] == "rspose-dataset/1.1"
+    np.testing.assert_allclose(new.platform.forward_in_ins, [0.0, 0.0, 1.0])
+    np.testing.assert_allclose(new.car_forward_in_cam(), [0.0, 0.0, 1.0], atol=1e-12)
+    # KITTI drives forward: the camera's own motion between frames is mostly along its z axis
+    R, t = new.cam_from_world(new.frames.t_first_row_s.to_numpy()[[10, 12]])
+    C = -np.einsum("nji,nj->ni", R, t)
+    d = R[0] @ (C[1] - C[0])
+    assert d @ new.car_forward_in_cam() > 0.99 * np.linalg.norm(d)
+    plain = import_kitti_odometry(tmp_path / "seq", tmp_path / "plain", "kitti-plain", link=True)
+    assert plain.platform is None and plain.meta["format"] == "rspose-dataset/1"
+    for opts, what in ((["--forward-in-ins", "0,0,1"], "needs --platform"),
+                       (["--platform", "car", "--forward-in-ins", "0,0,0"], "nonzero norm"),
+                       (["--platform", "car", "--forward-in-ins", "0,1"], "3 finite numbers"),
+                       (["--platform", "car", "--forward-in-ins", "a,b,c"], "three numbers")):
+        p = run("bad", *opts)
+        assert p.returncode == 2 and p.stderr.count("\n") == 1, p.stderr
+        assert p.stderr.startswith("error: --forward-in-ins: ") and what in p.stderr, p.stderr
+        assert not (tmp_path / "bad").exists()

@@ -14,6 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+import yaml
 
 from rspose.camera import DIRECTIONS, RollingShutterCamera
 from rspose.dataset import load_dataset
@@ -96,6 +97,28 @@ def test_tiny_is_a_valid_dataset_whose_gt_is_the_truth(tiny):
         assert np.abs(t - tt).max() < 2e-3  # 100 Hz INS, linear interpolation
     kmh = 3.6 * ds.speeds_mps
     assert np.all((kmh >= 9.5) & (kmh <= 40.5))
+
+
+def test_tiny_declares_a_car_whose_ins_moves_forward(tiny):
+    """dataset.yaml declares ``platform: car`` along INS x (format 1.1), and the drive obeys it
+    (:mod:`rspose.render.drive`): the heading is the path's tangent, so the INS origin's velocity in
+    the INS frame has no sideways part (up to the splines, < 1 mrad); upwards it leans by the body
+    pitch (<= 0.004 rad/(m/s^2) * 2.2 m/s^2 + 0.0037 rad = 12.5 mrad) plus the bounce of the INS
+    height (0.008 m at 1.7 Hz: <= 0.0855 m/s over the speed)."""
+    out, _ = tiny
+    meta = yaml.safe_load((out / "dataset.yaml").read_text())
+    assert meta["format"] == "rspose-dataset/1.1"
+    assert meta["platform"] == {"type": "car", "forward_in_ins": [1.0, 0.0, 0.0]}
+    ds = load_dataset(out)
+    np.testing.assert_array_equal(ds.platform.forward_in_ins, [1.0, 0.0, 0.0])
+    np.testing.assert_allclose(ds.car_forward_in_cam(), ds.cam_from_ins[0][:, 0], atol=1e-12)
+    h = 0.01
+    for tm in ds.frames.t_first_row_s.to_numpy() + 0.5 * ds.camera.readout_time_s:
+        _, (pa, pb) = ds.world_from_ins(np.array([tm - h, tm + h]))
+        v = ds.world_from_ins(np.array([tm]))[0][0].T @ (pb - pa) / (2 * h)
+        speed = np.linalg.norm(v)
+        assert abs(np.arctan2(v[1], v[0])) < 1e-3, v
+        assert abs(np.arctan2(v[2], v[0])) < 0.0125 + 2 * np.pi * 1.7 * 0.008 / speed, (v, speed)
 
 
 @pytest.mark.heavy
