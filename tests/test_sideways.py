@@ -1,6 +1,6 @@
-"""Issue 29: the sideways view of a street, end to end on the small preset ``side_tiny`` (640 x 480, camera
-turned 90 degrees towards the facades, rows read top to bottom, 25 km/h), and the full-resolution presets'
-declared geometry (they are not rendered here)."""
+"""The sideways view of a street, end to end on the small preset ``side_tiny`` (640 x 480, camera turned 90
+degrees towards the facades, rows read top to bottom, 25 km/h), with and without the vehicle-motion
+constraint, and the full-resolution presets' declared geometry (they are not rendered here)."""
 
 from __future__ import annotations
 
@@ -41,9 +41,11 @@ def test_sideways_presets_look_at_the_facades(name):
 @pytest.mark.heavy
 @pytest.mark.xdist_group("pipeline_side_tiny")
 def test_side_tiny_end_to_end(tmp_path):
-    """Render ``side_tiny`` and run the whole pipeline: the map builds from the facades, every query frame comes
-    back once per method with a status, and the pose is found on at least one frame (the others may be wrong:
-    issue 29, a nearly planar scene moving across the image determines the pose poorly)."""
+    """Render ``side_tiny`` (it declares ``platform: car``) and run the whole pipeline twice: with the
+    vehicle-motion constraint (the default for a car) every query frame is localised, rs_refined within
+    2 mrad, 1.5 cm and 0.5 km/h; with ``localize.vehicle_motion=false`` (the paper's free velocity) no
+    "ok" frame is off by more than 2 mrad / 2 cm or above the speed bound, an rs_refined frame is either
+    within 5x its per-frame bound or not "ok", and some frames are flagged. Both runs list every query frame once per method, with a status."""
     from pipeline.run import run_pipeline
     from rspose.dataset import load_dataset
     from rspose.stages.config import load_config
@@ -55,22 +57,36 @@ def test_side_tiny_end_to_end(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     ds = load_dataset(data)
     assert ds.camera.readout_time_s > 0 and ds.camera.direction == "top_to_bottom"
+    assert ds.platform is not None and ds.platform.type == "car"
     ex = make_executor(2, quiet=True)
+    runs = {}
     try:
-        dirs = run_pipeline(load_config(), data, tmp_path / "build", tmp_path / "reports", executor=ex)
+        for label, overrides in (("vehicle", ()), ("free", ("localize.vehicle_motion=false",))):
+            dirs = run_pipeline(load_config(None, overrides), data, tmp_path / "build", tmp_path / label, executor=ex)
+            runs[label] = (pd.read_csv(dirs["report"] / "frames.csv"),
+                           pd.read_csv(dirs["report"] / "table_I.csv").set_index("method"))
     finally:
         ex.close()
-    frames = pd.read_csv(dirs["report"] / "frames.csv")
-    table = pd.read_csv(dirs["report"] / "table_I.csv").set_index("method")
-    # The map: every even (map) frame registered, thousands of facade points.
-    assert (table.n_cameras == len(ds.map_frame_ids)).all() and table.n_points3D.iloc[0] > 1000
-    # Every query frame, every method, exactly once, each with a status.
     q = sorted(int(f) for f in ds.query_frame_ids)
-    for m in METHODS:
-        assert sorted(frames[frames.method == m].frame_id) == q
-    assert frames.status.notna().all() and (frames.status != "").all()
-    # The GPS/INS reference speed is the preset's 25 km/h.
-    assert np.allclose(frames.speed_gt_kmh, 25.0, atol=1.0)
-    # The rolling-shutter pose is found (within 2 mrad and 2 cm) on at least one sideways frame.
-    ok = frames[(frames.method == "rs_refined") & (frames.status == "ok")]
-    assert ((ok.dtheta_rad < 2e-3) & (ok.dt_m < 0.02)).any(), ok
+    for label, (frames, table) in runs.items():
+        # The map: every even (map) frame registered, thousands of facade points.
+        assert (table.n_cameras == len(ds.map_frame_ids)).all() and table.n_points3D.iloc[0] > 1000
+        for m in METHODS:
+            assert sorted(frames[frames.method == m].frame_id) == q, (label, m)
+        assert frames.status.notna().all() and (frames.status != "").all()
+        assert np.allclose(frames.speed_gt_kmh, 25.0, atol=1.0)      # the preset's 25 km/h
+        assert table.vehicle_motion.all() == (label == "vehicle") and table.vehicle_motion.any() == (label == "vehicle")
+    frames, table = runs["vehicle"]
+    rr = frames[frames.method == "rs_refined"]
+    assert (rr.status == "ok").all(), rr
+    assert (rr.dtheta_rad < 2e-3).all() and (rr.dt_m < 0.015).all() and ((rr.speed_est_kmh - rr.speed_gt_kmh).abs() < 0.5).all(), rr
+    frames, table = runs["free"]
+    ok = frames[frames.status == "ok"]
+    assert (ok.speed_est_kmh <= 250.0).all()
+    assert (ok.dtheta_rad < 2e-3).all() and (ok.dt_m < 0.02).all(), ok    # nothing wrong reported as right
+    # rs_refined (the full model) within 5x its bound; rs's bound leaves out its w = 0 model error and
+    # gs_refined's its once-only refinement on global-shutter inliers (docs/vehicle_motion.md, measured).
+    okr = ok[ok.method == "rs_refined"]
+    within = (okr.dtheta_rad <= 5 * okr.crb_dtheta_rad) & (okr.dt_m <= 5 * okr.crb_dt_m)
+    assert within.all(), okr[~within]
+    assert (frames.status != "ok").any()          # the free velocity is not determined on some facade frames
