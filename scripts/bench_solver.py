@@ -174,6 +174,41 @@ def bench_rs(args) -> None:
     result("ransac_rs_2000_ms", 1e3 * np.median(r_times))
     result("refine_rs_2000_ms", 1e3 * np.median(f_times))
     result("ransac_rs_2000_accuracy_pct", 100 * np.mean(errs))
+    bench_vdir(args)
+
+
+def bench_vdir(args) -> None:
+    """The known-velocity-direction solver and its RANSAC (vehicle motion) on the same kind of frames."""
+    from rspose.solvers.rs_vdir import MAX_SOLUTIONS, rs_vdir_solve
+    from rspose.vehicle import VehicleMotion
+
+    rng = np.random.default_rng(args.seed + 2)
+    cam = paper_camera("top_to_bottom")
+    d = np.array([1.0, 0.0, 0.0])
+    Rs = np.empty((MAX_SOLUTIONS, 3, 3)); ts = np.empty((MAX_SOLUTIONS, 3)); vs = np.empty((MAX_SOLUTIONS, 3))
+    times, r_times, k_times = [], [], []
+    for rep in range(args.repeats + 1):
+        gt = RSPose(so3_exp(rng.uniform(-0.01, 0.01, 3)), rng.uniform(0, 1, 3), 6.9 * d)
+        c = make_correspondences(rng, cam, gt, 2000, depth=(10.0, 30.0), noise_px=0.5, outlier_ratio=0.5)
+        t0 = time.perf_counter()
+        for i in range(0, 2000, 5):
+            rs_vdir_solve(c.x[i:i + 5], c.X[i:i + 5], c.s[i:i + 5], d, Rs, ts, vs)
+        tk = time.perf_counter()
+        rr = ransac_rs(c.x, c.X, c.s, threshold_px=2.0, focal_px=cam.focal_px, seed=rep, velocity_direction=d,
+                       max_speed_mps=250 / 3.6)
+        t1 = time.perf_counter()
+        refine_rs(rr.pose, c.x[rr.inliers], c.X[rr.inliers], c.s[rr.inliers], focal_px=cam.focal_px,
+                  vehicle=VehicleMotion(d, np.zeros(3)))
+        t2 = time.perf_counter()
+        if rep == 0:
+            continue  # warm-up
+        k_times.append((tk - t0) / 400); r_times.append(t1 - tk); times.append(t2 - tk)
+    print(f"known-direction solver (numba kernel) {1e6 * np.median(k_times):8.1f} us/solve; RANSAC + refinement "
+          f"with the vehicle constraint, 2000 matches, 50 % inliers: {1e3 * np.median(times):.1f} ms median "
+          f"(RANSAC {1e3 * np.median(r_times):.1f} ms)")
+    result("rs_vdir_kernel_us", 1e6 * np.median(k_times))
+    result("ransac_vdir_2000_ms", 1e3 * np.median(r_times))
+    result("ransac_vdir_refine_2000_ms", 1e3 * np.median(times))
 
 
 def make_p3p_instances(n: int, seed: int):
