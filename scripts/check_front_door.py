@@ -3,7 +3,8 @@
 Builds >= 30 variants of a dataset folder (default ``../shared/datasets/kitti-seq1``): every file
 missing, empty, garbled or with a wrong header; NaN and inf values, unsorted INS rows, a duplicate
 frame id (frames.csv rows may come in any order: the loader sorts them); a non-unit quaternion;
-wrong image sizes, truncated and undecodable images; no map frames; no queries; unknown keys; bad
+wrong image sizes, truncated and undecodable images; no map frames; no queries; unknown keys; a
+``platform`` under format 1 and an unknown platform type; bad
 ``--set`` overrides and configuration files. Runs ``python -m pipeline.run`` on each and checks:
 exit status 2, exactly one line on stderr, no traceback, nothing written under its reports folder.
 ``--make N`` also runs ``make all`` on the first N variants and checks that it fails without a
@@ -94,6 +95,11 @@ def variants() -> dict[str, tuple[Callable[[Path], None] | None, list[str]]]:
         "dataset.yaml unknown key": (lambda d: (d / "dataset.yaml").write_text(
             (d / "dataset.yaml").read_text() + "colour: blue\n"), []),
         "dataset.yaml wrong format": (yaml_edit("rspose-dataset/1", "rspose-dataset/9"), []),
+        "dataset.yaml platform under format 1": (lambda d: (d / "dataset.yaml").write_text(
+            (d / "dataset.yaml").read_text() + "platform: car\n"), []),
+        "dataset.yaml unknown platform": (lambda d: (d / "dataset.yaml").write_text(
+            (d / "dataset.yaml").read_text().replace("rspose-dataset/1", "rspose-dataset/1.1", 1)
+            + "platform: {type: boat}\n"), []),
         "camera params count": (yaml_edit("params: [707.0912, 707.0912, 601.8873, 183.1104]",
                                           "params: [707.0912, 601.8873, 183.1104]"), []),
         "readout direction": (yaml_edit("direction: top_to_bottom", "direction: sideways"), []),
