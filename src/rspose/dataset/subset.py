@@ -1,7 +1,8 @@
 """Copy the first frames of a dataset into a new ``rspose-dataset/1`` folder (for tests and quick runs).
 
 Contract: :func:`subset_dataset` reads ``src`` (never writes it) and writes
-``dst`` with the same ``dataset.yaml`` (``name`` replaced if given),
+``dst`` with the same ``dataset.yaml`` (its ``format`` and ``platform`` kept,
+``name`` replaced if given),
 ``ins.csv``, the first ``n_frames`` rows of ``frames.csv`` and copies of
 their images. ``corrupt`` lists frame ids whose image is replaced by
 undecodable bytes (to exercise per-frame failure handling).
