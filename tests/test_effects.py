@@ -17,8 +17,8 @@ import yaml
 
 from rspose.dataset import load_dataset
 from rspose.geometry import quat_to_rotmat, rotation_angle, so3_exp, so3_log
-from rspose.render.effects import CATALOGUE, EffectError, parse_effects
-from rspose.render.generate import generate, load_preset, load_truth
+from rspose.render.effects import CATALOGUE, OUT_OF_CATALOGUE, EffectError, parse_effects
+from rspose.render.generate import Rendering, calibration_axes, generate, load_preset, load_truth, render_image, timestamp_jitter
 from rspose.validation import protocol as P
 
 pytestmark = pytest.mark.xdist_group("render-effects")
@@ -86,12 +86,20 @@ def speeds_and_rates(truth: dict) -> tuple[np.ndarray, np.ndarray]:
     return np.c_[v0, v1], rate
 
 
+NEW_EFFECTS = ("principal_point", "k2", "tangential", "aspect", "timestamp_jitter", "ins_clock_drift",
+               "mount_vibration", "nonlinear_line_timing", "moving_cars")
+
+
 def test_catalogue_names_and_parsing():
     assert set(CATALOGUE) == {"angular_velocity", "readout_time_error", "lens_distortion", "ins_noise",
                               "ins_time_offset", "lever_arm", "boresight", "focal_error", "acceleration",
-                              "image_noise", "motion_blur", "rs_direction"}
+                              "image_noise", "motion_blur", "rs_direction", *NEW_EFFECTS}
     assert parse_effects(["ins_noise=0.1", "rs_direction=left_to_right"]) == {"ins_noise": 0.1, "rs_direction": "left_to_right"}
-    for bad in (["nope=1"], ["ins_noise"], ["ins_noise=abc"], ["ins_noise=-1"], ["ins_noise=1", "ins_noise=2"]):
+    assert parse_effects(["principal_point=-2.5", "moving_cars=3", "nonlinear_line_timing=-0.4"]) == {
+        "principal_point": -2.5, "moving_cars": 3.0, "nonlinear_line_timing": -0.4}
+    for bad in (["nope=1"], ["ins_noise"], ["ins_noise=abc"], ["ins_noise=-1"], ["ins_noise=1", "ins_noise=2"],
+                ["timestamp_jitter=-0.001"], ["mount_vibration=-1"], ["aspect=-1"], ["nonlinear_line_timing=1"],
+                ["moving_cars=1.5"], ["moving_cars=-1"]):
         with pytest.raises(EffectError):
             parse_effects(bad)
 
@@ -274,3 +282,215 @@ def test_motion_blur(root):
 
     assert sharpness(images(d)) < 0.9 * sharpness(images(base))
     assert_no_leak(d, base, "motion_blur")
+
+
+# ------------------------------------------- camera-grade, timing and out-of-catalogue effects
+def world(effects: dict, seed: int | None = None) -> Rendering:
+    p = micro_preset()
+    return Rendering(p, p.seed if seed is None else seed, effects)
+
+
+def truth_arrays(w: Rendering) -> dict:
+    return {k: v for k, v in w.truth().items() if k != "meta_json"}
+
+
+def test_out_of_catalogue_effects_are_rendered_but_never_diagnosed():
+    """The out-of-catalogue effects exist in the renderer only: a diagnosis that models one of them
+    could no longer be tested on effects it does not know."""
+    from rspose.diagnosis.registry import CATALOGUE as DIAGNOSED
+
+    assert set(OUT_OF_CATALOGUE) == {"nonlinear_line_timing", "moving_cars"}
+    assert set(OUT_OF_CATALOGUE) <= set(CATALOGUE)
+    assert not set(OUT_OF_CATALOGUE) & set(DIAGNOSED)
+    for name in OUT_OF_CATALOGUE:
+        assert CATALOGUE[name].summary.startswith("OUT OF CATALOGUE")
+
+
+@pytest.mark.parametrize("name", NEW_EFFECTS)
+def test_zero_magnitude_is_the_nominal_rendering(name):
+    """``NAME=0`` gives the nominal camera, truth arrays, INS rows and image bytes."""
+    w0, w = world({}), world({name: 0.0})
+    assert type(w.camera_true) is type(w0.camera_true)
+    assert w.camera_true.to_dict() == w0.camera_true.to_dict()
+    a, b = truth_arrays(w0), truth_arrays(w)
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    for x, y in zip(w0.ins_rows(), w.ins_rows()):
+        np.testing.assert_array_equal(x, y)
+    assert render_image(w, 1).tobytes() == render_image(w0, 1).tobytes()
+
+
+def test_principal_point_k2_tangential_aspect_change_the_true_camera_only():
+    """The true camera carries the error by the stated amount, the declared one stays nominal."""
+    p = micro_preset()
+    W, H = p.camera.width, p.camera.height
+    w0 = world({})
+    f = float(w0.camera_declared.camera.params[0])
+    u, v = calibration_axes(p.seed)
+    assert np.linalg.norm(u) == pytest.approx(1.0) and np.linalg.norm(v) == pytest.approx(1.0)
+    # principal point: declared = true + M u, still SIMPLE_RADIAL
+    w = world({"principal_point": -2.5})
+    assert w.camera_true.model == "SIMPLE_RADIAL"
+    np.testing.assert_allclose(np.subtract([W / 2, H / 2], w.camera_true.camera.params[1:3]), -2.5 * u, atol=1e-12)
+    # k2, tangential, aspect: OPENCV [fx, fy, cx, cy, k1, k2, p1, p2]
+    expect = {"k2": (0.05, [f, f, W / 2, H / 2, -0.02, 0.05, 0.0, 0.0]),
+              "tangential": (0.003, [f, f, W / 2, H / 2, -0.02, 0.0, *(0.003 * v)]),
+              "aspect": (0.02, [f, 1.02 * f, W / 2, H / 2, -0.02, 0.0, 0.0, 0.0])}
+    xn = np.array([[0.3, -0.2], [-0.25, 0.35]])
+    for name, (m, params) in expect.items():
+        w = world({name: m})
+        assert w.camera_true.model == "OPENCV", name
+        np.testing.assert_allclose(w.camera_true.camera.params, params, rtol=1e-12, atol=1e-15, err_msg=name)
+        assert w.camera_declared.to_dict() == w0.camera_declared.to_dict()
+        # the forward model is OpenCV's: radial 1 + k1 r^2 + k2 r^4, decentring p1, p2, fy = (1 + aspect) fx
+        k1, k2, p1, p2 = params[4:]
+        x, y = xn[:, 0], xn[:, 1]
+        r2 = x**2 + y**2
+        rad = 1 + k1 * r2 + k2 * r2**2
+        xd = x * rad + 2 * p1 * x * y + p2 * (r2 + 2 * x**2)
+        yd = y * rad + p1 * (r2 + 2 * y**2) + 2 * p2 * x * y
+        np.testing.assert_allclose(w.camera_true.distort(xn), np.c_[params[0] * xd + W / 2, params[1] * yd + H / 2],
+                                   atol=1e-9, err_msg=name)
+    # the truth records the seeded directions
+    tr = json.loads(str(world({"principal_point": 1.0, "tangential": 1e-3}).truth()["meta_json"]))
+    np.testing.assert_allclose(tr["principal_point_direction"], u, atol=1e-15)
+    np.testing.assert_allclose(tr["tangential_direction"], v, atol=1e-15)
+    assert "principal_point_direction" not in json.loads(str(w0.truth()["meta_json"]))
+    # seeded: another seed, another direction
+    assert not np.allclose(calibration_axes(p.seed + 1)[0], u)
+
+
+def test_timestamp_jitter():
+    """Declared t_first_row_s = true + e_k, e_k ~ N(0, M^2) per frame, seeded; images at the true times."""
+    e = timestamp_jitter(7, 4000, 0.004)
+    assert e.std() == pytest.approx(0.004, rel=0.05)  # std of 4000 normals: 1.1 % standard error
+    assert abs(e.mean()) < 4 * 0.004 / np.sqrt(4000)
+    np.testing.assert_array_equal(e, timestamp_jitter(7, 4000, 0.004))
+    assert not np.array_equal(e, timestamp_jitter(8, 4000, 0.004))
+    w0, w = world({}), world({"timestamp_jitter": 0.004})
+    np.testing.assert_array_equal(w.t_first_row, w0.t_first_row)  # declared: nominal
+    np.testing.assert_allclose(w.t_first_row - w.t_first_row_true, timestamp_jitter(micro_preset().seed, 3, 0.004),
+                               atol=1e-15)
+    tr = w.truth()
+    np.testing.assert_array_equal(tr["t_first_row_declared_s"], w0.t_first_row)
+    np.testing.assert_allclose(tr["t_first_row_s"], w.t_first_row_true, atol=0)
+    for k in range(3):  # the true poses are the nominal trajectory at the true times
+        R, t = w0.cam_from_world_true(w.t_first_row_true[k] + tr["scanline_s"])
+        np.testing.assert_allclose(tr["cam_from_world_R"][k], R, atol=1e-12)
+        np.testing.assert_allclose(tr["cam_from_world_t"][k], t, atol=1e-12)
+    for x, y in zip(w0.ins_rows(), w.ins_rows()):
+        np.testing.assert_array_equal(x, y)
+    with pytest.raises(EffectError, match="timestamp_jitter"):
+        world({"timestamp_jitter": 20.0})  # frames seconds before the drive starts or after it ends
+
+
+def test_ins_clock_drift():
+    """INS timestamps t + drift (t - t_ref), t_ref halfway between the first and last frame; poses unchanged."""
+    w0, w = world({}), world({"ins_clock_drift": 2e-3})
+    assert w.t_ref == pytest.approx(0.5 * (w.t_first_row[0] + w.t_first_row[-1]))
+    (t0, p0, q0), (t1, p1, q1) = w0.ins_rows(), w.ins_rows()
+    np.testing.assert_allclose(t1 - t0, 2e-3 * (t0 - w.t_ref), atol=1e-12)
+    np.testing.assert_array_equal(p1, p0)
+    np.testing.assert_array_equal(q1, q0)
+    # with an offset: written = t + offset + drift (t - t_ref)
+    t2, _, _ = world({"ins_clock_drift": 2e-3, "ins_time_offset": 0.01}).ins_rows()
+    np.testing.assert_allclose(t2 - t0, 0.01 + 2e-3 * (t0 - w.t_ref), atol=1e-12)
+    meta = json.loads(str(w.truth()["meta_json"]))
+    assert meta["ins_clock"]["drift"] == 2e-3 and meta["ins_clock"]["t_ref_s"] == pytest.approx(w.t_ref)
+
+
+def test_mount_vibration():
+    """The camera turns by exp([phi(t)]) on the INS body, phi's rms rate is M; the INS sees none of it."""
+    M = 0.2
+    w0, w = world({}), world({"mount_vibration": M})
+    vib = w.vibration
+    t = np.linspace(0.0, 400.0, 400_001)
+    rate = vib.rate(t)
+    assert np.sqrt((rate**2).sum(axis=1).mean()) == pytest.approx(M, rel=0.02)
+    h = 1e-6  # rate is the derivative of the rotation vector
+    np.testing.assert_allclose((vib.rotvec(t[:50] + h) - vib.rotvec(t[:50] - h)) / (2 * h), rate[:50], rtol=1e-6, atol=1e-9)
+    assert np.all((vib.freqs_hz >= 6.0) & (vib.freqs_hz <= 30.0))
+    a, b = w0.truth(), w.truth()
+    for k in range(3):
+        tk = w.t_first_row_true[k] + a["scanline_s"]
+        # cam_from_world = exp(-[phi]) cam_from_world_nominal: about the optical centre, centres unchanged
+        rel = b["cam_from_world_R"][k] @ np.swapaxes(a["cam_from_world_R"][k], 1, 2)
+        np.testing.assert_allclose(rel, so3_exp(-vib.rotvec(tk)), atol=1e-12)
+        C_a = -np.einsum("nji,nj->ni", a["cam_from_world_R"][k], a["cam_from_world_t"][k])
+        C_b = -np.einsum("nji,nj->ni", b["cam_from_world_R"][k], b["cam_from_world_t"][k])
+        np.testing.assert_allclose(C_b, C_a, atol=1e-9)
+    for x, y in zip(w0.ins_rows(), w.ins_rows()):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(b["ins_true_quat"], a["ins_true_quat"])  # the INS body does not vibrate
+    # seeded: same seed same modes, another seed other modes
+    np.testing.assert_array_equal(world({"mount_vibration": M}).vibration.freqs_hz, vib.freqs_hz)
+    assert not np.array_equal(world({"mount_vibration": M}, seed=micro_preset().seed + 1).vibration.freqs_hz, vib.freqs_hz)
+
+
+def test_nonlinear_line_timing():
+    """Scanline r in [0, 1] is exposed at T (r + M r (1 - r)): ends kept, middle late by M T / 4."""
+    M = 0.3
+    w0, w = world({}), world({"nonlinear_line_timing": M})
+    cam, T = w.camera_true, w.camera_true.readout_time_s
+    assert T == w0.camera_true.readout_time_s and w.camera_declared.to_dict() == w0.camera_declared.to_dict()
+    H = cam.height
+    s = cam.time_of_pixel(np.array([[10.0, 0.0], [10.0, H / 2], [10.0, H]]))
+    np.testing.assert_allclose(s, [0.0, T * (0.5 + M / 4), T], atol=1e-15)
+    s_all = w.truth()["scanline_s"]
+    r = (np.arange(H) + 0.5) / H
+    np.testing.assert_allclose(s_all, T * (r + M * r * (1 - r)), atol=1e-15)
+    assert np.all(np.diff(s_all) > 0)
+    assert json.loads(str(w.truth()["meta_json"]))["line_timing"]["bend"] == M
+
+
+def test_moving_cars_occlude_the_scene_and_move():
+    """Cars in the oncoming lane: seeded, drawn where the box is nearer than the scene, moving at their speed."""
+    from rspose.render.raster import render_frame
+    from rspose.render.traffic import ID_BASE
+
+    w = world({"moving_cars": 3})
+    tr = w.traffic
+    assert tr.n_cars == 3
+    np.testing.assert_array_equal(world({"moving_cars": 3}).traffic.t_meet, tr.t_meet)
+    assert np.all((tr.speed >= 6.0) & (tr.speed <= 12.0))
+    # the car moves along the path at its speed, against the ego car's direction
+    x, y, th, ok = tr.poses(np.array([1.0, 1.1]))
+    np.testing.assert_allclose(np.hypot(x[1] - x[0], y[1] - y[0])[ok.all(axis=0)], 0.1 * tr.speed[ok.all(axis=0)], rtol=0.02)
+    # render frame 0 with its id buffer: some car pixels, and the static scene elsewhere
+    t0 = float(w.t_first_row_true[0])
+    pose = lambda s: w.world_from_cam_true(t0 + s)  # noqa: E731
+    fb = render_frame(w.scene, w.camera_true, pose, movers=(tr, t0))
+    fb0 = render_frame(w.scene, w.camera_true, pose)
+    car = fb.ids <= ID_BASE
+    assert 0.002 < car.mean() < 0.5
+    np.testing.assert_array_equal(fb.ids[~car], fb0.ids[~car])
+    assert np.all(fb.dist[car] < np.where(fb0.ids[car] == -2, np.inf, fb0.dist[car]) + 1e-4)
+    # nothing of it in the INS or the declared values
+    w0 = world({})
+    for x0, x1 in zip(w0.ins_rows(), w.ins_rows()):
+        np.testing.assert_array_equal(x0, x1)
+    meta = json.loads(str(w.truth()["meta_json"]))
+    np.testing.assert_allclose(meta["moving_cars"]["t_meet_s"], tr.t_meet)
+
+
+@pytest.mark.parametrize("effect", [{"principal_point": 2.0}, {"k2": 0.05}, {"tangential": 0.003}, {"aspect": 0.02},
+                                    {"timestamp_jitter": 0.003}, {"mount_vibration": 0.3},
+                                    {"nonlinear_line_timing": 0.3}, {"moving_cars": 3}], ids=lambda e: next(iter(e)))
+def test_new_effects_change_the_images_not_the_declared_values(root, effect):
+    base, _ = render(root, {})
+    d, te = render(root, effect)
+    name = next(iter(effect))
+    assert te["meta"]["effects"] == effect
+    assert np.abs(images(d) - images(base)).mean() > 0.1
+    assert_no_leak(d, base, name)
+
+
+def test_ins_clock_drift_changes_the_ins_times_only(root):
+    base, _ = render(root, {})
+    d, _ = render(root, {"ins_clock_drift": 1e-3})
+    a, b = pd.read_csv(base / "ins.csv"), pd.read_csv(d / "ins.csv")
+    assert np.abs(b.t_s - a.t_s).max() > 1e-3  # 1e-3 x (>= 1.25 s from t_ref at the ends)
+    np.testing.assert_array_equal(b[["tx", "ty", "tz"]].to_numpy(), a[["tx", "ty", "tz"]].to_numpy())
+    np.testing.assert_array_equal(images(d), images(base))
+    assert_no_leak(d, base, "ins_clock_drift", ins_may_change=True)

@@ -209,6 +209,19 @@ class Drive:
     def speed(self, t: np.ndarray) -> np.ndarray:
         return self._v_of_t(np.asarray(t, dtype=float))
 
+    @property
+    def path_length(self) -> float:
+        return float(self.sig[-1])
+
+    def arc_length(self, t: np.ndarray) -> np.ndarray:
+        """Distance driven along the path (m) at times ``t`` (s)."""
+        return self._s_of_t(np.asarray(t, dtype=float))
+
+    def path(self, sigma: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(x, y, heading)`` of the lane line at arc lengths ``sigma`` (m), heading from world x."""
+        sigma = np.asarray(sigma, dtype=float)
+        return self._x(sigma), self._y(sigma), self._th(sigma)
+
     def world_from_ins(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(R (n,3,3), position (n,3))`` at times ``t`` (s)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))

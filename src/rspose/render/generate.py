@@ -40,14 +40,18 @@ from ..config import ConfigError, build, read_yaml
 from ..dataset.writer import write_metadata
 from ..geometry import compose_rigid, invert_rigid, rotmat_to_quat, so3_exp
 from .city import CityParams, build_city
-from .effects import true_direction
+from .effects import EffectError, true_direction
 from .raster import render_frame
+from .readout import BentReadoutCamera
 from .rig import PLATFORM, cam_from_ins, make_camera
 from .sensor import SensorParams, expose
 from .drive import Drive, DriveParams
+from .traffic import Traffic
+from .vibration import Vibration
 
 PRESET_DIR = Path(__file__).resolve().parents[3] / "configs" / "presets"
-STREAM = {"city": 1, "drive": 2, "effects": 3, "noise": 4, "extra_noise": 5, "ins_noise": 6}
+STREAM = {"city": 1, "drive": 2, "effects": 3, "noise": 4, "extra_noise": 5, "ins_noise": 6, "calibration": 7,
+          "timestamp_jitter": 8, "mount_vibration": 9, "moving_cars": 10}
 EFFECT_MARGIN_S = 0.010
 EFFECT_TAPER_S = 0.060
 INS_NOISE_TAU_S = 2.0
@@ -144,6 +148,45 @@ def effect_axes(seed: int, n_frames: int) -> tuple[np.ndarray, np.ndarray, np.nd
     return lever_dir, bore_axis, shake_axes
 
 
+def calibration_axes(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The seeded unit 2-vectors of the camera-grade effects: the principal-point direction (image
+    x, y) and the tangential direction (p1, p2). A function of the seed alone, like :func:`effect_axes`."""
+    crng = _rng(seed, STREAM["calibration"])
+    return _unit(crng.normal(size=2)), _unit(crng.normal(size=2))
+
+
+def timestamp_jitter(seed: int, n_frames: int, sigma_s: float) -> np.ndarray:
+    """Per-frame error ``declared - true`` of ``t_first_row_s`` (s): ``sigma_s`` times seeded N(0, 1)."""
+    return sigma_s * _rng(seed, STREAM["timestamp_jitter"]).normal(size=n_frames)
+
+
+def true_camera(c: CameraSpec, f_declared: float, eff: dict[str, float | str], seed: int) -> RollingShutterCamera:
+    """The true camera of the effects (:mod:`.effects`) given the declared one (``SIMPLE_RADIAL`` focal
+    ``f_declared``, principal point at the centre, k1 ``c.k1``): ``SIMPLE_RADIAL`` unless k2, tangential
+    or aspect is on, then ``OPENCV``; a :class:`.readout.BentReadoutCamera` with nonlinear line timing."""
+    fx = f_declared / (1 + float(eff.get("focal_error", 0.0)))  # declared = true * (1 + M)
+    k1 = c.k1 + float(eff.get("lens_distortion", 0.0))
+    readout = c.readout_time_s * (1 + float(eff.get("readout_time_error", 0.0)))
+    direction = true_direction(c.direction, eff.get("rs_direction"))
+    cx, cy = c.width / 2, c.height / 2
+    pp_dir, tan_dir = calibration_axes(seed)
+    m_pp = float(eff.get("principal_point", 0.0))
+    if m_pp:  # declared = true + M u
+        cx, cy = cx - m_pp * pp_dir[0], cy - m_pp * pp_dir[1]
+    k2 = float(eff.get("k2", 0.0))
+    p1, p2 = float(eff.get("tangential", 0.0)) * tan_dir if eff.get("tangential") else (0.0, 0.0)
+    aspect = float(eff.get("aspect", 0.0))
+    if k2 or p1 or p2 or aspect:
+        model, params = "OPENCV", [fx, fx * (1 + aspect), cx, cy, k1, k2, p1, p2]
+    else:
+        model, params = "SIMPLE_RADIAL", [fx, cx, cy, k1]
+    bend = float(eff.get("nonlinear_line_timing", 0.0))
+    if bend:
+        base = RollingShutterCamera.create(model, c.width, c.height, params)
+        return BentReadoutCamera(base.camera, readout, direction, bend)
+    return RollingShutterCamera.create(model, c.width, c.height, params, readout, direction)
+
+
 def bump_window(tau: np.ndarray, half: float) -> np.ndarray:
     """1 on |tau| <= half, cosine taper to 0 over EFFECT_TAPER_S, C1-smooth."""
     a = np.abs(tau)
@@ -176,19 +219,28 @@ class Rendering:
             raise PresetError(f"could not plan a drive of {need:.1f} s")
         self.t_end = need
         self.frame_ids = np.arange(n)
-        self.t_first_row = P.first_frame_s + self.frame_ids / P.frame_rate_hz
+        self.t_first_row = P.first_frame_s + self.frame_ids / P.frame_rate_hz  # declared (frames.csv)
+        # true exposure times: declared = true + e_k (timestamp_jitter)
+        self.jitter = timestamp_jitter(seed, n, float(effects["timestamp_jitter"])) if effects.get("timestamp_jitter") \
+            else None
+        self.t_first_row_true = self.t_first_row if self.jitter is None else self.t_first_row - self.jitter
 
         # cameras: the dataset declares the nominal (preset) calibration; the effects move the truth
         c = P.camera
         eff = effects
         self.camera_declared = make_camera(c.width, c.height, c.hfov_deg, c.k1, c.readout_time_s, c.direction)
-        f_nom = float(self.camera_declared.camera.params[0])
-        f_true = f_nom / (1 + float(eff.get("focal_error", 0.0)))  # declared = true * (1 + M)
-        k1_true = c.k1 + float(eff.get("lens_distortion", 0.0))
-        readout_true = c.readout_time_s * (1 + float(eff.get("readout_time_error", 0.0)))
-        dir_true = true_direction(c.direction, eff.get("rs_direction"))
-        self.camera_true = RollingShutterCamera.create(
-            "SIMPLE_RADIAL", c.width, c.height, [f_true, c.width / 2, c.height / 2, k1_true], readout_true, dir_true)
+        self.camera_true = true_camera(c, float(self.camera_declared.camera.params[0]), eff, seed)
+        if self.jitter is not None:
+            lo, hi = self.t_first_row_true.min(), self.t_first_row_true.max() + self.camera_true.readout_time_s
+            if lo < 0 or hi > self.t_end:
+                raise EffectError(f"effect timestamp_jitter: a true frame time leaves the drive [0, {self.t_end:.2f}] s; "
+                                  "use a smaller sigma")
+        # INS clock: written = t + offset + drift (t - t_ref), t_ref the sequence's middle
+        self.t_ref = 0.5 * (self.t_first_row[0] + self.t_first_row[-1])
+        self.vibration = Vibration.draw(float(eff["mount_vibration"]), _rng(seed, STREAM["mount_vibration"])) \
+            if eff.get("mount_vibration") else None
+        self.traffic = Traffic.draw(int(eff["moving_cars"]), self.drive, self.t_first_row[0], self.t_first_row[-1],
+                                    _rng(seed, STREAM["moving_cars"])) if eff.get("moving_cars") else None
         # rig: declared = nominal; true = nominal corrected by the (unknown) errors
         r = P.rig
         self.cam_from_ins_declared = cam_from_ins(r.yaw_deg, r.pitch_deg, r.roll_deg, r.position_in_ins)
@@ -211,7 +263,7 @@ class Rendering:
         if w_mag or a_mag:
             T = self.camera_true.readout_time_s
             half = 0.5 * T + EFFECT_MARGIN_S
-            mids = self.t_first_row + 0.5 * T
+            mids = self.t_first_row_true + 0.5 * T
             k = np.clip(np.rint((t - mids[0]) * self.preset.frame_rate_hz).astype(int), 0, len(mids) - 1)
             tau = t - mids[k]
             b = bump_window(tau, half)
@@ -224,9 +276,13 @@ class Rendering:
         return R, p
 
     def world_from_cam_true(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """INS body * true rig, then the mount vibration about the optical centre (if on)."""
         R, p = self.world_from_ins_true(t)
         Ric, tic = self.ins_from_cam_true
-        return compose_rigid(R, p, Ric[None], tic[None])
+        R, C = compose_rigid(R, p, Ric[None], tic[None])
+        if self.vibration is not None:
+            R = R @ so3_exp(self.vibration.rotvec(t))
+        return R, C
 
     def cam_from_world_true(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return invert_rigid(*self.world_from_cam_true(t))
@@ -249,6 +305,9 @@ class Rendering:
             p = p + sig * e[:, :3]
             R = R @ so3_exp(sig * INS_ROT_PER_M * e[:, 3:])
         t_written = t + float(self.effects.get("ins_time_offset", 0.0))
+        drift = float(self.effects.get("ins_clock_drift", 0.0))
+        if drift:
+            t_written = t_written + drift * (t - self.t_ref)
         return t_written, p, rotmat_to_quat(R)
 
     # truth ----------------------------------------------------------------
@@ -259,7 +318,7 @@ class Rendering:
         F = len(self.frame_ids)
         Rs = np.empty((F, N, 3, 3))
         ts = np.empty((F, N, 3))
-        for i, t0 in enumerate(self.t_first_row):
+        for i, t0 in enumerate(self.t_first_row_true):
             Rs[i], ts[i] = self.cam_from_world_true(t0 + s)
         dt = 1.0 / self.preset.ins_rate_hz
         t_ins = np.round(np.arange(0.0, self.t_end + 0.5 * dt, dt), 9)
@@ -284,10 +343,15 @@ class Rendering:
                               "t_first_row_s + readout_true * (j + 0.5) / n_scanlines",
             "quaternions": "scalar-first (qw, qx, qy, qz)",
         }
+        meta.update(self._new_effects_meta())
+        arrays = {}
+        if self.jitter is not None:
+            arrays = {"t_first_row_declared_s": self.t_first_row, "timestamp_jitter_s": self.jitter}
         return {
             "meta_json": np.array(json.dumps(meta, sort_keys=True)),
             "frame_ids": self.frame_ids,
-            "t_first_row_s": self.t_first_row,
+            "t_first_row_s": self.t_first_row_true,
+            **arrays,
             "scanline_s": s,
             "cam_from_world_R": Rs,
             "cam_from_world_t": ts,
@@ -295,6 +359,30 @@ class Rendering:
             "ins_true_position": p,
             "ins_true_quat": rotmat_to_quat(R),
         }
+
+
+    def _new_effects_meta(self) -> dict[str, Any]:
+        """Truth entries of the camera-grade, timing and out-of-catalogue effects, only for those given
+        (a rendering without them keeps the truth file it always had)."""
+        eff, out = self.effects, {}
+        pp_dir, tan_dir = calibration_axes(self.seed)
+        if "principal_point" in eff:
+            out["principal_point_direction"] = [float(x) for x in pp_dir]
+        if "tangential" in eff:
+            out["tangential_direction"] = [float(x) for x in tan_dir]
+        if "timestamp_jitter" in eff:
+            out["t_first_row_s"] = "the TRUE first-row times; frames.csv declares t_first_row_declared_s = true + jitter"
+        if "ins_clock_drift" in eff:
+            out["ins_clock"] = {"drift": float(eff["ins_clock_drift"]), "t_ref_s": float(self.t_ref),
+                                "model": "written = t + ins_time_offset + drift (t - t_ref)"}
+        if self.vibration is not None:
+            out["mount_vibration"] = self.vibration.to_dict()
+        if "nonlinear_line_timing" in eff:
+            out["line_timing"] = {"bend": float(eff["nonlinear_line_timing"]),
+                                  "model": "s(r) = T (r + bend r (1 - r)), r the linear readout coordinate in [0, 1]"}
+        if self.traffic is not None:
+            out["moving_cars"] = self.traffic.to_dict()
+        return out
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -321,9 +409,10 @@ _WORLD: Rendering | None = None
 def render_image(world: Rendering, k: int) -> np.ndarray:
     """Grey uint8 image of frame index ``k``."""
     P = world.preset
-    t0 = float(world.t_first_row[k])
+    t0 = float(world.t_first_row_true[k])
     fb = render_frame(world.scene, world.camera_true, lambda s: world.world_from_cam_true(t0 + s),
-                      edge_aa=P.render.edge_aa, exposure_s=world.exposure_s, blur_samples=P.render.blur_samples)
+                      edge_aa=P.render.edge_aa, exposure_s=world.exposure_s, blur_samples=P.render.blur_samples,
+                      movers=None if world.traffic is None else (world.traffic, t0))
     extra = float(world.effects.get("image_noise", 0.0))
     return expose(fb.value, P.sensor, _rng(world.seed, STREAM["noise"], k), extra,
                   _rng(world.seed, STREAM["extra_noise"], k))

@@ -11,6 +11,10 @@ kernels; geometric edges (pixels whose 4-neighbours see another primitive or
 face) and a value step above ``EDGE_CONTRAST`` are re-rendered with
 ``edge_aa x edge_aa`` stratified samples. With
 ``supersample = k > 1`` every pixel gets ``k x k`` samples instead.
+
+Moving objects (``movers = (traffic, t_frame)``, :mod:`.traffic`) are drawn
+over every traced sample at its own absolute time ``t_frame + s``; without
+them the static scene is all there is.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import numpy as np
 from ..camera import RollingShutterCamera
 from .kernels import edge_mask, trace_samples
 from .scene import Scene
+from .traffic import Traffic, overlay_cars
 
 # world_from_cam at times s (n,) seconds after the first row -> (R (n,3,3), C (n,3))
 PoseFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -61,6 +66,14 @@ def _centre_times_cached(key: tuple, readout: float, direction: str) -> np.ndarr
     return s
 
 
+def _centre_times(camera: RollingShutterCamera) -> np.ndarray:
+    """Exposure times of the pixel centres: cached for the linear readout, computed for any other."""
+    if type(camera) is RollingShutterCamera:
+        return _centre_times_cached(_cam_key(camera), float(camera.readout_time_s), camera.direction)
+    xs, ys = np.meshgrid(np.arange(camera.width) + 0.5, np.arange(camera.height) + 0.5)
+    return np.ascontiguousarray(camera.time_of_pixel(np.c_[xs.ravel(), ys.ravel()]), dtype=np.float64)
+
+
 def _rays(camera: RollingShutterCamera, xy: np.ndarray) -> np.ndarray:
     xn = camera.undistort(xy)
     return np.ascontiguousarray(np.c_[xn, np.ones(len(xn))])
@@ -75,7 +88,8 @@ def pose_table(pose_fn: PoseFn, s_min: float, s_max: float, n_lines: int, readou
     return np.ascontiguousarray(R, dtype=np.float64), np.ascontiguousarray(C, dtype=np.float64), float(s_min), float(dt)
 
 
-def _trace(scene: Scene, rays: np.ndarray, s: np.ndarray, table, pix_ang: float):
+def _trace(scene: Scene, rays: np.ndarray, s: np.ndarray, table, pix_ang: float,
+           movers: tuple[Traffic, float] | None = None):
     R, C, t0, dt = table
     n = len(rays)
     val = np.empty(n, np.float32)
@@ -87,6 +101,8 @@ def _trace(scene: Scene, rays: np.ndarray, s: np.ndarray, table, pix_ang: float)
                   scene.prims, scene.ptype, scene.pmat, g.x0, g.y0, g.cell, g.nx, g.ny, g.start, g.items, g.zmax,
                   scene.mats, scene.ground, scene.xs, scene.ys, b.data, b.info, b.n_levels, scene.sun, scene.zmax,
                   val, ids, dist)
+    if movers is not None:
+        overlay_cars(movers[0], movers[1], scene.sun, rays, s, table, val, ids, dist)
     return val, ids, dist
 
 
@@ -97,8 +113,10 @@ def _subpixel_offsets(k: int) -> np.ndarray:
 
 
 def render_frame(scene: Scene, camera: RollingShutterCamera, pose_fn: PoseFn, *, supersample: int = 1,
-                 edge_aa: int = 2, exposure_s: float = 0.0, blur_samples: int = 6) -> FrameBuffers:
-    """Render the frame seen by ``camera`` (the *true* camera) moving along ``pose_fn``."""
+                 edge_aa: int = 2, exposure_s: float = 0.0, blur_samples: int = 6,
+                 movers: tuple[Traffic, float] | None = None) -> FrameBuffers:
+    """Render the frame seen by ``camera`` (the *true* camera) moving along ``pose_fn``; ``movers``
+    (traffic, absolute time of the frame's first row) adds moving cars (module docstring)."""
     W, H = camera.width, camera.height
     T = camera.readout_time_s
     pix_ang = 1.0 / camera.focal_px
@@ -107,7 +125,7 @@ def render_frame(scene: Scene, camera: RollingShutterCamera, pose_fn: PoseFn, *,
     blur = blur * exposure_s
     table = pose_table(pose_fn, -0.5 * exposure_s - 1e-6, T + 0.5 * exposure_s + 1e-6, camera.n_scanlines, T)
 
-    s_centre = _centre_times_cached(_cam_key(camera), float(T), camera.direction)
+    s_centre = _centre_times(camera)
 
     if supersample > 1:
         xs, ys = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
@@ -120,20 +138,20 @@ def render_frame(scene: Scene, camera: RollingShutterCamera, pose_fn: PoseFn, *,
             rays = _rays(camera, xy)
             s = camera.time_of_pixel(xy)
             for b in blur:
-                v, i_, d_ = _trace(scene, rays, s + b, table, pix_ang / supersample)
+                v, i_, d_ = _trace(scene, rays, s + b, table, pix_ang / supersample, movers)
                 acc += v
         acc /= len(offs) * nb
-        v0, ids, dist = _trace(scene, _centre_rays_cached(_cam_key(camera)), s_centre, table, pix_ang)
+        v0, ids, dist = _trace(scene, _centre_rays_cached(_cam_key(camera)), s_centre, table, pix_ang, movers)
         return FrameBuffers(acc.reshape(H, W).astype(np.float32), ids.reshape(H, W), dist.reshape(H, W))
 
     rays = _centre_rays_cached(_cam_key(camera))
     if nb == 1:  # the float32 values as they are (the mean of one sample)
-        img, ids, dist = _trace(scene, rays, s_centre, table, pix_ang)
+        img, ids, dist = _trace(scene, rays, s_centre, table, pix_ang, movers)
     else:
         acc = np.zeros(W * H, np.float64)
         ids = dist = None
         for k, b in enumerate(blur):
-            v, i_, d_ = _trace(scene, rays, s_centre + b, table, pix_ang)
+            v, i_, d_ = _trace(scene, rays, s_centre + b, table, pix_ang, movers)
             acc += v
             if k == len(blur) // 2 or ids is None:
                 ids, dist = i_, d_
@@ -154,7 +172,7 @@ def render_frame(scene: Scene, camera: RollingShutterCamera, pose_fn: PoseFn, *,
             s_e = camera.time_of_pixel(xy)
             sub = np.zeros(len(xy))
             for b in blur:
-                v, _, _ = _trace(scene, rays_e, s_e + b, table, pix_ang / edge_aa)
+                v, _, _ = _trace(scene, rays_e, s_e + b, table, pix_ang / edge_aa, movers)
                 sub += v
             sub /= nb
             img[py, px] = sub.reshape(-1, len(offs)).mean(axis=1)
