@@ -56,6 +56,35 @@ def test_checkerboard_corners_at_exact_rs_projection(direction, distorted):
     assert err.max() < 0.1, f"max corner error {err.max():.3f} px (mean {err.mean():.3f})"
 
 
+@pytest.mark.parametrize("direction", ["top_to_bottom", "right_to_left"])
+def test_bent_line_timing_renders_at_its_own_projection(direction):
+    """The out-of-catalogue readout s(r) = T (r + a r (1 - r)) is what the renderer exposes: corners
+    land within 0.1 px of the bent camera's projection and pixels away from the linear one's."""
+    from rspose.render.readout import BentReadoutCamera
+
+    W, H = 360, 480
+    lin = RollingShutterCamera.create("PINHOLE", W, H, [380.0, 380.0, W / 2, H / 2], 0.072, direction)
+    cam = BentReadoutCamera(lin.camera, 0.072, direction, 0.6)
+    pose = RSPose(np.eye(3), np.zeros(3), v=np.array([2.0, -1.0, 3.0]), w=np.array([0.4, -0.6, 0.3]))
+    scene, X = checkerboard_scene(nu=9, nv=12, square_m=0.25, z_board=6.0)
+    fb = render_frame(scene, cam, lambda s: invert_rigid(*pose.cam_from_world(s)), supersample=3)
+    img = expose(fb.value, SensorParams(read_noise=0.0, shot_gain=0.0, psf_sigma_px=0.7), np.random.default_rng(0))
+    xy, _ = cam.project(pose, X)
+    ok = cam.in_image(xy, margin=12)
+    assert ok.sum() >= 60
+    xy = xy[ok]
+    xy_lin, _ = lin.project(pose, X[ok])
+    assert np.nanmax(np.linalg.norm(xy_lin - xy, axis=1)) > 1.0
+    start = (xy + 0.4 - 0.5).astype(np.float32).reshape(-1, 1, 2)
+    cv2.cornerSubPix(img, start, (5, 5), (-1, -1), (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4))
+    err = np.linalg.norm(start.reshape(-1, 2) + 0.5 - xy, axis=1)
+    assert err.max() < 0.1, f"max corner error {err.max():.3f} px (mean {err.mean():.3f})"
+    # the default (non-supersampled) path takes the bent centre times too
+    fb1 = render_frame(scene, cam, lambda s: invert_rigid(*pose.cam_from_world(s)), edge_aa=1)
+    fb_lin = render_frame(scene, lin, lambda s: invert_rigid(*pose.cam_from_world(s)), edge_aa=1)
+    assert np.abs(fb1.value - fb_lin.value).mean() > 0.005
+
+
 def test_cast_points_land_on_the_projection():
     """Round trip: the 3-D point seen at a pixel projects back onto that pixel (RS, distortion)."""
     cam = RollingShutterCamera.create("SIMPLE_RADIAL", 120, 160, [130.0, 60.0, 80.0, -0.05], 0.072, "left_to_right")

@@ -80,8 +80,8 @@ must never model them (they test that it answers ``unexplained`` instead of a ca
   first and last scanline keep their times, the middle one is off by ``M T / 4``).
 * ``moving_cars`` (a count): M cars (4.2 x 1.8 x 1.5 m textured boxes) drive towards the camera in
   the oncoming lane (``CAR_LANE_OFFSET_M`` left of the ego car's path), each at a seeded constant
-  speed in ``CAR_SPEED_MPS``, meeting the ego car at a seeded time within the sequence; recorded
-  nowhere but in the truth file.
+  speed in ``CAR_SPEED_MPS``, level with the ego car at a seeded time in [first frame, last frame
+  + 1 s] (:mod:`.traffic`); recorded nowhere but in the truth file.
 """
 
 from __future__ import annotations

@@ -2,12 +2,18 @@
 
 Pipeline: preset -> city (:mod:`.city`) -> car drive (:mod:`.drive`) ->
 true motion with the motion effects -> true camera and ``cam_from_ins`` ->
-every frame ray cast at 4 Hz (:mod:`.raster`), exposed (:mod:`.sensor`) and
-written as PNG -> ``ins.csv`` at 100 Hz from the true trajectory (plus INS
-noise / clock offset) -> ``dataset.yaml`` with the *declared* calibration and
+every frame ray cast at 4 Hz (:mod:`.raster`) at its true time (timestamp
+jitter), with the camera's mount vibration and any moving cars, exposed
+(:mod:`.sensor`) and written as PNG -> ``ins.csv`` at 100 Hz from the true
+trajectory of the INS body (plus INS noise / clock offset and drift) ->
+``frames.csv`` with the declared frame times -> ``dataset.yaml`` with the *declared* calibration and
 the platform :data:`.rig.PLATFORM` (format 1.1; it is not part of the
 configuration hash: metadata only).
-The true values go to ``truth_out`` only (never inside the dataset folder).
+The true values go to ``truth_out`` only (never inside the dataset folder):
+``t_first_row_s`` there is the true first-row time of each frame, the
+per-scanline ``cam_from_world`` the true camera poses; entries of the effects
+added after the first twelve appear only when those effects are given, so a
+rendering without them keeps the truth file it always had.
 
 Seeds: every random stream is ``SeedSequence([seed, stream, ...])`` so the
 same seed gives the same bytes, whatever the number of workers.
