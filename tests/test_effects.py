@@ -494,3 +494,16 @@ def test_ins_clock_drift_changes_the_ins_times_only(root):
     np.testing.assert_array_equal(b[["tx", "ty", "tz"]].to_numpy(), a[["tx", "ty", "tz"]].to_numpy())
     np.testing.assert_array_equal(images(d), images(base))
     assert_no_leak(d, base, "ins_clock_drift", ins_may_change=True)
+
+
+def test_a_rendering_without_the_new_effects_keeps_its_truth_layout():
+    """The truth entries of the camera-grade, timing and out-of-catalogue effects appear only when
+    they are given: an older effects list keeps the truth file it always had."""
+    tr = world({"boresight": 0.01, "ins_time_offset": 0.02}).truth()
+    assert set(tr) == {"meta_json", "frame_ids", "t_first_row_s", "scanline_s", "cam_from_world_R",
+                       "cam_from_world_t", "ins_true_t_s", "ins_true_position", "ins_true_quat"}
+    assert set(json.loads(str(tr["meta_json"]))) == {
+        "format", "preset", "seed", "effects", "camera_true", "camera_declared", "cam_from_ins_true",
+        "cam_from_ins_declared", "exposure_s", "ins_noise", "ins_time_offset_s", "lever_arm_direction",
+        "boresight_axis", "scanline_times", "quaternions"}
+    assert world({"boresight": 0.01}).camera_true.model == "SIMPLE_RADIAL"
