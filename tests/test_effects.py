@@ -444,8 +444,9 @@ def test_nonlinear_line_timing():
     assert json.loads(str(w.truth()["meta_json"]))["line_timing"]["bend"] == M
 
 
-def test_moving_cars_occlude_the_scene_and_move():
+def test_moving_cars_occlude_the_scene_and_move(monkeypatch):
     """Cars in the oncoming lane: seeded, drawn where the box is nearer than the scene, moving at their speed."""
+    from rspose.render import traffic as TR
     from rspose.render.raster import render_frame
     from rspose.render.traffic import ID_BASE
 
@@ -465,6 +466,10 @@ def test_moving_cars_occlude_the_scene_and_move():
     car = fb.ids <= ID_BASE
     assert 0.002 < car.mean() < 0.5
     np.testing.assert_array_equal(fb.ids[~car], fb0.ids[~car])
+    monkeypatch.setattr(TR, "CHUNK", 1000)  # the chunked overlay is the same drawing
+    fb_c = render_frame(w.scene, w.camera_true, pose, movers=(tr, t0))
+    np.testing.assert_array_equal(fb_c.value, fb.value)
+    np.testing.assert_array_equal(fb_c.ids, fb.ids)
     assert np.all(fb.dist[car] < np.where(fb0.ids[car] == -2, np.inf, fb0.dist[car]) + 1e-4)
     # nothing of it in the INS or the declared values
     w0 = world({})

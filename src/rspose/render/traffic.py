@@ -26,6 +26,7 @@ from .effects import CAR_LANE_OFFSET_M, CAR_SIZE_M, CAR_SPEED_MPS
 WINDOW_Z_M = (0.9, 1.35)
 WINDOW_VALUE = 0.12
 AMBIENT = 0.35
+CHUNK = 1 << 17
 ID_BASE = -10  # ids of car faces: ID_BASE - (8 k + 2 axis + window); the static scene uses >= -2
 
 
@@ -63,8 +64,9 @@ class Traffic:
                 "model": "sigma_k(t) = sigma_ego(t_meet_k) - speed_k (t - t_meet_k), oncoming lane"}
 
 
-def _world_rays(rays: np.ndarray, s: np.ndarray, table) -> tuple[np.ndarray, np.ndarray]:
-    """Ray origins and unit directions in the world, the pose interpolated in ``table`` as the kernels do."""
+def _pose_at(s: np.ndarray, table) -> tuple[np.ndarray, np.ndarray]:
+    """World_from_cam centres (n, 3) and (unnormalised) rotations (n, 3, 3) at times ``s``, linearly
+    interpolated in the pose ``table`` as the kernels do."""
     R, C, t0, dt = table
     m = len(R)
     fj = (s - t0) / dt
@@ -72,45 +74,64 @@ def _world_rays(rays: np.ndarray, s: np.ndarray, table) -> tuple[np.ndarray, np.
     a = (fj - j)[:, None]
     o = (1 - a) * C[j] + a * C[j + 1]
     Ra = (1 - a)[:, :, None] * R[j] + a[:, :, None] * R[j + 1]
-    d = np.einsum("nij,nj->ni", Ra, rays)
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    return o, d
+    return o, Ra
 
 
 def overlay_cars(traffic: Traffic, t_frame: float, sun: np.ndarray, rays: np.ndarray, s: np.ndarray, table,
                  val: np.ndarray, ids: np.ndarray, dist: np.ndarray) -> None:
     """Draw the cars over the traced samples (in place): where a car is nearer than the static hit
-    (or the sky), the sample takes the car's value, id and distance."""
+    (or the sky), the sample takes the car's value, id and distance. Works in chunks of
+    :data:`CHUNK` samples (bounded memory at full resolution)."""
+    for a in range(0, len(rays), CHUNK):
+        b = slice(a, a + CHUNK)
+        _overlay_chunk(traffic, t_frame, sun, rays[b], s[b], table, val[b], ids[b], dist[b])
+
+
+def _overlay_chunk(traffic, t_frame, sun, rays, s, table, val, ids, dist) -> None:
     if traffic.n_cars == 0 or len(rays) == 0:
         return
-    o, d = _world_rays(rays, s, table)
+    # a scanline's samples share their time: poses and car positions once per distinct time
+    su, inv = np.unique(s, return_inverse=True)
+    o_u, R_u = _pose_at(su, table)
+    o = o_u[inv]
+    d = np.einsum("nij,nj->ni", R_u[inv], rays)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
     best = np.where(ids == -2, np.inf, dist.astype(np.float64))
-    x, y, th, valid = traffic.poses(t_frame + s)
+    x_u, y_u, th_u, valid_u = traffic.poses(t_frame + su)
     half = 0.5 * np.array(CAR_SIZE_M)
+    radius = float(np.linalg.norm(half))
     for k in range(traffic.n_cars):
-        c, sn = np.cos(th[:, k]), np.sin(th[:, k])
-        ox, oy = o[:, 0] - x[:, k], o[:, 1] - y[:, k]
-        lo = np.c_[c * ox + sn * oy, -sn * ox + c * oy, o[:, 2] - half[2]]  # car frame, origin at the box centre
-        ld = np.c_[c * d[:, 0] + sn * d[:, 1], -sn * d[:, 0] + c * d[:, 1], d[:, 2]]
+        x, y, th, valid = x_u[inv, k], y_u[inv, k], th_u[inv, k], valid_u[inv, k]
+        # bounding-sphere cull (conservative): only rays passing within `radius` of the box centre
+        wx, wy, wz = x - o[:, 0], y - o[:, 1], half[2] - o[:, 2]
+        proj = wx * d[:, 0] + wy * d[:, 1] + wz * d[:, 2]
+        cand = valid & (proj > -radius) & (wx * wx + wy * wy + wz * wz - proj * proj <= radius * radius) \
+            & (proj - radius < best)
+        if not cand.any():
+            continue
+        i = np.nonzero(cand)[0]
+        c, sn = np.cos(th[i]), np.sin(th[i])
+        ox, oy = o[i, 0] - x[i], o[i, 1] - y[i]
+        lo = np.c_[c * ox + sn * oy, -sn * ox + c * oy, o[i, 2] - half[2]]  # car frame, origin at the box centre
+        ld = np.c_[c * d[i, 0] + sn * d[i, 1], -sn * d[i, 0] + c * d[i, 1], d[i, 2]]
         with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / ld
-            t1 = (-half[None] - lo) * inv
-            t2 = (half[None] - lo) * inv
+            inv_d = 1.0 / ld
+            t1 = (-half[None] - lo) * inv_d
+            t2 = (half[None] - lo) * inv_d
         tmin = np.where(np.isnan(t1), -np.inf, np.minimum(t1, t2))
         tmax = np.where(np.isnan(t1), np.inf, np.maximum(t1, t2))
         axis = np.argmax(tmin, axis=1)
         t_near = tmin.max(axis=1)
         t_far = tmax.min(axis=1)
-        hit = valid[:, k] & (t_near <= t_far) & (t_near > 0) & (t_near < best)
+        hit = (t_near <= t_far) & (t_near > 0) & (t_near < best[i])
         if not hit.any():
             continue
-        i = np.nonzero(hit)[0]
-        ax = axis[i]
-        h = lo[i] + t_near[i, None] * ld[i]
+        i, c, sn, lo, ld, ax, t_near = i[hit], c[hit], sn[hit], lo[hit], ld[hit], axis[hit], t_near[hit]
+        h = lo + t_near[:, None] * ld
         sgn = np.sign(h[np.arange(len(i)), ax])
         n_car = np.zeros((len(i), 3))
         n_car[np.arange(len(i)), ax] = sgn
-        n_world = np.c_[c[i] * n_car[:, 0] - sn[i] * n_car[:, 1], sn[i] * n_car[:, 0] + c[i] * n_car[:, 1], n_car[:, 2]]
+        n_world = np.c_[c * n_car[:, 0] - sn * n_car[:, 1], sn * n_car[:, 0] + c * n_car[:, 1], n_car[:, 2]]
         shade = AMBIENT + (1 - AMBIENT) * np.maximum(n_world @ sun, 0.0)
         u = np.where(ax == 1, h[:, 0], h[:, 1])
         v = np.where(ax == 2, h[:, 0], h[:, 2] + half[2])
@@ -121,5 +142,5 @@ def overlay_cars(traffic: Traffic, t_frame: float, sun: np.ndarray, rays: np.nda
         value = np.where(window, WINDOW_VALUE, traffic.albedo[k] * tex) * shade
         val[i] = value.astype(val.dtype)
         ids[i] = ID_BASE - (8 * k + 2 * ax + window.astype(np.int64))
-        dist[i] = t_near[i].astype(dist.dtype)
-        best[i] = t_near[i]
+        dist[i] = t_near.astype(dist.dtype)
+        best[i] = t_near
