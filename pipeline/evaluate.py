@@ -5,7 +5,9 @@ and camera-centre distance averaged over the scanlines (paper Eq. 10, 11,
 :func:`rspose.metrics.scanline_errors`, ground truth
 ``Dataset.gt_scanline_poses``); the estimated speed ``|v|`` and the
 ground-truth speed (``Dataset.speed_gt_mps``), km/h, and their absolute
-difference. Errors are computed for every frame with an estimate (status
+difference; the estimated velocity ``vx, vy, vz`` (m/s) and ``wx, wy, wz`` (rad/s) in the first
+scanline's camera frame, NaN where the method does not estimate it (:func:`estimated_velocity`).
+Errors are computed for every frame with an estimate (status
 ``ok``, ``ill_conditioned``, ``implausible``); the per-frame bound ``crb_*`` is
 passed through from the localisation. With a global-shutter camera the velocity is unobservable from
 one image: ``speed_est_kmh`` and ``speed_err_kmh`` are NaN.
@@ -52,6 +54,18 @@ def motion_check(ds, fid: int, n: int) -> dict:
             "rot_err_max_rad": float(rot.max()), "pos_err_max_m": float(np.linalg.norm(C - C_lin, axis=1).max())}
 
 
+def estimated_velocity(pose, method: str, gs_model: bool) -> dict[str, float]:
+    """:data:`~rspose.stages.artifacts.VELOCITY_COLS` of an estimate (``pose`` None: all NaN).
+
+    ``v`` is estimated unless the model is global-shutter; ``w`` also unless the method is ``rs``,
+    whose model fixes ``w = 0`` (:mod:`rspose.localize`): a fixed 0 is no estimate, so it is NaN.
+    """
+    nan3 = np.full(3, np.nan)
+    v = nan3 if pose is None or gs_model else pose.v
+    w = nan3 if pose is None or gs_model or method == "rs" else pose.w
+    return dict(zip(art.VELOCITY_COLS, np.r_[v, w].astype(float).tolist()))
+
+
 def _evaluate_one(item) -> dict:
     root, fid, rows, ecfg = item
     ecfg: EvaluateConfig
@@ -68,6 +82,7 @@ def _evaluate_one(item) -> dict:
         r.update(dtheta_rad=np.nan, dt_m=np.nan, speed_est_kmh=np.nan, speed_gt_kmh=v_gt, speed_err_kmh=np.nan)
         r.update({c: row.get(c, np.nan) for c in art.CRB_COLS})
         pose = art.pose_from_row(row)
+        r.update(estimated_velocity(pose, row["method"], bool(row["gs_model"])))
         if pose is not None:
             r["dtheta_rad"], r["dt_m"] = scanline_errors(pose, gt_R, gt_t, s)
             if not bool(row["gs_model"]):
@@ -100,7 +115,7 @@ def main(cfg: PipelineConfig, dataset: str | Path, localize_dir: str | Path, out
                     errors.append({**{c: row.get(c, np.nan) for c in art.ERROR_COLS}, "status": f"error: {out.error}",
                                    "dtheta_rad": np.nan, "dt_m": np.nan, "speed_est_kmh": np.nan,
                                    "speed_gt_kmh": np.nan, "speed_err_kmh": np.nan,
-                                   **{c: np.nan for c in art.CRB_COLS}})
+                                   **{c: np.nan for c in art.CRB_COLS + art.VELOCITY_COLS}})
         df = art.write_errors(tmp, errors)
         art.write_motion(tmp, motion)
         ok = df[df.status == "ok"]

@@ -288,7 +288,7 @@ def test_table_counts_statuses_apart_and_estimates_are_kept():
                         "dtheta_rad": [1e-3, 3e-3, 2.0, 1.0, np.nan], "dt_m": [0.01, 0.03, 9.0, 4.0, np.nan],
                         "speed_err_kmh": [1.0, 1.0, 500.0, 300.0, np.nan],
                         "crb_dtheta_rad": [1e-3, 1e-3, np.inf, 1e-2, np.nan], "crb_dt_m": [0.01, 0.01, np.inf, 1, np.nan],
-                        "crb_speed_kmh": [0.5, 0.5, np.inf, 1.0, np.nan]})
+                        "crb_speed_kmh": [0.5, 0.5, np.inf, 1.0, np.nan], "vehicle_motion": False})
     t = table_rows("x", err, {}, 1.0).iloc[0]
     assert (t.n_queries, t.n_localized, t.n_ill_conditioned, t.n_implausible, t.n_failed) == (5, 2, 1, 1, 1)
     assert t.median_dtheta_rad == pytest.approx(2e-3) and t.median_ratio_dtheta == pytest.approx(2.0)

@@ -22,15 +22,28 @@ Files (relative to the stage folder; arrays are numpy, tables CSV):
   :data:`CRB_COLS` with its noise estimate ``crb_sigma_px``; NaN without an estimate, i.e. for a
   status not in :data:`ESTIMATED`);
   ``inliers/<frame_id>.npz`` (one bool array per method).
-* evaluate: ``errors.csv`` :data:`ERROR_COLS`; ``motion.csv`` :data:`MOTION_COLS`.
+* evaluate: ``errors.csv`` :data:`ERROR_COLS` (with :data:`VELOCITY_COLS`: ``v`` m/s and ``w``
+  rad/s in the first scanline's camera frame, NaN where the method does not estimate them);
+  ``motion.csv`` :data:`MOTION_COLS`.
 * report: ``frames.csv`` :data:`FRAMES_COLS`; ``table_I.csv`` :data:`TABLE_COLS`;
   ``trajectory_<method>.txt`` (TUM: ``timestamp tx ty tz qx qy qz qw``, ``world_from_cam``,
   scalar-last quaternion as TUM/evo expect; rspose elsewhere is scalar-first) and
   ``trajectory_gt.txt`` (the GPS/INS pose of every query's first scanline, same timestamps).
+* every stage: ``summary.json`` (a JSON object, top-level ``"schema"``) and ``manifest.json``
+  (:mod:`.cache`).
+
+Schema versions: :data:`FILE_SCHEMA` holds the version of every file of every stage (a glob
+pattern relative to the stage folder), :data:`GENERAL_SCHEMA` those of the files every stage or
+build folder has; :func:`schema_id` names them ``rspose.<stage>.<name>/<n>`` (``rspose.<name>/<n>``
+for the general ones). A JSON file carries its id as the top-level ``"schema"``, a TUM trajectory
+in its comment header; every file of a stage folder has its id in the folder's ``manifest.json``
+(``files.<path>.schema``), so CSV files keep a plain header that every reader takes as it is.
+Changing a file's version changes its stage's :data:`SCHEMA` too (the cache key).
 """
 
 from __future__ import annotations
 
+from fnmatch import fnmatchcase
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +61,9 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "evaluate": ("localize",),
     "report": ("map", "match", "localize", "evaluate"),
 }
-SCHEMA = {"features": 2, "map": 2, "match": 2, "localize": 4, "evaluate": 3, "report": 4}
+SCHEMA = {"features": 2, "map": 2, "match": 2, "localize": 4, "evaluate": 4, "report": 5}
+"""Version of each stage's output as a whole (enters the cache key); see :data:`FILE_SCHEMA`."""
+SUMMARY_JSON = "summary.json"
 
 
 def stage_dirs(dataset_name: str, build_root: str | Path = "build", reports_root: str | Path = "reports") -> dict[str, Path]:
@@ -231,8 +246,12 @@ def load_inliers(stage_dir: Path, frame_id: int) -> dict[str, np.ndarray]:
 # ------------------------------------------------------------------ evaluate
 ERRORS_CSV = "errors.csv"
 MOTION_CSV = "motion.csv"
+VELOCITY_COLS = ["vx", "vy", "vz", "wx", "wy", "wz"]
+"""Estimated ``v`` (m/s) and ``w`` (rad/s) in the first scanline's camera frame (:mod:`rspose.model`);
+NaN where the method does not estimate them: both with a global-shutter model, ``w`` for ``rs``
+(fixed to 0 by its model), both for a frame without an estimate."""
 ERROR_COLS = ["frame_id", "method", "status", "n_matches", "n_inliers", "dtheta_rad", "dt_m", "speed_est_kmh",
-              "speed_gt_kmh", "speed_err_kmh", "runtime_s", "gs_model", "vehicle_motion"] + CRB_COLS
+              "speed_gt_kmh", "speed_err_kmh", "runtime_s", "gs_model", "vehicle_motion"] + CRB_COLS + VELOCITY_COLS
 MOTION_COLS = ["frame_id", "readout_s", "speed_gt_kmh", "angular_speed_gt_rad_s", "rot_err_max_rad", "pos_err_max_m"]
 
 
@@ -259,8 +278,10 @@ FRAMES_CSV = "frames.csv"
 TABLE_CSV = "table_I.csv"
 NOTES_TXT = "notes.txt"
 REPORT_PDF = "report.pdf"
-FRAMES_COLS = ["frame_id", "method", "status", "n_matches", "n_inliers", "dtheta_rad", "dt_m", "speed_est_kmh",
-               "speed_gt_kmh", "runtime_s"] + CRB_COLS
+FRAMES_COLS = (["frame_id", "method", "status", "n_matches", "n_inliers", "dtheta_rad", "dt_m", "speed_est_kmh",
+                "speed_gt_kmh", "runtime_s"] + CRB_COLS + VELOCITY_COLS + ["speed_err_kmh", "vehicle_motion"])
+"""The first 13 columns (``frame_id`` .. ``crb_speed_kmh``) keep the order and meaning of version 1;
+later versions only append columns, so a reader by position keeps working."""
 TABLE_COLS = ["dataset", "method", "n_cameras", "n_points3D", "length_m", "n_queries", "n_localized",
               "median_dtheta_rad", "median_dt_m", "median_speed_err_kmh", "n_ill_conditioned", "n_implausible",
               "n_failed", "median_ratio_dtheta", "median_ratio_dt", "median_ratio_speed", "vehicle_motion"]
@@ -298,7 +319,8 @@ def write_tum(path: Path, stamps: np.ndarray, R_cam_from_world: np.ndarray, t_ca
     stamps = np.asarray(stamps, float).reshape(-1)
     R = np.asarray(R_cam_from_world, float).reshape(-1, 3, 3)
     t = np.asarray(t_cam_from_world, float).reshape(-1, 3)
-    lines = ["# timestamp tx ty tz qx qy qz qw  (world_from_cam; TUM quaternion order is scalar-last)"]
+    lines = [f"# {schema_id('report', Path(path).name)}",
+             "# timestamp tx ty tz qx qy qz qw  (world_from_cam; TUM quaternion order is scalar-last)"]
     n = 0
     for s, Ri, ti in zip(stamps, R, t):
         if not (np.isfinite(s) and np.isfinite(Ri).all() and np.isfinite(ti).all()):
@@ -316,3 +338,37 @@ def read_tum(path: Path) -> np.ndarray:
     """(n, 8) array ``timestamp tx ty tz qx qy qz qw`` (scalar-last, as in the file)."""
     rows = [list(map(float, l.split())) for l in Path(path).read_text().splitlines() if l.strip() and not l.startswith("#")]
     return np.asarray(rows, float).reshape(-1, 8)
+
+
+
+# ------------------------------------------------------------------ schema versions
+FILE_SCHEMA: dict[str, dict[str, int]] = {
+    "features": {FEATURES_CSV: 1, "frames/*.npz": 1, SUMMARY_JSON: 1},
+    "map": {MAP_NPZ: 1, RETRIEVAL_NPZ: 1, PAIRS_CSV: 1, f"{COLMAP_DIR}/*": 1, SUMMARY_JSON: 1},
+    "match": {MATCHES_CSV: 1, "frames/*.npz": 1, SUMMARY_JSON: 1},
+    "localize": {RESULTS_CSV: 1, f"{INLIERS_DIR}/*.npz": 1, SUMMARY_JSON: 1},
+    "evaluate": {ERRORS_CSV: 2, MOTION_CSV: 1, SUMMARY_JSON: 1},
+    "report": {FRAMES_CSV: 2, TABLE_CSV: 1, NOTES_TXT: 1, REPORT_PDF: 1, "trajectory_*.txt": 1, SUMMARY_JSON: 1},
+}
+"""``{stage: {file pattern: version}}``; a version is raised when the file's content changes meaning
+(columns added, renamed, reinterpreted)."""
+GENERAL_SCHEMA: dict[str, int] = {"manifest.json": 1, "dataset_source.json": 1, "table_I.manifest.json": 1}
+"""Files outside one stage's formats: every stage folder's ``manifest.json`` (:mod:`.cache`),
+``<build>/<name>/dataset_source.json`` (:mod:`.entry`) and the manifest beside the multi-dataset
+``<reports>/table_I.csv`` (``pipeline.table``)."""
+
+
+def _schema_name(pattern: str) -> str:
+    return pattern.split("/")[0].split(".")[0].rstrip("_*")
+
+
+def schema_id(stage: str | None, rel: str) -> str | None:
+    """``rspose.<stage>.<name>/<n>`` of the file ``rel`` (relative to the stage folder), or
+    ``rspose.<name>/<n>`` of a :data:`GENERAL_SCHEMA` file with ``stage`` None; None if unversioned."""
+    if stage is None:
+        n = GENERAL_SCHEMA.get(rel)
+        return None if n is None else f"rspose.{_schema_name(rel)}/{n}"
+    for pattern, n in FILE_SCHEMA[stage].items():
+        if fnmatchcase(rel, pattern):
+            return f"rspose.{stage}.{_schema_name(pattern)}/{n}"
+    return None

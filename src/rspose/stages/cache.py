@@ -10,8 +10,9 @@ complete output, or no output, or an orphan ``.tmp-*`` directory that nothing
 trusts (and :func:`stage_output` removes on the next run).
 
 The manifest records the cache ``key`` (a hash of the stage name, its schema
-version, its configuration and the keys of its inputs), and the SHA-256 of
-every output file. :func:`is_valid` trusts an output only if the manifest
+version, its configuration and the keys of its inputs), and the size and SHA-256 of
+every output file, with the file's schema id (``schema``) where the caller's
+``schema_of`` names one. :func:`is_valid` trusts an output only if the manifest
 parses, the key equals the expected key and every listed file exists with the
 recorded size and hash. Keys chain: a stage's key contains its upstream
 stages' keys, so changing one configuration value invalidates exactly that
@@ -28,7 +29,7 @@ import shutil
 import time
 import uuid
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -115,11 +116,15 @@ def input_key(upstream_dir: Path, stage: str) -> str:
     return m["key"]
 
 
-def _list_files(root: Path) -> dict[str, dict]:
+def _list_files(root: Path, schema_of: Callable[[str], str | None] | None = None) -> dict[str, dict]:
     files = {}
     for p in sorted(root.rglob("*")):
         if p.is_file() and p.name != MANIFEST:
-            files[p.relative_to(root).as_posix()] = {"size": p.stat().st_size, "sha256": file_sha256(p)}
+            rel = p.relative_to(root).as_posix()
+            files[rel] = {"size": p.stat().st_size, "sha256": file_sha256(p)}
+            schema = schema_of(rel) if schema_of else None
+            if schema:
+                files[rel]["schema"] = schema
     return files
 
 
@@ -136,11 +141,13 @@ def _clean_orphans(out_dir: Path) -> None:
 
 @contextlib.contextmanager
 def stage_output(out_dir: Path, stage: str, key: str, record: dict | None = None,
-                 keep_unlisted: bool = False) -> Iterator[Path]:
+                 keep_unlisted: bool = False,
+                 schema_of: Callable[[str], str | None] | None = None) -> Iterator[Path]:
     """Yield a temporary directory; on normal exit publish it atomically as ``out_dir``.
 
     ``record`` (config, inputs, ...) is stored in the manifest for humans; the
-    manifest is written after every other file. On an exception the temporary
+    manifest is written after every other file; ``schema_of(relative path)`` gives each file's
+    schema id (None: none recorded). On an exception the temporary
     directory is removed and ``out_dir`` is left as it was. With
     ``keep_unlisted``, files of the previous ``out_dir`` that its manifest does
     not list (written there by other tools) are carried over, unlisted.
@@ -157,7 +164,7 @@ def stage_output(out_dir: Path, stage: str, key: str, record: dict | None = None
             "key": key,
             "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             **(record or {}),
-            "files": _list_files(tmp),
+            "files": _list_files(tmp, schema_of),
         }
         with open(tmp / (MANIFEST + ".part"), "w") as f:
             json.dump(_normalise(manifest), f, indent=1, sort_keys=True, allow_nan=True)

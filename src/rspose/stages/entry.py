@@ -8,7 +8,8 @@ Contract
   :class:`~rspose.dataset.DatasetError`.
 * :func:`claim_build_folder` records in ``<build>/<name>/dataset_source.json`` which dataset folder
   the outputs under that name are made from; a run from another folder under the same name raises
-  :class:`SourceConflict` naming both (run it under another name instead).
+  :class:`SourceConflict` naming both (run it under another name instead). The record is
+  ``{"schema": "rspose.dataset_source/<n>", "dataset": "<absolute folder>"}``.
 * :func:`guarded` runs a CLI body: a user's mistake (:data:`USER_ERRORS`) is one line on stderr and
   exit status 2; Ctrl-C is one line and exit status 130. Stage outputs are published atomically
   (:mod:`.cache`), so an interrupted run leaves nothing that a later run trusts. Anything else is a
@@ -26,6 +27,7 @@ from typing import Callable, TypeVar
 from ..config import ConfigError
 from ..dataset import Dataset, DatasetError, load_dataset
 from ..dataset.errors import issue
+from .artifacts import schema_id
 from .cache import CacheError
 from .executor import ExecutorError
 
@@ -69,19 +71,21 @@ def claim_build_folder(build_dir: str | Path, dataset_root: str | Path) -> None:
     build_dir = Path(build_dir)
     root = str(Path(dataset_root).resolve())
     record = build_dir / SOURCE_FILE
+    content = {"schema": schema_id(None, SOURCE_FILE), "dataset": root}
     if record.is_file():
         try:
-            owner = json.loads(record.read_text()).get("dataset")
-        except (OSError, ValueError):
-            owner = None
+            old = json.loads(record.read_text())
+            owner = old.get("dataset")
+        except (OSError, ValueError, AttributeError):
+            old, owner = None, None
         if owner and owner != root:
             raise SourceConflict(f"{build_dir} holds the outputs of {owner}, not of {root} (both are named "
                                  f"{build_dir.name!r}); run this one under another name (NAME=... / --name)")
-        if owner == root:
+        if old == content:
             return
     build_dir.mkdir(parents=True, exist_ok=True)
     tmp = record.with_name(record.name + f".{os.getpid()}.part")
-    tmp.write_text(json.dumps({"dataset": root}) + "\n")
+    tmp.write_text(json.dumps(content) + "\n")
     os.replace(tmp, record)
 
 

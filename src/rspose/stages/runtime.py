@@ -6,8 +6,10 @@ Contract
 inputs). If ``out_dir`` already holds a valid output with that key and
 ``overwrite`` is false, it prints ``[stage] cached`` and returns. Otherwise it
 calls ``body(tmp_dir)`` which writes the stage's files into ``tmp_dir`` and
-may return a JSON-able summary (stored as ``summary.json``); the directory is
-then published atomically (see :mod:`.cache`). It always prints the stage's
+may return a JSON-able summary (stored as ``summary.json`` with the top-level ``"schema"`` of
+:func:`.artifacts.schema_id`); the directory is then published atomically (see :mod:`.cache`),
+its manifest naming the manifest's own schema (``"schema"``), the stage's :data:`.artifacts.SCHEMA`
+(``"stage_schema"``) and every file's schema id. It always prints the stage's
 wall time and the peak resident memory of this process and of its finished
 child processes.
 
@@ -25,7 +27,8 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-from .cache import _normalise, is_valid, read_manifest, stage_key, stage_output
+from .artifacts import SUMMARY_JSON, schema_id
+from .cache import MANIFEST, _normalise, is_valid, read_manifest, stage_key, stage_output
 
 
 def log(msg: str) -> None:
@@ -65,12 +68,15 @@ def run_cached(
         reason = "output files changed"
     log(f"[{stage}] running ({reason}) -> {out_dir}")
     t0 = time.perf_counter()
-    record = {"schema": schema, "config": config, "inputs": inputs}
-    with stage_output(out_dir, stage, key, record, keep_unlisted) as tmp:
+    record = {"schema": schema_id(None, MANIFEST), "stage_schema": schema, "config": config, "inputs": inputs}
+    with stage_output(out_dir, stage, key, record, keep_unlisted, schema_of=lambda rel: schema_id(stage, rel)) as tmp:
         summary = body(tmp)
         if summary is not None:
-            with open(tmp / "summary.json", "w") as f:
-                json.dump(_normalise(summary), f, indent=1, sort_keys=True, allow_nan=True)
+            if "schema" in summary:
+                raise ValueError(f"{stage}: a stage summary must not have its own 'schema' key")
+            with open(tmp / SUMMARY_JSON, "w") as f:
+                json.dump(_normalise({"schema": schema_id(stage, SUMMARY_JSON), **summary}), f, indent=1,
+                          sort_keys=True, allow_nan=True)
     dt = time.perf_counter() - t0
     own, children = peak_rss_mib()
     log(f"[{stage}] done in {dt:.1f} s; peak memory {own:.0f} MiB (this process), {children:.0f} MiB (largest worker)")
@@ -78,7 +84,7 @@ def run_cached(
 
 
 def read_summary(out_dir: Path) -> dict:
-    p = Path(out_dir) / "summary.json"
+    p = Path(out_dir) / SUMMARY_JSON
     return json.loads(p.read_text()) if p.exists() else {}
 
 
