@@ -2,7 +2,7 @@
 
 Runs the pipeline up to ``evaluate`` if needed (cached stages are reused),
 then :func:`rspose.diagnosis.diagnose.diagnose_run`, and writes
-``reports/<name>/diagnosis.json`` and ``diagnosis.pdf``. Reads only the
+``reports/<name>/diagnosis.json`` (with a top-level ``"schema"``) and ``diagnosis.pdf``. Reads only the
 dataset folder and the pipeline's outputs. ``--set diagnosis.KEY=VALUE``
 overrides one diagnosis key (checked like the file); every other ``--set``
 goes to the pipeline.
@@ -18,11 +18,13 @@ from rspose.diagnosis.config import DiagnosisConfig, load_diagnosis_config
 from rspose.diagnosis.diagnose import diagnose_run
 from rspose.diagnosis.pipeline_access import load_pipeline_config, pipeline_run
 from rspose.diagnosis.report import verdict_text, write_json, write_pdf
+from rspose.stages.artifacts import schema_id
 from rspose.stages.entry import guarded
 from rspose.stages.executor import make_executor
 from rspose.stages.runtime import peak_rss_mib
 
 DIAGNOSIS_PREFIX = "diagnosis."
+DIAGNOSIS_JSON = "diagnosis.json"  # top-level "schema": rspose.diagnosis/<n> (artifacts.GENERAL_SCHEMA)
 
 
 def main(cfg, dataset: str | Path, diag_cfg: DiagnosisConfig | None = None, build_root: str | Path = "build",
@@ -35,7 +37,7 @@ def main(cfg, dataset: str | Path, diag_cfg: DiagnosisConfig | None = None, buil
     diag = diagnose_run(run, diag_cfg, map_cfg=map_cfg, progress=say)
     out = Path(reports_root) / (name or run.dataset.name)
     out.mkdir(parents=True, exist_ok=True)
-    js = write_json(diag.report, out / "diagnosis.json")
+    js = write_json({"schema": schema_id(None, DIAGNOSIS_JSON), **diag.report}, out / DIAGNOSIS_JSON)
     write_pdf(diag, out / "diagnosis.pdf")
     if not quiet:
         print(verdict_text(diag.report))

@@ -1,4 +1,5 @@
-"""Table I over several datasets (paper Table I): ``reports/table_I.csv`` and ``reports/table_I.pdf``.
+"""Table I over several datasets (paper Table I): ``reports/table_I.csv``, ``reports/table_I.pdf`` and
+``reports/table_I.manifest.json`` (their schema ids and checksums, docs/outputs.md).
 
 Runs (or reuses, if cached) the whole pipeline on each dataset, then
 concatenates their ``reports/<name>/table_I.csv`` rows, in the order given.
@@ -23,7 +24,7 @@ from .run import run_pipeline
 
 def main(cfg: PipelineConfig, datasets: list[str | Path], out_dir: str | Path = "reports", build_root: str | Path = "build",
          executor=None) -> Path:
-    """Write ``<out_dir>/table_I.csv`` and ``.pdf`` for ``datasets``; returns the CSV path."""
+    """Write ``<out_dir>/table_I.csv``, ``.pdf`` and ``table_I.manifest.json`` for ``datasets``; returns the CSV path."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -51,6 +52,7 @@ def main(cfg: PipelineConfig, datasets: list[str | Path], out_dir: str | Path = 
     fig.savefig(out_dir / "table_I.pdf.part", format="pdf", bbox_inches="tight")
     plt.close(fig)
     os.replace(out_dir / "table_I.pdf.part", out_dir / "table_I.pdf")
+    art.write_table_manifest(out_dir, [str(d) for d in datasets])
     print(table.to_string(index=False))
     return csv
 

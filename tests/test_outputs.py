@@ -146,3 +146,26 @@ def test_dataset_source_states_its_schema(tmp_path):
     claim_build_folder(tmp_path / "b", tmp_path / "ds")
     rec = json.loads((tmp_path / "b" / SOURCE_FILE).read_text())
     assert rec["schema"] == art.schema_id(None, SOURCE_FILE) and rec["dataset"] == str((tmp_path / "ds").resolve())
+
+
+def test_docs_outputs_lists_every_column_and_current_schema():
+    text = (ROOT / "docs" / "outputs.md").read_text()
+    pose_inner = set(art.POSE_COLS) - {"R00", "R22", "t0", "t2", "v0", "v2", "w0", "w2"}  # documented as ranges
+    cols = (art.FEATURES_COLS + art.PAIRS_COLS + art.MATCHES_COLS + art.RESULT_COLS + art.ERROR_COLS + art.MOTION_COLS
+            + art.FRAMES_COLS + art.TABLE_COLS + list(art.MAP_KEYS) + list(art.MATCH_KEYS) + list(art.RETRIEVAL_KEYS))
+    missing = sorted({c for c in cols if c not in pose_inner and f"`{c}`" not in text})
+    assert not missing, f"docs/outputs.md lacks {missing}"
+    for stage, rel in [("report", art.FRAMES_CSV), ("report", art.TABLE_CSV), ("report", "trajectory_gt.txt"),
+                       ("evaluate", art.ERRORS_CSV), ("evaluate", art.MOTION_CSV), ("map", "colmap/images.bin"),
+                       ("report", art.SUMMARY_JSON)] + [(None, g) for g in art.GENERAL_SCHEMA]:
+        assert art.schema_id(stage, rel) in text, (stage, rel)
+
+
+def test_table_manifest(tmp_path):
+    t = pd.DataFrame([{c: 0 for c in art.TABLE_COLS}])
+    art.write_table(tmp_path / art.TABLE_CSV, t)
+    (tmp_path / "table_I.pdf").write_bytes(b"%PDF")
+    m = json.loads(art.write_table_manifest(tmp_path, ["data/a", "data/b"]).read_text())
+    assert m["schema"] == art.schema_id(None, art.TABLE_MANIFEST) and m["datasets"] == ["data/a", "data/b"]
+    assert m["files"][art.TABLE_CSV]["schema"] == art.schema_id("report", art.TABLE_CSV)
+    assert m["files"]["table_I.pdf"]["size"] == 4 and "schema" not in m["files"]["table_I.pdf"]

@@ -304,6 +304,27 @@ def read_table(path: Path) -> pd.DataFrame:
     return pd.read_csv(path)
 
 
+TABLE_MANIFEST = "table_I.manifest.json"
+
+
+def write_table_manifest(out_dir: Path, datasets: list[str], files: tuple[str, ...] = (TABLE_CSV, "table_I.pdf")) -> Path:
+    """``<out_dir>/table_I.manifest.json``: ``schema``, ``datasets`` (in order) and per file of ``files``
+    its ``size`` (bytes), ``sha256`` and ``schema`` (the id of a report-stage file of that name)."""
+    import json
+
+    from .cache import file_sha256
+
+    out_dir = Path(out_dir)
+    listed = {f: {"size": (out_dir / f).stat().st_size, "sha256": file_sha256(out_dir / f),
+                  **({"schema": schema_id("report", f)} if schema_id("report", f) else {})} for f in files}
+    doc = {"schema": schema_id(None, TABLE_MANIFEST), "datasets": [str(d) for d in datasets], "files": listed}
+    path = out_dir / TABLE_MANIFEST
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    tmp.replace(path)
+    return path
+
+
 GT_TRAJECTORY = "gt"  # trajectory_gt.txt: the GPS/INS poses at the estimates' timestamps
 
 
@@ -352,14 +373,18 @@ FILE_SCHEMA: dict[str, dict[str, int]] = {
 }
 """``{stage: {file pattern: version}}``; a version is raised when the file's content changes meaning
 (columns added, renamed, reinterpreted)."""
-GENERAL_SCHEMA: dict[str, int] = {"manifest.json": 1, "dataset_source.json": 1, "table_I.manifest.json": 1}
+GENERAL_SCHEMA: dict[str, int] = {"manifest.json": 1, "dataset_source.json": 1, "table_I.manifest.json": 1,
+                                  "diagnosis.json": 1}
 """Files outside one stage's formats: every stage folder's ``manifest.json`` (:mod:`.cache`),
-``<build>/<name>/dataset_source.json`` (:mod:`.entry`) and the manifest beside the multi-dataset
-``<reports>/table_I.csv`` (``pipeline.table``)."""
+``<build>/<name>/dataset_source.json`` (:mod:`.entry`), the manifest beside the multi-dataset
+``<reports>/table_I.csv`` (:func:`write_table_manifest`) and ``<reports>/<name>/diagnosis.json``
+(``pipeline.diagnose``; its content is :mod:`rspose.diagnosis.report`'s)."""
 
 
 def _schema_name(pattern: str) -> str:
-    return pattern.split("/")[0].split(".")[0].rstrip("_*")
+    """The name in a schema id: the first path component without its last extension and ``_*``."""
+    head = pattern.split("/")[0]
+    return (head.rsplit(".", 1)[0] if "." in head else head).rstrip("_*")
 
 
 def schema_id(stage: str | None, rel: str) -> str | None:
