@@ -3,7 +3,7 @@
 
 diagnose: pipeline-dataset  ## diagnose the sim-to-real gap of DATASET -> reports/<name>/diagnosis.json, .pdf
 	$(PY) -m pipeline.diagnose --dataset $(DATASET) --config $(CONFIG) --workers $(WORKERS) $(if $(NAME),--name $(NAME)) \
-		$(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(foreach s,$(SET),--set $(s))
+		$(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(foreach s,$(SET),--set $(s)) $(_VERBOSITY)
 
 validate-diagnosis: $(STAMP)  ## validate the diagnosis on rendered datasets with withheld effects, in [2x floor, max]
 	$(PY) scripts/validate_diagnosis.py --protocol configs/validation.yaml --trials 3 --jobs $(WORKERS)

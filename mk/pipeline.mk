@@ -2,6 +2,7 @@
 #   DATASET=<rspose-dataset/1 folder>   (default: the embedded default dataset, rendered if missing)
 #   WORKERS=2  SCHEDULER=tcp://host:port (Dask)  FORCE=1 (rerun the named stage)  CONFIG=configs/pipeline.yaml
 #   SET="section.key=value ..."  (config overrides)   NAME=<run name> (default: the dataset's name)   DATASETS="<folder> <folder> ..." (for make table)
+#   V=1 (debug detail, -v)   Q=1 (quiet: warnings and errors only, no progress bars, -q)
 # The embedded default dataset is rendered by scripts/make_dataset.py on first use.
 DEFAULT_DATASET := data/default
 DATASET ?= $(DEFAULT_DATASET)
@@ -11,11 +12,14 @@ SCHEDULER ?=
 FORCE ?=
 SET ?=
 NAME ?=
+V ?=
+Q ?=
 DATASETS ?= $(DATASET)
 
 PIPELINE_STAGES := features map match localize evaluate report
+_VERBOSITY = $(if $(filter 1 yes true,$(Q)),-q,$(if $(filter 1 yes true,$(V)),-v))
 _PIPE_ARGS = --dataset $(DATASET) --config $(CONFIG) --workers $(WORKERS) $(if $(NAME),--name $(NAME)) \
-	$(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(foreach s,$(SET),--set $(s))
+	$(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(foreach s,$(SET),--set $(s)) $(_VERBOSITY)
 # FORCE=1 reruns the stage named on the command line (all stages for `make all FORCE=1`).
 _force = $(if $(filter 1 yes true,$(FORCE)),$(if $(filter $(1) all,$(MAKECMDGOALS)),--force))
 
@@ -43,7 +47,7 @@ all: report  ## run the whole pipeline on DATASET (default: the embedded default
 
 table: $(STAMP)  ## one Table I over DATASETS="<folder> ..." -> reports/table_I.csv, .pdf
 	$(PY) -m pipeline.table --datasets $(DATASETS) --config $(CONFIG) --workers $(WORKERS) \
-		$(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(foreach s,$(SET),--set $(s))
+		$(if $(SCHEDULER),--scheduler $(SCHEDULER)) $(foreach s,$(SET),--set $(s)) $(_VERBOSITY)
 
 bench-pipeline: pipeline-dataset  ## time per pipeline stage on DATASET (fresh build folder)
 	$(PY) scripts/bench_pipeline.py --dataset $(DATASET) --workers $(WORKERS)

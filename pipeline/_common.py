@@ -3,7 +3,10 @@
 Every stage CLI accepts ``--dataset`` (an ``rspose-dataset/1`` folder), ``--config`` (default
 ``configs/pipeline.yaml``), ``--set section.key=value`` (repeatable), ``--build`` (default
 ``build``), ``--reports`` (default ``reports``), ``--workers`` (default 2), ``--scheduler
-tcp://host:port`` (Dask) and ``--force`` (rerun this stage even if its cached output is valid).
+tcp://host:port`` (Dask), ``--force`` (rerun this stage even if its cached output is valid),
+``-v/--verbose`` (debug detail), ``-q/--quiet`` (nothing but warnings and errors: no progress bars,
+no stage lines, no output path) and ``--no-progress`` (the messages without progress bars); the
+messages go through :mod:`logging` (:mod:`rspose.stages.logs`; logger ``pipeline`` here).
 ``python -m pipeline.<stage>`` runs that one stage; its inputs must be complete and fresh in the
 cache (else a one-line error names the ``make <upstream>`` to run; the Make targets chain them).
 """
@@ -11,6 +14,7 @@ cache (else a one-line error names the ``make <upstream>`` to run; the Make targ
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 from pathlib import Path
 from typing import Callable
@@ -18,10 +22,12 @@ from typing import Callable
 from rspose.stages.artifacts import INPUTS, stage_dirs
 from rspose.stages.config import load_config
 from rspose.stages.entry import checked_dataset, claim_build_folder, guarded
+from rspose.stages import logs
 from rspose.stages.executor import make_executor
 from rspose.stages.runtime import require_inputs
 
 REPO_ROOT = str(Path(__file__).resolve().parents[1])  # Dask workers import the stage functions from here
+log = logging.getLogger("pipeline")
 
 
 def parser(stage: str, description: str) -> argparse.ArgumentParser:
@@ -40,14 +46,32 @@ def parser(stage: str, description: str) -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=os.environ.get("SCHEDULER") or None,
                    help="Dask scheduler address tcp://host:port (overrides --workers)")
     p.add_argument("--force", action="store_true", help="rerun this stage even if cached")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_verbosity(p)
     return p
+
+
+def add_verbosity(p: argparse.ArgumentParser) -> None:
+    """``-v/--verbose``, ``-q/--quiet`` and ``--no-progress`` (every pipeline CLI has them)."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("-v", "--verbose", action="store_true", help="also debug detail (keys, inputs, files written)")
+    g.add_argument("-q", "--quiet", action="store_true",
+                   help="only warnings and errors: no progress bars, no stage lines, no output path")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars (messages as usual)")
+
+
+def configure_logging(args) -> int:
+    """Set up :mod:`logging` for the flags of :func:`add_verbosity`; returns the verbosity."""
+    level = logs.verbosity(args.verbose, args.quiet)
+    logs.configure(level)
+    return level
 
 
 def parse(stage: str, description: str, argv: list[str] | None = None):
     """(arguments, :class:`~rspose.stages.config.PipelineConfig`); a bad configuration raises
     :class:`~rspose.config.ConfigError` (run inside :func:`rspose.stages.entry.guarded`)."""
     args = parser(stage, description).parse_args(argv)
+    configure_logging(args)
+    log.debug(f"{stage}: arguments {vars(args)}")
     return args, load_config(args.config, args.overrides)
 
 
@@ -59,8 +83,18 @@ def checked_run(args) -> tuple:
     return ds, name
 
 
+def progress_off(args) -> bool:
+    return args.no_progress or logs.progress_off(logs.verbosity(args.verbose, args.quiet))
+
+
 def executor(args):
-    return make_executor(args.workers, args.scheduler, quiet=args.quiet, sys_paths=[REPO_ROOT])
+    return make_executor(args.workers, args.scheduler, quiet=progress_off(args), sys_paths=[REPO_ROOT])
+
+
+def say_result(args, path: Path) -> None:
+    """The CLI's result (the output folder) on stdout, unless ``-q``."""
+    if not args.quiet:
+        print(path, flush=True)
 
 
 def run_cli(stage: str, description: str, main: Callable, argv: list[str] | None = None) -> Path:
@@ -79,10 +113,11 @@ def _run_one(stage: str, description: str, main: Callable, argv: list[str] | Non
     if args.overrides:
         make_args += ' SET="' + " ".join(args.overrides) + '"'
     require_inputs(stage, cfg, ds, dirs, make_args)
+    log.debug(f"{stage}: inputs {[str(dirs[u]) for u in INPUTS[stage]]} -> {dirs[stage]}")
     ex = executor(args)
     try:
         out = main(cfg, str(ds.root), *[dirs[u] for u in INPUTS[stage]], dirs[stage], args.force, ex)
     finally:
         ex.close()
-    print(out)
+    say_result(args, out)
     return out

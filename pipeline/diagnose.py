@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from pipeline._common import checked_run, parser
+from pipeline._common import checked_run, configure_logging, parser, progress_off
 from rspose.diagnosis.config import DiagnosisConfig, load_diagnosis_config
 from rspose.diagnosis.diagnose import diagnose_run
 from rspose.diagnosis.pipeline_access import load_pipeline_config, pipeline_run
@@ -60,11 +60,12 @@ def _cli(argv: list[str] | None) -> Path:
     p = parser("diagnose", __doc__.splitlines()[0])
     p.add_argument("--diagnosis-config", default="configs/diagnosis.yaml", help="diagnosis YAML (overrides only)")
     args = p.parse_args(argv)
+    configure_logging(args)
     pipe_sets, diag_sets = split_overrides(args.overrides)
     dcfg = load_diagnosis_config(args.diagnosis_config, diag_sets)
     cfg = load_pipeline_config(args.config, pipe_sets)
     _, name = checked_run(args)
-    ex = make_executor(args.workers, args.scheduler, quiet=args.quiet)
+    ex = make_executor(args.workers, args.scheduler, quiet=progress_off(args))
     try:
         return main(cfg, args.dataset, dcfg, args.build, args.reports, ex, args.quiet, name)
     finally:

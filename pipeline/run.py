@@ -6,7 +6,8 @@ even when their cache is valid. Every stage is ``main(cfg, dataset, *input_dirs,
 executor)`` with its input folders in the order of :data:`rspose.stages.artifacts.INPUTS`. Folders:
 :func:`rspose.stages.artifacts.stage_dirs`. The dataset folder is only read.
 
-CLI: ``python -m pipeline.run --dataset FOLDER`` runs every stage (as ``make all`` does).
+CLI: ``python -m pipeline.run --dataset FOLDER`` runs every stage (as ``make all`` does); its options
+are every stage's (:mod:`pipeline._common`, ``-v`` / ``-q`` among them).
 """
 
 from __future__ import annotations
@@ -62,7 +63,7 @@ def cli(argv: list[str] | None = None) -> Path:
 
 
 def _cli(argv: list[str] | None) -> Path:
-    from pipeline._common import checked_run, executor, parse
+    from pipeline._common import checked_run, executor, parse, say_result
 
     args, cfg = parse("run", "Run the whole pipeline (features, map, match, localize, evaluate, report).", argv)
     _, name = checked_run(args)
@@ -72,7 +73,7 @@ def _cli(argv: list[str] | None) -> Path:
                            executor=ex, name=name)["report"]
     finally:
         ex.close()
-    print(out)
+    say_result(args, out)
     return out
 
 

@@ -19,11 +19,12 @@ from rspose.stages.config import PipelineConfig, load_config
 from rspose.stages.entry import checked_dataset, claim_build_folder, guarded
 from rspose.stages.executor import make_executor
 
+from ._common import add_verbosity, configure_logging
 from .run import run_pipeline
 
 
 def main(cfg: PipelineConfig, datasets: list[str | Path], out_dir: str | Path = "reports", build_root: str | Path = "build",
-         executor=None) -> Path:
+         executor=None, quiet: bool = False) -> Path:
     """Write ``<out_dir>/table_I.csv``, ``.pdf`` and ``table_I.manifest.json`` for ``datasets``; returns the CSV path."""
     import matplotlib
 
@@ -53,7 +54,8 @@ def main(cfg: PipelineConfig, datasets: list[str | Path], out_dir: str | Path = 
     plt.close(fig)
     os.replace(out_dir / "table_I.pdf.part", out_dir / "table_I.pdf")
     art.write_table_manifest(out_dir, [str(d) for d in datasets])
-    print(table.to_string(index=False))
+    if not quiet:
+        print(table.to_string(index=False))
     return csv
 
 
@@ -67,20 +69,22 @@ def cli(argv: list[str] | None = None) -> Path:
     p.add_argument("--reports", default="reports")
     p.add_argument("--workers", type=int, default=int(os.environ.get("WORKERS", 2) or 2))
     p.add_argument("--scheduler", default=os.environ.get("SCHEDULER") or None)
+    add_verbosity(p)
     a = p.parse_args(argv)
+    configure_logging(a)
     return guarded(lambda: _table(a))
 
 
 def _table(a) -> Path:
-    from ._common import REPO_ROOT
+    from ._common import REPO_ROOT, progress_off
 
     cfg = load_config(a.config, a.overrides)
     for folder in a.datasets:
         ds = checked_dataset(folder)
         claim_build_folder(Path(a.build) / ds.name, ds.root)
-    ex = make_executor(a.workers, a.scheduler, sys_paths=[REPO_ROOT])
+    ex = make_executor(a.workers, a.scheduler, quiet=progress_off(a), sys_paths=[REPO_ROOT])
     try:
-        return main(cfg, a.datasets, a.reports, a.build, ex)
+        return main(cfg, a.datasets, a.reports, a.build, ex, quiet=a.quiet)
     finally:
         ex.close()
 

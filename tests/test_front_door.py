@@ -91,7 +91,7 @@ def test_ctrl_c_stops_cleanly(tmp_path):
     """SIGINT to the process group mid-stage: exit 130, one line, no traceback, nothing published."""
     build = tmp_path / "build"
     p = subprocess.Popen([sys.executable, "-m", "pipeline.run", "--dataset", str(KITTI), "--build", str(build),
-                          "--reports", str(tmp_path / "reports"), "--workers", "2", "--quiet"], cwd=ROOT,
+                          "--reports", str(tmp_path / "reports"), "--workers", "2", "--no-progress"], cwd=ROOT,
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     lines: list[str] = []
     started = threading.Event()

@@ -19,6 +19,7 @@ Contract
 from __future__ import annotations
 
 import json
+import logging
 import os
 import sys
 from pathlib import Path
@@ -32,6 +33,7 @@ from .cache import CacheError
 from .executor import ExecutorError
 
 T = TypeVar("T")
+_log = logging.getLogger("rspose.stages")
 SOURCE_FILE = "dataset_source.json"
 MIN_MAP_FRAMES = 2
 MIN_QUERY_FRAMES = 1
@@ -63,6 +65,8 @@ def checked_dataset(folder: str | Path) -> Dataset:
     problems = pipeline_requirements(ds)
     if problems:
         raise DatasetError(problems)
+    _log.debug(f"dataset {ds.root}: {len(ds.frame_ids)} frames ({len(ds.map_frame_ids)} map, "
+               f"{len(ds.query_frame_ids)} query), every image decoded and of the declared size")
     return ds
 
 

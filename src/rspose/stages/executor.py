@@ -25,14 +25,17 @@ every executor returns the same results.
 
 from __future__ import annotations
 
+import logging
 import signal
-
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from tqdm import tqdm
+
+
+_log = logging.getLogger("rspose.stages")
 
 
 class ExecutorError(RuntimeError):
@@ -215,7 +218,10 @@ def make_executor(workers: int = 2, scheduler: Any = None, quiet: bool = False, 
         except ImportError:
             raise ExecutorError("a Dask scheduler was given but dask.distributed is not installed "
                                 "(pip install 'rspose[dask]')") from None
+        _log.debug(f"executor: Dask, scheduler {scheduler}")
         return DaskExecutor(scheduler, quiet=quiet, sys_paths=sys_paths)
     if workers <= 1:
+        _log.debug("executor: serial (this process)")
         return SerialExecutor(quiet=quiet)
+    _log.debug(f"executor: {workers} local worker processes")
     return ProcessExecutor(workers, quiet=quiet)

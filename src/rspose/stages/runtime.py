@@ -4,14 +4,14 @@ Contract
 --------
 :func:`run_cached` computes the stage key from (stage, schema, config,
 inputs). If ``out_dir`` already holds a valid output with that key and
-``overwrite`` is false, it prints ``[stage] cached`` and returns. Otherwise it
+``overwrite`` is false, it logs ``[stage] cached`` and returns. Otherwise it
 calls ``body(tmp_dir)`` which writes the stage's files into ``tmp_dir`` and
 may return a JSON-able summary (stored as ``summary.json`` with the top-level ``"schema"`` of
 :func:`.artifacts.schema_id`); the directory is then published atomically (see :mod:`.cache`),
 its manifest naming the manifest's own schema (``"schema"``), the stage's :data:`.artifacts.SCHEMA`
-(``"stage_schema"``) and every file's schema id. It always prints the stage's
-wall time and the peak resident memory of this process and of its finished
-child processes.
+(``"stage_schema"``) and every file's schema id. It always logs (INFO, logger ``rspose.stages``,
+:mod:`.logs`) the stage's wall time and the peak resident memory of this process and of its
+finished child processes; at DEBUG also the key, config, inputs and every file written.
 
 :func:`expected_key` is the key a stage's output has when it and every upstream stage ran with a
 given configuration on a given dataset (the keys chain); :func:`require_inputs` checks a stage's
@@ -21,8 +21,8 @@ inputs against it, for running one stage on its own.
 from __future__ import annotations
 
 import json
+import logging
 import resource
-import sys
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -31,8 +31,12 @@ from .artifacts import SUMMARY_JSON, schema_id
 from .cache import MANIFEST, _normalise, is_valid, read_manifest, stage_key, stage_output
 
 
+_log = logging.getLogger("rspose.stages")
+
+
 def log(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+    """A stage line at INFO (shown by default, hidden by ``-q``; :mod:`.logs`)."""
+    _log.info(msg)
 
 
 def peak_rss_mib() -> tuple[float, float]:
@@ -54,6 +58,8 @@ def run_cached(
 ) -> Path:
     out_dir = Path(out_dir)
     key = stage_key(stage, schema, config, inputs)
+    _log.debug(f"[{stage}] key {key}; schema {schema}; config {json.dumps(_normalise(config), sort_keys=True)}; "
+               f"inputs {json.dumps(inputs, sort_keys=True)}")
     if not overwrite and is_valid(out_dir, key):
         log(f"[{stage}] cached: {out_dir}")
         return out_dir
@@ -78,6 +84,9 @@ def run_cached(
                 json.dump(_normalise({"schema": schema_id(stage, SUMMARY_JSON), **summary}), f, indent=1,
                           sort_keys=True, allow_nan=True)
     dt = time.perf_counter() - t0
+    if _log.isEnabledFor(logging.DEBUG):
+        for rel, meta in (read_manifest(out_dir) or {}).get("files", {}).items():
+            _log.debug(f"[{stage}] wrote {rel} ({meta['size']} bytes, {meta.get('schema', 'no schema')})")
     own, children = peak_rss_mib()
     log(f"[{stage}] done in {dt:.1f} s; peak memory {own:.0f} MiB (this process), {children:.0f} MiB (largest worker)")
     return out_dir
