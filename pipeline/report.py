@@ -1,8 +1,10 @@
 """Stage 6 — the reports of one dataset, in ``reports/<name>/`` (pinned names).
 
-Column lists and file formats are in :mod:`rspose.stages.artifacts`.
+Column lists, file formats and schema versions are in :mod:`rspose.stages.artifacts`; every column
+and unit is documented in docs/outputs.md.
 
-* ``frames.csv``: one row per query frame and method, every query present, NaN where not localised.
+* ``frames.csv``: one row per query frame and method, every query present, NaN where not localised:
+  statuses, errors, speeds, the per-frame bound, the estimated ``v`` and ``w``, the speed error.
 * ``table_I.csv``: paper Table I (cameras and points of the map; medians over localised (``ok``)
   queries; counts of ``ok``, ``ill_conditioned``, ``implausible`` and failed frames; median ratio of
   error to the per-frame bound).
