@@ -20,6 +20,7 @@ from pipeline.run import run_pipeline  # noqa: E402
 from rspose.stages.artifacts import read_results  # noqa: E402
 from rspose.stages.config import load_config  # noqa: E402
 from rspose.stages.executor import make_executor  # noqa: E402
+from rspose.stages.logs import configure as configure_logging  # noqa: E402
 from rspose.stages.runtime import peak_rss_mib  # noqa: E402
 
 
@@ -32,6 +33,7 @@ def main(argv=None) -> int:
     p.add_argument("--scheduler", default=None)
     p.add_argument("--build", default=None, help="build root (default: a fresh temporary folder)")
     a = p.parse_args(argv)
+    configure_logging()  # the stage lines on stderr, as the stage CLIs print them
     cfg = load_config(a.config, a.overrides)
     ex = make_executor(a.workers, a.scheduler, quiet=True, sys_paths=[str(Path(__file__).resolve().parents[1])])
     with tempfile.TemporaryDirectory(prefix="rspose-bench-") as tmp:
