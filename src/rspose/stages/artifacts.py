@@ -307,7 +307,8 @@ def read_table(path: Path) -> pd.DataFrame:
 TABLE_MANIFEST = "table_I.manifest.json"
 
 
-def write_table_manifest(out_dir: Path, datasets: list[str], files: tuple[str, ...] = (TABLE_CSV, "table_I.pdf")) -> Path:
+def write_table_manifest(out_dir: Path, datasets: list[str],
+                         files: tuple[str, ...] = (TABLE_CSV, "table_I.pdf")) -> Path:
     """``<out_dir>/table_I.manifest.json``: ``schema``, ``datasets`` (in order) and per file of ``files``
     its ``size`` (bytes), ``sha256`` and ``schema`` (the id of a report-stage file of that name)."""
     import json
