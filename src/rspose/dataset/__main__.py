@@ -37,6 +37,8 @@ def summary(ds) -> str:
         f"shutter      " + ("global" if cam.is_global_shutter else f"rolling, readout {cam.readout_time_s * 1e3:.3f} ms, {cam.direction}"),
         f"hash         {ds.hash()[:16]}",
     ]
+    if ds.ins_time_offset_s:
+        lines.insert(-1, f"ins clock    t_ins = t_camera + {ds.ins_time_offset_s * 1e3:.3f} ms (ins.time_offset_s)")
     if ds.platform is not None:
         fc = ds.car_forward_in_cam()
         in_cam = "" if fc is None else f"; in the camera frame [{', '.join(f'{x:.4f}' for x in fc)}]"

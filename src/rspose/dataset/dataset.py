@@ -6,7 +6,10 @@ Quaternions are scalar-first ``(qw, qx, qy, qz)``. Ground truth (format spec):
     cam_from_world(t) = cam_from_ins * inverse(world_from_ins(t))
 
 with ``world_from_ins(t)`` interpolated in ``ins.csv`` (linear position, slerp
-rotation). ``gt_rspose`` expresses the scanline poses of one frame in the
+rotation) at the INS clock's reading ``t + ins_time_offset_s`` of the camera time ``t`` (format
+1.1's ``ins.time_offset_s``, 0 when absent). Every time this class takes or gives is on the camera
+clock (that of ``frames.csv``): ``ins_times`` are the rows' ``t_s - ins_time_offset_s`` and the
+trajectory is interpolated over them. ``gt_rspose`` expresses the scanline poses of one frame in the
 model ``X_cam = expm([w]_x s) (R X + t - s v)`` of :mod:`rspose.model`:
 
 * ``(R, t)`` = ``cam_from_world`` at the first scanline (``s = 0``);
@@ -60,7 +63,8 @@ class Dataset:
         )
         self._row = {int(f): i for i, f in enumerate(raw.frame_ids)}
         self.cam_from_ins: tuple[np.ndarray, np.ndarray] = (quat_to_rotmat(raw.cam_from_ins_quat), raw.cam_from_ins_t.copy())
-        self.ins_times = raw.ins[:, 0].copy()
+        self.ins_time_offset_s: float = float(raw.ins_time_offset_s)   # t_ins = t_camera + this
+        self.ins_times = raw.ins[:, 0] - self.ins_time_offset_s        # the rows' times on the camera clock
         self.ins_positions = raw.ins[:, 1:4].copy()
         self.ins_quats = raw.ins[:, 4:8] / np.linalg.norm(raw.ins[:, 4:8], axis=1, keepdims=True)
         self.trajectory = InsTrajectory(self.ins_times, self.ins_positions, self.ins_quats)

@@ -11,9 +11,14 @@ one-line ``file:row:field: message`` (:mod:`.errors`), and raises one
 (additionally decodes every image with OpenCV).
 
 Versions (:data:`FORMATS`, oldest first): ``rspose-dataset/1.1`` is ``/1`` plus the optional
-top-level keys of :data:`KEYS_SINCE`; a key used under an older ``format`` is an error.
-:func:`required_format` is the oldest version that allows a set of top-level keys (the writer's
-choice).
+keys of :data:`KEYS_SINCE` (dotted paths: ``platform``, ``ins.time_offset_s``); a key used under an
+older ``format`` is an error. :func:`required_format` is the oldest version that allows a set of
+such keys (the writer's choice).
+
+``ins.time_offset_s`` (``o`` seconds, default 0): the INS clock reads ``t_ins = t_camera + o``,
+``t_camera`` being the clock of ``frames.csv``. The reader keeps ``ins.csv``'s own times and
+returns ``o`` (:attr:`RawDataset.ins_time_offset_s`); a frame's exposure ``[t, t + T]`` must lie in
+the INS time range after the shift, ``[t + o, t + T + o]``.
 """
 
 from __future__ import annotations
@@ -36,7 +41,8 @@ from .platform import PLATFORM_KEY, Platform, parse_platform
 FORMAT = "rspose-dataset/1"
 FORMAT_1_1 = "rspose-dataset/1.1"
 FORMATS = (FORMAT, FORMAT_1_1)
-KEYS_SINCE = {PLATFORM_KEY: FORMAT_1_1}  # optional top-level key -> the first version that allows it
+TIME_OFFSET_KEY = "ins.time_offset_s"
+KEYS_SINCE = {PLATFORM_KEY: FORMAT_1_1, TIME_OFFSET_KEY: FORMAT_1_1}  # optional key -> the first version allowing it
 YAML_NAME = "dataset.yaml"
 NAME_PATTERN = re.compile(r"^[a-z0-9_-]+$")
 QUAT_NORM_TOL = 1e-6
@@ -45,7 +51,9 @@ FRAMES_COLUMNS = ["frame_id", "image", "t_first_row_s"]
 INS_COLUMNS = ["t_s", "tx", "ty", "tz", "qw", "qx", "qy", "qz"]
 POSE_KEYS = ["qw", "qx", "qy", "qz", "tx", "ty", "tz"]
 TOP_KEYS = {"format", "name", "camera", "rolling_shutter", "ins", "frames", "images_dir"}
-OPTIONAL_TOP_KEYS = {"license", "description"} | set(KEYS_SINCE)
+OPTIONAL_TOP_KEYS = {"license", "description"} | {k for k in KEYS_SINCE if "." not in k}
+INS_KEYS = {"file", "cam_from_ins"}
+OPTIONAL_INS_KEYS = {TIME_OFFSET_KEY.partition(".")[2]}
 CHECK_IMAGES = ("none", "header", "full")
 
 
@@ -66,13 +74,24 @@ class RawDataset:
     t_first_row: np.ndarray
     ins: np.ndarray  # (n, 8): t_s, tx, ty, tz, qw, qx, qy, qz
     platform: Platform | None = None  # the declared vehicle (format 1.1); None: none declared
+    ins_time_offset_s: float = 0.0    # t_ins = t_camera + this (format 1.1 ins.time_offset_s; 0 when absent)
     errors: list[str] = field(default_factory=list)
 
 
 def required_format(keys) -> str:
-    """The oldest of :data:`FORMATS` that allows every top-level key in ``keys``."""
+    """The oldest of :data:`FORMATS` that allows every key in ``keys`` (top-level or dotted)."""
     need = [FORMATS.index(KEYS_SINCE[k]) for k in keys if k in KEYS_SINCE]
     return FORMATS[max(need, default=0)]
+
+
+def _has_key(meta: dict[str, Any], dotted: str) -> bool:
+    """Whether the dotted key path is present in ``meta`` (every level a mapping)."""
+    node: Any = meta
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    return True
 
 
 # ------------------------------------------------------------------ YAML lines
@@ -141,7 +160,7 @@ def _read_yaml(root: Path, iss: _Issues) -> tuple[dict[str, Any] | None, dict[st
 
 def _check_yaml(meta: dict[str, Any], lines: dict[str, int], iss: _Issues) -> dict[str, Any]:
     """Validate the keys of ``dataset.yaml``; returns the parsed pieces (None where invalid)."""
-    out: dict[str, Any] = {"camera": None, "quat": None, "t": None, "platform": None}
+    out: dict[str, Any] = {"camera": None, "quat": None, "t": None, "platform": None, "time_offset": 0.0}
 
     def line(key: str) -> int:
         while key and key not in lines:
@@ -160,7 +179,7 @@ def _check_yaml(meta: dict[str, Any], lines: dict[str, int], iss: _Issues) -> di
     if "format" in meta and fmt not in FORMATS:
         bad("format", f"expected one of {', '.join(FORMATS)}, got {fmt!r}")
     elif "format" in meta:
-        for k in sorted(set(meta) & set(KEYS_SINCE)):
+        for k in sorted(k for k in KEYS_SINCE if _has_key(meta, k)):
             if FORMATS.index(KEYS_SINCE[k]) > FORMATS.index(fmt):
                 bad(k, f"needs format: {KEYS_SINCE[k]} (this file declares {fmt})")
     if PLATFORM_KEY in meta:
@@ -239,8 +258,13 @@ def _check_yaml(meta: dict[str, Any], lines: dict[str, int], iss: _Issues) -> di
             for k in ("file", "cam_from_ins"):
                 if k not in ins:
                     bad(f"ins.{k}", "required key missing")
-            for k in sorted(set(ins) - {"file", "cam_from_ins"}):
+            for k in sorted(set(ins) - INS_KEYS - OPTIONAL_INS_KEYS):
                 bad(f"ins.{k}", "unknown key")
+            if "time_offset_s" in ins:
+                if _is_number(ins["time_offset_s"]):
+                    out["time_offset"] = float(ins["time_offset_s"])
+                else:
+                    bad(TIME_OFFSET_KEY, f"must be a finite number (seconds), got {ins['time_offset_s']!r}")
             if "file" in ins and not _safe_relpath(ins["file"]):
                 bad("ins.file", f"must be a relative file name inside the folder, got {ins['file']!r}")
             pose = ins.get("cam_from_ins")
@@ -425,13 +449,15 @@ def read_folder(root: Path | str, check_images: str = "header") -> RawDataset:
             ins = _check_ins(rows, ins_file, iss)
 
     cam: RollingShutterCamera | None = parsed["camera"]
+    off = parsed["time_offset"]
     if ins is not None and cam is not None and len(times):
-        t0, t1 = ins[0, 0], ins[-1, 0]
+        t0, t1 = ins[0, 0] - off, ins[-1, 0] - off   # the INS time range on the camera clock
         T = cam.readout_time_s
+        shifted = f" (ins.time_offset_s {off:.9g} s)" if off else ""
         for fid, t, ln in zip(ids, times, flines):
             if t < t0 - TIME_TOL_S or t + T > t1 + TIME_TOL_S:
                 iss.add(frames_file, ln, "t_first_row_s",
-                        f"frame {fid} exposed over [{t:.6f}, {t + T:.6f}] s, outside the INS time range [{t0:.6f}, {t1:.6f}] s of {ins_file}")
+                        f"frame {fid} exposed over [{t:.6f}, {t + T:.6f}] s, outside the INS time range [{t0:.6f}, {t1:.6f}] s of {ins_file}{shifted}")
 
     if _safe_relpath(images_dir) and _safe_relpath(frames_file):
         idir = root / images_dir
@@ -450,7 +476,7 @@ def read_folder(root: Path | str, check_images: str = "header") -> RawDataset:
         cam_from_ins_quat=parsed["quat"], cam_from_ins_t=parsed["t"],
         frames_file=frames_file, ins_file=ins_file, images_dir=images_dir,
         frame_ids=ids[order], images=[images[i] for i in order], t_first_row=times[order], ins=ins,
-        platform=parsed["platform"],
+        platform=parsed["platform"], ins_time_offset_s=off,
     )
 
 

@@ -1,9 +1,10 @@
-"""Write an ``rspose-dataset/1`` folder, or ``/1.1`` with a ``platform`` (the inverse of :mod:`.reader`).
+"""Write an ``rspose-dataset/1`` folder, or ``/1.1`` with a ``platform`` or an INS time offset (the
+inverse of :mod:`.reader`).
 
 Quaternions are scalar-first ``(qw, qx, qy, qz)``. Numbers are written with
 fixed formats so that the same inputs always give the same bytes. ``format`` is
 the oldest version that holds what is written (:func:`.reader.required_format`):
-without a platform the text is exactly that of format ``/1``.
+without a platform and a time offset the text is exactly that of format ``/1``.
 """
 
 from __future__ import annotations
@@ -17,19 +18,22 @@ import yaml
 from ..camera import RollingShutterCamera
 from ..geometry import rotmat_to_quat
 from .platform import PLATFORM_KEY, Platform
-from .reader import FRAMES_COLUMNS, INS_COLUMNS, YAML_NAME, required_format
+from .reader import FRAMES_COLUMNS, INS_COLUMNS, TIME_OFFSET_KEY, YAML_NAME, required_format
 
 
 def dataset_yaml(name: str, camera: RollingShutterCamera, cam_from_ins: tuple[np.ndarray, np.ndarray],
                  license: str | None = None, frames_file: str = "frames.csv", ins_file: str = "ins.csv",
-                 images_dir: str = "images", platform: Platform | None = None) -> str:
+                 images_dir: str = "images", platform: Platform | None = None,
+                 ins_time_offset_s: float | None = None) -> str:
     """Text of ``dataset.yaml``; ``cam_from_ins`` is ``(R (3,3), t (3,))``; ``platform`` (optional)
-    is written after the ``ins`` block."""
+    is written after the ``ins`` block; ``ins_time_offset_s`` (optional, seconds: the INS clock
+    reads ``t_ins = t_camera + ins_time_offset_s``) as the last key of the ``ins`` block."""
     R, t = cam_from_ins
     q = rotmat_to_quat(np.asarray(R, dtype=float))
     d = camera.to_dict()
+    used = ([PLATFORM_KEY] if platform is not None else []) + ([TIME_OFFSET_KEY] if ins_time_offset_s is not None else [])
     meta = {
-        "format": required_format([PLATFORM_KEY] if platform is not None else []),
+        "format": required_format(used),
         "name": name,
         "camera": {
             "model": d["camera"]["model"],
@@ -50,6 +54,8 @@ def dataset_yaml(name: str, camera: RollingShutterCamera, cam_from_ins: tuple[np
             },
         },
     }
+    if ins_time_offset_s is not None:
+        meta["ins"]["time_offset_s"] = float(f"{float(ins_time_offset_s):.12g}")
     if platform is not None:
         meta[PLATFORM_KEY] = platform.to_yaml()
     meta.update({"frames": {"file": frames_file}, "images_dir": images_dir})
@@ -79,13 +85,13 @@ def write_metadata(folder: Path | str, name: str, camera: RollingShutterCamera,
                    cam_from_ins: tuple[np.ndarray, np.ndarray], frame_ids: Sequence[int],
                    images: Sequence[str], t_first_row_s: Sequence[float], ins_times: np.ndarray,
                    ins_positions: np.ndarray, ins_quats: np.ndarray, license: str | None = None,
-                   platform: Platform | None = None) -> Path:
+                   platform: Platform | None = None, ins_time_offset_s: float | None = None) -> Path:
     """Write ``dataset.yaml``, ``frames.csv`` and ``ins.csv`` (images are written by the caller);
-    ``platform`` makes it format 1.1 (:func:`dataset_yaml`)."""
+    ``platform`` or ``ins_time_offset_s`` makes it format 1.1 (:func:`dataset_yaml`)."""
     folder = Path(folder)
     (folder / "images").mkdir(parents=True, exist_ok=True)
-    (folder / YAML_NAME).write_text(dataset_yaml(name, camera, cam_from_ins, license,
-                                                      platform=platform))
+    (folder / YAML_NAME).write_text(dataset_yaml(name, camera, cam_from_ins, license, platform=platform,
+                                                 ins_time_offset_s=ins_time_offset_s))
     (folder / "frames.csv").write_text(frames_csv(frame_ids, images, t_first_row_s))
     (folder / "ins.csv").write_text(ins_csv(ins_times, ins_positions, ins_quats))
     return folder
