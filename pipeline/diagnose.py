@@ -2,7 +2,8 @@
 
 Runs the pipeline up to ``evaluate`` if needed (cached stages are reused),
 then :func:`rspose.diagnosis.diagnose.diagnose_run`, and writes
-``reports/<name>/diagnosis.json`` and ``diagnosis.pdf``. Reads only the
+``reports/<name>/diagnosis.json``, ``diagnosis.pdf`` and ``corrected_dataset.yaml`` (the
+dataset's calibration with the named effects applied, :mod:`rspose.diagnosis.corrected`). Reads only the
 dataset folder and the pipeline's outputs. ``--set diagnosis.KEY=VALUE``
 overrides one diagnosis key (checked like the file); every other ``--set``
 goes to the pipeline.
@@ -15,6 +16,7 @@ from pathlib import Path
 
 from pipeline._common import checked_run, parser
 from rspose.diagnosis.config import DiagnosisConfig, load_diagnosis_config
+from rspose.diagnosis.corrected import write_corrected
 from rspose.diagnosis.diagnose import diagnose_run
 from rspose.diagnosis.pipeline_access import load_pipeline_config, pipeline_run
 from rspose.diagnosis.report import verdict_text, write_json, write_pdf
@@ -37,6 +39,7 @@ def main(cfg, dataset: str | Path, diag_cfg: DiagnosisConfig | None = None, buil
     out.mkdir(parents=True, exist_ok=True)
     js = write_json(diag.report, out / "diagnosis.json")
     write_pdf(diag, out / "diagnosis.pdf")
+    write_corrected(diag.report, run.dataset, out)
     if not quiet:
         print(verdict_text(diag.report))
         rss, _ = peak_rss_mib()

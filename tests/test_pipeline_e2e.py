@@ -162,4 +162,6 @@ def test_tiny_preset_end_to_end(tmp_path):
     # A clean render: no unmodelled effect to find.
     assert rep["verdict"] == "none", (rep["verdict"], rep["gap"])
     assert (js.parent / "diagnosis.pdf").stat().st_size > 10_000
+    corrected = (js.parent / "corrected_dataset.yaml").read_text()   # nothing named: the declared calibration
+    assert "# Applied: nothing" in corrected and f"name: {ds.name}-corrected\n" in corrected
     assert sorted((p.relative_to(data), p.stat().st_mtime_ns) for p in data.rglob("*")) == before

@@ -6,6 +6,10 @@ declared platform is one line of it); exit code 1 and one ``file:row:field: mess
 otherwise. ``import``: exit code 0 and the new folder's summary, or exit code 2 and one line naming
 the input file and row (or the option). ``--platform car [--forward-in-ins X,Y,Z]`` declares the
 vehicle (format 1.1); without it no platform is written.
+``corrected <dataset> <yaml> <out>``: a new dataset folder ``out`` whose ``dataset.yaml`` is ``yaml``
+(a diagnosis's ``corrected_dataset.yaml``, under its own name) and whose frames, INS and images are
+links to those of ``dataset`` (``--copy``: copies; :mod:`.derived`); exit code 0 and its summary, or
+2 and one line.
 """
 
 from __future__ import annotations
@@ -73,9 +77,16 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("--name", required=True, help="the dataset's name")
     f.add_argument("--link", action="store_true", help="symlink the images instead of copying them")
     _platform_options(f, "x forward, y left, z up: 1,0,0")
+    c = sub.add_parser("corrected", help="a new dataset folder: another dataset's data with a corrected dataset.yaml")
+    c.add_argument("dataset", help="the dataset folder whose frames, INS and images are used (not written)")
+    c.add_argument("yaml", help="the new dataset.yaml, e.g. reports/<name>/corrected_dataset.yaml")
+    c.add_argument("out", help="the new dataset folder (must not exist)")
+    c.add_argument("--copy", action="store_true", help="copy the files instead of linking them")
     args = p.parse_args(argv)
     if args.cmd == "import":
         return _import(args)
+    if args.cmd == "corrected":
+        return _corrected(args)
     try:
         ds = load_dataset(args.folder, check_images="header" if args.quick else "full")
     except DatasetError as exc:
@@ -123,6 +134,26 @@ def _import(args) -> int:
         else:
             ds = import_image_folder(args.images, args.frames, args.poses, args.camera, args.out, args.name,
                                      args.link, platform=platform)
+    except DatasetError as exc:
+        more = f" (and {len(exc.errors) - 1} more)" if len(exc.errors) > 1 else ""
+        print(f"error: {exc.errors[0]}{more}", file=sys.stderr)
+        return 2
+    print(summary(ds))
+    return 0
+
+
+def _corrected(args) -> int:
+    from pathlib import Path
+
+    from .derived import derived_dataset
+
+    try:
+        text = Path(args.yaml).read_text()
+    except OSError as exc:
+        print(f"error: {args.yaml}: {exc.strerror}", file=sys.stderr)
+        return 2
+    try:
+        ds = derived_dataset(args.dataset, text, args.out, copy=args.copy)
     except DatasetError as exc:
         more = f" (and {len(exc.errors) - 1} more)" if len(exc.errors) > 1 else ""
         print(f"error: {exc.errors[0]}{more}", file=sys.stderr)

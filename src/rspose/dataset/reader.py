@@ -84,7 +84,7 @@ def required_format(keys) -> str:
     return FORMATS[max(need, default=0)]
 
 
-def _has_key(meta: dict[str, Any], dotted: str) -> bool:
+def has_key(meta: dict[str, Any], dotted: str) -> bool:
     """Whether the dotted key path is present in ``meta`` (every level a mapping)."""
     node: Any = meta
     for part in dotted.split("."):
@@ -179,7 +179,7 @@ def _check_yaml(meta: dict[str, Any], lines: dict[str, int], iss: _Issues) -> di
     if "format" in meta and fmt not in FORMATS:
         bad("format", f"expected one of {', '.join(FORMATS)}, got {fmt!r}")
     elif "format" in meta:
-        for k in sorted(k for k in KEYS_SINCE if _has_key(meta, k)):
+        for k in sorted(k for k in KEYS_SINCE if has_key(meta, k)):
             if FORMATS.index(KEYS_SINCE[k]) > FORMATS.index(fmt):
                 bad(k, f"needs format: {KEYS_SINCE[k]} (this file declares {fmt})")
     if PLATFORM_KEY in meta:

@@ -21,6 +21,34 @@ from .platform import PLATFORM_KEY, Platform
 from .reader import FRAMES_COLUMNS, INS_COLUMNS, TIME_OFFSET_KEY, YAML_NAME, required_format
 
 
+def camera_blocks(camera: RollingShutterCamera) -> tuple[dict, dict]:
+    """The ``camera`` and ``rolling_shutter`` blocks of ``dataset.yaml`` (12 significant digits)."""
+    d = camera.to_dict()
+    return ({"model": d["camera"]["model"], "width": d["camera"]["width"], "height": d["camera"]["height"],
+             "params": [float(f"{p:.12g}") for p in d["camera"]["params"]]},
+            {"readout_time_s": float(f"{camera.readout_time_s:.12g}"), "direction": camera.direction})
+
+
+def cam_from_ins_block(cam_from_ins: tuple[np.ndarray, np.ndarray]) -> dict:
+    """The ``ins.cam_from_ins`` mapping of ``(R (3,3), t (3,))``: scalar-first quaternion to 15
+    decimals, translation in metres to 9."""
+    R, t = cam_from_ins
+    q = rotmat_to_quat(np.asarray(R, dtype=float))
+    return {"qw": float(f"{q[0]:.15f}"), "qx": float(f"{q[1]:.15f}"),
+            "qy": float(f"{q[2]:.15f}"), "qz": float(f"{q[3]:.15f}"),
+            "tx": float(f"{t[0]:.9f}"), "ty": float(f"{t[1]:.9f}"), "tz": float(f"{t[2]:.9f}")}
+
+
+def time_offset_value(ins_time_offset_s: float) -> float:
+    """The ``ins.time_offset_s`` value as written (12 significant digits)."""
+    return float(f"{float(ins_time_offset_s):.12g}")
+
+
+def dump_yaml(meta: dict) -> str:
+    """The text of a ``dataset.yaml`` mapping, keys in their order."""
+    return yaml.safe_dump(meta, sort_keys=False, default_flow_style=None, width=100)
+
+
 def dataset_yaml(name: str, camera: RollingShutterCamera, cam_from_ins: tuple[np.ndarray, np.ndarray],
                  license: str | None = None, frames_file: str = "frames.csv", ins_file: str = "ins.csv",
                  images_dir: str = "images", platform: Platform | None = None,
@@ -28,40 +56,23 @@ def dataset_yaml(name: str, camera: RollingShutterCamera, cam_from_ins: tuple[np
     """Text of ``dataset.yaml``; ``cam_from_ins`` is ``(R (3,3), t (3,))``; ``platform`` (optional)
     is written after the ``ins`` block; ``ins_time_offset_s`` (optional, seconds: the INS clock
     reads ``t_ins = t_camera + ins_time_offset_s``) as the last key of the ``ins`` block."""
-    R, t = cam_from_ins
-    q = rotmat_to_quat(np.asarray(R, dtype=float))
-    d = camera.to_dict()
+    cam_block, rs_block = camera_blocks(camera)
     used = ([PLATFORM_KEY] if platform is not None else []) + ([TIME_OFFSET_KEY] if ins_time_offset_s is not None else [])
     meta = {
         "format": required_format(used),
         "name": name,
-        "camera": {
-            "model": d["camera"]["model"],
-            "width": d["camera"]["width"],
-            "height": d["camera"]["height"],
-            "params": [float(f"{p:.12g}") for p in d["camera"]["params"]],
-        },
-        "rolling_shutter": {
-            "readout_time_s": float(f"{camera.readout_time_s:.12g}"),
-            "direction": camera.direction,
-        },
-        "ins": {
-            "file": ins_file,
-            "cam_from_ins": {
-                "qw": float(f"{q[0]:.15f}"), "qx": float(f"{q[1]:.15f}"),
-                "qy": float(f"{q[2]:.15f}"), "qz": float(f"{q[3]:.15f}"),
-                "tx": float(f"{t[0]:.9f}"), "ty": float(f"{t[1]:.9f}"), "tz": float(f"{t[2]:.9f}"),
-            },
-        },
+        "camera": cam_block,
+        "rolling_shutter": rs_block,
+        "ins": {"file": ins_file, "cam_from_ins": cam_from_ins_block(cam_from_ins)},
     }
     if ins_time_offset_s is not None:
-        meta["ins"]["time_offset_s"] = float(f"{float(ins_time_offset_s):.12g}")
+        meta["ins"]["time_offset_s"] = time_offset_value(ins_time_offset_s)
     if platform is not None:
         meta[PLATFORM_KEY] = platform.to_yaml()
     meta.update({"frames": {"file": frames_file}, "images_dir": images_dir})
     if license:
         meta["license"] = license
-    return yaml.safe_dump(meta, sort_keys=False, default_flow_style=None, width=100)
+    return dump_yaml(meta)
 
 
 def frames_csv(frame_ids: Sequence[int], images: Sequence[str], t_first_row_s: Sequence[float]) -> str:
