@@ -229,6 +229,14 @@ def test_verdict_alone_uses_the_reported_value_and_none_applies_nothing(tmp_path
         assert {k: v for k, v in meta.items() if k != "name"} == {k: v for k, v in d1.meta.items() if k != "name"}
 
 
+def test_a_vector_effect_without_its_vector_is_not_applied(tmp_path):
+    d1 = load_dataset(write(tmp_path / "d1"))
+    corr = corrected_calibration(d1, named_effects({"named": [{"name": "boresight", "magnitude": 0.01}]}))
+    assert corr.applied == [] and corr.not_applied == [
+        ("boresight", "the report gives 1 value(s), the effect has 3 finite parameter(s)")]
+    np.testing.assert_array_equal(corr.corrected.cam_from_ins[0], d1.cam_from_ins[0])
+
+
 def test_derived_folder_refuses_the_same_name_an_existing_folder_and_a_bad_yaml(tmp_path):
     d0 = write(tmp_path / "d0")
     text = (d0 / "dataset.yaml").read_text()
@@ -260,3 +268,46 @@ def test_cli_corrected_makes_a_loadable_folder_of_links(tmp_path):
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "already exists" in r.stderr
     r = run(d1.root, tmp_path / "missing.yaml", tmp_path / "new2")
     assert r.returncode == 2 and r.stderr.count("\n") == 1
+
+
+KITTI = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "kitti-seq1"
+KITTI_FRAMES = 21          # 11 map frames, 10 queries
+FOCAL_ERROR = 0.03         # declared focal = true (1 + e)
+
+
+@pytest.mark.heavy
+@pytest.mark.xdist_group("pipeline_corrected")
+@pytest.mark.skipif(not KITTI.exists(), reason=f"{KITTI} not found")
+def test_corrected_yaml_gives_back_the_errors_of_the_unperturbed_dataset(tmp_path):
+    """A KITTI excerpt (real images and GPS/INS), a copy declaring a focal length 3 % too long,
+    and the copy made from the corrected yaml of a report that names focal_error = 0.03 (what the
+    diagnosis reports for it): the whole pipeline on each, under its own name. The perturbed copy
+    is worse; the corrected one gives the excerpt's errors."""
+    from rspose.dataset.subset import subset_dataset
+    from pipeline.run import run_pipeline
+    from rspose.stages.config import load_config
+    from rspose.stages.executor import make_executor
+    import pandas as pd
+
+    d0 = load_dataset(subset_dataset(KITTI, tmp_path / "k0", KITTI_FRAMES, name="kitti-excerpt"))
+    meta = yaml.safe_load((d0.root / "dataset.yaml").read_text())
+    meta["name"] = "kitti-excerpt-focal"
+    meta["camera"]["params"][:2] = [p * (1 + FOCAL_ERROR) for p in meta["camera"]["params"][:2]]
+    d1 = derived_dataset(d0.root, yaml.safe_dump(meta, sort_keys=False), tmp_path / "k1")
+    d2 = derived_dataset(d1.root, corrected_yaml(report_for("focal_error", [FOCAL_ERROR]), d1), tmp_path / "k2")
+    assert d2.name == "kitti-excerpt-focal-corrected"
+    ex = make_executor(2, quiet=True)
+    try:
+        tables = {}
+        for ds in (d0, d1, d2):
+            dirs = run_pipeline(load_config(), ds.root, tmp_path / "build", tmp_path / "reports", executor=ex)
+            assert dirs["report"].name == ds.name
+            tables[ds.name] = pd.read_csv(dirs["report"] / "table_I.csv").set_index("method")
+    finally:
+        ex.close()
+    t0, t1, t2 = (tables[n] for n in (d0.name, d1.name, d2.name))
+    for m in ("rs_refined", "gs_refined"):
+        for q in ("median_dtheta_rad", "median_dt_m"):
+            assert t2.loc[m, q] == pytest.approx(t0.loc[m, q], rel=0.02), (m, q, t0.loc[m, q], t2.loc[m, q])
+        assert t2.loc[m, "n_localized"] == t0.loc[m, "n_localized"]
+    print({n: t.loc["rs_refined", ["median_dtheta_rad", "median_dt_m"]].to_dict() for n, t in tables.items()})

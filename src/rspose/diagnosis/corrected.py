@@ -156,14 +156,19 @@ def corrected_calibration(ds, effects: list[tuple[str, np.ndarray]]) -> Correcti
         if model.kind not in CALIBRATION_KINDS:
             not_applied.append((name, f"a {model.kind.replace('_', '-')} effect, not a declared field"))
             continue
-        new = model.apply(world, np.atleast_1d(np.asarray(theta, float)), ds, np.random.default_rng(0))
+        theta = np.atleast_1d(np.asarray(theta, float))
+        if len(theta) != model.n_params or not np.all(np.isfinite(theta)):
+            not_applied.append((name, f"the report gives {len(theta)} value(s), the effect has {model.n_params} "
+                                      "finite parameter(s)"))
+            continue
+        new = model.apply(world, theta, ds, np.random.default_rng(0))
         try:
             cal = _calibration_of(new, base, ds)
         except _NotDeclarable as exc:
             not_applied.append((name, f"not a declared field: {exc}"))
             continue
         before, after = _fields(current), _fields(cal)
-        applied.append((name, np.atleast_1d(np.asarray(theta, float)), [k for k in after if after[k] != before[k]]))
+        applied.append((name, theta, [k for k in after if after[k] != before[k]]))
         world, current = new, cal
     return Correction(declared, current, applied, not_applied)
 
