@@ -306,6 +306,8 @@ def test_corrected_yaml_gives_back_the_errors_of_the_unperturbed_dataset(tmp_pat
     finally:
         ex.close()
     t0, t1, t2 = (tables[n] for n in (d0.name, d1.name, d2.name))
+    # the 3 % focal error costs this excerpt about 10 % of its centre error (measured: 6.96 mm against 6.31)
+    assert t1.loc["rs_refined", "median_dt_m"] >= 1.05 * t0.loc["rs_refined", "median_dt_m"], (t0, t1)
     for m in ("rs_refined", "gs_refined"):
         for q in ("median_dtheta_rad", "median_dt_m"):
             assert t2.loc[m, q] == pytest.approx(t0.loc[m, q], rel=0.02), (m, q, t0.loc[m, q], t2.loc[m, q])
