@@ -43,7 +43,7 @@ def vehicle_motion(ds, lcfg: LocalizeConfig) -> VehicleMotion | None:
     if not lcfg.vehicle_motion or ds.platform is None or ds.platform.type != "car" or ds.camera.is_global_shutter:
         return None
     R_ci, t_ci = ds.cam_from_ins
-    return VehicleMotion.from_cam_from_ins(R_ci, t_ci, ds.platform.forward_in_ins)
+    return VehicleMotion.from_cam_from_ins(R_ci, t_ci, ds.platform.forward_in_ins, lcfg.vehicle_slip_sigma_mps)
 
 
 def _localize_one(item) -> list[dict]:
@@ -111,7 +111,8 @@ def main(cfg: PipelineConfig, dataset: str | Path, match_dir: str | Path, out_di
         vm = vehicle_motion(ds, lcfg)
         return {"n_queries": int(mt.shape[0]), "methods": methods,
                 "vehicle_motion": None if vm is None else {"direction_in_cam": vm.direction.tolist(),
-                                                           "ins_origin_in_cam": vm.ins_origin_in_cam.tolist()},
+                                                           "ins_origin_in_cam": vm.ins_origin_in_cam.tolist(),
+                                                           "slip_sigma_mps": vm.slip_sigma_mps},
                 "n_localized": {m: int((ok.method == m).sum()) for m in methods},
                 "n_ill_conditioned": {m: int(((df.method == m) & (df.status == "ill_conditioned")).sum()) for m in methods},
                 "n_implausible": {m: int(((df.method == m) & (df.status == "implausible")).sum()) for m in methods},

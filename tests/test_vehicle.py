@@ -222,3 +222,33 @@ def test_refine_with_vehicle_keeps_the_constraint():
     assert abs(lam - 11.1) < 0.3
     with pytest.raises(ValueError):
         refine_rs(start, c.x, c.X, c.s, focal_px=cam.focal_px, vehicle=vm, motion="none")
+
+
+def test_soft_constraint_recovers_truth_on_a_facade_and_adds_information():
+    """The side-slip prior (slip_sigma_mps > 0) on a noise-free facade: the truth (which satisfies the
+    constraint) is recovered to ~1e-8, the bound is regular (the free model's says not determined), and a
+    truth that slips by 0.05 m/s is recovered within the slip."""
+    cam = _camera()
+    opts = dataclasses.replace(LocalizeConfig().options(), threshold_px=2.0)
+    for slip in (0.0, 0.05):
+        rng = np.random.default_rng(12)
+        vm, truth = _car_pose(rng, MOUNTS["side90"], np.array([0.0, 1.2, -1.5]), rate=0.05)
+        soft = VehicleMotion(vm.direction, vm.ins_origin_in_cam, slip_sigma_mps=0.1)
+        truth = RSPose(truth.R, truth.t, truth.v + slip * np.array([0.0, 0.0, 1.0]), truth.w)
+        c = make_correspondences(rng, cam, truth, 300, scene="plane", plane_depths=(10.0,), outlier_ratio=0.2)
+        r = localize_frame("rs_refined", c.x, c.X, c.s, cam, cfg=opts, seed=3, vehicle=soft)
+        assert r.status == "ok" and not r.bound.singular
+        err = np.linalg.norm(so3_log(r.pose.R @ truth.R.T))
+        if slip == 0.0:
+            assert err < 1e-8
+            np.testing.assert_allclose(r.pose.v, truth.v, atol=1e-5)
+        else:
+            # a facade does not see the slip (its null direction): the prior sets it to 0, so the
+            # velocity is off by at most the slip and the pose by a fraction of a mrad
+            assert err < 2e-3 and np.linalg.norm(r.pose.v - truth.v) < slip + 1e-4
+    scan = cam.scanline_times(48)
+    free = frame_bound(truth, c.x[c.is_inlier], c.X[c.is_inlier], c.s[c.is_inlier], cam.focal_px, scan,
+                       motion="full", sigma_px=0.5)
+    assert free.singular or free.dtheta_rad > LocalizeConfig().localizer.max_crb_dtheta_rad   # not determined
+    with pytest.raises(ValueError):
+        VehicleMotion(vm.direction, vm.ins_origin_in_cam, slip_sigma_mps=-1.0)

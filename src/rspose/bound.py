@@ -79,6 +79,8 @@ def crb_free(pose: RSPose, x: np.ndarray, X: np.ndarray, s: np.ndarray, focal_px
     p = np.concatenate([np.zeros(3), pose.t, pose.v, pose.w])
     J = jacobian(p, pose.R, x, X, s, focal_px) @ B
     F = J.T @ J / sigma_px**2
+    if vehicle is not None and vehicle.soft:
+        F = F + B.T @ vehicle.prior_information() @ B
     d = np.sqrt(np.diag(F))
     cov = np.zeros((N_PARAMS, N_PARAMS))
     if not np.all(d > 0) or not np.all(np.isfinite(F)):

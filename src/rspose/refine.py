@@ -373,7 +373,9 @@ def refine_rs(
 
     ``vehicle`` (:class:`rspose.vehicle.VehicleMotion`): the velocity is constrained to
     ``v = lam d + w x o`` (``motion`` 'full' or 'linear'); the refinement then runs over the
-    constrained parameters ``q``, ``p = base + B q``, with ``scipy.optimize.least_squares``.
+    constrained parameters ``q``, ``p = base + B q``, with ``scipy.optimize.least_squares``; with
+    ``vehicle.slip_sigma_mps > 0`` over all parameters with the side-slip prior rows (in pixels of
+    ``loss_scale_px``) appended. ``final_cost`` is the pixel part only.
     """
     t0 = time.perf_counter()
     if motion not in FREE_PARAMS:
@@ -427,11 +429,15 @@ def _refine_constrained(pose, x, X, s, focal, loss, loss_scale_px, motion, max_e
     if len(x) * 2 < B.shape[1]:
         return RefineResult(pose.copy(), np.nan, np.nan, 0, False, time.perf_counter() - t0, "too few points")
 
+    A = vehicle.prior_matrix() * (loss_scale_px / vehicle.slip_sigma_mps) if vehicle.soft else None
+
     def res(q):
-        return residuals(base + B @ q, R0, x, X, s, focal)
+        r = residuals(base + B @ q, R0, x, X, s, focal)
+        return r if A is None else np.r_[r, A @ (base + B @ q)]
 
     def jac(q):
-        return jacobian(base + B @ q, R0, x, X, s, focal) @ B
+        J = jacobian(base + B @ q, R0, x, X, s, focal) @ B
+        return J if A is None else np.r_[J, A @ B]
 
     r0 = res(q0)
     if not np.all(np.isfinite(r0)):

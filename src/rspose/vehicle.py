@@ -17,6 +17,17 @@ The constraint is linear in ``(lam, w)``: the refinement and the bound replace t
 * ``motion="linear"`` (``w`` kept at ``w0``): ``q = (dr, t, lam)`` (7), ``base = (0, 0, w0 x o, w0)``.
 
 The RANSAC ignores the lever term (its models have ``w = 0``): ``v = lam d``.
+
+Side slip. A real car's body also pitches and bounces on its suspension and slips in turns, so the
+INS origin's velocity leaves ``d`` by a few m/s x mrad. With ``slip_sigma_mps > 0`` the constraint is
+soft: the refinement keeps all 12 parameters and adds the prior residuals
+
+    r_prior = sigma_ref / slip_sigma_mps * E^T (v - w x o),       E = [e1 e2] (3 x 2), an orthonormal basis of d^perp,
+
+(``sigma_ref`` the pixel scale of the refinement's loss, so that the prior weighs as a Gaussian of
+standard deviation ``slip_sigma_mps`` per axis against pixel residuals of that scale); the bound adds
+its information ``A^T A / slip_sigma_mps^2``, ``A = E^T [0, 0, I, [o]_x]`` (columns ``dr, t, v, w``).
+``slip_sigma_mps = 0`` is the hard constraint above.
 """
 
 from __future__ import annotations
@@ -36,6 +47,7 @@ class VehicleMotion:
 
     direction: np.ndarray
     ins_origin_in_cam: np.ndarray
+    slip_sigma_mps: float = 0.0
 
     def __post_init__(self) -> None:
         d = np.asarray(self.direction, dtype=float).reshape(3)
@@ -43,15 +55,43 @@ class VehicleMotion:
         n = np.linalg.norm(d)
         if not (np.isfinite(n) and n > 0 and np.all(np.isfinite(o))):
             raise ValueError("the vehicle's direction must be a finite nonzero 3-vector and its origin finite")
+        if not (np.isfinite(self.slip_sigma_mps) and self.slip_sigma_mps >= 0):
+            raise ValueError(f"slip_sigma_mps must be finite and >= 0, got {self.slip_sigma_mps}")
         object.__setattr__(self, "direction", d / n)
         object.__setattr__(self, "ins_origin_in_cam", o)
+        object.__setattr__(self, "slip_sigma_mps", float(self.slip_sigma_mps))
 
     @classmethod
     def from_cam_from_ins(cls, R_cam_from_ins: np.ndarray, t_cam_from_ins: np.ndarray,
-                          forward_in_ins=(1.0, 0.0, 0.0)) -> "VehicleMotion":
+                          forward_in_ins=(1.0, 0.0, 0.0), slip_sigma_mps: float = 0.0) -> "VehicleMotion":
         """The constraint of a car whose forward axis is ``forward_in_ins`` (INS frame)."""
         R = np.asarray(R_cam_from_ins, dtype=float).reshape(3, 3)
-        return cls(R @ np.asarray(forward_in_ins, dtype=float).reshape(3), np.asarray(t_cam_from_ins, dtype=float))
+        return cls(R @ np.asarray(forward_in_ins, dtype=float).reshape(3), np.asarray(t_cam_from_ins, dtype=float),
+                   slip_sigma_mps)
+
+    @property
+    def soft(self) -> bool:
+        """True when the constraint is a prior (``slip_sigma_mps > 0``)."""
+        return self.slip_sigma_mps > 0
+
+    def prior_matrix(self) -> np.ndarray:
+        """``A`` (2, 12): ``E^T (v - w x o) = A p`` for the 12 parameters ``p = (dr, t, v, w)``."""
+        d = self.direction
+        a = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        e1 = np.cross(a, d)
+        e1 /= np.linalg.norm(e1)
+        E = np.c_[e1, np.cross(d, e1)]
+        A = np.zeros((2, 12))
+        A[:, 6:9] = E.T
+        A[:, 9:12] = E.T @ hat(self.ins_origin_in_cam)     # -w x o = o x w = [o]_x w
+        return A
+
+    def prior_information(self) -> np.ndarray:
+        """``A^T A / slip_sigma_mps^2`` (12, 12); zero for the hard constraint."""
+        if not self.soft:
+            return np.zeros((12, 12))
+        A = self.prior_matrix()
+        return A.T @ A / self.slip_sigma_mps**2
 
     def velocity(self, lam: float, w: np.ndarray) -> np.ndarray:
         """``v = lam d + w x o``."""
@@ -67,6 +107,11 @@ class VehicleMotion:
         if motion not in MOTIONS:
             raise ValueError(f"the vehicle-motion constraint needs motion 'full' or 'linear', got {motion!r}")
         full0 = np.asarray(full0, dtype=float).reshape(12)
+        if self.soft:          # every parameter of the motion model free; the prior is added separately
+            free = np.r_[np.ones(9, bool), np.full(3, motion == "full")]
+            B = np.eye(12)[:, free]
+            base = np.where(free, 0.0, full0)
+            return B, base, full0[free]
         d, o = self.direction, self.ins_origin_in_cam
         t0, v0, w0 = full0[3:6], full0[6:9], full0[9:12]
         lam0 = self.speed(v0, w0)

@@ -128,6 +128,10 @@ class LocalizeConfig:
     # the declared cam_from_ins, o the INS origin), with the RANSAC's speed check at max_speed_mps.
     # false: the paper's free v, to compare. A dataset without a platform never gets it.
     vehicle_motion: bool = True
+    # Side slip of the constraint (m/s per axis across the forward axis; 0 = hard constraint): the
+    # rendered cars' INS origin leaves its forward axis by 0.05 m/s median, 0.18 m/s at most (body
+    # pitch and bounce on the suspension, presets a and side90_rows); a real car also slips in turns.
+    vehicle_slip_sigma_mps: float = 0.1
 
     def options(self) -> LocalizerOptions:
         """The options passed to :func:`rspose.localize.localize_frame`."""
