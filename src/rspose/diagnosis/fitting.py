@@ -55,6 +55,7 @@ def _held_out_folds(ctx: FitContext, held: ConsistencyProblem, effect: EffectMod
     if ctx.cfg.cross_fit and len(ctx.problem.frames) >= 2 and ctx.problem.n_points > 0:
         other = effect.refit(ctx, held, effect)
         folds.append(frame_costs(ctx.problem, effect, ctx.base, ds, other.theta, scale))
+        fit.fold_thetas = (np.array(fit.theta, float), np.array(other.theta, float))
     return folds
 
 

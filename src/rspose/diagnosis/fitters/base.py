@@ -33,6 +33,8 @@ class Fit:
     held_folds: tuple | None = None      # the t of each cross-fitting fold alone (fit half -> held half, reverse)
     attenuation: float = 1.0             # bootstrap attenuation removed from the magnitude (:mod:`.bias`)
     detection_interval: tuple | None = None  # the raw statistic's interval, when the magnitude's is an inverted response
+    cov: np.ndarray | None = None        # sandwich covariance of theta (geometric effects)
+    fold_thetas: tuple | None = None     # the raw fits of both cross-fitting folds (fit half, held half)
 
     def identifiable(self, realistic_max: float) -> bool:
         """The data pin the magnitude down: a finite 90 % interval no wider than twice the realistic

@@ -19,6 +19,8 @@ the interval is on its norm. A discrete effect (``rs_direction``) takes the code
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ...sfm.triangulation import triangulate
@@ -92,11 +94,14 @@ class ConsistencyProblem:
 
 
 def _fd_jacobian(fun, theta, step, r=None):
+    """Central differences of ``fun`` at ``theta``, one column per parameter (``step``: one step
+    for all or one per parameter)."""
+    steps = np.broadcast_to(np.asarray(step, float), (len(theta),))
     cols = []
     for k in range(len(theta)):
         d = np.zeros(len(theta))
-        d[k] = step
-        cols.append((fun(theta + d) - fun(theta - d)) / (2 * step))
+        d[k] = steps[k]
+        cols.append((fun(theta + d) - fun(theta - d)) / (2 * steps[k]))
     return np.stack(cols, axis=1)
 
 
@@ -129,41 +134,48 @@ def _irls_gauss_newton(fun, x0, step, bound, scale, iterations: int = 12, rtol: 
                 theta, r, cost, improved = cand, rc, cc, True
                 break
             delta *= 0.5
-        if not improved or np.max(np.abs(delta)) < 1e-4 * step or cost_before - cost < rtol * cost_before:
+        if not improved or np.all(np.abs(delta) < 1e-4 * np.asarray(step)) or cost_before - cost < rtol * cost_before:
             break
     return theta
 
 
 
-def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: TwinWorld, ds, loss_scale_px: float,
-                  rng_seed: int = 0) -> Fit:
-    def world_of(theta):
-        return effect.apply(base, np.asarray(theta, float), ds, np.random.default_rng(rng_seed))
+@dataclass
+class ConsistencyFit:
+    """A consistency fit of a parameter vector: its value, the frame-clustered sandwich covariance,
+    the Cauchy-weighted Jacobian's information ``H = J^T W J``, the Jacobian ``J`` and weights ``W``
+    at the fit, the robust costs before (all parameters 0) and after, and whether it stopped at a
+    search bound."""
+    theta: np.ndarray
+    cov: np.ndarray
+    information: np.ndarray
+    jacobian: np.ndarray
+    weights: np.ndarray
+    cost_before: float
+    cost_after: float
+    at_bound: bool
 
+
+def consistency_fit(problem: ConsistencyProblem, world_of, n_params: int, step, bound, loss_scale_px: float,
+                    x0=None) -> ConsistencyFit:
+    """``theta* = argmin sum rho(r(world_of(theta)))`` over ``|theta_k| <= bound_k`` (module
+    docstring) from ``x0`` (default 0), with the frame-clustered sandwich covariance
+    ``H^-1 (sum_f g_f g_f^T) H^-1``, ``H = J^T W J``, ``g_f = sum_{i in f} W_i r_i J_i``; ``step``
+    and ``bound``: one value for all parameters or one per parameter. Any forward model works: a
+    world that applies several effects in sequence gives their joint fit."""
     def fun(theta):
         return problem.residuals(world_of(theta))[0]
 
-    x0 = np.zeros(effect.n_params)
-    r0 = fun(x0)
-    c0 = float(robust_cost(r0, loss_scale_px).sum())
-    lo, hi = effect.realistic_range
-    step = max(abs(hi), 1e-6) * 1e-3
-    # Bounded to twice the realistic range: beyond it the data cannot tell an effect from a
-    # reparametrisation of the map (e.g. a lever arm on a straight drive).
-    bound = 2.0 * hi
-    theta = _irls_gauss_newton(fun, x0, step, bound, loss_scale_px)
+    zero = np.zeros(n_params)
+    c0 = float(robust_cost(fun(zero), loss_scale_px).sum())
+    theta = _irls_gauss_newton(fun, zero if x0 is None else np.asarray(x0, float), step, bound, loss_scale_px)
     r, frames = problem.residuals(world_of(theta))
     c1 = float(robust_cost(r, loss_scale_px).sum())
-    # Frame-clustered sandwich covariance of theta.
-    J = np.empty((len(r), effect.n_params))
-    for k in range(effect.n_params):
-        d = np.zeros(effect.n_params)
-        d[k] = step
-        J[:, k] = (fun(theta + d) - fun(theta - d)) / (2 * step)
+    J = _fd_jacobian(fun, theta, step)
     wgt = 1.0 / (1.0 + (r / loss_scale_px) ** 2)      # IRLS weights of the Cauchy loss
     H = (J * wgt[:, None]).T @ J
     g_obs = J * (wgt * r)[:, None]
-    B = np.zeros((effect.n_params, effect.n_params))
+    B = np.zeros((n_params, n_params))
     for f in np.unique(frames):
         gf = g_obs[frames == f].sum(axis=0)
         B += np.outer(gf, gf)
@@ -171,7 +183,27 @@ def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: TwinWo
         Hinv = np.linalg.inv(H)
         cov = Hinv @ B @ Hinv
     except np.linalg.LinAlgError:
-        cov = np.full((effect.n_params, effect.n_params), np.inf)
+        cov = np.full((n_params, n_params), np.inf)
+    at_bound = bool(np.any(np.abs(theta) >= 0.99 * np.asarray(bound, float)))
+    return ConsistencyFit(theta, cov, H, J, wgt, c0, c1, at_bound)
+
+
+def search_step_and_bound(effect: EffectModel) -> tuple[float, float]:
+    """The finite-difference step (1e-3 of the realistic maximum) and the search bound of an
+    effect's parameters: twice its realistic range, beyond which the data cannot tell an effect
+    from a reparametrisation of the map (e.g. a lever arm on a straight drive)."""
+    hi = effect.realistic_range[1]
+    return max(abs(hi), 1e-6) * 1e-3, 2.0 * hi
+
+
+def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: TwinWorld, ds, loss_scale_px: float,
+                  rng_seed: int = 0) -> Fit:
+    def world_of(theta):
+        return effect.apply(base, np.asarray(theta, float), ds, np.random.default_rng(rng_seed))
+
+    step, bound = search_step_and_bound(effect)
+    cf = consistency_fit(problem, world_of, effect.n_params, step, bound, loss_scale_px)
+    theta, cov, J, wgt = cf.theta, cf.cov, cf.jacobian, cf.weights
     mag = effect.magnitude(theta)
     u_dir = theta / np.linalg.norm(theta) if np.linalg.norm(theta) > 0 else np.eye(effect.n_params)[0]
     direction = np.sqrt(wgt) * (J @ u_dir)
@@ -182,9 +214,8 @@ def fit_geometric(problem: ConsistencyProblem, effect: EffectModel, base: TwinWo
         u = theta / max(np.linalg.norm(theta), 1e-300)
         sd = float(np.sqrt(max(u @ cov @ u, 0.0)))
         interval = (max(0.0, mag - Z90 * sd), mag + Z90 * sd)
-    at_bound = bool(np.any(np.abs(theta) >= 0.99 * bound))
-    return Fit(effect.name, theta, mag, interval, c1 / max(c0, 1e-300), direction=direction, at_bound=at_bound,
-               note="fit at the search bound" if at_bound else "")
+    return Fit(effect.name, theta, mag, interval, cf.cost_after / max(cf.cost_before, 1e-300), direction=direction,
+               at_bound=cf.at_bound, note="fit at the search bound" if cf.at_bound else "", cov=cov)
 
 
 
