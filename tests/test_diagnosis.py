@@ -13,7 +13,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from rspose.diagnosis.config import as_config
 from rspose.diagnosis.decision import decide
+from rspose.diagnosis.named import step_passes
 from rspose.diagnosis.diagnose import diagnose_run
 from rspose.diagnosis.registry import CATALOGUE
 from rspose.diagnosis.report import write_json, write_pdf
@@ -44,6 +46,7 @@ def test_control_is_none(base, tmp_path):
     d = _diagnose(base)
     r = d.report
     assert r["verdict"] == "none", r["verdict"]
+    assert r["named"] == [] and r["joint"] is None
     assert r["where"] == "none"
     assert not r["gap"]["errors_real"] and not r["gap"]["consistency_real"]
     # The JSON has the pinned keys and the PDF is written.
@@ -61,6 +64,10 @@ def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta, tmp_pa
     r = _diagnose(base, effect, theta).report
     assert r["verdict"] == effect, (r["verdict"], [(e["name"], e["explained"]) for e in r["effects"][:3]])
     e = next(e for e in r["effects"] if e["name"] == effect)
+    # One effect: the joint model names it alone (no spurious second), with its own fit.
+    assert [x["name"] for x in r["named"]] == [effect], r["named"]
+    assert r["named"][0]["magnitude"] == e["magnitude"] and r["named"][0]["explained"] == 1.0
+    assert r["joint"]["steps"] and not step_passes(r["joint"]["steps"][-1], as_config(CFG))
     assert abs(e["magnitude"] - theta[0]) <= 0.25 * theta[0]
     assert e["interval"][0] <= theta[0] * 1.05 and e["interval"][1] >= theta[0] * 0.95
     assert e["gap_after"] <= 0.5 * e["gap_before"]

@@ -59,6 +59,11 @@ class DiagnosisConfig:
     ambiguity_margin: float = 0.15
     ambiguity_correlation: float = 0.7
     ambiguity_tie_break: Literal["consistency", "explained"] = "consistency"
+    # An effect is ambiguous with a named one when their fits correlate by at least this in the joint
+    # information (diagnosis.named): at 0.9 the named magnitude's sd grows by 1 / sqrt(1 - 0.81) = 2.3x
+    # when the other effect is fitted beside it, i.e. the data hold under a fifth of the information
+    # that would tell the two apart from the one alone.
+    named_ambiguity_correlation: float = 0.9
     z_consistency: float = 3.0                   # a fit is confirmed when its held-out t >= this ...
     min_consistency_gain: float = 0.01           # ... and its held-out gain >= this
     residual_gap_factor: float = 3.0

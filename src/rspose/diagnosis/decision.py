@@ -12,6 +12,7 @@ import numpy as np
 
 from .config import DiagnosisConfig, as_config
 from .fitting import TESTABLE_KINDS
+from .named import joint_start, name_effects, reasons
 from .systematic import add_systematic
 from .where import first_gap_stage, z_worse
 
@@ -57,6 +58,12 @@ def decide(report: dict, cfg: DiagnosisConfig | Mapping | None = None) -> dict:
     and the intervals get their systematic term (:func:`.systematic.add_systematic`,
     ``residual_attenuation``, ``systematic_rel``), which also re-derives ``significant`` and
     ``identifiable``.
+
+    All this gives the single-effect verdict (``single_verdict``, with its ambiguous set
+    ``single_ambiguous``). The report's ``named`` and ``ambiguous`` are then composed from it and
+    the joint model's measurements (``report["joint"]``) by :func:`.named.name_effects`; ``verdict``
+    is the first named effect, or ``none`` / ``unexplained``; ``reasons`` says per effect why it was
+    named or not (:func:`.named.reasons`).
     """
     c = as_config(cfg)
     effects, stages, gap = report["effects"], report["stages"], report["gap"]
@@ -72,10 +79,16 @@ def decide(report: dict, cfg: DiagnosisConfig | Mapping | None = None) -> dict:
     explained_shares(effects, gap.get("residuals") or {}, confirmed, error_gap, consistency_gap, residual_gap)
     effects.sort(key=lambda e: -e["explained"])
     any_gap = error_gap or consistency_gap or residual_gap
-    verdict, ambiguous, correlations = choose_verdict(report, effects, confirmed, any_gap, c)
+    single, single_ambiguous, correlations = choose_verdict(report, effects, confirmed, any_gap, c)
+    candidates = candidate_effects(effects)
+    named, ambiguous, ambiguous_with = name_effects(report, effects, candidates, single, single_ambiguous, c)
+    verdict = named[0]["name"] if named else single
     where = first_gap_stage(stages, c.z_threshold)
-    report.update(verdict=verdict, ambiguous=ambiguous, ambiguity_correlations=correlations,
+    report.update(verdict=verdict, named=named, ambiguous=ambiguous, ambiguous_with=ambiguous_with,
+                  single_verdict=single, single_ambiguous=single_ambiguous, ambiguity_correlations=correlations,
+                  joint_start=joint_start(effects, candidates, single, single_ambiguous, c),
                   where=(where or max(stages, key=lambda st: st["z_worse"])["stage"]) if any_gap else "none")
+    report["reasons"] = reasons(report, {e["name"] for e in candidates}, c)
     gap.update(errors_real=error_gap, consistency_real=consistency_gap, residuals_real=residual_gap)
     chosen = next((e for e in effects if e["name"] == verdict), None)
     for q, p in (report.get("prediction") or {}).items():   # a re-decided report: follow the new verdict
@@ -136,8 +149,7 @@ def explained_shares(effects: list[dict], res: dict, confirmed: set[str], error_
 def choose_verdict(report: dict, effects: list[dict], confirmed: set[str], any_gap: bool,
                    c: DiagnosisConfig) -> tuple[str, list[str], dict]:
     """``(verdict, ambiguous, correlations)`` from the ranked ``effects`` (see :func:`decide`)."""
-    candidates = [e for e in effects if e["identifiable"] and e["significant"] and e["above_floor"]
-                  and (not needs_confirmation(e) or e["confirmed"])]
+    candidates = candidate_effects(effects)
     if not any_gap:
         return "none", [], {}
     if not (candidates and candidates[0]["explained"] >= c.min_explained):
@@ -156,6 +168,13 @@ def choose_verdict(report: dict, effects: list[dict], confirmed: set[str], any_g
         verdict = tie_break(ambiguous, effects, confirmed, c.ambiguity_tie_break)
         ambiguous = [verdict] + [n for n in ambiguous if n != verdict]
     return verdict, ambiguous, correlations
+
+
+def candidate_effects(effects: list[dict]) -> list[dict]:
+    """The effects that can be named, in ``effects``' order: identifiable, significant, above their
+    reporting floor, and confirmed when they need it (:func:`needs_confirmation`)."""
+    return [e for e in effects if e["identifiable"] and e["significant"] and e["above_floor"]
+            and (not needs_confirmation(e) or e["confirmed"])]
 
 
 def tie_break(ambiguous: list[str], effects: list[dict], confirmed: set[str], rule: str) -> str:

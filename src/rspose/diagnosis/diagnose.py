@@ -32,7 +32,12 @@
    estimates; unknown for non-geometric effects, which then count as ambiguous). Within an
    ambiguous set of confirmed geometric fits the verdict is the one with the largest held-out
    consistency gain (:func:`.decision.tie_break`).
-4. **How far it shrinks** in the estimator: when the verdict is a correctable error of the declared
+4. **Several effects at once** (:mod:`.joint`, :mod:`.named`): from the single-effect decision's
+   first cross-fitted candidate, effects are added one at a time while each addition passes the
+   cross-fitted held-out test conditional on the effects already selected; the selected effects
+   are refitted jointly (one covariance). ``named`` lists them with the per-frame and noise effects
+   that pass their own tests; ``verdict`` is the first of ``named``.
+5. **How far it shrinks** in the estimator: when the verdict is a correctable error of the declared
    model, the real observations of the held-out frames are re-run through the map, localize and
    evaluate stages with it corrected (:mod:`.correct`; ``report["correction"]``).
 
@@ -57,6 +62,7 @@ from .decision import decide
 from .effects import nominal_twin_with_params
 from .fitters.base import Fit, correlation
 from .fitting import blur_twin, fit_all, twin_calibration
+from .joint import select_joint
 from .registry import CATALOGUE
 from .result import DiagnosisReport, EffectEstimate, HeldOutGap
 from .rundata import RunData
@@ -134,6 +140,11 @@ def diagnose_run(run: RunData, cfg: DiagnosisConfig | Mapping | None = None, map
                                               seeds if c.pooled_twin else seeds[:1], map_cfg, say)
     report = DiagnosisReport(run.dataset.name, effects, fit_correlations(fits), stages, held.gap, hybrids,
                              {"fit_frames": fit_frames, "held_out_frames": held_frames}, c.as_dict()).to_dict()
+    decide(report, c)
+    phases.end("effect_twins_and_report")
+    say("joint model of the cross-fitted effects")
+    report["joint"] = select_joint(run, fit_frames, held_frames, c, fits, report["joint_start"], say)
+    phases.end("joint")
     decide(report, c)
     report["prediction"] = prediction(held.real, held.nominal, report["effects"], report["verdict"])
     say("re-running the estimator with the verdict corrected")

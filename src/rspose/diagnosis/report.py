@@ -3,9 +3,12 @@
 The PDF reads in five minutes: page 1 holds the one-paragraph verdict, the
 where-plot (gap over noise floor per stage), the ranked effects with their
 fitted magnitudes and 90 % intervals, and the gap before and after adding
-each effect to the twin; page 2 the real and twin statistics of every stage
-side by side; page 3 the refined inlier residuals against image row, column,
-radius and depth, real next to twin.
+each effect to the twin; page 2 the named effects (magnitudes with units) and,
+for every effect, why it was named or rejected (held-out gain and t, bound hit,
+below its floor or threshold, ambiguous with another), and the forward
+selection's steps; page 3 the real and twin statistics of every stage side by
+side; page 4 the refined inlier residuals against image row, column, radius and
+depth, real next to twin.
 """
 
 from __future__ import annotations
@@ -83,14 +86,27 @@ def verdict_text(r: dict) -> str:
         s += (f"Re-running the estimator on the real observations with it corrected, the held-out median errors "
               f"go from {1e3 * b['dtheta_rad']:.2f} to {1e3 * a['dtheta_rad']:.2f} mrad and from "
               f"{100 * b['dt_m']:.2f} to {100 * a['dt_m']:.2f} cm. ")
+    named = r.get("named") or []
+    if len(named) > 1:
+        s += "Named together (joint model): " + "; ".join(named_text(x) for x in named) + ". "
+    amb = r.get("ambiguous_with") or {}
     if r["ambiguous"]:
-        s += "Ambiguous with: " + ", ".join(n for n in r["ambiguous"] if n != v) + " (they explain the data about equally well"
-        top = r["effects"][0]
-        if top["name"] != v:
-            s += (f"; {top['name']} explains {100 * top['explained']:.0f} %, but {v} gains more on the held-out "
-                  f"frames' consistency, the most precise of the shares")
-        s += ")."
+        s += "The data cannot tell apart: " + ", ".join(
+            f"{n} from {amb[n]['with']}" + (f" (fit correlation {amb[n]['correlation']:.2f})"
+                                            if amb.get(n, {}).get("correlation") is not None else
+                                            " (it explains about as much)") if n in amb else n
+            for n in r["ambiguous"] if n != v) + "."
     return head + where + s
+
+
+def named_text(x: dict) -> str:
+    """One named effect: its magnitude with unit, interval and share (and a vector's value)."""
+    u = x.get("unit", "")
+    t = (f"{x['name']} = {x['magnitude']:.4g} {u} (90 % interval {x['interval'][0]:.3g} to "
+         f"{x['interval'][1]:.3g} {u}; {100 * x['explained']:.0f} % of the {x.get('share_of', 'gap')})")
+    if x.get("value") is not None:
+        t += f", vector [{', '.join(f'{v:.3g}' for v in x['value'])}] {u} in the {x.get('frame', 'camera')} frame"
+    return t
 
 
 def _page1(pdf, r):
@@ -128,6 +144,25 @@ def _page1(pdf, r):
     ax3.set_title("Fitted magnitudes and the gap (decades; * the verdict)"
                   + (f"\na twin that is exactly right would leave about {perfect:.2f}" if perfect is not None else ""),
                   fontsize=10)
+    pdf.savefig(fig)
+    plt.close(fig)
+
+
+def _page_reasons(pdf, r):
+    """Every named effect, and per effect why it was named or rejected (``reasons``)."""
+    import textwrap
+    fig = plt.figure(figsize=(8.27, 11.69))
+    fig.text(0.06, 0.96, "Named effects and why each candidate was named or rejected", fontsize=13, weight="bold")
+    lines = ["Named: " + ("; ".join(named_text(x) for x in r.get("named") or []) or f"none ({r['verdict']})"), ""]
+    for name, why in (r.get("reasons") or {}).items():
+        lines += textwrap.wrap(f"{name}: {why}", 110, subsequent_indent="    ")
+    joint = r.get("joint") or {}
+    if joint.get("steps"):
+        lines += ["", f"Forward selection from {joint['start']} (conditional held-out tests):"]
+        for st in joint["steps"]:
+            lines.append(f"  + {st['added']}: gain {100 * st['held_gain']:.2f} %, t {st['held_z']:.1f}"
+                         + (", bound hit" if st.get("at_bound") else ""))
+    fig.text(0.06, 0.93, "\n".join(lines), fontsize=7.5, va="top", family="monospace")
     pdf.savefig(fig)
     plt.close(fig)
 
@@ -199,10 +234,11 @@ def write_pdf(diag, path: Path) -> Path:
     tmp = path.with_suffix(".pdf.tmp")
     with PdfPages(tmp) as pdf:
         _page1(pdf, diag.report)
+        _page_reasons(pdf, diag.report)
         _page2(pdf, diag)
         _page3(pdf, diag)
     tmp.replace(path)
     return path
 
 
-__all__ = ["write_json", "write_pdf", "verdict_text"]
+__all__ = ["write_json", "write_pdf", "verdict_text", "named_text"]

@@ -2,11 +2,13 @@
 :func:`.report.write_json` writes as ``diagnosis.json`` (the one place it is written) and that
 :func:`.decision.decide` completes with the verdict.
 
-Keys :func:`.decision.decide` adds to the JSON form: ``verdict``, ``ambiguous``,
-``ambiguity_correlations``, ``where``, per effect ``above_floor``, ``explained``,
+Keys :func:`.decision.decide` adds to the JSON form: ``verdict``, ``named`` (:mod:`.named`),
+``ambiguous``, ``ambiguous_with``, ``single_verdict``, ``single_ambiguous``, ``joint_start``,
+``reasons``, ``ambiguity_correlations``, ``where``, per effect ``above_floor``, ``explained``,
 ``explained_consistency``, ``confirmed`` and the systematic-widened ``magnitude`` / ``interval``
 (:mod:`.systematic`), per stage ``z_worse``, in ``gap`` ``errors_real``, ``consistency_real``,
-``residuals_real``; the orchestrator then adds ``prediction``, ``correction``, ``timings_s`` and
+``residuals_real``; the orchestrator adds ``joint`` (the joint model's measurements,
+:func:`.joint.select_joint`) between two decisions, then ``prediction``, ``correction``, ``timings_s`` and
 ``runtime_s``.
 """
 

@@ -54,8 +54,13 @@ def score(report: dict, name: str | None, value, oracle: dict | None = None) -> 
     for q in ("dtheta_rad", "dt_m"):
         b, a = (corr.get("before") or {}).get(q), (corr.get("after") or {}).get(q)
         row[f"corrected_reduction_{q}"] = 1.0 - a / b if a is not None and b else np.nan
-    row["correct"] = report["verdict"] == truth or (truth != "none" and truth in report["ambiguous"])
+    # The single-verdict scores, as before the joint model (from the single-effect decision when
+    # the report has one): the verdict, or the verdict or a member of its ambiguous set.
+    single = report.get("single_verdict", report["verdict"])
+    row["correct"] = single == truth or (truth != "none" and truth in report.get("single_ambiguous",
+                                                                              report["ambiguous"]))
     row["top1"] = report["verdict"] == truth
+    row.update(named_score(report, [name] if name else []))
     if name:
         mag = float(np.linalg.norm(value)) if isinstance(value, list) else float(value)
         e = next(e for e in report["effects"] if e["name"] == name)
@@ -73,6 +78,26 @@ def score(report: dict, name: str | None, value, oracle: dict | None = None) -> 
         # Against the oracle; unscored (None) when the effect shows in no stage or no oracle was run.
         w_or = (oracle or {}).get("where")
         row.update(where_oracle=w_or, where_oracle_ok=(report["where"] == w_or) if w_or else None)
+    return row
+
+
+def named_score(report: dict, truths: list[str]) -> dict:
+    """Named-ness: ``named`` (the names, ';'-joined), ``n_named``, ``named_ok`` (every truth is named,
+    and a control names none; a truth only in ``ambiguous`` does not count), ``n_spurious`` (named
+    effects that are no truth), and per truth its named magnitude and whether its named interval
+    holds the fitted magnitude of ``effects`` (both None when it is not named). A report made before
+    ``named`` existed names its verdict alone."""
+    named = report.get("named")
+    if named is None:
+        v = report["verdict"]
+        named = [] if v in ("none", "unexplained") else [{"name": v}]
+    names = [x["name"] for x in named]
+    row = {"named": ";".join(names), "n_named": len(names),
+           "named_ok": all(t in names for t in truths) and (bool(truths) or not names),
+           "n_spurious": sum(n not in truths for n in names)}
+    for t in truths:
+        x = next((x for x in named if x["name"] == t), None)
+        row["named_magnitude"] = x.get("magnitude") if x else None
     return row
 
 

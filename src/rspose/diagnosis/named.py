@@ -1,0 +1,235 @@
+"""``named`` and ``ambiguous``: the effects a report names, a pure function of its JSON form.
+
+:func:`.decision.decide` first takes the single-effect verdict ``V0`` (the candidate explaining
+most of the gap, ambiguous sets broken by held-out gain; ``single_verdict``), then composes:
+
+* the **joint group**: the joint model of cross-fitted effects (:mod:`.joint`) started at
+  :func:`joint_start`, truncated at the first selection step that fails :func:`step_passes` under
+  the current thresholds (so a saved report can be re-decided; a looser threshold cannot extend the
+  selection past the step where it stopped). Each member's ``explained`` is its share of the
+  joint model's held-out gain: ``(G(M) - G(M - i)) / G(M)``, clipped to [0, 1] (1 for a model of
+  one effect). Its parameters are the joint fit of the fit half divided by the effect's own
+  attenuations (the bootstrap's, ``attenuation``, measured with the effect alone, and the
+  residual one); the 90 % interval is ``m +- z90 sqrt(sd^2 + sd_corr^2 + (c m)^2)``: ``sd`` from
+  the joint covariance (along the fitted direction for a vector), ``sd_corr = |m| |1 - r_b|`` the
+  size of the bootstrap correction, ``c`` its kind's ``systematic_rel`` (the single-effect terms of
+  :mod:`.bias` and :mod:`.systematic`; a norm's lower end stops at 0). A model of one effect is that
+  effect's single fit, so its entry keeps the effect's own ``magnitude`` and ``interval``. A vector
+  effect also gives ``value`` (in the camera frame: the boresight's rotation vector ``a`` of
+  ``declared cam_from_ins rotation = expm([a]) true``, the lever arm's ``d`` of ``declared
+  cam_from_ins translation = true + d``), ``covariance`` (its block of the joint covariance, in the
+  same units) and ``mdb`` (null: not computed).
+* the **own-test group**: per-frame and noise effects keep their own tests. One joins when it is a
+  candidate (identifiable, significant, above its reporting floor, confirmed by its held-out test
+  when it has one) and explains at least ``min_explained`` of the gap, i.e. when it would be a
+  verdict on its own, and is not in ``V0``'s single-effect ambiguous set (then it goes to
+  ``ambiguous``). Its ``explained`` is its share of the gap (``share_of: gap``).
+* order: the group holding ``V0`` first, each group by its share. ``verdict`` is the first named
+  effect, or ``none`` / ``unexplained`` as the single-effect decision says.
+* ``ambiguous``: every cross-fitted candidate outside the joint group whose fit correlation with a
+  named member, from their joint information (:mod:`.joint`), is at least
+  ``named_ambiguity_correlation``; and any effect of the other group that explains about as much as
+  ``V0`` (``V0``'s single-effect ambiguous set: no joint information exists across the groups).
+  Reports without a joint section use the single fits' ``fit_correlations``.
+
+:func:`reasons` says for every effect why it was named or not, with units.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import DiagnosisConfig
+from .fitters.base import Z90
+from .registry import CATALOGUE, UNITS
+
+CROSS_FITTED = ("geometric", "discrete")
+OWN_TEST = ("per_frame", "noise")
+VECTOR_FRAME = "camera"
+
+
+def step_passes(step: dict, c: DiagnosisConfig) -> bool:
+    """A selection step is accepted: conditional held-out gain and t at the single-effect test's
+    thresholds, and no parameter at its search bound."""
+    g, z = step.get("held_gain"), step.get("held_z")
+    return bool(g is not None and z is not None and g >= c.min_consistency_gain and z >= c.z_consistency
+                and not step.get("at_bound"))
+
+
+def joint_start(effects: list[dict], candidates: list[dict], verdict0: str, ambiguous0: list[str],
+                c: DiagnosisConfig) -> str | None:
+    """The joint model's first effect: ``V0`` when it is cross-fitted; else the first cross-fitted
+    candidate (ranked by explained share) that would be a verdict on its own (explains >=
+    ``min_explained``) and is not in ``V0``'s ambiguous set; None when the verdict is none or
+    unexplained."""
+    if verdict0 in ("none", "unexplained"):
+        return None
+    if CATALOGUE[verdict0].kind in CROSS_FITTED:
+        return verdict0
+    return next((e["name"] for e in candidates if e["kind"] in CROSS_FITTED and e["explained"] >= c.min_explained
+                 and e["name"] not in ambiguous0), None)
+
+
+def _accepted_model(joint: dict | None, start: str, c: DiagnosisConfig) -> dict | None:
+    if not joint or joint.get("start") != start or not joint.get("models"):
+        return None
+    k = 0
+    for step in joint.get("steps", []):
+        if k + 1 >= len(joint["models"]) or not step_passes(step, c):
+            break
+        k += 1
+    return joint["models"][k]
+
+
+def _vector_fields(value, cov) -> dict:
+    return {"value": [float(x) for x in value], "frame": VECTOR_FRAME,
+            "covariance": None if cov is None else np.asarray(cov, float).tolist(), "mdb": None}
+
+
+def _joint_entry(name: str, model: dict, entry: dict, explained: float, c: DiagnosisConfig) -> dict:
+    eff = CATALOGUE[name]
+    out = {"name": name, "unit": UNITS[name], "kind": eff.kind, "share_of": "joint held-out gain",
+           "explained": float(explained)}
+    if eff.kind == "discrete":
+        code = float(model["codes"].get(name, entry["magnitude"]))
+        return {**out, "magnitude": code, "interval": [code, code]}
+    r_b = float(entry.get("attenuation") or 1.0)
+    att = r_b * float(entry.get("residual_attenuation") or 1.0)
+    value = np.atleast_1d(np.asarray(model["theta"][name], float)) / att
+    cov = None
+    if model.get("cov") is not None:
+        a, b = model["slices"][name]
+        cov = np.asarray(model["cov"], float)[a:b, a:b] / att**2
+    if len(model["effects"]) == 1:
+        mag, interval = float(entry["magnitude"]), [float(x) for x in entry["interval"]]
+    else:
+        mag = eff.magnitude(value)
+        u = value / np.linalg.norm(value) if eff.n_params > 1 and np.linalg.norm(value) > 0 else np.ones(len(value))
+        sd = float(np.sqrt(max(u @ cov @ u, 0.0))) if cov is not None and np.all(np.isfinite(cov)) else np.inf
+        c_sys = float(c.systematic_rel.get(eff.kind, 0.0))
+        hw = Z90 * float(np.sqrt(sd**2 + (abs(mag) * abs(1.0 - r_b))**2 + (c_sys * mag)**2))
+        lo = mag - hw
+        interval = [max(lo, 0.0) if eff.n_params > 1 else lo, mag + hw]
+    out.update(magnitude=float(mag), interval=[float(x) for x in interval])
+    if eff.n_params > 1:
+        out.update(_vector_fields(value, cov))
+    return out
+
+
+def _single_entry(entry: dict, share_of: str, explained: float) -> dict:
+    eff = CATALOGUE[entry["name"]]
+    out = {"name": entry["name"], "unit": UNITS[entry["name"]], "kind": eff.kind, "share_of": share_of,
+           "explained": float(explained), "magnitude": float(entry["magnitude"]),
+           "interval": [float(x) for x in entry["interval"]]}
+    if eff.n_params > 1:
+        value = np.asarray(entry["theta"], float) / float(entry.get("residual_attenuation") or 1.0)
+        out.update(_vector_fields(value, None))
+    return out
+
+
+def name_effects(report: dict, effects: list[dict], candidates: list[dict], verdict0: str, ambiguous0: list[str],
+                 c: DiagnosisConfig) -> tuple[list[dict], list[str], dict]:
+    """``(named, ambiguous, ambiguous_with)`` (module docstring); ``ambiguous_with`` maps each
+    ambiguous effect to the named one it cannot be told apart from and the correlation (None across
+    the groups)."""
+    by = {e["name"]: e for e in effects}
+    if verdict0 in ("none", "unexplained"):
+        return [], [], {}
+    start = joint_start(effects, candidates, verdict0, ambiguous0, c)
+    joint_group, correlations = [], {}
+    if start is not None:
+        model = _accepted_model(report.get("joint"), start, c)
+        if model is None:   # no joint section for this start: the single fit alone
+            joint_group = [_single_entry(by[start], "joint held-out gain", 1.0)]
+            correlations = {start: dict(report.get("fit_correlations", {}).get(start, {}))}
+        else:
+            g_all = float(model["held_gain"] or 0.0)
+            for n in model["effects"]:
+                drop = (model.get("drop_gain") or {}).get(n)
+                share = 1.0 if len(model["effects"]) == 1 else (
+                    float(np.clip((g_all - drop) / g_all, 0.0, 1.0)) if g_all > 0 and drop is not None else 0.0)
+                joint_group.append(_joint_entry(n, model, by[n], share, c))
+            correlations = model.get("correlations") or {}
+        joint_group.sort(key=lambda x: -x["explained"])
+    joint_names = {x["name"] for x in joint_group}
+    own = [e for e in candidates if e["kind"] in OWN_TEST and e["explained"] >= c.min_explained
+           and (e["name"] == verdict0 or e["name"] not in ambiguous0)]
+    own_group = [_single_entry(e, "gap", e["explained"]) for e in own]
+    named = own_group + joint_group if verdict0 in {e["name"] for e in own} else joint_group + own_group
+    named_names = {x["name"] for x in named}
+    ambiguous, ambiguous_with = [], {}
+    for e in candidates:
+        n = e["name"]
+        if n in named_names or e["kind"] not in CROSS_FITTED:
+            continue
+        rhos = [(correlations.get(m, {}).get(n), m) for m in joint_names]
+        rhos = [(r, m) for r, m in rhos if r is not None]
+        if rhos:
+            rho, m = max(rhos)
+            if rho >= c.named_ambiguity_correlation:
+                ambiguous.append(n)
+                ambiguous_with[n] = {"with": m, "correlation": float(rho)}
+    for n in ambiguous0:
+        if n not in named_names and n not in ambiguous:
+            ambiguous.append(n)
+            ambiguous_with[n] = {"with": verdict0, "correlation": None}
+    return named, ambiguous, ambiguous_with
+
+
+def _fmt(x: float, unit: str) -> str:
+    return f"{x:.4g} {unit}".strip()
+
+
+def reasons(report: dict, candidates: set[str], c: DiagnosisConfig) -> dict[str, str]:
+    """Per effect of the report, why it was named or not (a sentence with units)."""
+    named = {x["name"]: x for x in report.get("named", [])}
+    amb = report.get("ambiguous_with", {})
+    joint = report.get("joint") or {}
+    ranked = {}
+    for k, step in enumerate(joint.get("steps", [])):
+        for r in step.get("ranking", []):
+            ranked[r["name"]] = (k, step, r)     # its last step: where it was left out
+    out = {}
+    for e in report["effects"]:
+        n, u = e["name"], UNITS.get(e["name"], "")
+        gain = (f"held-out gain {100 * e['held_gain']:.2f} %, t {e['held_z']:.1f}"
+                if e.get("held_gain") is not None and e.get("held_z") is not None else "no held-out test")
+        if n in named:
+            x = named[n]
+            out[n] = (f"named: {_fmt(x['magnitude'], u)} [{x['interval'][0]:.3g}, {x['interval'][1]:.3g}], "
+                      f"{100 * x['explained']:.0f} % of the {x['share_of']}; alone {gain}")
+        elif n in amb:
+            a = amb[n]
+            rho = f" (fit correlation {a['correlation']:.2f} >= {c.named_ambiguity_correlation:g})" \
+                if a["correlation"] is not None else " (explains about as much; no joint information)"
+            out[n] = f"ambiguous with {a['with']}{rho}; alone {_fmt(e['magnitude'], u)}, {gain}"
+        elif e.get("note") and "global shutter" in e["note"]:
+            out[n] = f"not fitted: {e['note']}"
+        elif "search bound" in (e.get("note") or ""):
+            out[n] = f"rejected: fit at its search bound ({_fmt(e['magnitude'], u)}): the model does not fit"
+        elif n in ranked:
+            k, step, r = ranked[n]
+            given = ", ".join(x for x in step["effects"] if x != step["added"])
+            if step["added"] == n:
+                why = ("bound hit in the joint fit" if step.get("at_bound") else
+                       f"below threshold: needs >= {100 * c.min_consistency_gain:g} % and t >= {c.z_consistency:g}")
+                out[n] = (f"rejected: added to {given}, held-out gain {100 * step['held_gain']:.2f} %, "
+                          f"t {step['held_z']:.1f} ({why}); alone {gain}")
+            else:
+                out[n] = (f"rejected: given {given}, conditional held-out gain {100 * r['held_gain']:.2f} %, "
+                          f"t {r['held_z']:.1f} (below the best addition's); alone {gain}")
+        elif not e.get("identifiable", True):
+            out[n] = f"rejected: not identifiable (interval {e['interval'][0]:.3g} to {e['interval'][1]:.3g} {u})"
+        elif not e.get("above_floor", True):
+            floor = c.min_magnitude.get(n, 0.0)
+            out[n] = f"rejected: below its reporting floor ({_fmt(e['magnitude'], u)} < {_fmt(floor, u)})"
+        elif not e.get("significant", True):
+            out[n] = f"rejected: interval includes 0 ({e['interval'][0]:.3g} to {e['interval'][1]:.3g} {u})"
+        elif e["kind"] in CROSS_FITTED and not e.get("confirmed"):
+            out[n] = (f"rejected: not confirmed on held-out frames ({gain}; needs >= "
+                      f"{100 * c.min_consistency_gain:g} % and t >= {c.z_consistency:g})")
+        elif n in candidates:
+            out[n] = f"rejected: explains {100 * e['explained']:.0f} % of the gap (< {100 * c.min_explained:.0f} %)"
+        else:
+            out[n] = f"rejected: {gain}, explains {100 * e['explained']:.0f} %"
+    return out
