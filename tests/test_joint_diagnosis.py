@@ -88,7 +88,7 @@ def test_report_says_why_each_candidate_was_named_or_rejected(two, tmp_path):
     for x in r["named"]:
         assert r["reasons"][x["name"]].startswith("named:") and x["unit"] in r["reasons"][x["name"]]
     others = [n for n in r["reasons"] if n not in {x["name"] for x in r["named"]}]
-    assert all(r["reasons"][n].startswith(("rejected", "ambiguous", "not fitted")) for n in others)
+    assert all(r["reasons"][n].startswith(("rejected", "ambiguous", "not fitted", "not named")) for n in others)
     assert "Named together" in verdict_text(r)
     assert write_pdf(two, tmp_path / "diagnosis.pdf").stat().st_size > 10_000
 
@@ -149,7 +149,12 @@ def test_cross_group_ambiguity_and_order_follow_the_single_verdict():
     named, amb, amb_with = name_effects(report, effects, effects, "focal_error", [], c)
     assert [x["name"] for x in named] == ["focal_error"] and amb == ["lens_distortion"]
     assert amb_with["lens_distortion"] == {"with": "focal_error", "correlation": 0.95}
+    # A noise verdict is named alone (its test cannot be made conditional on other effects); the
+    # geometric fit the single decision found about as good is ambiguous, the others are neither.
     noise = [eff("image_noise", "noise", 0.95)] + effects
     named, amb, _ = name_effects(report, noise, noise, "image_noise", ["image_noise", "focal_error"], c)
-    assert [x["name"] for x in named][0] == "image_noise" and "focal_error" in amb
-    assert "focal_error" not in [x["name"] for x in named]
+    assert [x["name"] for x in named] == ["image_noise"] and amb == ["focal_error"]
+    assert named[0]["share_of"] == "gap" and named[0]["explained"] == 0.95
+    # Two cross-fitted effects in the single decision's ambiguous set: the joint correlation decides.
+    named, amb, _ = name_effects(report, effects, effects, "focal_error", ["focal_error", "readout_time_error"], c)
+    assert amb == ["lens_distortion"]

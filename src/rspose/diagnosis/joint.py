@@ -16,7 +16,8 @@ one fold is tested on the other fold's frames, the per-frame costs of both folds
    (:func:`.named.joint_start`); its fold fits are the single fits.
 2. Every other cross-fitted effect ``E`` is fitted on each fold with ``S`` held at that fold's fit
    (the conditional fit) and ranked by its conditional held-out gain: the costs under ``S`` against
-   ``S + E``, pooled over both folds.
+   ``S + E``, pooled over both folds. A conditional fit at its search bound is not eligible (the
+   model does not fit the data).
 3. The best ``E`` is refitted jointly with ``S`` on each fold. The step's test is the cross-fitted
    test of ``S + E`` against ``S``: per frame ``C_f(S) - C_f(S + E)``, each fold's models fitted on
    the other fold. It passes (:func:`.named.step_passes`) with ``held_gain >=
@@ -182,11 +183,11 @@ class _Folds:
         self.cache[key] = ff
         return ff
 
-    def conditional(self, s: FoldFits, name: str) -> tuple[dict, dict, dict]:
+    def conditional(self, s: FoldFits, name: str) -> tuple[dict, dict, dict, bool]:
         """``name`` fitted on each fold with ``s`` held at that fold's fit: (params, codes, costs of
-        each fold under ``s`` + the other fold's conditional fit)."""
+        each fold under ``s`` + the other fold's conditional fit, whether a fit stopped at its bound)."""
         e = CATALOGUE[name]
-        theta, codes, costs = {}, {}, {}
+        theta, codes, costs, at_bound = {}, {}, {}, False
         worlds = {f: self.world(s.names, s.theta[f], s.codes[f]) for f in ("a", "b")}
         for f in ("a", "b"):
             if e.kind == "discrete":
@@ -195,12 +196,13 @@ class _Folds:
             else:
                 fit = fit_geometric(self.prob[f], e, worlds[f], self.ds, self.scale)
                 theta[f], codes[f] = np.asarray(fit.theta, float), None
+                at_bound = at_bound or fit.at_bound
         for f in ("a", "b"):
             o = self.other(f)
             th = np.array([codes[o]]) if e.kind == "discrete" else theta[o]
             w = e.apply(worlds[o], th, self.ds, np.random.default_rng(0))
             costs[f] = problem_frame_costs(self.prob[f], w, self.scale)
-        return theta, codes, costs
+        return theta, codes, costs, at_bound
 
     def correlations(self, ff: FoldFits, candidates: dict[str, np.ndarray]) -> dict:
         """Per continuous member ``N`` of ``ff`` and candidate ``C`` (its fit direction ``u_C``), the
@@ -239,6 +241,10 @@ class _Folds:
                 den = float(np.sqrt((jn * w) @ jn * ((jc * w) @ jc)))
                 out[n][c] = float(abs((jn * w) @ jc) / den) if den > 0 else None
         return out
+
+
+def _ranking(ranking: list[dict]) -> list[dict]:
+    return [{k: r[k] for k in ("name", "held_gain", "held_z", "at_bound")} for r in ranking]
 
 
 def _unit(v) -> np.ndarray:
@@ -282,11 +288,17 @@ def select_joint(run: RunData, fit_frames, held_frames, cfg: DiagnosisConfig, fi
         say(f"joint model: conditional fits given {', '.join(s.names)}")
         ranking = []
         for n in remaining:
-            theta, codes, costs = folds.conditional(s, n)
+            theta, codes, costs, at_bound = folds.conditional(s, n)
             g, z, _ = folds.pooled(s.costs, costs)
-            ranking.append({"name": n, "held_gain": g, "held_z": z, "theta": theta, "codes": codes})
+            ranking.append({"name": n, "held_gain": g, "held_z": z, "at_bound": at_bound, "theta": theta,
+                            "codes": codes})
         ranking.sort(key=lambda r: -(r["held_gain"] if np.isfinite(r["held_gain"]) else -np.inf))
-        best = ranking[0]
+        eligible = [r for r in ranking if not r["at_bound"]]   # a fit at its bound: the model does not fit
+        if not eligible:
+            steps.append({"added": None, "effects": list(s.names), "held_gain": None, "held_z": None,
+                          "held_z_folds": None, "at_bound": True, "ranking": _ranking(ranking)})
+            break
+        best = eligible[0]
         say(f"joint model: refit with {best['name']}")
         names = s.names + (best["name"],)
         x0 = {f: {**s.theta[f], **({best["name"]: best["theta"][f]} if best["theta"][f] is not None else {})}
@@ -296,8 +308,7 @@ def select_joint(run: RunData, fit_frames, held_frames, cfg: DiagnosisConfig, fi
         m = folds.joint(names, x0, codes)
         g, z, zf = folds.pooled(s.costs, m.costs)
         step = {"added": best["name"], "effects": list(m.names), "held_gain": g, "held_z": z, "held_z_folds": zf,
-                "at_bound": bool(m.at_bound),
-                "ranking": [{"name": r["name"], "held_gain": r["held_gain"], "held_z": r["held_z"]} for r in ranking]}
+                "at_bound": bool(m.at_bound), "ranking": _ranking(ranking)}
         steps.append(step)
         if not (g >= cfg.min_consistency_gain and z >= cfg.z_consistency and not m.at_bound):
             break

@@ -19,18 +19,21 @@ most of the gap, ambiguous sets broken by held-out gain; ``single_verdict``), th
   ``declared cam_from_ins rotation = expm([a]) true``, the lever arm's ``d`` of ``declared
   cam_from_ins translation = true + d``), ``covariance`` (its block of the joint covariance, in the
   same units) and ``mdb`` (null: not computed).
-* the **own-test group**: per-frame and noise effects keep their own tests. One joins when it is a
-  candidate (identifiable, significant, above its reporting floor, confirmed by its held-out test
-  when it has one) and explains at least ``min_explained`` of the gap, i.e. when it would be a
-  verdict on its own, and is not in ``V0``'s single-effect ambiguous set (then it goes to
-  ``ambiguous``). Its ``explained`` is its share of the gap (``share_of: gap``).
-* order: the group holding ``V0`` first, each group by its share. ``verdict`` is the first named
-  effect, or ``none`` / ``unexplained`` as the single-effect decision says.
-* ``ambiguous``: every cross-fitted candidate outside the joint group whose fit correlation with a
-  named member, from their joint information (:mod:`.joint`), is at least
-  ``named_ambiguity_correlation``; and any effect of the other group that explains about as much as
-  ``V0`` (``V0``'s single-effect ambiguous set: no joint information exists across the groups).
-  Reports without a joint section use the single fits' ``fit_correlations``.
+* per-frame and noise effects keep their own tests (candidate: identifiable, significant, above
+  its reporting floor, confirmed by its held-out test when it has one). Such an effect is named
+  when it is ``V0``, and then alone (``share_of: gap``, its share of the gap): its test cannot be
+  made conditional on other effects, and any geometric error raises the pose errors and residuals
+  it explains (in a synthetic run with a lens distortion alone, three noise effects, motion blur
+  and image noise among them, passed their own tests and explained over half the gap). Likewise no joint model
+  starts under such a verdict: a geometric fit confirmed there may be the noise absorbed along
+  its direction.
+* ``verdict`` is the first named effect, or ``none`` / ``unexplained`` as the single-effect
+  decision says (``named`` is then empty).
+* ``ambiguous``: every cross-fitted candidate outside the joint model whose fit correlation with
+  a named member, from their joint information (:mod:`.joint`), is at least
+  ``named_ambiguity_correlation``; and every member of ``V0``'s single-effect ambiguous set that
+  is not named, unless both it and ``V0`` are cross-fitted (then the joint information decides):
+  it explains about as much as ``V0``, and no joint information tells them apart. Reports without a joint section use the single fits' ``fit_correlations``.
 
 :func:`reasons` says for every effect why it was named or not, with units.
 """
@@ -44,7 +47,6 @@ from .fitters.base import Z90
 from .registry import CATALOGUE, UNITS
 
 CROSS_FITTED = ("geometric", "discrete")
-OWN_TEST = ("per_frame", "noise")
 VECTOR_FRAME = "camera"
 
 
@@ -58,16 +60,11 @@ def step_passes(step: dict, c: DiagnosisConfig) -> bool:
 
 def joint_start(effects: list[dict], candidates: list[dict], verdict0: str, ambiguous0: list[str],
                 c: DiagnosisConfig) -> str | None:
-    """The joint model's first effect: ``V0`` when it is cross-fitted; else the first cross-fitted
-    candidate (ranked by explained share) that would be a verdict on its own (explains >=
-    ``min_explained``) and is not in ``V0``'s ambiguous set; None when the verdict is none or
-    unexplained."""
-    if verdict0 in ("none", "unexplained"):
+    """The joint model's first effect: ``V0`` when it is a cross-fitted effect, else None (none,
+    unexplained, or a per-frame or noise verdict)."""
+    if verdict0 in ("none", "unexplained") or CATALOGUE[verdict0].kind not in CROSS_FITTED:
         return None
-    if CATALOGUE[verdict0].kind in CROSS_FITTED:
-        return verdict0
-    return next((e["name"] for e in candidates if e["kind"] in CROSS_FITTED and e["explained"] >= c.min_explained
-                 and e["name"] not in ambiguous0), None)
+    return verdict0
 
 
 def _accepted_model(joint: dict | None, start: str, c: DiagnosisConfig) -> dict | None:
@@ -75,7 +72,7 @@ def _accepted_model(joint: dict | None, start: str, c: DiagnosisConfig) -> dict 
         return None
     k = 0
     for step in joint.get("steps", []):
-        if k + 1 >= len(joint["models"]) or not step_passes(step, c):
+        if step.get("added") is None or k + 1 >= len(joint["models"]) or not step_passes(step, c):
             break
         k += 1
     return joint["models"][k]
@@ -152,10 +149,7 @@ def name_effects(report: dict, effects: list[dict], candidates: list[dict], verd
             correlations = model.get("correlations") or {}
         joint_group.sort(key=lambda x: -x["explained"])
     joint_names = {x["name"] for x in joint_group}
-    own = [e for e in candidates if e["kind"] in OWN_TEST and e["explained"] >= c.min_explained
-           and (e["name"] == verdict0 or e["name"] not in ambiguous0)]
-    own_group = [_single_entry(e, "gap", e["explained"]) for e in own]
-    named = own_group + joint_group if verdict0 in {e["name"] for e in own} else joint_group + own_group
+    named = joint_group if start is not None else [_single_entry(by[verdict0], "gap", by[verdict0]["explained"])]
     named_names = {x["name"] for x in named}
     ambiguous, ambiguous_with = [], {}
     for e in candidates:
@@ -170,7 +164,8 @@ def name_effects(report: dict, effects: list[dict], candidates: list[dict], verd
                 ambiguous.append(n)
                 ambiguous_with[n] = {"with": m, "correlation": float(rho)}
     for n in ambiguous0:
-        if n not in named_names and n not in ambiguous:
+        both_cross = start is not None and CATALOGUE[n].kind in CROSS_FITTED   # the joint information decides
+        if n not in named_names and n not in ambiguous and not both_cross:
             ambiguous.append(n)
             ambiguous_with[n] = {"with": verdict0, "correlation": None}
     return named, ambiguous, ambiguous_with
@@ -178,6 +173,13 @@ def name_effects(report: dict, effects: list[dict], candidates: list[dict], verd
 
 def _fmt(x: float, unit: str) -> str:
     return f"{x:.4g} {unit}".strip()
+
+
+def gain_text(gain, z) -> str:
+    """A held-out gain (relative, shown in %) and its t; n/a where missing."""
+    g = f"{100 * gain:.2f} %" if gain is not None and np.isfinite(gain) else "n/a"
+    t = f"{z:.1f}" if z is not None and np.isfinite(z) else "n/a"
+    return f"held-out gain {g}, t {t}"
 
 
 def reasons(report: dict, candidates: set[str], c: DiagnosisConfig) -> dict[str, str]:
@@ -192,8 +194,8 @@ def reasons(report: dict, candidates: set[str], c: DiagnosisConfig) -> dict[str,
     out = {}
     for e in report["effects"]:
         n, u = e["name"], UNITS.get(e["name"], "")
-        gain = (f"held-out gain {100 * e['held_gain']:.2f} %, t {e['held_z']:.1f}"
-                if e.get("held_gain") is not None and e.get("held_z") is not None else "no held-out test")
+        gain = (gain_text(e["held_gain"], e["held_z"]) if e.get("held_gain") is not None
+                and e.get("held_z") is not None else "no held-out test")
         if n in named:
             x = named[n]
             out[n] = (f"named: {_fmt(x['magnitude'], u)} [{x['interval'][0]:.3g}, {x['interval'][1]:.3g}], "
@@ -210,14 +212,17 @@ def reasons(report: dict, candidates: set[str], c: DiagnosisConfig) -> dict[str,
         elif n in ranked:
             k, step, r = ranked[n]
             given = ", ".join(x for x in step["effects"] if x != step["added"])
-            if step["added"] == n:
+            if r.get("at_bound"):
+                out[n] = (f"rejected: given {given}, its conditional fit stops at its search bound "
+                          f"({gain_text(r['held_gain'], r['held_z'])}); alone {gain}")
+            elif step["added"] == n:
                 why = ("bound hit in the joint fit" if step.get("at_bound") else
                        f"below threshold: needs >= {100 * c.min_consistency_gain:g} % and t >= {c.z_consistency:g}")
-                out[n] = (f"rejected: added to {given}, held-out gain {100 * step['held_gain']:.2f} %, "
-                          f"t {step['held_z']:.1f} ({why}); alone {gain}")
+                out[n] = (f"rejected: added to {given}, {gain_text(step['held_gain'], step['held_z'])} "
+                          f"({why}); alone {gain}")
             else:
-                out[n] = (f"rejected: given {given}, conditional held-out gain {100 * r['held_gain']:.2f} %, "
-                          f"t {r['held_z']:.1f} (below the best addition's); alone {gain}")
+                out[n] = (f"rejected: given {given}, conditional {gain_text(r['held_gain'], r['held_z'])} "
+                          f"(below the best addition's); alone {gain}")
         elif not e.get("identifiable", True):
             out[n] = f"rejected: not identifiable (interval {e['interval'][0]:.3g} to {e['interval'][1]:.3g} {u})"
         elif not e.get("above_floor", True):
@@ -228,6 +233,12 @@ def reasons(report: dict, candidates: set[str], c: DiagnosisConfig) -> dict[str,
         elif e["kind"] in CROSS_FITTED and not e.get("confirmed"):
             out[n] = (f"rejected: not confirmed on held-out frames ({gain}; needs >= "
                       f"{100 * c.min_consistency_gain:g} % and t >= {c.z_consistency:g})")
+        elif n in candidates and e["explained"] >= c.min_explained:
+            v0 = report.get("single_verdict", report["verdict"])
+            out[n] = (f"not named: explains {100 * e['explained']:.0f} % of the gap, the single-effect verdict "
+                      f"{v0} more; " + ("a per-frame or noise effect is named only as that verdict"
+                                        if e["kind"] not in CROSS_FITTED else
+                                        "no joint model is fitted under a per-frame or noise verdict"))
         elif n in candidates:
             out[n] = f"rejected: explains {100 * e['explained']:.0f} % of the gap (< {100 * c.min_explained:.0f} %)"
         else:

@@ -24,6 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
+from .named import gain_text  # noqa: E402
 from .registry import UNITS  # noqa: E402
 from .stats import STAGES  # noqa: E402
 
@@ -77,7 +78,8 @@ def verdict_text(r: dict) -> str:
         shrink = f"the gap from {e['gap_before']:.2f} to {e['gap_after']:.2f} decades"
         if g.get("perfect_twin") is not None:
             shrink += f" (a twin that is exactly right would leave about {g['perfect_twin']:.2f})"
-    s = (f"The best explanation is {v} = {e['magnitude']:.4g} {UNITS.get(v, '')} "
+    alone = "Alone, the best" if len(r.get("named") or []) > 1 else "The best"
+    s = (f"{alone} explanation is {v} = {e['magnitude']:.4g} {UNITS.get(v, '')} "
          f"(90 % interval {e['interval'][0]:.3g} to {e['interval'][1]:.3g}); adding it to the twin shrinks "
          f"{shrink} ({100 * e['explained']:.0f} % explained). ")
     corr = r.get("correction")
@@ -159,8 +161,8 @@ def _page_reasons(pdf, r):
     joint = r.get("joint") or {}
     if joint.get("steps"):
         lines += ["", f"Forward selection from {joint['start']} (conditional held-out tests):"]
-        for st in joint["steps"]:
-            lines.append(f"  + {st['added']}: gain {100 * st['held_gain']:.2f} %, t {st['held_z']:.1f}"
+        for st in (x for x in joint["steps"] if x.get("added")):
+            lines.append(f"  + {st['added']}: {gain_text(st['held_gain'], st['held_z'])}"
                          + (", bound hit" if st.get("at_bound") else ""))
     fig.text(0.06, 0.93, "\n".join(lines), fontsize=7.5, va="top", family="monospace")
     pdf.savefig(fig)

@@ -130,6 +130,11 @@ def round_summary(df: pd.DataFrame) -> dict:
         "trials": int(len(df)),
         "top1_accuracy": float(eff.top1.mean()) if len(eff) else np.nan,
         "correct_incl_ambiguous": float(eff.correct.mean()) if len(eff) else np.nan,
+        # Named-ness from `named` (a truth only in `ambiguous` does not count; a control names none).
+        "named_rate": float(eff.named_ok.mean()) if len(eff) and "named_ok" in eff else np.nan,
+        "control_named_none_rate": (float(df[df.truth == "none"].named_ok.mean())
+                                    if (df.truth == "none").any() and "named_ok" in df else np.nan),
+        "mean_spurious_named": float(eff.n_spurious.mean()) if len(eff) and "n_spurious" in eff else np.nan,
         "control_none_rate": float((df[df.truth == "none"].verdict == "none").mean()) if (df.truth == "none").any() else np.nan,
         "median_rel_magnitude_error": float(eff.rel_error.median()) if len(eff) else np.nan,
         "within_25pct": float((eff.rel_error <= 0.25).mean()) if len(eff) else np.nan,
