@@ -229,15 +229,16 @@ class _Folds:
             def apply_n(x, n=n):
                 return self.world(ff.names, {**theta, n: x}, codes)
             cols[n] = along(e, th, u, apply_n)
+        cand = {}
+        for c, u_c in candidates.items():
+            if c not in ff.names:
+                ec = CATALOGUE[c]
+                cand[c] = along(ec, np.zeros(ec.n_params), _unit(u_c),
+                                lambda x, ec=ec: ec.apply(world, x, self.ds, np.random.default_rng(0)))
         out = {}
         for n, jn in cols.items():
             out[n] = {}
-            for c, u_c in candidates.items():
-                if c in ff.names:
-                    continue
-                ec = CATALOGUE[c]
-                jc = along(ec, np.zeros(ec.n_params), _unit(u_c),
-                           lambda x, ec=ec: ec.apply(world, x, self.ds, np.random.default_rng(0)))
+            for c, jc in cand.items():
                 den = float(np.sqrt((jn * w) @ jn * ((jc * w) @ jc)))
                 out[n][c] = float(abs((jn * w) @ jc) / den) if den > 0 else None
         return out
