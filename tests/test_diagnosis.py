@@ -833,13 +833,18 @@ def test_ambiguous_geometric_fits_are_told_apart_by_held_out_consistency():
     by = {e["name"]: e for e in r["effects"]}
     assert r["effects"][0]["name"] == "focal_error"       # the ranking by explained share is kept
     assert by["focal_error"]["explained"] > by["lever_arm"]["explained"]
-    assert r["verdict"] == "lever_arm" and r["ambiguous"] == ["lever_arm", "focal_error"]
+    assert r["single_verdict"] == "lever_arm" and r["single_ambiguous"] == ["lever_arm", "focal_error"]
+    # Named alone (no joint section here): the focal error, correlated by 0.95 >= the limit, is
+    # ambiguous with it; the lens distortion (0.75) is not.
+    assert r["verdict"] == "lever_arm" and [x["name"] for x in r["named"]] == ["lever_arm"]
+    assert r["ambiguous"] == ["focal_error"] and r["ambiguous_with"]["focal_error"]["with"] == "lever_arm"
     assert r["prediction"]["dt_m"]["twin_fitted"] == 0.015   # the prediction follows the verdict
     from rspose.diagnosis.report import verdict_text
     text = verdict_text(r)
     assert "best explanation is lever_arm = 0.173" in text and "gains more on the held-out" in text
     r = decide(json.loads(json.dumps(report)), {**CFG, "min_magnitude": {}, "ambiguity_tie_break": "explained"})
-    assert r["verdict"] == "focal_error" and r["ambiguous"] == ["focal_error", "lever_arm"]
+    assert r["verdict"] == "focal_error" and r["single_ambiguous"] == ["focal_error", "lever_arm"]
+    assert r["ambiguous"] == ["lever_arm"]
     assert "gains more" not in verdict_text(r)
     # A noise effect explaining most is not overruled by a geometric member's consistency gain.
     noisy = json.loads(json.dumps(report))

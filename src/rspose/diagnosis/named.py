@@ -119,7 +119,8 @@ def _single_entry(entry: dict, share_of: str, explained: float) -> dict:
            "explained": float(explained), "magnitude": float(entry["magnitude"]),
            "interval": [float(x) for x in entry["interval"]]}
     if eff.n_params > 1:
-        value = np.asarray(entry["theta"], float) / float(entry.get("residual_attenuation") or 1.0)
+        value = (np.asarray(entry["theta"], float) / float(entry.get("residual_attenuation") or 1.0)
+                 if entry.get("theta") is not None else [])
         out.update(_vector_fields(value, None))
     return out
 

@@ -98,6 +98,10 @@ def verdict_text(r: dict) -> str:
                                             if amb.get(n, {}).get("correlation") is not None else
                                             " (it explains about as much)") if n in amb else n
             for n in r["ambiguous"] if n != v) + "."
+    top = r["effects"][0]
+    if top["name"] != v and top["name"] in (r.get("single_ambiguous") or []):
+        s += (f" {top['name']} explains {100 * top['explained']:.0f} %, but {v} gains more on the held-out "
+              f"frames' consistency, the most precise of the shares.")
     return head + where + s
 
 
