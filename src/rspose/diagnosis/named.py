@@ -197,6 +197,8 @@ def reasons(report: dict, candidates: set[str], c: DiagnosisConfig) -> dict[str,
         n, u = e["name"], UNITS.get(e["name"], "")
         gain = (gain_text(e["held_gain"], e["held_z"]) if e.get("held_gain") is not None
                 and e.get("held_z") is not None else "no held-out test")
+        if "search bound" in (e.get("note") or ""):
+            gain = f"its fit stops at its search bound ({_fmt(e['magnitude'], u)}), {gain}"
         if n in named:
             x = named[n]
             out[n] = (f"named: {_fmt(x['magnitude'], u)} [{x['interval'][0]:.3g}, {x['interval'][1]:.3g}], "
@@ -208,8 +210,6 @@ def reasons(report: dict, candidates: set[str], c: DiagnosisConfig) -> dict[str,
             out[n] = f"ambiguous with {a['with']}{rho}; alone {_fmt(e['magnitude'], u)}, {gain}"
         elif e.get("note") and "global shutter" in e["note"]:
             out[n] = f"not fitted: {e['note']}"
-        elif "search bound" in (e.get("note") or ""):
-            out[n] = f"rejected: fit at its search bound ({_fmt(e['magnitude'], u)}): the model does not fit"
         elif n in ranked:
             k, step, r = ranked[n]
             given = ", ".join(x for x in step["effects"] if x != step["added"])
@@ -224,6 +224,8 @@ def reasons(report: dict, candidates: set[str], c: DiagnosisConfig) -> dict[str,
             else:
                 out[n] = (f"rejected: given {given}, conditional {gain_text(r['held_gain'], r['held_z'])} "
                           f"(below the best addition's); alone {gain}")
+        elif "search bound" in (e.get("note") or ""):
+            out[n] = f"rejected: fit at its search bound ({_fmt(e['magnitude'], u)}): the model does not fit"
         elif not e.get("identifiable", True):
             out[n] = f"rejected: not identifiable (interval {e['interval'][0]:.3g} to {e['interval'][1]:.3g} {u})"
         elif not e.get("above_floor", True):
