@@ -13,7 +13,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from rspose.diagnosis.config import as_config
 from rspose.diagnosis.decision import decide
+from rspose.diagnosis.named import step_passes
 from rspose.diagnosis.diagnose import diagnose_run
 from rspose.diagnosis.registry import CATALOGUE
 from rspose.diagnosis.report import write_json, write_pdf
@@ -44,6 +46,7 @@ def test_control_is_none(base, tmp_path):
     d = _diagnose(base)
     r = d.report
     assert r["verdict"] == "none", r["verdict"]
+    assert r["named"] == [] and r["joint"] is None
     assert r["where"] == "none"
     assert not r["gap"]["errors_real"] and not r["gap"]["consistency_real"]
     # The JSON has the pinned keys and the PDF is written.
@@ -61,6 +64,10 @@ def test_effect_is_named_fitted_and_explains_the_gap(base, effect, theta, tmp_pa
     r = _diagnose(base, effect, theta).report
     assert r["verdict"] == effect, (r["verdict"], [(e["name"], e["explained"]) for e in r["effects"][:3]])
     e = next(e for e in r["effects"] if e["name"] == effect)
+    # One effect: the joint model names it alone (no spurious second), with its own fit.
+    assert [x["name"] for x in r["named"]] == [effect], r["named"]
+    assert r["named"][0]["magnitude"] == e["magnitude"] and r["named"][0]["explained"] == 1.0
+    assert r["joint"]["steps"] and not step_passes(r["joint"]["steps"][-1], as_config(CFG))
     assert abs(e["magnitude"] - theta[0]) <= 0.25 * theta[0]
     assert e["interval"][0] <= theta[0] * 1.05 and e["interval"][1] >= theta[0] * 0.95
     assert e["gap_after"] <= 0.5 * e["gap_before"]
@@ -826,13 +833,18 @@ def test_ambiguous_geometric_fits_are_told_apart_by_held_out_consistency():
     by = {e["name"]: e for e in r["effects"]}
     assert r["effects"][0]["name"] == "focal_error"       # the ranking by explained share is kept
     assert by["focal_error"]["explained"] > by["lever_arm"]["explained"]
-    assert r["verdict"] == "lever_arm" and r["ambiguous"] == ["lever_arm", "focal_error"]
+    assert r["single_verdict"] == "lever_arm" and r["single_ambiguous"] == ["lever_arm", "focal_error"]
+    # Named alone (no joint section here): the focal error, correlated by 0.95 >= the limit, is
+    # ambiguous with it; the lens distortion (0.75) is not.
+    assert r["verdict"] == "lever_arm" and [x["name"] for x in r["named"]] == ["lever_arm"]
+    assert r["ambiguous"] == ["focal_error"] and r["ambiguous_with"]["focal_error"]["with"] == "lever_arm"
     assert r["prediction"]["dt_m"]["twin_fitted"] == 0.015   # the prediction follows the verdict
     from rspose.diagnosis.report import verdict_text
     text = verdict_text(r)
     assert "best explanation is lever_arm = 0.173" in text and "gains more on the held-out" in text
     r = decide(json.loads(json.dumps(report)), {**CFG, "min_magnitude": {}, "ambiguity_tie_break": "explained"})
-    assert r["verdict"] == "focal_error" and r["ambiguous"] == ["focal_error", "lever_arm"]
+    assert r["verdict"] == "focal_error" and r["single_ambiguous"] == ["focal_error", "lever_arm"]
+    assert r["ambiguous"] == ["lever_arm"]
     assert "gains more" not in verdict_text(r)
     # A noise effect explaining most is not overruled by a geometric member's consistency gain.
     noisy = json.loads(json.dumps(report))
