@@ -12,11 +12,15 @@ and unit is documented in docs/outputs.md.
   scanline at ``t_first_row_s``, TUM format; ``trajectory_gt.txt``: the GPS/INS ``world_from_cam``
   of every query's first scanline at the same timestamps (``evo_ape tum trajectory_gt.txt
   trajectory_rs_refined.txt`` compares them).
-* ``report.pdf``: Table I; rotation and translation error histograms per
-  method (paper Figure 6, last bin open to infinity); the speed study (paper
-  Figure 7); the Figure-2 motion-model check; an example frame with its
-  inliers reprojected. With ``readout_time_s: 0`` it states that the
-  rolling-shutter methods reduced to the global-shutter model.
+* ``report.pdf``: Table I with the paper's own rows beside ours (:mod:`rspose.stages.paper`);
+  rotation and translation error histograms per method (paper Figure 6, last bin open to
+  infinity); the speed study (paper Figure 7); the Figure-2 motion-model check; the map's 3D
+  points with the GPS/INS and the estimated (``rs_refined``, ``ok``) camera centres of the queries
+  (paper Figure 6, second row); an example frame with its inliers reprojected. With
+  ``readout_time_s: 0`` it states that the rolling-shutter methods reduced to the global-shutter
+  model. Each page but the example frame also as a PNG (``table_I.png``, ``fig6_errors.png``,
+  ``fig7_speed.png``, ``fig2_motion.png``, ``map_3d.png``); the figures name the methods as the
+  paper does (:mod:`rspose.stages.report_figures`), the CSV files by their ids.
 * ``notes.txt``: the same remarks as text.
 
 Files that other tools put in ``reports/<name>/`` survive a rerun of this stage.
@@ -31,8 +35,10 @@ import pandas as pd
 
 from rspose.stages import artifacts as art
 from rspose.stages import context
+from rspose.stages import report_figures as figs
 from rspose.stages.cache import input_key
 from rspose.stages.config import PipelineConfig, ReportConfig, stage_config
+from rspose.stages.paper import PAPER_METHOD, read_paper_table
 from rspose.stages.runtime import read_summary, run_cached
 
 STAGE = "report"
@@ -64,123 +70,55 @@ def table_rows(ds_name: str, errors: pd.DataFrame, map_summary: dict, length_m: 
     return pd.DataFrame(rows, columns=art.TABLE_COLS)
 
 
-def _open_hist(ax, values, vmax, bins, label, color=None):
-    """Histogram on [0, vmax] whose last bin also counts everything above vmax."""
-    v = np.asarray(values, float)
-    v = v[np.isfinite(v)]
-    edges = np.linspace(0, vmax, bins + 1)
-    ax.hist(np.minimum(v, vmax * (1 - 1e-9)), bins=edges, histtype="step", lw=1.5, label=label, color=color)
-    ticks = edges[:: max(1, bins // 4)]
-    ax.set_xticks(ticks)
-    ax.set_xticklabels([f"{x:g}" for x in ticks[:-1]] + [f"≥{ticks[-1]:g}" if ticks[-1] == vmax else f"{ticks[-1]:g}"])
-
-
-def _table_page(pdf, table: pd.DataFrame, title: str, notes: list[str]):
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(11.7, 8.3))
-    fig.suptitle(title, fontsize=14)
-    ax = fig.add_axes([0.03, 0.35, 0.94, 0.5])
-    ax.axis("off")
-    shown = table.copy()
-    for c in ("median_dtheta_rad", "median_dt_m", "median_speed_err_kmh", "length_m", "median_ratio_dtheta",
-              "median_ratio_dt", "median_ratio_speed"):
-        shown[c] = shown[c].map(lambda x: "nan" if not np.isfinite(x) else f"{x:.5g}")
-    t = ax.table(cellText=shown.values, colLabels=[c.replace("_", " ") for c in shown.columns], loc="upper center")
-    t.auto_set_font_size(False)
-    t.set_fontsize(7)
-    t.scale(1, 1.4)
-    fig.text(0.04, 0.3, "\n".join(notes), fontsize=9, va="top", family="monospace")
-    pdf.savefig(fig)
-    plt.close(fig)
-
-
-def _example_page(pdf, ds, errors, match_dir, loc, localize_dir, method):
-    import matplotlib.pyplot as plt
-
+def _example(ds, errors, match_dir, loc, localize_dir, method):
+    """The example-frame figure: the median-rotation-error ``ok`` frame of ``method`` (None if none)."""
     ok = errors[(errors.status == "ok") & (errors.method == method)]
     if not len(ok):
-        return
+        return None
     fid = int(ok.sort_values("dtheta_rad").frame_id.iloc[len(ok) // 2])
     row = loc[(loc.frame_id == fid) & (loc.method == method)].iloc[0]
     pose = art.pose_from_row(row)
     m = art.load_matches(match_dir, fid)
     inl = art.load_inliers(localize_dir, fid)[method]
     proj, _ = ds.camera.project(pose, m["X"][inl])
-    fig, ax = plt.subplots(figsize=(11.7, 8.3))
-    ax.imshow(ds.read_image(fid), cmap="gray", extent=(0, ds.camera.width, ds.camera.height, 0))
-    ax.plot(m["xy"][~inl, 0], m["xy"][~inl, 1], ".", ms=2, color="tab:orange", label=f"outliers ({(~inl).sum()})")
-    ax.plot(m["xy"][inl, 0], m["xy"][inl, 1], "o", ms=3, mfc="none", color="lime", label=f"inliers ({inl.sum()})")
-    ax.plot(proj[:, 0], proj[:, 1], "+", ms=4, color="red", label="inlier 3D points reprojected (rolling shutter)")
     e = errors[(errors.frame_id == fid) & (errors.method == method)].iloc[0]
-    ax.set_title(f"frame {fid}, {method}: dtheta {e.dtheta_rad:.2e} rad, dt {e.dt_m:.3g} m")
-    ax.legend(loc="lower right", fontsize=8)
-    pdf.savefig(fig)
-    plt.close(fig)
+    return figs.example_figure(ds.read_image(fid), ds.camera.width, ds.camera.height, m["xy"], inl, proj,
+                               f"frame {fid}, {figs.method_label(method)}: δθ {e.dtheta_rad:.2e} rad, "
+                               f"δt {e.dt_m:.3g} m")
 
 
-def write_pdf(path, ds, table, errors, motion, rcfg: ReportConfig, notes, match_dir, loc, localize_dir):
-    import matplotlib
+def estimated_centres(loc: pd.DataFrame, method: str) -> np.ndarray:
+    """(n, 3) camera centres ``-R^T t`` of the first scanline of ``method``'s ``ok`` frames, m."""
+    rows = loc[(loc.method == method) & (loc.status == "ok")]
+    poses = [art.pose_from_row(r) for _, r in rows.iterrows()]
+    return np.array([-p.R.T @ p.t for p in poses if p is not None]).reshape(-1, 3)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.backends.backend_pdf import PdfPages
 
-    bins = rcfg.hist_bins
+def write_pdf(out_dir, ds, table, errors, motion, rcfg: ReportConfig, notes, match_dir, loc, localize_dir,
+              map_xyz: np.ndarray) -> list[Path]:
+    """``report.pdf`` (Table I, Figures 6, 7, 2, the 3D map, an example frame) and the PNGs
+    :data:`~rspose.stages.artifacts.REPORT_PNGS` in ``out_dir``; returns the PNG paths."""
+    out_dir = Path(out_dir)
     methods = list(table.method)
     ok = errors[errors.status == "ok"]
-    with PdfPages(path) as pdf:
-        _table_page(pdf, table, f"rspose — {ds.name}: Table I (paper Section IV-B)", notes)
-        # Figure 6: error histograms.
-        fig, axs = plt.subplots(1, 2, figsize=(11.7, 5))
-        for mth in methods:
-            g = ok[ok.method == mth]
-            _open_hist(axs[0], g.dtheta_rad, rcfg.rot_hist_max_rad, bins, mth)
-            _open_hist(axs[1], g.dt_m, rcfg.trans_hist_max_m, bins, mth)
-        axs[0].set_xlabel("rotation error δθ (rad), Eq. 10")
-        axs[1].set_xlabel("translation error δt (m), Eq. 11")
-        for a in axs:
-            a.set_ylabel("query frames")
-            a.legend()
-        fig.suptitle("Error distributions (paper Figure 6; last bin open to infinity)")
-        pdf.savefig(fig)
-        plt.close(fig)
-        # Figure 7: speed.
-        fig, axs = plt.subplots(1, 2, figsize=(11.7, 5))
-        t = ds.frames.t_first_row_s.to_numpy()
-        axs[0].plot(t, 3.6 * ds.speeds_mps, "-", color="k", label="GPS/INS (all frames)")
-        t_of = dict(zip(ds.frames.frame_id.astype(int), t))
-        for mth in methods:
-            g = ok[(ok.method == mth) & ok.speed_est_kmh.notna()]
-            if len(g):
-                axs[0].plot([t_of[f] for f in g.frame_id], g.speed_est_kmh, ".", label=f"estimated, {mth}")
-                _open_hist(axs[1], g.speed_err_kmh, rcfg.speed_hist_max_kmh, bins, mth)
-        axs[0].set_xlabel("time (s)")
-        axs[0].set_ylabel("speed (km/h)")
-        axs[0].legend(fontsize=8)
-        axs[1].set_xlabel("|speed error| (km/h)")
-        axs[1].set_ylabel("query frames")
-        if ds.camera.is_global_shutter:
-            axs[1].text(0.5, 0.5, "global shutter: speed unobservable\nfrom one image", ha="center",
-                        transform=axs[1].transAxes)
-        else:
-            axs[1].legend()
-        fig.suptitle("Speed from a single image (paper Figure 7; last bin open to infinity)")
-        pdf.savefig(fig)
-        plt.close(fig)
-        # Figure 2: motion-model check.
-        fig, axs = plt.subplots(1, 2, figsize=(11.7, 5))
-        axs[0].plot(motion.frame_id, motion.rot_err_max_rad, ".-")
-        axs[0].set_ylabel("max rotation error over readout (rad)")
-        axs[1].plot(motion.frame_id, motion.pos_err_max_m, ".-")
-        axs[1].set_ylabel("max position error over readout (m)")
-        for a in axs:
-            a.set_xlabel("query frame id")
-        fig.suptitle("Motion-model check (paper Figure 2): GPS/INS poses vs. constant linear velocity, "
-                     "angular velocity ignored" + (" — readout 0 s, trivially zero" if ds.camera.is_global_shutter else ""))
-        pdf.savefig(fig)
-        plt.close(fig)
-        _example_page(pdf, ds, errors, match_dir, loc, localize_dir, rcfg.example_method)
+    gs = ds.camera.is_global_shutter
+    t_all = ds.frames.t_first_row_s.to_numpy()
+    t_of = dict(zip(ds.frames.frame_id.astype(int), t_all))
+    stamps = np.array([t_of[int(f)] for f in ds.query_frame_ids])
+    R_wc, gt_centres = ds.world_from_cam(stamps)
+    up = -R_wc[:, :, 1].mean(0)  # the cameras' "up" (-y, image rows run down) in the world
+    pages = [(figs.table_figure(ds.name, table, read_paper_table(), PAPER_METHOD, notes, gs), art.TABLE_PNG),
+             (figs.error_figure(ok, methods, rcfg.hist_bins, rcfg.rot_hist_max_rad, rcfg.trans_hist_max_m),
+              art.FIG6_PNG),
+             (figs.speed_figure(t_all, 3.6 * ds.speeds_mps, ok, t_of, methods, rcfg.hist_bins,
+                                rcfg.speed_hist_max_kmh, gs), art.FIG7_PNG),
+             (figs.motion_figure(motion, t_of, gs), art.FIG2_PNG),
+             (figs.map_figure(map_xyz, gt_centres, estimated_centres(loc, PAPER_METHOD), PAPER_METHOD, up,
+                              seed=0), art.MAP3D_PNG)]
+    ex = _example(ds, errors, match_dir, loc, localize_dir, rcfg.example_method)
+    if ex is not None:
+        pages.append((ex, None))
+    return figs.save(pages, out_dir / art.REPORT_PDF, out_dir)
 
 
 def main(cfg: PipelineConfig, dataset: str | Path, map_dir: str | Path, match_dir: str | Path,
@@ -224,7 +162,8 @@ def main(cfg: PipelineConfig, dataset: str | Path, map_dir: str | Path, match_di
             notes.append("readout_time_s is 0 (global shutter): rs and rs_refined reduce to the global-shutter "
                          "model (P3P + refinement of R, t); velocity and speed are not observable (NaN).")
         (tmp / art.NOTES_TXT).write_text("\n".join(notes) + "\n")
-        write_pdf(tmp / art.REPORT_PDF, ds, table, errors, motion, cfg.report, notes, match_dir, loc, localize_dir)
+        write_pdf(tmp, ds, table, errors, motion, cfg.report, notes, match_dir, loc, localize_dir,
+                  art.load_map(map_dir)["xyz"])
         return {"table_I": table.to_dict("records"), "notes": notes}
 
     # Other tools (e.g. the diagnosis) also write into reports/<name>/: keep their files.

@@ -28,7 +28,8 @@ Files (relative to the stage folder; arrays are numpy, tables CSV):
 * report: ``frames.csv`` :data:`FRAMES_COLS`; ``table_I.csv`` :data:`TABLE_COLS`;
   ``trajectory_<method>.txt`` (TUM: ``timestamp tx ty tz qx qy qz qw``, ``world_from_cam``,
   scalar-last quaternion as TUM/evo expect; rspose elsewhere is scalar-first) and
-  ``trajectory_gt.txt`` (the GPS/INS pose of every query's first scanline, same timestamps).
+  ``trajectory_gt.txt`` (the GPS/INS pose of every query's first scanline, same timestamps);
+  ``report.pdf`` and one PNG per figure :data:`REPORT_PNGS`.
 * every stage: ``summary.json`` (a JSON object, top-level ``"schema"``) and ``manifest.json``
   (:mod:`.cache`).
 
@@ -61,7 +62,7 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "evaluate": ("localize",),
     "report": ("map", "match", "localize", "evaluate"),
 }
-SCHEMA = {"features": 2, "map": 2, "match": 2, "localize": 4, "evaluate": 4, "report": 5}
+SCHEMA = {"features": 2, "map": 2, "match": 2, "localize": 4, "evaluate": 4, "report": 6}
 """Version of each stage's output as a whole (enters the cache key); see :data:`FILE_SCHEMA`."""
 SUMMARY_JSON = "summary.json"
 
@@ -278,6 +279,13 @@ FRAMES_CSV = "frames.csv"
 TABLE_CSV = "table_I.csv"
 NOTES_TXT = "notes.txt"
 REPORT_PDF = "report.pdf"
+FIG6_PNG = "fig6_errors.png"
+FIG7_PNG = "fig7_speed.png"
+FIG2_PNG = "fig2_motion.png"
+TABLE_PNG = "table_I.png"
+MAP3D_PNG = "map_3d.png"
+REPORT_PNGS = (TABLE_PNG, FIG6_PNG, FIG7_PNG, FIG2_PNG, MAP3D_PNG)
+"""One PNG per page of ``report.pdf`` but the example frame (:mod:`.report_figures`), in page order."""
 FRAMES_COLS = (["frame_id", "method", "status", "n_matches", "n_inliers", "dtheta_rad", "dt_m", "speed_est_kmh",
                 "speed_gt_kmh", "runtime_s"] + CRB_COLS + VELOCITY_COLS + ["speed_err_kmh", "vehicle_motion"])
 """The first 13 columns (``frame_id`` .. ``crb_speed_kmh``) keep the order and meaning of version 1;
@@ -370,7 +378,8 @@ FILE_SCHEMA: dict[str, dict[str, int]] = {
     "match": {MATCHES_CSV: 1, "frames/*.npz": 1, SUMMARY_JSON: 1},
     "localize": {RESULTS_CSV: 1, f"{INLIERS_DIR}/*.npz": 1, SUMMARY_JSON: 1},
     "evaluate": {ERRORS_CSV: 2, MOTION_CSV: 1, SUMMARY_JSON: 1},
-    "report": {FRAMES_CSV: 2, TABLE_CSV: 1, NOTES_TXT: 1, REPORT_PDF: 1, "trajectory_*.txt": 1, SUMMARY_JSON: 1},
+    "report": {FRAMES_CSV: 2, TABLE_CSV: 1, NOTES_TXT: 1, REPORT_PDF: 2, "trajectory_*.txt": 1, SUMMARY_JSON: 1,
+               **{png: 1 for png in REPORT_PNGS}},
 }
 """``{stage: {file pattern: version}}``; a version is raised when the file's content changes meaning
 (columns added, renamed, reinterpreted)."""
@@ -383,8 +392,11 @@ GENERAL_SCHEMA: dict[str, int] = {"manifest.json": 1, "dataset_source.json": 1, 
 
 
 def _schema_name(pattern: str) -> str:
-    """The name in a schema id: the first path component without its last extension and ``_*``."""
+    """The name in a schema id: the first path component without its last extension and ``_*``; a
+    PNG keeps its extension (``table_I.png`` is not ``table_I.csv``)."""
     head = pattern.split("/")[0]
+    if head.endswith(".png"):
+        return head
     return (head.rsplit(".", 1)[0] if "." in head else head).rstrip("_*")
 
 
