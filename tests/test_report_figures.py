@@ -170,3 +170,12 @@ def test_pngs_have_their_own_schema_ids_documented():
     text = (ROOT / "docs" / "outputs.md").read_text()
     assert all(f"`{p}`" in text and i in text for p, i in zip(art.REPORT_PNGS, ids))
     assert art.schema_id("report", art.REPORT_PDF) in text
+
+
+def test_table_page_shows_the_paper_numbers_as_printed():
+    paper = read_paper_table()
+    t = pd.DataFrame([{c: 0 for c in art.TABLE_COLS} | {"method": "rs_refined", "median_dtheta_rad": 1e-4,
+                                                           "median_dt_m": 2e-3, "median_speed_err_kmh": 0.3}])
+    fig = figs.table_figure("x", t, paper, "rs_refined", [], False)
+    cells = {c.get_text().get_text() for ax in fig.axes for tab in ax.tables for c in tab.get_celld().values()}
+    assert {"0.1698", "0.2975", "0.0539", "0.0109", "2.01", "3.4", "215936"} <= cells

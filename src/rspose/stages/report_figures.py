@@ -36,8 +36,8 @@ def method_label(method: str) -> str:
     return METHOD_LABELS.get(method, method)
 
 
-def _fmt(x: float, missing: str = "–") -> str:
-    return missing if not np.isfinite(x) else f"{x:.3g}"
+def _fmt(x: float, missing: str = "–", digits: int = 3) -> str:
+    return missing if not np.isfinite(x) else f"{x:.{digits}g}"
 
 
 def _figure(size=WIDE):
@@ -94,7 +94,8 @@ def table_figure(ds_name: str, table: pd.DataFrame, paper: pd.DataFrame, paper_m
     t.set_fontsize(TABLE_FONT_PT)
     mine = table[table.method == paper_method]
     rows = [[f"paper {p.dataset}", f"{p.n_cameras}", f"{p.n_points3D}", f"{p.length_m:.2f}",
-             _fmt(p.median_dtheta_rad), _fmt(p.median_dt_m), _fmt(p.median_speed_err_kmh)] for p in paper.itertuples()]
+             _fmt(p.median_dtheta_rad, digits=4), _fmt(p.median_dt_m, digits=4), _fmt(p.median_speed_err_kmh, digits=4)]
+            for p in paper.itertuples()]  # the paper's digits (at most 4 significant)
     if len(mine):
         m = mine.iloc[0]
         rows.append([f"ours: {ds_name}", f"{m.n_cameras}", f"{m.n_points3D}", f"{m.length_m:.2f}",
