@@ -60,12 +60,17 @@ def _styled(fn):
     return wrapper
 
 
-def _open_hist(ax, values, vmax: float, bins: int, label: str) -> None:
+def _lw(i: int) -> float:
+    """Line width of the i-th method's histogram: thinner in turn, so identical histograms stay visible."""
+    return max(3.0 - 0.9 * i, 1.0)
+
+
+def _open_hist(ax, values, vmax: float, bins: int, label: str, lw: float = 1.5) -> None:
     """Step histogram on [0, vmax] whose last bin also counts everything above vmax."""
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]
     edges = np.linspace(0, vmax, bins + 1)
-    ax.hist(np.minimum(v, vmax * (1 - 1e-9)), bins=edges, histtype="step", lw=1.5, label=label)
+    ax.hist(np.minimum(v, vmax * (1 - 1e-9)), bins=edges, histtype="step", lw=lw, label=label)
     ticks = edges[:: max(1, bins // 4)]
     ax.set_xticks(ticks)
     ax.set_xticklabels([f"{x:g}" for x in ticks[:-1]] + [f"≥{ticks[-1]:g}" if ticks[-1] == vmax else f"{ticks[-1]:g}"])
@@ -122,10 +127,10 @@ def error_figure(ok: pd.DataFrame, methods: list[str], bins: int, rot_max_rad: f
     """Paper Figure 6 (rows 3-4): rotation and translation error histograms per method (``ok`` frames)."""
     fig = _figure()
     axs = fig.subplots(1, 2)
-    for mth in methods:
+    for i, mth in enumerate(methods):
         g = ok[ok.method == mth]
-        _open_hist(axs[0], g.dtheta_rad, rot_max_rad, bins, method_label(mth))
-        _open_hist(axs[1], g.dt_m, trans_max_m, bins, method_label(mth))
+        _open_hist(axs[0], g.dtheta_rad, rot_max_rad, bins, method_label(mth), _lw(i))
+        _open_hist(axs[1], g.dt_m, trans_max_m, bins, method_label(mth), _lw(i))
     axs[0].set_xlabel("rotation error δθ (rad), Eq. 10")
     axs[1].set_xlabel("translation error δt (m), Eq. 11")
     for a in axs:
@@ -143,11 +148,11 @@ def speed_figure(t_s: np.ndarray, speed_gt_kmh: np.ndarray, ok: pd.DataFrame, t_
     fig = _figure()
     axs = fig.subplots(1, 2)
     axs[0].plot(t_s, speed_gt_kmh, "-", color="k", label="GPS/INS (all frames)")
-    for mth in methods:
+    for i, mth in enumerate(methods):
         g = ok[(ok.method == mth) & ok.speed_est_kmh.notna()]
         if len(g):
             axs[0].plot([t_of[int(f)] for f in g.frame_id], g.speed_est_kmh, ".", label=f"estimated, {method_label(mth)}")
-            _open_hist(axs[1], g.speed_err_kmh, speed_max_kmh, bins, method_label(mth))
+            _open_hist(axs[1], g.speed_err_kmh, speed_max_kmh, bins, method_label(mth), _lw(i))
     axs[0].set_xlabel("time (s)")
     axs[0].set_ylabel("speed (km/h)")
     axs[0].legend()
