@@ -174,4 +174,5 @@ def main(cfg: PipelineConfig, dataset: str | Path, map_dir: str | Path, match_di
 if __name__ == "__main__":
     from pipeline._common import run_cli
 
-    run_cli(STAGE, "Reports: frames.csv, table_I.csv, report.pdf, trajectory_<method>.txt.", main)
+    run_cli(STAGE, "Reports: frames.csv, table_I.csv, report.pdf with its figures as PNG, "
+                   "trajectory_<method>.txt.", main)
