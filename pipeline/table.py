@@ -42,14 +42,15 @@ def main(cfg: PipelineConfig, datasets: list[str | Path], out_dir: str | Path = 
     tmp = csv.with_suffix(".csv.part")
     art.write_table(tmp, table)
     os.replace(tmp, csv)
-    fig, ax = plt.subplots(figsize=(11.7, 0.6 + 0.3 * len(table)))
+    fig, ax = plt.subplots(figsize=(16.5, 1.0 + 0.42 * len(table)))   # A3 landscape width: every column legible
     ax.axis("off")
     shown = table.copy()
     for c in ("length_m", "median_dtheta_rad", "median_dt_m", "median_speed_err_kmh"):
         shown[c] = shown[c].map(lambda x: f"{x:.5g}")
     t = ax.table(cellText=shown.values, colLabels=[c.replace("_", " ") for c in shown.columns], loc="center")
     t.auto_set_font_size(False)
-    t.set_fontsize(7)
+    t.set_fontsize(9)
+    t.scale(1, 1.5)
     fig.savefig(out_dir / "table_I.pdf.part", format="pdf", bbox_inches="tight")
     plt.close(fig)
     os.replace(out_dir / "table_I.pdf.part", out_dir / "table_I.pdf")
