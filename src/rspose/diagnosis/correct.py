@@ -31,7 +31,7 @@ from .twin import TwinWorld, ins_world
 from .twin_run import pose_errors, speed_of, triangulate_tracks
 
 CORRECTABLE = ("readout_time_error", "lens_distortion", "ins_time_offset", "lever_arm", "boresight",
-               "focal_error", "rs_direction")
+               "focal_error", "rs_direction", "principal_point", "k2", "tangential", "aspect", "ins_clock_drift")
 ERROR_QUANTITIES = ("dtheta_rad", "dt_m", "speed_err_kmh")
 
 

@@ -43,6 +43,23 @@ motion or camera is changed:
   renderer, measured by ``scripts/measure_blur_response.py``).
 * ``rs_direction`` 1 | 2: declared direction is the opposite (1) or the other
   axis (2) of the true one.
+* ``principal_point`` (dx, dy) px: declared principal point = true + (dx, dy).
+* ``k2`` k: true second radial term = declared + k (OPENCV ``r (1 + k1 r^2 + k2 r^4)``).
+* ``tangential`` (p1, p2): true decentring terms = declared + (p1, p2) (OPENCV's
+  ``du = 2 p1 u v + p2 (r^2 + 2 u^2)``, ``dv = p1 (r^2 + 2 v^2) + 2 p2 u v``).
+* ``aspect`` a: true fy = declared fy (1 + a) (declared fy = fx: true fy / fx - 1 = a).
+  A declared model that cannot hold k2, (p1, p2) or fy != fx becomes ``OPENCV``.
+* ``timestamp_jitter`` sigma s: every frame's declared first-row time = true + e_f, e_f
+  independent ``N(0, sigma^2)`` (drawn from ``rng``): the frame's true motion is the reported
+  one at ``s - e_f``.
+* ``mount_vibration`` M rad/s: the camera turns on its mount about its centre relative to the
+  INS body, ``cam_from_world(t) = exp(-[phi(t)]) * reported``, ``phi(t) = sum_j A_j a_j sin(2 pi
+  f_j t + psi_j)`` (camera axes), ``VIBRATION_MODES`` modes drawn from ``rng`` as the renderer
+  draws them (unit axes, frequencies log-uniform in ``VIBRATION_BAND_HZ``, uniform phases), rate
+  amplitudes ``A_j 2 pi f_j = M sqrt(2 / VIBRATION_MODES)``: rms rate M. The INS records none of it.
+* ``ins_clock_drift`` M: the INS stamps the pose of time t at ``t + M (t - t_ref)``, ``t_ref``
+  halfway between the first and the last frame's first row: each frame's time offset grows
+  linearly from zero at the sequence middle.
 
 Each effect has a parameter vector (``n_params``), its scalar magnitude as
 the renderer states it, and a realistic range (used by the validation).
@@ -57,9 +74,10 @@ import numpy as np
 
 from ..camera import RollingShutterCamera
 from ..geometry import so3_exp
-from ..render.effects import OPPOSITE, OTHER_AXIS
+from ..render.effects import OPPOSITE, OTHER_AXIS, VIBRATION_BAND_HZ, VIBRATION_MODES
 from .blur import BLUR_KEYS
 from .config import DiagnosisConfig, setting
+from .motion import FrameMotion
 from .twin import TwinWorld, nominal_twin_world, per_frame_excess_vectors
 
 # The recorded shake pattern (apply_angular_velocity): the twin's constant-velocity window, and the RMS excess
@@ -89,8 +107,12 @@ class EffectModel:
 
 
 def camera_with(cam: RollingShutterCamera, *, focal_scale: float = 1.0, k1_add: float = 0.0,
-                readout_scale: float = 1.0, direction: str | None = None) -> RollingShutterCamera:
-    """A copy of ``cam`` with scaled focal length, added radial k1, scaled readout or another direction."""
+                readout_scale: float = 1.0, direction: str | None = None, k2_add: float = 0.0,
+                tangential_add=(0.0, 0.0), principal_shift=(0.0, 0.0), fy_scale: float = 1.0) -> RollingShutterCamera:
+    """A copy of ``cam`` with scaled focal length (``fy`` also by ``fy_scale``), added radial k1 and
+    k2, added tangential (p1, p2), a principal point moved by ``principal_shift`` px, scaled readout
+    or another direction. A model that cannot hold the change becomes COLMAP ``OPENCV``
+    ``[fx, fy, cx, cy, k1, k2, p1, p2]``."""
     model = cam.model
     p = [float(v) for v in cam.camera.params]
     if model == "SIMPLE_PINHOLE":
@@ -103,8 +125,11 @@ def camera_with(cam: RollingShutterCamera, *, focal_scale: float = 1.0, k1_add: 
         cx, cy, extra = p[1], p[2], p[3:]
     else:  # OPENCV, FULL_OPENCV
         fx, fy, cx, cy, extra = p[0], p[1], p[2], p[3], p[4:]
-    fx, fy = fx * focal_scale, fy * focal_scale
-    if model in ("SIMPLE_PINHOLE", "SIMPLE_RADIAL", "RADIAL") and fx == fy and k1_add == 0.0:
+    fx, fy = fx * focal_scale, fy * focal_scale * fy_scale
+    cx, cy = cx + float(principal_shift[0]), cy + float(principal_shift[1])
+    dp = [float(tangential_add[0]), float(tangential_add[1])]
+    if (model in ("SIMPLE_PINHOLE", "SIMPLE_RADIAL", "RADIAL") and fx == fy and k1_add == 0.0 and k2_add == 0.0
+            and not any(dp)):
         new_model = model
         params = [fx, cx, cy] + list(extra)
     else:
@@ -116,6 +141,9 @@ def camera_with(cam: RollingShutterCamera, *, focal_scale: float = 1.0, k1_add: 
         elif model in ("OPENCV", "FULL_OPENCV"):
             k = list(extra[:4])
         k[0] += k1_add
+        k[1] += k2_add
+        k[2] += dp[0]
+        k[3] += dp[1]
         if model == "FULL_OPENCV":
             new_model = model
             params = [fx, fy, cx, cy, k[0], k[1], k[2], k[3]] + list(extra[4:])
@@ -164,6 +192,81 @@ def apply_ins_time_offset(world, th, ds, rng):
     m = float(th[0])
     return world.with_changes(true_motion={f: mo.shifted(time_shift=mo.time_shift + m)
                                            for f, mo in world.true_motion.items()})
+
+
+def apply_principal_point(world, th, ds, rng):
+    """Declared principal point = true + theta (px, image x and y): true = declared - theta."""
+    d = np.asarray(th, dtype=float)
+    return world.with_changes(true_camera=camera_with(world.true_camera, principal_shift=(-d[0], -d[1])))
+
+
+def apply_k2(world, th, ds, rng):
+    return world.with_changes(true_camera=camera_with(world.true_camera, k2_add=float(th[0])))
+
+
+def apply_tangential(world, th, ds, rng):
+    return world.with_changes(true_camera=camera_with(world.true_camera, tangential_add=np.asarray(th, float)))
+
+
+def apply_aspect(world, th, ds, rng):
+    return world.with_changes(true_camera=camera_with(world.true_camera, fy_scale=1.0 + float(th[0])))
+
+
+def clock_reference(ds) -> float:
+    """``t_ref`` of ``ins_clock_drift``: halfway between the first and the last frame's first row (s)."""
+    times = [ds.t_first_row(int(f)) for f in ds.frame_ids]
+    return 0.5 * (min(times) + max(times))
+
+
+def apply_ins_clock_drift(world, th, ds, rng):
+    """The INS stamps the pose of camera time t at ``t + M (t - t_ref)``: frame f's true motion is
+    the reported one shifted by ``M (t_f - t_ref)``, ``t_f`` its mid-readout (the shift's change
+    over one readout, ``M T``, is below a microsecond at realistic M and is dropped)."""
+    m = float(th[0])
+    t_ref = clock_reference(ds)
+    s_mid = 0.5 * ds.camera.readout_time_s
+    return world.with_changes(true_motion={
+        f: mo.shifted(time_shift=mo.time_shift + m * (ds.t_first_row(f) + s_mid - t_ref))
+        for f, mo in world.true_motion.items()})
+
+
+def apply_timestamp_jitter(world, th, ds, rng):
+    sigma = abs(float(th[0]))
+    frames = sorted(world.true_motion)
+    e = rng.normal(scale=sigma, size=len(frames)) if sigma else np.zeros(len(frames))
+    return world.with_changes(true_motion={f: world.true_motion[f].shifted(time_shift=world.true_motion[f].time_shift - ei)
+                                           for f, ei in zip(frames, e)})
+
+
+def vibration_modes(M: float, rng: np.random.Generator, n: int = VIBRATION_MODES, band=VIBRATION_BAND_HZ):
+    """``(axes (n,3), freqs (n,) Hz, phases (n,), amplitudes (n,) rad)`` of a vibration of rms rate ``M``."""
+    axes = rng.normal(size=(n, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    freqs = np.exp(rng.uniform(np.log(band[0]), np.log(band[1]), n))
+    phases = rng.uniform(0.0, 2 * np.pi, n)
+    return axes, freqs, phases, M * np.sqrt(2.0 / n) / (2 * np.pi * freqs)
+
+
+def _vibrated(motion, t0: float, modes):
+    axes, freqs, phases, amps = modes
+
+    def cam_from_world(s):
+        s = np.atleast_1d(np.asarray(s, float))
+        R, t = motion.cam_from_world(s)
+        phi = (amps[None, :] * np.sin(2 * np.pi * freqs[None, :] * (t0 + s[:, None]) + phases[None, :])) @ axes
+        E = so3_exp(-phi)
+        return E @ R, np.einsum("nij,nj->ni", E, t)
+
+    return FrameMotion(cam_from_world, motion.s_mid)
+
+
+def apply_mount_vibration(world, th, ds, rng):
+    M = abs(float(th[0]))
+    if M == 0:
+        return world
+    modes = vibration_modes(M, rng)
+    return world.with_changes(true_motion={f: _vibrated(m, ds.t_first_row(f), modes)
+                                           for f, m in world.true_motion.items()})
 
 
 def gauss_markov(times: np.ndarray, sigma: float, rng: np.random.Generator, dims: int = 3,

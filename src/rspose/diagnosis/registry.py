@@ -16,6 +16,7 @@ from . import effects as E
 from .effects import EffectModel
 from .fitters.geometric import (fit_discrete_effect, fit_geometric_effect, refit_discrete_effect,
                                 refit_geometric_effect)
+from .fitters.frame_motion import fit_mount_vibration_effect, fit_timestamp_jitter_effect
 from .fitters.motion_blur import fit_motion_blur_effect
 from .fitters.noise import fit_image_noise_effect, fit_ins_noise_effect
 from .fitters.recorded_motion import fit_recorded_motion
@@ -40,6 +41,16 @@ CATALOGUE: dict[str, EffectModel] = {e.name: e for e in [
                 fitter=fit_motion_blur_effect),
     EffectModel("rs_direction", 1, (1.0, 2.0), E.apply_rs_direction, kind="discrete", unit="(code)",
                 fitter=fit_discrete_effect, refit=refit_discrete_effect, rolling_shutter_only="global shutter"),
+    # Camera-grade calibration and the INS clock (realistic ranges and their reasons: docs/diagnosis.md).
+    EffectModel("principal_point", 2, (2.0, 20.0), E.apply_principal_point, unit="px", **_GEO),
+    EffectModel("k2", 1, (0.01, 0.1), E.apply_k2, unit="(k2)", **_GEO),
+    EffectModel("tangential", 2, (3e-4, 3e-3), E.apply_tangential, unit="(p1, p2)", **_GEO),
+    EffectModel("aspect", 1, (1e-3, 1e-2), E.apply_aspect, unit="(rel.)", **_GEO),
+    EffectModel("ins_clock_drift", 1, (1e-3, 1e-2), E.apply_ins_clock_drift, unit="(rel.)", **_GEO),
+    EffectModel("timestamp_jitter", 1, (0.001, 0.01), E.apply_timestamp_jitter, kind="noise", unit="s",
+                fitter=fit_timestamp_jitter_effect),
+    EffectModel("mount_vibration", 1, (0.02, 0.2), E.apply_mount_vibration, kind="noise", unit="rad/s",
+                fitter=fit_mount_vibration_effect),
 ]}
 """The registry, in the order the fits run and the report lists them before ranking."""
 

@@ -23,6 +23,9 @@ from . import REPO_ROOT
 
 # Validation magnitudes (renderer units) per effect: realistic ranges.
 RANGES = {name: eff.realistic_range for name, eff in CATALOGUE.items()}
+# The scalar effects drawn with either sign (the others are non-negative by definition, or k2 whose
+# rendered sign is as drawn too: a lens's k2 has either sign).
+SIGNED = ("readout_time_error", "focal_error", "ins_time_offset", "k2", "aspect", "ins_clock_drift")
 
 
 @dataclass
@@ -56,24 +59,29 @@ def draw_magnitude(name: str, rng: np.random.Generator, floors: dict | None = No
     if name == "rs_direction":
         return float(rng.integers(1, 3))
     m = float(rng.uniform(lo, hi))
-    if CATALOGUE[name].n_params == 3:
-        u = rng.normal(size=3)
+    if CATALOGUE[name].n_params > 1:
+        u = rng.normal(size=CATALOGUE[name].n_params)
         return (m * u / np.linalg.norm(u)).tolist()
-    if name in ("readout_time_error", "focal_error", "ins_time_offset") and rng.random() < 0.5:
+    if name in SIGNED and rng.random() < 0.5:
         m = -m
     return m
 
 
 def true_theta(name: str, value, seed: int) -> np.ndarray:
     """The parameter vector of a rendered trial's effect: for the vector effects the renderer's seeded
-    axis (:func:`rspose.render.generate.effect_axes`) times the magnitude, else ``[value]``. The
-    direction of a drawn vector ``value`` plays no part (the renderer receives only its norm), so the
-    saved trials' ``value`` is not the rendered vector; this is."""
-    from rspose.render.generate import effect_axes
+    axis or direction (:func:`rspose.render.generate.effect_axes`, :func:`~rspose.render.generate.calibration_axes`)
+    times the magnitude, else ``[value]``. The direction of a drawn vector ``value`` plays no part
+    (the renderer receives only its norm), so the saved trials' ``value`` is not the rendered vector;
+    this is."""
+    from rspose.render.generate import calibration_axes, effect_axes
 
     mag = float(np.linalg.norm(value)) if isinstance(value, list) else float(value)
     if CATALOGUE[name].n_params == 1:
         return np.array([mag])
+    if name in ("principal_point", "tangential"):
+        # declared principal point = true + M u; true (p1, p2) = declared (0, 0) + M v: theta = M u, M v.
+        pp_dir, tan_dir = calibration_axes(seed)
+        return mag * (pp_dir if name == "principal_point" else tan_dir)
     lever_dir, bore_axis, _ = effect_axes(seed, 1)
     # declared = true + M u (lever arm); declared R = expm(M [a]) true R (boresight): theta = M u, M a.
     return mag * (lever_dir if name == "lever_arm" else bore_axis)

@@ -28,12 +28,17 @@ import numpy as np
 #   and the gap first shows against the ground truth: "ground_truth". (At large magnitudes, turns
 #   make a boresight or a time offset inconsistent across views and the map residuals grow too;
 #   the validation counts "map" as wrong there.)
+# * the camera-grade calibration (principal point, k2, tangential, aspect) and a drifting INS clock
+#   (a time offset growing from the sequence middle) are static calibration or GPS/INS offsets like
+#   the above: "ground_truth" (written before any trial of them).
 EXPECTED_WHERE = {
     "image_noise": "map", "motion_blur": "map", "ins_noise": "map",
     "readout_time_error": "map", "rs_direction": "map",
     "angular_velocity": "localize", "acceleration": "localize",
     "lens_distortion": "ground_truth", "focal_error": "ground_truth", "boresight": "ground_truth",
     "lever_arm": "ground_truth", "ins_time_offset": "ground_truth",
+    "principal_point": "ground_truth", "k2": "ground_truth", "tangential": "ground_truth",
+    "aspect": "ground_truth", "ins_clock_drift": "ground_truth",
 }
 
 

@@ -62,7 +62,9 @@ class ConsistencyProblem:
         self.q_frame = np.concatenate(qf) if qf else np.zeros(0, int)
         self.q_xy = np.concatenate(qxy) if qxy else np.zeros((0, 2))
 
-    def _poses(self, world: TwinWorld, frames, xy):
+    def rays(self, world: TwinWorld, frames, xy):
+        """Per observation (``frames``, raw pixels ``xy``) under ``world``: ``cam_from_world`` at its
+        own time, ``R`` (n,3,3), ``t`` (n,3), and its normalised undistorted ray (n,2)."""
         cam = world.true_camera
         s = cam.time_of_pixel(xy)
         R = np.empty((len(xy), 3, 3))
@@ -77,11 +79,11 @@ class ConsistencyProblem:
         if self.n_points == 0:
             return np.zeros(0), np.zeros(0, int)
         cam = world.true_camera
-        R, t, xn = self._poses(world, self.map_frame, self.map_xy)
+        R, t, xn = self.rays(world, self.map_frame, self.map_xy)
         X = triangulate(self.map_point, xn, R, t, self.n_points, iterations=3)
         out, frames = [], []
         for (Ro, to, xy, pt, fr) in ((R, t, self.map_xy, self.map_point, self.map_frame),
-                                     (*self._poses(world, self.q_frame, self.q_xy)[:2], self.q_xy, self.q_point,
+                                     (*self.rays(world, self.q_frame, self.q_xy)[:2], self.q_xy, self.q_point,
                                       self.q_frame)):
             Y = np.einsum("nij,nj->ni", Ro, X[pt]) + to
             # Raw-pixel residuals through the hypothesised (true) camera: comparable across hypotheses.
@@ -93,7 +95,7 @@ class ConsistencyProblem:
 
 
 
-def _fd_jacobian(fun, theta, step, r=None):
+def fd_jacobian(fun, theta, step, r=None):
     """Central differences of ``fun`` at ``theta``, one column per parameter (``step``: one step
     for all or one per parameter)."""
     steps = np.broadcast_to(np.asarray(step, float), (len(theta),))
@@ -106,7 +108,7 @@ def _fd_jacobian(fun, theta, step, r=None):
 
 
 
-def _irls_gauss_newton(fun, x0, step, bound, scale, iterations: int = 12, rtol: float = 1e-6):
+def irls_gauss_newton(fun, x0, step, bound, scale, iterations: int = 12, rtol: float = 1e-6):
     """Minimise sum rho(r_i(theta)) (Cauchy) by iteratively reweighted Gauss-Newton with a backtracking step.
 
     Stops when a step lowers the cost by less than ``rtol`` of it: the fits converge in about three
@@ -117,7 +119,7 @@ def _irls_gauss_newton(fun, x0, step, bound, scale, iterations: int = 12, rtol: 
     cost = float(robust_cost(r, scale).sum())
     for _ in range(iterations):
         cost_before = cost
-        J = _fd_jacobian(fun, theta, step)
+        J = fd_jacobian(fun, theta, step)
         w = 1.0 / (1.0 + (r / scale) ** 2)
         H = (J * w[:, None]).T @ J
         g = (J * w[:, None]).T @ r
@@ -168,10 +170,10 @@ def consistency_fit(problem: ConsistencyProblem, world_of, n_params: int, step, 
 
     zero = np.zeros(n_params)
     c0 = float(robust_cost(fun(zero), loss_scale_px).sum())
-    theta = _irls_gauss_newton(fun, zero if x0 is None else np.asarray(x0, float), step, bound, loss_scale_px)
+    theta = irls_gauss_newton(fun, zero if x0 is None else np.asarray(x0, float), step, bound, loss_scale_px)
     r, frames = problem.residuals(world_of(theta))
     c1 = float(robust_cost(r, loss_scale_px).sum())
-    J = _fd_jacobian(fun, theta, step)
+    J = fd_jacobian(fun, theta, step)
     wgt = 1.0 / (1.0 + (r / loss_scale_px) ** 2)      # IRLS weights of the Cauchy loss
     H = (J * wgt[:, None]).T @ J
     g_obs = J * (wgt * r)[:, None]
