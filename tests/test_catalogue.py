@@ -107,24 +107,22 @@ def test_corrected_calibration_writes_the_camera_grade_fields(base):
 
 def test_vibration_forward_model_has_the_rms_rate_and_the_fit_keeps_its_share():
     """The modes' time-rms rate is M (``sum A_j^2 (2 pi f_j)^2 / 2``); the share ``kappa`` of its
-    mean square that a constant rate over the readout keeps matches a brute-force least-squares
-    fit of random modes, and tends to 1 for a short readout."""
+    mean square that a constant rate fitted over observation times keeps matches a brute-force
+    least-squares fit of random modes, and tends to 1 for a short readout."""
     rng = np.random.default_rng(4)
     axes, freqs, phases, amps = vibration_modes(0.15, rng)
     assert np.sqrt(np.sum((amps * 2 * np.pi * freqs) ** 2) / 2) == pytest.approx(0.15, rel=1e-12)
     assert np.all((freqs >= VIBRATION_BAND_HZ[0]) & (freqs <= VIBRATION_BAND_HZ[1]))
-    T = 0.072
-    s = np.linspace(0.0, T, 201)
-    A = np.c_[np.ones_like(s), s - T / 2]
-    kept, total = [], []
-    for _ in range(3000):
-        f = np.exp(rng.uniform(*np.log(VIBRATION_BAND_HZ)))
-        psi, t0 = rng.uniform(0, 2 * np.pi), rng.uniform(0, 10)
-        phi = np.sin(2 * np.pi * f * (t0 + s) + psi) / (2 * np.pi * f)   # rate amplitude 1
-        kept.append(np.linalg.lstsq(A, phi, rcond=None)[0][1] ** 2)
-        total.append(0.5)
-    assert vibration_rate_kept(T) == pytest.approx(np.mean(kept) / np.mean(total), rel=0.05)
-    assert vibration_rate_kept(1e-4) == pytest.approx(1.0, abs=1e-4)
+    for s in (np.linspace(0.0, 0.072, 201), rng.normal(0.03, 0.01, 300)):
+        A = np.c_[np.ones_like(s), s - s.mean()]
+        kept = []
+        for _ in range(3000):
+            f = np.exp(rng.uniform(*np.log(VIBRATION_BAND_HZ)))
+            psi, t0 = rng.uniform(0, 2 * np.pi), rng.uniform(0, 10)
+            phi = np.sin(2 * np.pi * f * (t0 + s) + psi) / (2 * np.pi * f)   # rate amplitude 1, mean square 1/2
+            kept.append(np.linalg.lstsq(A, phi, rcond=None)[0][1] ** 2 / 0.5)
+        assert vibration_rate_kept(s) == pytest.approx(np.mean(kept), rel=0.06)
+    assert vibration_rate_kept(np.linspace(0, 1e-4, 50)) == pytest.approx(1.0, abs=1e-4)
 
 
 def test_jitter_statistic_removes_offset_drift_and_fit_noise():
@@ -164,3 +162,33 @@ def test_new_geometric_effect_is_named_with_its_magnitude_in_its_interval(base, 
     lo, hi = e["interval"]
     assert lo <= m <= hi, (e["magnitude"], e["interval"], m)
     assert abs(e["magnitude"] - m) <= 0.25 * abs(m), (e["magnitude"], m)
+
+
+def _fit(run, name):
+    """The registry's fitter of ``name`` on the even query frames, as :func:`.fitting.fit_all` runs it."""
+    from rspose.diagnosis.config import as_config
+    from rspose.diagnosis.fitters.base import FitContext
+    from rspose.diagnosis.fitters.geometric import ConsistencyProblem
+
+    c = as_config(CFG)
+    frames = sorted(run.queries)[::2]
+    ctx = FitContext(run, frames, c, ins_world(run.dataset, c.nominal_noise_px, c.nominal_noise_dof),
+                     ConsistencyProblem(run, frames, seed=c.seed), None)
+    return CATALOGUE[name].fitter(ctx, CATALOGUE[name])
+
+
+@pytest.mark.parametrize("effect,magnitude", [("timestamp_jitter", 0.005), ("mount_vibration", 0.12)])
+def test_random_per_frame_effect_is_fitted_within_its_interval_and_a_clean_run_fits_none(base, effect, magnitude):
+    """The per-frame image fits recover a jitter's sigma and a vibration's rms rate (a draw of 12
+    frames: the interval is the bootstrap over them); on the clean run the fit is under a fifth of
+    the injected magnitude."""
+    world = CATALOGUE[effect].apply(ins_world(base.dataset, NOISE), np.array([magnitude]), base.dataset,
+                                    np.random.default_rng(5))
+    fit = _fit(synthesize_run(base, world, seed=3), effect)
+    lo, hi = fit.interval
+    assert lo <= magnitude <= hi and lo > 0, (fit.magnitude, fit.interval, fit.note)
+    # A jitter's sigma from 6 fit frames: ~30 % sd; a vibration's rate also varies with its one draw of modes.
+    assert abs(np.log(fit.magnitude / magnitude)) <= np.log(1.5 if effect == "timestamp_jitter" else 2.0), (
+        fit.magnitude, fit.note)
+    clean = _fit(synthesize_run(base, ins_world(base.dataset, NOISE), seed=3), effect)
+    assert clean.magnitude < 0.2 * magnitude, (clean.magnitude, clean.note)

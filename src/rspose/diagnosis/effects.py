@@ -100,6 +100,7 @@ class EffectModel:
     refit: Callable | None = None          # (FitContext, ConsistencyProblem, EffectModel) -> Fit: the
                                            #   other cross-fitting fold (geometric, discrete)
     rolling_shutter_only: str = ""         # not fitted on a global shutter: the note it gets there
+    vector_frame: str = "camera"           # the axes of a vector effect's parameters
 
     def magnitude(self, theta: np.ndarray) -> float:
         theta = np.atleast_1d(np.asarray(theta, dtype=float))

@@ -42,9 +42,11 @@ CATALOGUE: dict[str, EffectModel] = {e.name: e for e in [
     EffectModel("rs_direction", 1, (1.0, 2.0), E.apply_rs_direction, kind="discrete", unit="(code)",
                 fitter=fit_discrete_effect, refit=refit_discrete_effect, rolling_shutter_only="global shutter"),
     # Camera-grade calibration and the INS clock (realistic ranges and their reasons: docs/diagnosis.md).
-    EffectModel("principal_point", 2, (2.0, 20.0), E.apply_principal_point, unit="px", **_GEO),
+    EffectModel("principal_point", 2, (2.0, 20.0), E.apply_principal_point, unit="px",
+                vector_frame="image (x right, y down)", **_GEO),
     EffectModel("k2", 1, (0.01, 0.1), E.apply_k2, unit="(k2)", **_GEO),
-    EffectModel("tangential", 2, (3e-4, 3e-3), E.apply_tangential, unit="(p1, p2)", **_GEO),
+    EffectModel("tangential", 2, (3e-4, 3e-3), E.apply_tangential, unit="(p1, p2)",
+                vector_frame="OPENCV (p1, p2)", **_GEO),
     EffectModel("aspect", 1, (1e-3, 1e-2), E.apply_aspect, unit="(rel.)", **_GEO),
     EffectModel("ins_clock_drift", 1, (1e-3, 1e-2), E.apply_ins_clock_drift, unit="(rel.)", **_GEO),
     EffectModel("timestamp_jitter", 1, (0.001, 0.01), E.apply_timestamp_jitter, kind="noise", unit="s",
