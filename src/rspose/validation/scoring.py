@@ -30,7 +30,9 @@ import numpy as np
 #   the validation counts "map" as wrong there.)
 # * the camera-grade calibration (principal point, k2, tangential, aspect) and a drifting INS clock
 #   (a time offset growing from the sequence middle) are static calibration or GPS/INS offsets like
-#   the above: "ground_truth" (written before any trial of them).
+#   the above: "ground_truth" (written before any trial of them);
+# * per-frame random errors the GPS/INS does not carry (timestamp jitter, mount vibration) give
+#   every map frame its own pose error, so the views of a point disagree: "map" (likewise).
 EXPECTED_WHERE = {
     "image_noise": "map", "motion_blur": "map", "ins_noise": "map",
     "readout_time_error": "map", "rs_direction": "map",
@@ -39,6 +41,7 @@ EXPECTED_WHERE = {
     "lever_arm": "ground_truth", "ins_time_offset": "ground_truth",
     "principal_point": "ground_truth", "k2": "ground_truth", "tangential": "ground_truth",
     "aspect": "ground_truth", "ins_clock_drift": "ground_truth",
+    "timestamp_jitter": "map", "mount_vibration": "map",
 }
 
 
