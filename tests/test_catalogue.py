@@ -5,7 +5,8 @@ Their forward models follow the renderer's definitions (:mod:`rspose.render.effe
 the declared camera at the vector the validation rebuilds from the renderer's seeded axes
 (``true_theta``), they give the renderer's true camera. On render-free synthetic runs
 (:mod:`rspose.diagnosis.synthetic`) an effect injected at a clearly detectable magnitude is named
-with its magnitude inside its interval, and a clean run names none of them.
+with its magnitude inside its interval, and a clean run names none of them
+(``test_diagnosis.py::test_control_is_none``).
 """
 
 import numpy as np
@@ -141,19 +142,34 @@ def _diagnose(base, effect=None, theta=None):
     return diagnose_run(synthesize_run(base, world, seed=3), CFG).report
 
 
-def test_control_names_none_of_the_new_effects(base):
-    r = _diagnose(base)
-    assert r["verdict"] == "none", r["verdict"]
-    assert not {e["name"] for e in r["named"]} & set(NEW)
-    assert not set(r["ambiguous"]) & set(NEW)
-
-
 GEOMETRIC_CASES = [("principal_point", [6.0, -8.0]), ("k2", [0.06]), ("tangential", [0.0012, -0.0016]),
-                   ("aspect", [0.006]), ("ins_clock_drift", [0.006])]
+                   ("ins_clock_drift", [0.006])]
 
 
+def test_aspect_is_absorbed_by_the_map_on_a_level_drive(base):
+    """An aspect error scales the camera's y (vertical) coordinate: on a flat drive with a level
+    camera turning about the vertical only, that is the map stretched vertically about the camera
+    height, the same for every view, so the images cannot see it: the consistency fit gains
+    nothing measurable (cost ratio 1 within 1e-3; a k2 of the same pixel size gains percent)."""
+    from rspose.diagnosis.fitters.geometric import ConsistencyProblem, fit_geometric
+
+    ds = base.dataset
+    w = CATALOGUE["aspect"].apply(ins_world(ds, NOISE), np.array([0.006]), ds, None)
+    run = synthesize_run(base, w, seed=3)
+    prob = ConsistencyProblem(run, sorted(run.queries)[::2])
+    fit = fit_geometric(prob, CATALOGUE["aspect"], ins_world(ds, NOISE), ds, 1.0)
+    assert fit.cost_ratio > 0.999, fit.cost_ratio
+    w2 = CATALOGUE["k2"].apply(ins_world(ds, NOISE), np.array([0.06]), ds, None)
+    prob2 = ConsistencyProblem(synthesize_run(base, w2, seed=3), sorted(run.queries)[::2])
+    assert fit_geometric(prob2, CATALOGUE["k2"], ins_world(ds, NOISE), ds, 1.0).cost_ratio < 0.98
+
+
+@pytest.mark.heavy   # a full diagnosis of the synthetic run each: 2-5 min on the shared 2 cores
 @pytest.mark.parametrize("effect,theta", GEOMETRIC_CASES)
 def test_new_geometric_effect_is_named_with_its_magnitude_in_its_interval(base, effect, theta):
+    """Named (maybe beside an effect it is ambiguous with: a principal point with a boresight, k2
+    with k1), its magnitude (a vector's norm) within 25 % and inside its 90 % interval. The control
+    run names none of the new effects: ``test_diagnosis.py::test_control_is_none`` (``named == []``)."""
     r = _diagnose(base, effect, theta)
     named = {e["name"]: e for e in r["named"]}
     assert effect in named, (r["verdict"], list(named), r["ambiguous"])
