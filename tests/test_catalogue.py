@@ -208,3 +208,27 @@ def test_random_per_frame_effect_is_fitted_within_its_interval_and_a_clean_run_f
         fit.magnitude, fit.note)
     clean = _fit(synthesize_run(base, ins_world(base.dataset, NOISE), seed=3), effect)
     assert clean.magnitude < 0.2 * magnitude, (clean.magnitude, clean.note)
+
+
+def test_jitter_and_vibration_forward_models_follow_the_renderers_definitions(base):
+    """Jitter: declared time = true + e_f, so the true motion is the reported one at ``s - e_f``.
+    Vibration: ``cam_from_world = exp(-[phi(t)]) * reported`` about the camera centre."""
+    from rspose.geometry import so3_log
+
+    ds = base.dataset
+    w0 = ins_world(ds, NOISE)
+    frames = sorted(w0.true_motion)
+    e = 0.004 * np.random.default_rng(9).normal(size=len(frames))
+    w = CATALOGUE["timestamp_jitter"].apply(w0, np.array([0.004]), ds, np.random.default_rng(9))
+    np.testing.assert_allclose([w.true_motion[f].time_shift for f in frames], -e, atol=1e-15)
+    assert all(w.reported_motion[f] is w0.reported_motion[f] for f in frames)
+    v = CATALOGUE["mount_vibration"].apply(w0, np.array([0.1]), ds, np.random.default_rng(9))
+    axes, freqs, phases, amps = vibration_modes(0.1, np.random.default_rng(9))
+    f = frames[3]
+    s = np.linspace(0.0, ds.camera.readout_time_s, 5)
+    R, t = v.true_motion[f].cam_from_world(s)
+    R0, t0 = w0.true_motion[f].cam_from_world(s)
+    phi = (amps * np.sin(2 * np.pi * freqs * (ds.t_first_row(f) + s[:, None]) + phases)) @ axes
+    np.testing.assert_allclose(so3_log(np.einsum("nij,nkj->nik", R, R0)), -phi, atol=1e-12)
+    C, C0 = -np.einsum("nji,nj->ni", R, t), -np.einsum("nji,nj->ni", R0, t0)
+    np.testing.assert_allclose(C, C0, atol=1e-12)   # about the camera centre
