@@ -53,7 +53,10 @@ def test_two_separable_effects_are_both_named_within_their_intervals(two):
     assert b["magnitude"] == pytest.approx(np.linalg.norm(v))
     cov = np.asarray(b["covariance"])
     assert cov.shape == (3, 3) and np.allclose(cov, cov.T) and np.all(np.linalg.eigvalsh(cov) > 0)
-    assert "mdb" in b and b["mdb"] is None
+    # Its mdb: per axis and overall, in the boresight's unit, about the other named member.
+    assert b["mdb"]["unit"] == "rad" and len(b["mdb"]["per_axis"]) == 3 and b["mdb"]["frame"] == "camera"
+    assert b["mdb"]["value"] is not None and b["mdb"]["value"] < truth_b
+    assert b["mdb"]["given"] == ["readout_time_error", "boresight"] or set(b["mdb"]["given"]) == set(named)
     assert "value" not in ro and ro["unit"] == CATALOGUE["readout_time_error"].unit
     # Each share is the held-out gain lost without it, a fraction of the joint gain.
     for x in r["named"]:

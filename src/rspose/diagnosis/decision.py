@@ -12,6 +12,7 @@ import numpy as np
 
 from .config import DiagnosisConfig, as_config
 from .fitting import TESTABLE_KINDS
+from .mdb import attach_mdb
 from .named import joint_start, name_effects, reasons
 from .systematic import add_systematic
 from .where import first_gap_stage, z_worse
@@ -63,7 +64,8 @@ def decide(report: dict, cfg: DiagnosisConfig | Mapping | None = None) -> dict:
     ``single_ambiguous``). The report's ``named`` and ``ambiguous`` are then composed from it and
     the joint model's measurements (``report["joint"]``) by :func:`.named.name_effects`; ``verdict``
     is the first named effect, or ``none`` / ``unexplained``; ``reasons`` says per effect why it was
-    named or not (:func:`.named.reasons`).
+    named or not (:func:`.named.reasons`); every effect and named entry gets its ``mdb`` from
+    ``report["mdb_information"]`` at these thresholds (:func:`.mdb.attach_mdb`).
     """
     c = as_config(cfg)
     effects, stages, gap = report["effects"], report["stages"], report["gap"]
@@ -88,6 +90,7 @@ def decide(report: dict, cfg: DiagnosisConfig | Mapping | None = None) -> dict:
                   single_verdict=single, single_ambiguous=single_ambiguous, ambiguity_correlations=correlations,
                   joint_start=joint_start(effects, candidates, single, single_ambiguous, c),
                   where=(where or max(stages, key=lambda st: st["z_worse"])["stage"]) if any_gap else "none")
+    attach_mdb(report, c)
     report["reasons"] = reasons(report, {e["name"] for e in candidates}, c)
     gap.update(errors_real=error_gap, consistency_real=consistency_gap, residuals_real=residual_gap)
     chosen = next((e for e in effects if e["name"] == verdict), None)

@@ -37,7 +37,10 @@
    cross-fitted held-out test conditional on the effects already selected; the selected effects
    are refitted jointly (one covariance). ``named`` lists them with the per-frame and noise effects
    that pass their own tests; ``verdict`` is the first of ``named``.
-5. **How far it shrinks** in the estimator: when the verdict is a correctable error of the declared
+5. **What it could have seen** (:mod:`.mdb`): per geometric effect, the minimal detectable bias of
+   the held-out test on all query frames, about the named joint model (its other members profiled
+   out); :func:`.decision.decide` writes each effect's ``mdb`` from those measurements.
+6. **How far it shrinks** in the estimator: when the verdict is a correctable error of the declared
    model, the real observations of the held-out frames are re-run through the map, localize and
    evaluate stages with it corrected (:mod:`.correct`; ``report["correction"]``).
 
@@ -63,6 +66,7 @@ from .effects import nominal_twin_with_params
 from .fitters.base import Fit, correlation
 from .fitting import blur_twin, fit_all, twin_calibration
 from .joint import select_joint
+from .mdb import mdb_information, mdb_reference
 from .registry import CATALOGUE
 from .result import DiagnosisReport, EffectEstimate, HeldOutGap
 from .rundata import RunData
@@ -145,6 +149,10 @@ def diagnose_run(run: RunData, cfg: DiagnosisConfig | Mapping | None = None, map
     say("joint model of the cross-fitted effects")
     report["joint"] = select_joint(run, fit_frames, held_frames, c, fits, report["joint_start"], say)
     phases.end("joint")
+    decide(report, c)
+    say("minimal detectable biases")
+    report["mdb_information"] = mdb_information(run, q, c, mdb_reference(report, c), say)
+    phases.end("mdb")
     decide(report, c)
     report["prediction"] = prediction(held.real, held.nominal, report["effects"], report["verdict"])
     say("re-running the estimator with the verdict corrected")

@@ -3,7 +3,8 @@
 The PDF reads in five minutes: page 1 holds the one-paragraph verdict, the
 where-plot (gap over noise floor per stage), the ranked effects with their
 fitted magnitudes and 90 % intervals, and the gap before and after adding
-each effect to the twin; page 2 the named effects (magnitudes with units) and,
+each effect to the twin; page 2 the named effects (magnitudes with units),
+the minimal detectable bias of every geometric effect (:mod:`.mdb`) and,
 for every effect, why it was named or rejected (held-out gain and t, bound hit,
 below its floor or threshold, ambiguous with another), and the forward
 selection's steps; page 3 the real and twin statistics of every stage side by
@@ -24,6 +25,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_pdf import PdfPages  # noqa: E402
 
+from .mdb import mdb_table  # noqa: E402
 from .named import gain_text  # noqa: E402
 from .registry import UNITS  # noqa: E402
 from .stats import STAGES  # noqa: E402
@@ -58,7 +60,8 @@ def verdict_text(r: dict) -> str:
     head = (f"Dataset {r['dataset']}: the real errors differ from the twin's by {g['before']:.2f} decades "
             f"(noise floor {g['floor']:.2f}) on the held-out query frames. ")
     if v == "none":
-        return head + "No stage shows a gap above its noise floor: the declared model explains the data."
+        return (head + "No stage shows a gap above its noise floor: the declared model explains the data. "
+                + mdb_sentence(r))
     where = f"The gap first appears at the {r['where']} stage. "
     if v == "unexplained":
         best = r["effects"][0] if r["effects"] else None
@@ -103,6 +106,27 @@ def verdict_text(r: dict) -> str:
         s += (f" {top['name']} explains {100 * top['explained']:.0f} %, but {v} gains more on the held-out "
               f"frames' consistency, the most precise of the shares.")
     return head + where + s
+
+
+def mdb_sentence(r: dict) -> str:
+    """"No effect above these sizes" with the MDB of every effect that has one (:mod:`.mdb`)."""
+    rows = mdb_table(r)
+    if not rows:
+        return ""
+    info = next((e["mdb"] for e in r.get("effects", []) if (e.get("mdb") or {}).get("alpha") is not None), {})
+    test = (f" (the held-out test at its false-alarm rate of at most {100 * info['alpha']:.2g} %, "
+            f"with 80 % power)") if info else ""
+    return "No effect above these sizes" + test + ": " + "; ".join(f"{n} {t}" for n, t in rows) + "."
+
+
+def mdb_lines(r: dict) -> list[str]:
+    """The MDB table as text lines (effect, minimal detectable bias with unit)."""
+    rows = mdb_table(r)
+    if not rows:
+        return []
+    w = max(len(n) for n, _ in rows)
+    return ["Minimal detectable bias (80 % power, the held-out test; vectors: largest over the axes and the "
+            "least-determined direction, camera frame):"] + [f"  {n:<{w}}  {t}" for n, t in rows]
 
 
 def named_text(x: dict) -> str:
@@ -162,6 +186,7 @@ def _page_reasons(pdf, r):
     lines = ["Named: " + ("; ".join(named_text(x) for x in r.get("named") or []) or f"none ({r['verdict']})"), ""]
     for name, why in (r.get("reasons") or {}).items():
         lines += textwrap.wrap(f"{name}: {why}", 110, subsequent_indent="    ")
+    lines += [""] + mdb_lines(r)
     joint = r.get("joint") or {}
     if joint.get("steps"):
         lines += ["", f"Forward selection from {joint['start']} (conditional held-out tests):"]
@@ -247,4 +272,4 @@ def write_pdf(diag, path: Path) -> Path:
     return path
 
 
-__all__ = ["write_json", "write_pdf", "verdict_text", "named_text"]
+__all__ = ["write_json", "write_pdf", "verdict_text", "named_text", "mdb_sentence", "mdb_lines"]
