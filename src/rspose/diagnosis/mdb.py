@@ -227,15 +227,23 @@ def _signal(m: float, d: dict) -> np.ndarray:
 
 def mdb_reference(report: dict, c: DiagnosisConfig) -> dict | None:
     """The model the MDBs are measured about: the accepted joint model of a decided report (its
-    fold-A fit; :mod:`.joint`), or None (the declared model) when nothing cross-fitted is named."""
+    fold-A fit; :mod:`.joint`), else the named cross-fitted single fits, or None (the declared
+    model) when nothing cross-fitted is named."""
     from .named import _accepted_model
 
     start = report.get("joint_start")
-    named = {x["name"] for x in report.get("named", [])}
+    named = [x["name"] for x in report.get("named", []) if CATALOGUE.get(x["name"]) is not None
+             and CATALOGUE[x["name"]].kind in ("geometric", "discrete")]
     model = _accepted_model(report.get("joint"), start, c) if start else None
-    if model is None or not named & set(model["effects"]):
+    if model is not None and set(named) & set(model["effects"]):
+        return {"effects": list(model["effects"]), "theta": model["theta"], "codes": model.get("codes") or {}}
+    if not named:
         return None
-    return {"effects": list(model["effects"]), "theta": model["theta"], "codes": model.get("codes") or {}}
+    # No joint section: the named single fits.
+    by = {e["name"]: e for e in report.get("effects", [])}
+    theta = {n: by[n]["theta"] for n in named if CATALOGUE[n].kind == "geometric"}
+    codes = {n: float(by[n]["theta"][0]) for n in named if CATALOGUE[n].kind == "discrete"}
+    return {"effects": named, "theta": theta, "codes": codes}
 
 
 def power_at(m: float, d: dict, z: float, g_min: float) -> float:
