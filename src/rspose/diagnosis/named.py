@@ -18,7 +18,7 @@ most of the gap, ambiguous sets broken by held-out gain; ``single_verdict``), th
   effect also gives ``value`` (in the camera frame: the boresight's rotation vector ``a`` of
   ``declared cam_from_ins rotation = expm([a]) true``, the lever arm's ``d`` of ``declared
   cam_from_ins translation = true + d``), ``covariance`` (its block of the joint covariance, in the
-  same units) and ``mdb`` (null: not computed).
+  same units) and ``mdb`` (null here; :func:`.decision.decide` fills every entry's ``mdb`` from :mod:`.mdb`).
 * per-frame and noise effects keep their own tests (candidate: identifiable, significant, above
   its reporting floor, confirmed by its held-out test when it has one). Such an effect is named
   when it is ``V0``, and then alone (``share_of: gap``, its share of the gap): its test cannot be

@@ -4,12 +4,13 @@
 
 Keys :func:`.decision.decide` adds to the JSON form: ``verdict``, ``named`` (:mod:`.named`),
 ``ambiguous``, ``ambiguous_with``, ``single_verdict``, ``single_ambiguous``, ``joint_start``,
-``reasons``, ``ambiguity_correlations``, ``where``, per effect ``above_floor``, ``explained``,
+``reasons``, ``ambiguity_correlations``, ``where``, per effect ``above_floor``, ``explained``, ``mdb``,
 ``explained_consistency``, ``confirmed`` and the systematic-widened ``magnitude`` / ``interval``
 (:mod:`.systematic`), per stage ``z_worse``, in ``gap`` ``errors_real``, ``consistency_real``,
 ``residuals_real``; the orchestrator adds ``joint`` (the joint model's measurements,
-:func:`.joint.select_joint`) between two decisions, then ``prediction``, ``correction``, ``timings_s`` and
-``runtime_s``.
+:func:`.joint.select_joint`) between two decisions and ``mdb_information``
+(:func:`.mdb.mdb_information`) before the last, then ``prediction``, ``correction``, ``timings_s``
+and ``runtime_s``.
 """
 
 from __future__ import annotations
