@@ -65,7 +65,7 @@ import numpy as np
 from scipy import stats
 
 from .config import DiagnosisConfig
-from .fitters.geometric import ConsistencyProblem, _fd_jacobian, search_step_and_bound
+from .fitters.geometric import ConsistencyProblem, fd_jacobian, search_step_and_bound
 from .fitters.base import robust_cost
 from .registry import CATALOGUE, UNITS
 from .rundata import RunData
@@ -101,7 +101,7 @@ def effect_columns(problem: ConsistencyProblem, world: TwinWorld, ds, names) -> 
         def fun(th, e=e):
             return problem.residuals(e.apply(world, np.asarray(th, float), ds, np.random.default_rng(0)))[0]
 
-        out[n] = _fd_jacobian(fun, np.zeros(e.n_params), step)
+        out[n] = fd_jacobian(fun, np.zeros(e.n_params), step)
     return out
 
 
