@@ -78,8 +78,8 @@ def _accepted_model(joint: dict | None, start: str, c: DiagnosisConfig) -> dict 
     return joint["models"][k]
 
 
-def _vector_fields(value, cov) -> dict:
-    return {"value": [float(x) for x in value], "frame": VECTOR_FRAME,
+def _vector_fields(value, cov, frame: str = VECTOR_FRAME) -> dict:
+    return {"value": [float(x) for x in value], "frame": frame,
             "covariance": None if cov is None else np.asarray(cov, float).tolist(), "mdb": None}
 
 
@@ -109,7 +109,7 @@ def _joint_entry(name: str, model: dict, entry: dict, explained: float, c: Diagn
         interval = [max(lo, 0.0) if eff.n_params > 1 else lo, mag + hw]
     out.update(magnitude=float(mag), interval=[float(x) for x in interval])
     if eff.n_params > 1:
-        out.update(_vector_fields(value, cov))
+        out.update(_vector_fields(value, cov, eff.vector_frame))
     return out
 
 
@@ -121,7 +121,7 @@ def _single_entry(entry: dict, share_of: str, explained: float) -> dict:
     if eff.n_params > 1:
         value = (np.asarray(entry["theta"], float) / float(entry.get("residual_attenuation") or 1.0)
                  if entry.get("theta") is not None else [])
-        out.update(_vector_fields(value, None))
+        out.update(_vector_fields(value, None, eff.vector_frame))
     return out
 
 
