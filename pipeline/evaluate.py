@@ -8,7 +8,7 @@ ground-truth speed (``Dataset.speed_gt_mps``), km/h, and their absolute
 difference; the estimated velocity ``vx, vy, vz`` (m/s) and ``wx, wy, wz`` (rad/s) in the first
 scanline's camera frame, NaN where the method does not estimate it (:func:`estimated_velocity`).
 Errors are computed for every frame with an estimate (status
-``ok``, ``ill_conditioned``, ``implausible``); the per-frame bound ``crb_*`` is
+``ok``, ``ill_conditioned``, ``implausible``, ``not_converged``); the per-frame bound ``crb_*`` is
 passed through from the localisation. With a global-shutter camera the velocity is unobservable from
 one image: ``speed_est_kmh`` and ``speed_err_kmh`` are NaN.
 

@@ -1,13 +1,16 @@
 """Stage 4 — pose and velocity of every query frame with every method.
 
-Methods (``localize.methods``): ``rs`` (5-point rolling-shutter RANSAC),
+Methods (``localize.methods``): the paper's ``rs`` (5-point rolling-shutter RANSAC),
 ``rs_refined`` (plus refinement of R, t, v, w), ``gs_refined`` (P3P RANSAC
-plus the same refinement), all from :func:`rspose.localize.localize_frame`.
+plus the same refinement), and ours, ``rs_reselect`` and ``gs_reselect`` (the same
+RANSACs, then refinement with the inliers re-selected under the full model until the set is
+stable, :mod:`rspose.reselect`; ``reselect_rounds`` in ``results.csv``), all from
+:func:`rspose.localize.localize_frame`.
 A frame with fewer than ``localize.min_matches`` (20, paper) 2D-3D matches
 gets status ``too_few_matches``; a frame whose matching failed keeps that
 status; every query frame appears once per method. A frame with an estimate is
-``ok``, ``ill_conditioned`` or ``implausible`` (:mod:`rspose.localize`; the
-estimate and the per-frame bound ``crb_*`` are kept for all three). With a global-shutter
+``ok``, ``ill_conditioned``, ``implausible`` or ``not_converged`` (:mod:`rspose.localize`; the
+estimate and the per-frame bound ``crb_*`` are kept for all of them). With a global-shutter
 camera (``readout_time_s: 0``) the rolling-shutter methods reduce to the
 global-shutter model (``gs_model`` true; the report says so). A dataset that declares
 ``platform: car`` gets the vehicle-motion constraint in every method (``localize.vehicle_motion``,
@@ -25,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rspose.localize import localize_frame
+from rspose.localize import P3P_METHODS, localize_frame
 from rspose.vehicle import VehicleMotion
 from rspose.stages import artifacts as art
 from rspose.stages import context
@@ -56,22 +59,27 @@ def _localize_one(item) -> list[dict]:
     loc_cfg = lcfg.options()
     vehicle = vehicle_motion(ds, lcfg)
     out = []
-    shared = {}  # rs and rs_refined share one 5-point RANSAC (the same seed)
+    shared = {}  # one 5-point RANSAC for rs, rs_refined, rs_reselect; one P3P for gs_refined, gs_reselect
+    refined = {}  # and one first refinement of each (the paper's; the re-selecting method goes on from it)
     for method in lcfg.methods:
         row = {"frame_id": fid, "method": method, "n_matches": n, "gs_model": ds.camera.is_global_shutter}
         if n < min_matches:
-            row.update(status="too_few_matches", n_inliers=0, runtime_s=np.nan, inliers=np.zeros(n, bool))
+            row.update(status="too_few_matches", n_inliers=0, runtime_s=np.nan, inliers=np.zeros(n, bool),
+                       vehicle_motion=vehicle is not None)
             out.append(row)
             continue
-        family = "gs" if method == "gs_refined" else "rs"
+        family = "gs" if method in P3P_METHODS else "rs"
         res = localize_frame(method, m["x_norm"], m["X"], m["s"], ds.camera, cfg=loc_cfg,
                              seed=int(seed) * 1_000_003 + int(fid) * 101 + (2 if family == "gs" else 0),
-                             ransac=shared.get(family), vehicle=vehicle)
+                             ransac=shared.get(family), vehicle=vehicle, refinement=refined.get(family))
         if res.ransac is not None:
             shared.setdefault(family, res.ransac)
+        if res.refinement is not None:
+            refined.setdefault(family, res.refinement)
         row.update(status=res.status, n_inliers=int(res.n_inliers), runtime_s=float(res.runtime_s),
                    gs_model=bool(res.gs_model), inliers=np.asarray(res.inliers, bool),
-                   vehicle_motion=bool(res.info.get("vehicle_motion", False)))
+                   vehicle_motion=bool(res.info.get("vehicle_motion", False)),
+                   reselect_rounds=res.info.get("reselect_rounds", np.nan))
         if res.pose is not None and res.status in art.ESTIMATED:
             row.update(art.pose_to_row(res.pose))
             b = res.bound
@@ -116,6 +124,7 @@ def main(cfg: PipelineConfig, dataset: str | Path, match_dir: str | Path, out_di
                 "n_localized": {m: int((ok.method == m).sum()) for m in methods},
                 "n_ill_conditioned": {m: int(((df.method == m) & (df.status == "ill_conditioned")).sum()) for m in methods},
                 "n_implausible": {m: int(((df.method == m) & (df.status == "implausible")).sum()) for m in methods},
+                "n_not_converged": {m: int(((df.method == m) & (df.status == "not_converged")).sum()) for m in methods},
                 "median_runtime_s": {m: float(ok[ok.method == m].runtime_s.median()) for m in methods},
                 "gs_model": bool(ds.camera.is_global_shutter)}
 
@@ -125,4 +134,4 @@ def main(cfg: PipelineConfig, dataset: str | Path, match_dir: str | Path, out_di
 if __name__ == "__main__":
     from pipeline._common import run_cli
 
-    run_cli(STAGE, "Pose and velocity of every query frame with rs, rs_refined and gs_refined.", main)
+    run_cli(STAGE, "Pose and velocity of every query frame with every method of localize.methods.", main)

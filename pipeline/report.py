@@ -51,6 +51,7 @@ def table_rows(ds_name: str, errors: pd.DataFrame, map_summary: dict, length_m: 
         ok = g[g.status == "ok"]
         n_ill = int((g.status == "ill_conditioned").sum())
         n_imp = int((g.status == "implausible").sum())
+        n_nc = int((g.status == "not_converged").sum())
 
         def ratio(err, crb):
             r = (ok[err] / ok[crb]).replace([np.inf, -np.inf], np.nan) if crb in ok else pd.Series(dtype=float)
@@ -62,11 +63,11 @@ def table_rows(ds_name: str, errors: pd.DataFrame, map_summary: dict, length_m: 
                      "median_dtheta_rad": float(ok.dtheta_rad.median()) if len(ok) else np.nan,
                      "median_dt_m": float(ok.dt_m.median()) if len(ok) else np.nan,
                      "median_speed_err_kmh": float(ok.speed_err_kmh.median()) if ok.speed_err_kmh.notna().any() else np.nan,
-                     "n_ill_conditioned": n_ill, "n_implausible": n_imp, "n_failed": int(len(g) - len(ok) - n_ill - n_imp),
+                     "n_ill_conditioned": n_ill, "n_implausible": n_imp, "n_failed": int(len(g) - len(ok) - n_ill - n_imp - n_nc),
                      "median_ratio_dtheta": ratio("dtheta_rad", "crb_dtheta_rad"),
                      "median_ratio_dt": ratio("dt_m", "crb_dt_m"),
                      "median_ratio_speed": ratio("speed_err_kmh", "crb_speed_kmh"),
-                     "vehicle_motion": bool(g.vehicle_motion.astype(bool).any())})
+                     "vehicle_motion": bool(g.vehicle_motion.astype(bool).any()), "n_not_converged": n_nc})
     return pd.DataFrame(rows, columns=art.TABLE_COLS)
 
 
@@ -152,15 +153,16 @@ def main(cfg: PipelineConfig, dataset: str | Path, map_dir: str | Path, match_di
                  f"pose per {ms.get('triangulation_pose')}, mean reprojection {ms.get('mean_reproj_px', float('nan')):.3f} px",
                  "errors: medians over localised queries (status ok); queries with < 20 matches are too_few_matches",
                  "ill_conditioned: the per-frame Cramer-Rao bound says the pose is not determined; implausible: "
-                 "speed or angular rate above the configured bound (estimates kept in frames.csv)"]
+                 "speed or angular rate above the configured bound; not_converged: the inlier set of a "
+                 "re-selecting method (ours) still changed at its cap (estimates kept in frames.csv)"]
         vm = read_summary(localize_dir).get("vehicle_motion")
         if vm is not None:
             notes.append("vehicle-motion constraint on (dataset platform: car): v = lam d + w x o with d = "
                          f"{np.round(vm['direction_in_cam'], 4).tolist()} (camera frame), INS origin o = "
                          f"{np.round(vm['ins_origin_in_cam'], 3).tolist()} m; SET=localize.vehicle_motion=false to compare")
         if ds.camera.is_global_shutter:
-            notes.append("readout_time_s is 0 (global shutter): rs and rs_refined reduce to the global-shutter "
-                         "model (P3P + refinement of R, t); velocity and speed are not observable (NaN).")
+            notes.append("readout_time_s is 0 (global shutter): the rolling-shutter methods reduce to the "
+                         "global-shutter model (P3P + refinement of R, t); velocity and speed are not observable (NaN).")
         (tmp / art.NOTES_TXT).write_text("\n".join(notes) + "\n")
         write_pdf(tmp, ds, table, errors, motion, cfg.report, notes, match_dir, loc, localize_dir,
                   art.load_map(map_dir)["xyz"])

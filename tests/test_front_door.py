@@ -86,13 +86,20 @@ def test_broken_variants_are_refused():
     assert p.returncode == 0 and n_fail == 0 and n_pass >= 30, p.stdout
 
 
+def _default_sigint() -> None:
+    """A job started with ``&`` inherits SIGINT ignored, and Python then keeps it ignored: a user's
+    Ctrl-C is what this test sends, so the pipeline starts with the terminal's default."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @needs_kitti
 def test_ctrl_c_stops_cleanly(tmp_path):
     """SIGINT to the process group mid-stage: exit 130, one line, no traceback, nothing published."""
     build = tmp_path / "build"
     p = subprocess.Popen([sys.executable, "-m", "pipeline.run", "--dataset", str(KITTI), "--build", str(build),
                           "--reports", str(tmp_path / "reports"), "--workers", "2", "--no-progress"], cwd=ROOT,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+                         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                         preexec_fn=_default_sigint)
     lines: list[str] = []
     started = threading.Event()
 

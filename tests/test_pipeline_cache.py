@@ -57,7 +57,7 @@ def test_mini_run_is_complete_and_localises(mini):
         assert is_valid(dirs[s]), s
     frames = pd.read_csv(dirs["report"] / "frames.csv")
     assert sorted(frames.frame_id.unique()) == [1, 3, 5, 7, 9]
-    assert len(frames) == 15
+    assert len(frames) == 5 * len(mini["cfg"].localize.methods)
     ok = frames[frames.status == "ok"]
     assert len(ok) >= 12 and ok.dt_m.median() < 0.1
 
@@ -150,7 +150,7 @@ def test_one_failed_frame_is_recorded_and_others_go_on(mini, tmp_path):
     frames = pd.read_csv(dirs["report"] / "frames.csv")
     assert sorted(frames.frame_id.unique()) == [1, 3, 5]
     f5 = frames[frames.frame_id == 5]
-    assert len(f5) == 3 and (f5.status == "features_failed").all() and f5.dtheta_rad.isna().all()
+    assert len(f5) == len(mini["cfg"].localize.methods) and (f5.status == "features_failed").all() and f5.dtheta_rad.isna().all()
     others = frames[frames.frame_id != 5]
     assert (others.status == "ok").sum() >= 4
 

@@ -21,7 +21,7 @@ from rspose.stages.executor import make_executor  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 KITTI = REPO.parent / "shared" / "datasets" / "kitti-seq1"
-METHODS = ["rs", "rs_refined", "gs_refined"]
+METHODS = list(load_config().localize.methods)   # the paper's three and ours
 
 
 def _run(dataset, root: Path) -> dict:
@@ -53,7 +53,8 @@ def _check_common(dirs: dict, ds) -> tuple[pd.DataFrame, pd.DataFrame]:
         assert t.n_localized == len(ok) and t.n_queries == len(q)
         g = frames[frames.method == m]
         assert t.n_ill_conditioned == (g.status == "ill_conditioned").sum()
-        assert t.n_localized + t.n_ill_conditioned + t.n_implausible + t.n_failed == len(q)
+        assert t.n_not_converged == (g.status == "not_converged").sum()
+        assert t.n_localized + t.n_ill_conditioned + t.n_implausible + t.n_not_converged + t.n_failed == len(q)
         assert np.isclose(t.median_dtheta_rad, ok.dtheta_rad.median(), rtol=1e-6)
         assert np.isclose(t.median_dt_m, ok.dt_m.median(), rtol=1e-6)
         assert np.isclose(t.length_m, ds.trajectory_length_m())

@@ -117,7 +117,9 @@ def test_synthetic_quick_outputs(tmp_path):
 
     claims = pd.read_csv(out / "claims.csv")
     assert list(claims.columns) == ["claim", "status", "evidence"]
-    assert len(claims) == 4 * len(cfg["protocol"]["settings"])
+    paper = claims[~claims["claim"].str.startswith("ours:")]
+    assert len(paper) == 4 * len(cfg["protocol"]["settings"])             # the paper's four claims per setting
+    assert len(claims) - len(paper) == 3 * len(cfg["protocol"]["settings"])  # ours: one per figure and setting
     assert set(claims["status"]) <= {"PASS", "FAIL", "N/A"} and claims["evidence"].str.len().min() > 10
 
 
@@ -175,8 +177,9 @@ def test_study_defaults_are_the_published_study():
     assert cfg == defaults and cfg["trials"] == 1000 and cfg["sweeps"]["fig4"]["values"] == [0.0, 0.5, 1.0, 1.5, 2.0]
     quick = load_config(ROOT / "configs" / "synthetic.yaml", quick=True)
     assert (quick["trials"], quick["block_size"], quick["bound"]["draws_per_trial"]) == (2, 2, 10)
-    # the chunk cache keys of the study before it was typed (reports/synthetic and build/synthetic_quick)
-    assert (run_key(cfg), run_key(quick)) == ("a614fcf2be66", "ce3fe65d35b6")
+    # the chunk cache keys (reports/synthetic and build/synthetic_quick) since the study runs rs_reselect and
+    # gs_reselect (methods.reselect_max_rounds); a change here reruns the whole study
+    assert (run_key(cfg), run_key(quick)) == ("9359959590c9", "7442d8a046fb")
 
 
 def _planar_instance(scene, direction="top_to_bottom", tilt_deg=0.0, seed=0):

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .model import RSPose
-from .refine import FREE_PARAMS, N_PARAMS, jacobian, residuals
+from .refine import N_PARAMS, jacobian, residuals, selection_basis
 from .study.crb import bound_errors
 from .vehicle import VehicleMotion
 
@@ -65,10 +65,8 @@ def noise_sigma(pose: RSPose, x: np.ndarray, X: np.ndarray, s: np.ndarray, focal
 def parameter_basis(pose: RSPose, motion: str, vehicle: VehicleMotion | None = None) -> np.ndarray:
     """``B`` (12, k): the estimated parameters ``q`` enter the 12 ``p = (dr, t, v, w)`` as ``dp = B dq``
     (the free columns of the identity, or the vehicle-motion constraint's basis)."""
-    if vehicle is None:
-        return np.eye(N_PARAMS)[:, FREE_PARAMS[motion]]
     full = np.concatenate([np.zeros(3), pose.t, pose.v, pose.w])
-    return vehicle.parameters(motion, full)[0]
+    return (selection_basis(motion, full) if vehicle is None else vehicle.parameters(motion, full))[0]
 
 
 def crb_free(pose: RSPose, x: np.ndarray, X: np.ndarray, s: np.ndarray, focal_px: float, sigma_px: float,

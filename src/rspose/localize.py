@@ -6,6 +6,13 @@ Methods (paper IV-A):
 * ``rs_refined`` the same, then non-linear refinement of R, t, v, w on its inliers.
 * ``gs_refined`` P3P LO-RANSAC (global shutter), then the same refinement on its inliers.
 
+Beyond the paper (:mod:`rspose.reselect`):
+
+* ``rs_reselect`` the 5-point RANSAC, then refinement of R, t, v, w with the inliers re-selected
+  under the refined full model and refined again until the set is stable (at most
+  ``reselect_max_rounds`` refinements; ``info["reselect_rounds"]``).
+* ``gs_reselect`` the same from the P3P LO-RANSAC.
+
 With a global-shutter camera (readout time 0) the velocity is unobservable:
 every method then uses P3P and refines R, t only, and ``gs_model`` is True.
 A frame with fewer than ``min_matches`` correspondences is not attempted
@@ -16,7 +23,9 @@ Statuses of a frame with an estimate (``pose`` set): ``ok``; ``implausible``
 ``ill_conditioned`` (the per-frame bound, :func:`rspose.bound.frame_bound`, says
 the pose is not determined: a numerically singular information matrix, or a
 bound above ``max_crb_dtheta_rad``, ``max_crb_dt_m`` or ``max_crb_speed_kmh``).
-Implausible takes precedence. Without an estimate: ``too_few_matches``,
+``not_converged`` (a re-selecting method whose inlier set was still changing after
+``reselect_max_rounds`` refinements; the last estimate is kept). Precedence:
+implausible, not_converged, ill_conditioned. Without an estimate: ``too_few_matches``,
 ``ransac_failed``, ``refinement_failed``, ``too_few_inliers``. The bound of a
 frame with an estimate is in ``result.bound`` (computed at the estimate from
 its inliers; not counted in ``runtime_s``). The RS RANSAC discards candidate
@@ -38,14 +47,19 @@ from .camera import RollingShutterCamera
 from .gs import ransac_gs
 from .model import RSPose
 from .ransac import RansacResult, ransac_rs
-from .refine import refine_rs
+from .refine import RefineResult, refine_rs
+from .reselect import full_model_inliers, reselect_refine
 from .vehicle import VehicleMotion
 
-METHODS = ("rs", "rs_refined", "gs_refined")
+PAPER_METHODS = ("rs", "rs_refined", "gs_refined")
+RESELECT_METHODS = ("rs_reselect", "gs_reselect")
+METHODS = PAPER_METHODS + RESELECT_METHODS
+P3P_METHODS = ("gs_refined", "gs_reselect")       # start from the P3P RANSAC
 STATUS_OK = "ok"
 STATUS_ILL = "ill_conditioned"
 STATUS_IMPLAUSIBLE = "implausible"
-ESTIMATED = (STATUS_OK, STATUS_ILL, STATUS_IMPLAUSIBLE)   # statuses with a pose
+STATUS_NOT_CONVERGED = "not_converged"
+ESTIMATED = (STATUS_OK, STATUS_ILL, STATUS_IMPLAUSIBLE, STATUS_NOT_CONVERGED)   # statuses with a pose
 
 
 @dataclass(frozen=True)
@@ -62,6 +76,7 @@ class LocalizerOptions:
     refine_loss: str = "huber"           # scipy least_squares loss of the refinement
     refine_loss_scale_px: float = 1.0
     refine_max_evaluations: int = 100
+    reselect_max_rounds: int = 10                  # refinements of a re-selecting method (cap)
     # Physical plausibility (library: off, so the synthetic study up to 3.3 rad/s is unchanged;
     # the pipeline sets a road vehicle's bounds in rspose.stages.config.LocalizeConfig).
     max_speed_mps: float = float("inf")            # status "implausible" (|v| after refinement)
@@ -96,6 +111,7 @@ class LocalizationResult:
     info: dict[str, Any] = field(default_factory=dict)
     ransac: RansacResult | None = None   # the robust estimate this result started from
     bound: FrameBound | None = None      # per-frame Cramer-Rao bound (with an estimate)
+    refinement: RefineResult | None = None   # the first refinement of ``ransac`` (the paper's once-only one)
 
     @property
     def n_inliers(self) -> int:
@@ -104,14 +120,6 @@ class LocalizationResult:
     @property
     def ok(self) -> bool:
         return self.status == STATUS_OK
-
-
-def _inliers_full_model(pose: RSPose, x, X, s, thr_norm) -> np.ndarray:
-    """Inliers of a pose with angular velocity (exact model)."""
-    Y = pose.transform(X, s)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = Y[:, :2] / Y[:, 2:3] - x
-    return (Y[:, 2] > 0) & (np.einsum("ni,ni->n", r, r) < thr_norm**2)
 
 
 def localize_frame(
@@ -124,13 +132,18 @@ def localize_frame(
     seed: int = 0,
     ransac: RansacResult | None = None,
     vehicle: VehicleMotion | None = None,
+    refinement: RefineResult | None = None,
 ) -> LocalizationResult:
     """Localise one image: ``x`` (n,2) normalised undistorted, ``X`` (n,3) world, ``s`` (n,) seconds.
 
     ``ransac``: a robust estimate of the same correspondences to start from
     instead of running RANSAC again (``rs_refined`` can reuse the ``rs``
     result: they share the 5-point RANSAC); its runtime is counted in this
-    result's ``runtime_s``. ``cfg``: :class:`LocalizerOptions` or a dict of some of its fields.
+    result's ``runtime_s`` (every method but ``rs`` refines it; ``rs_refined`` and
+    ``rs_reselect`` share the 5-point RANSAC, ``gs_refined`` and ``gs_reselect`` the P3P one).
+    ``refinement``: the first refinement of that estimate on its inliers with the same options
+    (``result.refinement`` of a method of the same family), which a re-selecting method then starts
+    from instead of running it again; its runtime is counted too. ``cfg``: :class:`LocalizerOptions` or a dict of some of its fields.
 
     ``vehicle`` (:class:`rspose.vehicle.VehicleMotion`): the vehicle-motion constraint
     ``v = lam d + w x o`` in the RANSAC (the known-direction solver, with the model check at
@@ -147,20 +160,25 @@ def localize_frame(
     n = len(x)
     gs_model = camera.is_global_shutter
     none = np.zeros(n, dtype=bool)
+    if gs_model:
+        vehicle = None
+    info: dict[str, Any] = {"vehicle_motion": vehicle is not None}
 
-    def fail(status: str, **info) -> LocalizationResult:
-        return LocalizationResult(method, status, None, none, time.perf_counter() - t0, gs_model, n, info)
+    def fail(status: str, **extra) -> LocalizationResult:
+        return LocalizationResult(method, status, None, none, time.perf_counter() - t0, gs_model, n,
+                                  {**info, **extra})
 
     if n < c.min_matches:
         return fail("too_few_matches")
     focal = camera.focal_px
     thr = c.threshold_px
-    use_p3p = gs_model or method == "gs_refined"
-    if gs_model:
-        vehicle = None
-    info: dict[str, Any] = {"vehicle_motion": vehicle is not None}
+    use_p3p = gs_model or method in P3P_METHODS
     vdir = None if vehicle is None else vehicle.direction
     model_check = c.ransac_max_speed_mps if vehicle is None else min(c.ransac_max_speed_mps, c.max_speed_mps)
+    if refinement is not None:
+        if ransac is None:
+            raise ValueError("refinement= needs the ransac= it was computed from")
+        t0 -= refinement.runtime_s
     if ransac is not None:
         rr = ransac
         t0 -= rr.runtime_s
@@ -177,22 +195,33 @@ def localize_frame(
         return res
     info.update(ransac_iterations=rr.n_iterations, ransac_inliers=rr.n_inliers, ransac_runtime_s=rr.runtime_s)
     pose, inliers = rr.pose, rr.inliers
+    converged, first = True, None
     if method != "rs" or gs_model:
-        ref = refine_rs(pose, x[inliers], X[inliers], s[inliers], focal_px=focal,
-                        loss=c.refine_loss, loss_scale_px=c.refine_loss_scale_px,
-                        motion="none" if gs_model else "full",
-                        max_evaluations=c.refine_max_evaluations, vehicle=vehicle)
+        refine_kw = dict(focal_px=focal, loss=c.refine_loss, loss_scale_px=c.refine_loss_scale_px,
+                         motion="none" if gs_model else "full", max_evaluations=c.refine_max_evaluations,
+                         vehicle=vehicle)
+        first = refinement if refinement is not None else refine_rs(pose, x[inliers], X[inliers], s[inliers],
+                                                                    **refine_kw)
+        if method in RESELECT_METHODS:
+            rs_ = reselect_refine(pose, inliers, x, X, s, threshold_px=thr, max_rounds=c.reselect_max_rounds,
+                                  min_inliers=c.min_inliers, first=first, **refine_kw)
+            ref, converged = rs_.last, rs_.converged
+            info.update(reselect_rounds=rs_.rounds, reselect_converged=rs_.converged)
+            ok_refine = rs_.success
+        else:
+            ref = first
+            ok_refine = ref.success
         info.update(refine_cost_initial=ref.initial_cost, refine_cost_final=ref.final_cost,
                     refine_evaluations=ref.n_evaluations)
-        if not ref.success:
-            res = fail("refinement_failed", **info)
-            res.ransac = rr
+        if not ok_refine:
+            res = fail("refinement_failed")
+            res.ransac, res.refinement = rr, first
             return res
-        pose = ref.pose
-        inliers = _inliers_full_model(pose, x, X, s, thr / focal)
+        pose = rs_.pose if method in RESELECT_METHODS else ref.pose
+        inliers = full_model_inliers(pose, x, X, s, thr / focal)
     if np.count_nonzero(inliers) < c.min_inliers:
-        res = fail("too_few_inliers", **info)
-        res.ransac = rr
+        res = fail("too_few_inliers")
+        res.ransac, res.refinement = rr, first
         return res
     runtime = time.perf_counter() - t0
     motion = "none" if gs_model else ("linear" if method == "rs" else "full")
@@ -200,7 +229,9 @@ def localize_frame(
     bound = frame_bound(pose, x[inliers], X[inliers], s[inliers], focal, scan_s, motion=motion,
                         n_draws=c.bound_draws, seed=seed, singular_rcond=c.singular_rcond, vehicle=vehicle)
     status = frame_status(pose, bound, c, gs_model)
-    return LocalizationResult(method, status, pose, inliers, runtime, gs_model, n, info, rr, bound)
+    if not converged and status != STATUS_IMPLAUSIBLE:
+        status = STATUS_NOT_CONVERGED
+    return LocalizationResult(method, status, pose, inliers, runtime, gs_model, n, info, rr, bound, first)
 
 
 def frame_status(pose: RSPose, bound: FrameBound, c: LocalizerOptions, gs_model: bool = False) -> str:

@@ -69,12 +69,13 @@ def residuals(p: np.ndarray, R0: np.ndarray, x: np.ndarray, X: np.ndarray, s: np
     ``p`` holds the 12 parameters ``(d, t, v, w)``, or only those flagged in
     ``free`` (the others taken from ``fixed``).
     """
-    p = _expand(p, free, fixed)
-    pose = _unpack(p, R0)
-    Y = pose.transform(X, s)
+    p = np.ascontiguousarray(_expand(p, free, fixed), dtype=float)
+    r = np.empty(2 * len(X))
     with np.errstate(divide="ignore", invalid="ignore"):
-        r = focal * (Y[:, :2] / Y[:, 2:3] - x)
-    return r.ravel()
+        _residual_kernel(p, np.ascontiguousarray(R0, dtype=float), np.ascontiguousarray(x, dtype=float),
+                         np.ascontiguousarray(X, dtype=float), np.ascontiguousarray(s, dtype=float), float(focal), r,
+                         False)
+    return r
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -188,9 +189,10 @@ def _jacobian_kernel(p, R0, X, s, focal, J):
 
 
 @njit(cache=True, error_model="numpy")
-def _residual_kernel(p, R0, x, X, s, focal, r):
-    """Fill r (2n,) with the pixel residuals of :func:`residuals`; returns 0.5 |r|^2 (inf if a
-    point is behind the camera)."""
+def _residual_kernel(p, R0, x, X, s, focal, r, behind_inf):
+    """Fill r (2n,) with the pixel residuals of :func:`residuals`; returns 0.5 |r|^2. With
+    ``behind_inf`` a point behind the camera (``y_z <= 0``) gets inf residuals and cost; without, the
+    plain projection ``y / y_z`` (what :func:`residuals` returns, finite for ``y_z < 0``)."""
     Ed = np.empty((3, 3))
     Jd = np.empty((3, 3))
     _exp_and_jr(p[0:3], Ed, Jd)
@@ -211,7 +213,7 @@ def _residual_kernel(p, R0, x, X, s, focal, r):
         y0 = E[0, 0] * Z[0] + E[0, 1] * Z[1] + E[0, 2] * Z[2]
         y1 = E[1, 0] * Z[0] + E[1, 1] * Z[1] + E[1, 2] * Z[2]
         y2 = E[2, 0] * Z[0] + E[2, 1] * Z[1] + E[2, 2] * Z[2]
-        if y2 <= 0.0:
+        if behind_inf and y2 <= 0.0:
             r[2 * i] = np.inf
             r[2 * i + 1] = np.inf
             cost = np.inf
@@ -226,7 +228,7 @@ def _residual_kernel(p, R0, x, X, s, focal, r):
 def _lm_kernel(p, R0, x, X, s, focal, free, max_evaluations):
     """Levenberg-Marquardt on ``0.5 |r(p)|^2`` over the ``free`` parameters, in place on ``p``.
 
-    Step ``(H + lam diag H) delta = -g`` with ``H = J^T J``, ``g = J^T r`` (free columns);
+    Step ``(H + lam diag H) delta = -g`` with ``H = J^T J``, ``g = J^T r`` (free columns, BLAS);
     accepted when the cost drops (then ``lam *= 0.3``), else ``lam *= 10``. Stops when the
     relative cost decrease or the step falls below 1e-12, or after ``max_evaluations``
     residual evaluations. Returns (initial cost, final cost, evaluations, converged).
@@ -236,7 +238,7 @@ def _lm_kernel(p, R0, x, X, s, focal, free, max_evaluations):
     m = idx.shape[0]
     r = np.empty(2 * n)
     J = np.empty((2 * n, 12))
-    cost = _residual_kernel(p, R0, x, X, s, focal, r)
+    cost = _residual_kernel(p, R0, x, X, s, focal, r, True)
     cost0 = cost
     n_eval = 1
     if not np.isfinite(cost):
@@ -248,21 +250,14 @@ def _lm_kernel(p, R0, x, X, s, focal, free, max_evaluations):
     r_new = np.empty(2 * n)
     lam = -1.0
     converged = False
+    Jf = np.empty((2 * n, m))
     while n_eval < max_evaluations and not converged:
         _jacobian_kernel(p, R0, X, s, focal, J)
-        for a in range(m):
-            ca = idx[a]
-            acc = 0.0
-            for i in range(2 * n):
-                acc += J[i, ca] * r[i]
-            g[a] = acc
-            for b in range(a, m):
-                cb = idx[b]
-                acc = 0.0
-                for i in range(2 * n):
-                    acc += J[i, ca] * J[i, cb]
-                H[a, b] = acc
-                H[b, a] = acc
+        for i in range(2 * n):
+            for a in range(m):
+                Jf[i, a] = J[i, idx[a]]
+        H[:, :] = Jf.T @ Jf
+        g[:] = Jf.T @ r
         if lam < 0.0:
             dmax = 0.0
             for a in range(m):
@@ -289,7 +284,7 @@ def _lm_kernel(p, R0, x, X, s, focal, free, max_evaluations):
                 trial[idx[a]] = p[idx[a]] + delta[a]
                 step2 += delta[a] * delta[a]
                 p2 += p[idx[a]] * p[idx[a]]
-            c_new = _residual_kernel(trial, R0, x, X, s, focal, r_new)
+            c_new = _residual_kernel(trial, R0, x, X, s, focal, r_new, True)
             n_eval += 1
             if c_new < cost:
                 rel = (cost - c_new) / max(cost, 1e-300)
@@ -383,71 +378,56 @@ def refine_rs(
     x = np.asarray(x, dtype=float).reshape(-1, 2)
     X = np.asarray(X, dtype=float).reshape(-1, 3)
     s = np.asarray(s, dtype=float).reshape(-1)
-    if vehicle is not None:
-        return _refine_constrained(pose, x, X, s, float(focal_px), loss, loss_scale_px, motion, max_evaluations,
-                                   vehicle, t0)
-    free = FREE_PARAMS[motion]
-    n_par = int(free.sum())
-    if len(x) * 2 < n_par:
-        return RefineResult(pose.copy(), np.nan, np.nan, 0, False, time.perf_counter() - t0, "too few points")
     R0 = pose.R.copy()
     full0 = np.concatenate([np.zeros(3), pose.t, pose.v, pose.w])
-    args = (R0, x, X, s, float(focal_px), free, full0)
-    p0 = full0[free]
-    r0 = residuals(p0, *args)
+    B, base, q0 = selection_basis(motion, full0) if vehicle is None else vehicle.parameters(motion, full0)
+    if len(x) * 2 < B.shape[1]:
+        return RefineResult(pose.copy(), np.nan, np.nan, 0, False, time.perf_counter() - t0, "too few points")
+    r0 = residuals(base + B @ q0, R0, x, X, s, float(focal_px))
     if not np.all(np.isfinite(r0)):
         return RefineResult(pose.copy(), np.inf, np.inf, 0, False, time.perf_counter() - t0,
                             "initial pose puts points behind the camera")
     if solver not in ("auto", "numba", "scipy"):
         raise ValueError(f"solver must be 'auto', 'numba' or 'scipy', got {solver!r}")
-    if solver == "numba" and loss != "linear":
-        raise ValueError("solver='numba' implements the linear loss only")
-    if loss == "linear" and solver != "scipy":
+    if solver == "numba" and (loss != "linear" or vehicle is not None):
+        raise ValueError("solver='numba' implements the linear loss over free parameters only")
+    if loss == "linear" and solver != "scipy" and vehicle is None:
         p = np.ascontiguousarray(full0.copy())
         c0, c1, nev, conv = _lm_kernel(p, np.ascontiguousarray(R0), np.ascontiguousarray(x), np.ascontiguousarray(X),
-                                       np.ascontiguousarray(s), float(focal_px), free, int(max_evaluations))
+                                       np.ascontiguousarray(s), float(focal_px), FREE_PARAMS[motion],
+                                       int(max_evaluations))
         ok = bool(np.isfinite(c1))
         return RefineResult(_unpack(p, R0), float(c0), float(c1), int(nev), ok, time.perf_counter() - t0,
                             "converged" if conv else "evaluation limit")
-    method = "lm" if loss == "linear" and len(r0) >= n_par else "trf"
-    sol = least_squares(
-        residuals, p0, jac=jacobian, args=args, method=method, loss=loss, f_scale=loss_scale_px,
-        x_scale="jac", max_nfev=max_evaluations, xtol=1e-12, ftol=1e-12, gtol=1e-12,
-    )
-    p = _expand(sol.x, free, full0)
-    out = _unpack(p, R0)
-    final = 0.5 * float(np.sum(residuals(p, R0, x, X, s, float(focal_px)) ** 2))
-    ok = bool(np.isfinite(final)) and sol.status >= 0
-    return RefineResult(out, 0.5 * float(r0 @ r0), final, int(sol.nfev), ok, time.perf_counter() - t0, sol.message)
-
-
-def _refine_constrained(pose, x, X, s, focal, loss, loss_scale_px, motion, max_evaluations, vehicle, t0):
-    """:func:`refine_rs` over ``q`` with ``p = base + B q`` (:meth:`rspose.vehicle.VehicleMotion.parameters`)."""
-    R0 = pose.R.copy()
-    full0 = np.concatenate([np.zeros(3), pose.t, pose.v, pose.w])
-    B, base, q0 = vehicle.parameters(motion, full0)
-    if len(x) * 2 < B.shape[1]:
-        return RefineResult(pose.copy(), np.nan, np.nan, 0, False, time.perf_counter() - t0, "too few points")
-
-    A = vehicle.prior_matrix() * (loss_scale_px / vehicle.slip_sigma_mps) if vehicle.soft else None
+    A = None
+    if vehicle is not None and vehicle.soft:
+        A = vehicle.prior_matrix() * (loss_scale_px / vehicle.slip_sigma_mps)
 
     def res(q):
-        r = residuals(base + B @ q, R0, x, X, s, focal)
-        return r if A is None else np.r_[r, A @ (base + B @ q)]
+        p = base + B @ q
+        r = residuals(p, R0, x, X, s, float(focal_px))
+        return r if A is None else np.r_[r, A @ p]
 
     def jac(q):
-        J = jacobian(base + B @ q, R0, x, X, s, focal) @ B
-        return J if A is None else np.r_[J, A @ B]
+        # Fortran order: the layout a column selection J[:, free] has, so that scipy's factorisations
+        # (whose rounding depends on the layout) give the free parameters' refinement bit for bit.
+        J = jacobian(base + B @ q, R0, x, X, s, focal_px) @ B
+        return np.asfortranarray(J if A is None else np.r_[J, A @ B])
 
-    r0 = res(q0)
-    if not np.all(np.isfinite(r0)):
-        return RefineResult(pose.copy(), np.inf, np.inf, 0, False, time.perf_counter() - t0,
-                            "initial pose puts points behind the camera")
-    method = "lm" if loss == "linear" and len(r0) >= len(q0) else "trf"
+    n_res = len(r0) + (0 if A is None else len(A))
+    method = "lm" if loss == "linear" and n_res >= len(q0) else "trf"
     sol = least_squares(res, q0, jac=jac, method=method, loss=loss, f_scale=loss_scale_px, x_scale="jac",
                         max_nfev=max_evaluations, xtol=1e-12, ftol=1e-12, gtol=1e-12)
     p = base + B @ sol.x
-    final = 0.5 * float(np.sum(residuals(p, R0, x, X, s, focal) ** 2))
+    final = 0.5 * float(np.sum(residuals(p, R0, x, X, s, float(focal_px)) ** 2))
     ok = bool(np.isfinite(final)) and sol.status >= 0
     return RefineResult(_unpack(p, R0), 0.5 * float(r0 @ r0), final, int(sol.nfev), ok, time.perf_counter() - t0,
                         sol.message)
+
+
+def selection_basis(motion: str, full0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(B (12, k), base (12,), q0 (k,))`` of the free parameters of ``motion``: ``p = base + B q`` with
+    ``B`` the free columns of the identity, ``base`` the fixed values (zero where free), ``q0 = full0[free]``."""
+    free = FREE_PARAMS[motion]
+    full0 = np.asarray(full0, dtype=float).reshape(N_PARAMS)
+    return np.eye(N_PARAMS)[:, free], np.where(free, 0.0, full0), full0[free]

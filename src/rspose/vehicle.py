@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import hat
+from .refine import selection_basis
 
 MOTIONS = ("full", "linear")
 
@@ -108,10 +109,7 @@ class VehicleMotion:
             raise ValueError(f"the vehicle-motion constraint needs motion 'full' or 'linear', got {motion!r}")
         full0 = np.asarray(full0, dtype=float).reshape(12)
         if self.soft:          # every parameter of the motion model free; the prior is added separately
-            free = np.r_[np.ones(9, bool), np.full(3, motion == "full")]
-            B = np.eye(12)[:, free]
-            base = np.where(free, 0.0, full0)
-            return B, base, full0[free]
+            return selection_basis(motion, full0)
         d, o = self.direction, self.ins_origin_in_cam
         t0, v0, w0 = full0[3:6], full0[6:9], full0[9:12]
         lam0 = self.speed(v0, w0)

@@ -135,11 +135,16 @@ def _import(args) -> int:
             ds = import_image_folder(args.images, args.frames, args.poses, args.camera, args.out, args.name,
                                      args.link, platform=platform)
     except DatasetError as exc:
-        more = f" (and {len(exc.errors) - 1} more)" if len(exc.errors) > 1 else ""
-        print(f"error: {exc.errors[0]}{more}", file=sys.stderr)
-        return 2
+        return _one_line_error(exc)
     print(summary(ds))
     return 0
+
+
+def _one_line_error(exc: DatasetError) -> int:
+    """Print the first problem of ``exc`` as one line on stderr (with the count of the others); exit status 2."""
+    more = f" (and {len(exc.errors) - 1} more)" if len(exc.errors) > 1 else ""
+    print(f"error: {exc.errors[0]}{more}", file=sys.stderr)
+    return 2
 
 
 def _corrected(args) -> int:
@@ -155,9 +160,7 @@ def _corrected(args) -> int:
     try:
         ds = derived_dataset(args.dataset, text, args.out, copy=args.copy)
     except DatasetError as exc:
-        more = f" (and {len(exc.errors) - 1} more)" if len(exc.errors) > 1 else ""
-        print(f"error: {exc.errors[0]}{more}", file=sys.stderr)
-        return 2
+        return _one_line_error(exc)
     print(summary(ds))
     return 0
 

@@ -21,6 +21,15 @@ def load_pipeline_config(path: str | Path | None = None, overrides: list[str] | 
     return load_config(path, tuple(overrides))
 
 
+def validation_pipeline_config():
+    """The pipeline configuration of the diagnosis's own rendered runs (validation trials): the
+    defaults with ``localize.methods`` the methods the diagnosis reads (:data:`.rundata.METHODS`, the
+    paper's three), so methods added to the pipeline do not change or slow its validation rounds."""
+    from .rundata import METHODS
+
+    return load_pipeline_config(None, (f"localize.methods=[{', '.join(METHODS)}]",))
+
+
 def localizer_config(cfg: PipelineConfig) -> dict:
     """The localizer options of a pipeline configuration (its ``min_matches`` included), as a dict."""
     return to_dict(cfg.localize.options())

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .gauss_newton import damped_step, rotation_step_into
+from .gauss_newton import damped_step, pose_jacobian_rows, rotation_step_into
 
 
 @njit(cache=True, error_model="numpy")
@@ -58,19 +58,7 @@ def gauss_newton_gs(x, X, mask, R, t, iters):
             r1 = y1 * iz - x[i, 1]
             a0 = -y0 * iz * iz
             a1 = -y1 * iz * iz
-            # dpi/dY = [[iz, 0, a0], [0, iz, a1]];  dY/dd = -[RX]_x.
-            J0[0] = a0 * rx1
-            J0[1] = iz * rx2 - a0 * rx0
-            J0[2] = -iz * rx1
-            J1[0] = -iz * rx2 + a1 * rx1
-            J1[1] = -a1 * rx0
-            J1[2] = iz * rx0
-            J0[3] = iz
-            J0[4] = 0.0
-            J0[5] = a0
-            J1[3] = 0.0
-            J1[4] = iz
-            J1[5] = a1
+            pose_jacobian_rows(rx0, rx1, rx2, iz, a0, a1, J0, J1)
             for a in range(6):
                 g[a] += J0[a] * r0 + J1[a] * r1
                 for b in range(a, 6):

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .gauss_newton import damped_step, rotation_step_into
+from .gauss_newton import damped_step, pose_jacobian_rows, rotation_step_into
 
 
 @njit(cache=True, error_model="numpy")
@@ -52,23 +52,9 @@ def gauss_newton_rs(x, X, s, mask, R, t, v, iters):
             iz = 1.0 / y2
             r0 = y0 * iz - x[i, 0]
             r1 = y1 * iz - x[i, 1]
-            # dpi/dY rows: (iz, 0, -y0 iz^2), (0, iz, -y1 iz^2); dY/dd = -[RX]_x.
             a0 = -y0 * iz * iz
             a1 = -y1 * iz * iz
-            # columns of -[RX]_x: d/dd_k of RX = e_k x RX
-            # -[RX]_x = [[0, rx2, -rx1], [-rx2, 0, rx0], [rx1, -rx0, 0]]
-            Jrow[0, 0] = a0 * rx1
-            Jrow[0, 1] = iz * rx2 - a0 * rx0
-            Jrow[0, 2] = -iz * rx1
-            Jrow[1, 0] = -iz * rx2 + a1 * rx1
-            Jrow[1, 1] = -a1 * rx0
-            Jrow[1, 2] = iz * rx0
-            Jrow[0, 3] = iz
-            Jrow[0, 4] = 0.0
-            Jrow[0, 5] = a0
-            Jrow[1, 3] = 0.0
-            Jrow[1, 4] = iz
-            Jrow[1, 5] = a1
+            pose_jacobian_rows(rx0, rx1, rx2, iz, a0, a1, Jrow[0], Jrow[1])
             for k in range(3):
                 Jrow[0, 6 + k] = -s[i] * Jrow[0, 3 + k]
                 Jrow[1, 6 + k] = -s[i] * Jrow[1, 3 + k]

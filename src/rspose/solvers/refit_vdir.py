@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .gauss_newton import damped_step, rotation_step_into
+from .gauss_newton import damped_step, pose_jacobian_rows, rotation_step_into
 
 N_PARAMS = 7
 
@@ -52,19 +52,7 @@ def gauss_newton_vdir(x, X, s, mask, R, t, v, iters, d):
             r1 = y1 * iz - x[i, 1]
             a0 = -y0 * iz * iz
             a1 = -y1 * iz * iz
-            # d pi / d Y rows: (iz, 0, a0), (0, iz, a1); dY/ddr = -[RX]_x.
-            J[0, 0] = a0 * rx1
-            J[0, 1] = iz * rx2 - a0 * rx0
-            J[0, 2] = -iz * rx1
-            J[1, 0] = -iz * rx2 + a1 * rx1
-            J[1, 1] = -a1 * rx0
-            J[1, 2] = iz * rx0
-            J[0, 3] = iz
-            J[0, 4] = 0.0
-            J[0, 5] = a0
-            J[1, 3] = 0.0
-            J[1, 4] = iz
-            J[1, 5] = a1
+            pose_jacobian_rows(rx0, rx1, rx2, iz, a0, a1, J[0], J[1])
             J[0, 6] = -s[i] * (iz * d[0] + a0 * d[2])
             J[1, 6] = -s[i] * (iz * d[1] + a1 * d[2])
             for a in range(N_PARAMS):

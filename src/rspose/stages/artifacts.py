@@ -50,6 +50,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .. import localize as _localize
 from ..geometry import rotmat_to_quat
 from ..model import RSPose
 
@@ -62,7 +63,7 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "evaluate": ("localize",),
     "report": ("map", "match", "localize", "evaluate"),
 }
-SCHEMA = {"features": 2, "map": 2, "match": 2, "localize": 4, "evaluate": 4, "report": 6}
+SCHEMA = {"features": 2, "map": 2, "match": 2, "localize": 5, "evaluate": 4, "report": 7}
 """Version of each stage's output as a whole (enters the cache key); see :data:`FILE_SCHEMA`."""
 SUMMARY_JSON = "summary.json"
 
@@ -198,9 +199,10 @@ CRB_COLS = ["crb_dtheta_rad", "crb_dt_m", "crb_speed_kmh"]
 """Per-frame Cramer-Rao bound at the estimate (:func:`rspose.bound.frame_bound`): Eq. 10/11 and speed
 medians; NaN where not localised (speed also with a global-shutter model), inf when singular."""
 RESULT_COLS = (["frame_id", "method", "status", "n_matches", "n_inliers", "runtime_s", "gs_model", "vehicle_motion"]
-               + POSE_COLS + CRB_COLS + ["crb_sigma_px"])
-"""``vehicle_motion``: the estimate used the vehicle-motion constraint (:mod:`rspose.vehicle`)."""
-ESTIMATED = ("ok", "ill_conditioned", "implausible")
+               + POSE_COLS + CRB_COLS + ["crb_sigma_px", "reselect_rounds"])
+"""``vehicle_motion``: the estimate used the vehicle-motion constraint (:mod:`rspose.vehicle`);
+``reselect_rounds``: refinements run by a re-selecting method (:mod:`rspose.reselect`), NaN for the others."""
+ESTIMATED = _localize.ESTIMATED
 """Statuses whose row holds an estimate (:mod:`rspose.localize`); every other status has none."""
 
 
@@ -219,7 +221,7 @@ def pose_from_row(row) -> RSPose | None:
 
 def write_results(stage_dir: Path, rows: list[dict]) -> pd.DataFrame:
     df = pd.DataFrame(rows)
-    for c in POSE_COLS + CRB_COLS + ["crb_sigma_px"]:
+    for c in POSE_COLS + CRB_COLS + ["crb_sigma_px", "reselect_rounds"]:
         if c not in df:
             df[c] = np.nan
     df["vehicle_motion"] = df["vehicle_motion"].fillna(False).astype(bool) if "vehicle_motion" in df else False
@@ -292,11 +294,13 @@ FRAMES_COLS = (["frame_id", "method", "status", "n_matches", "n_inliers", "dthet
 later versions only append columns, so a reader by position keeps working."""
 TABLE_COLS = ["dataset", "method", "n_cameras", "n_points3D", "length_m", "n_queries", "n_localized",
               "median_dtheta_rad", "median_dt_m", "median_speed_err_kmh", "n_ill_conditioned", "n_implausible",
-              "n_failed", "median_ratio_dtheta", "median_ratio_dt", "median_ratio_speed", "vehicle_motion"]
+              "n_failed", "median_ratio_dtheta", "median_ratio_dt", "median_ratio_speed", "vehicle_motion",
+              "n_not_converged"]
 """``n_localized`` counts status ``ok`` (the medians are over those), ``n_ill_conditioned`` and
 ``n_implausible`` the estimates flagged, ``n_failed`` the rest; ``median_ratio_*`` the median over
 ``ok`` frames of error / per-frame bound; ``vehicle_motion`` whether the method ran with the
-vehicle-motion constraint."""
+vehicle-motion constraint; ``n_not_converged`` the estimates of a re-selecting method whose inlier
+set was still changing at its cap (not counted in ``n_failed``)."""
 
 
 def write_frames(stage_dir: Path, errors: pd.DataFrame) -> None:
@@ -376,9 +380,9 @@ FILE_SCHEMA: dict[str, dict[str, int]] = {
     "features": {FEATURES_CSV: 1, "frames/*.npz": 1, SUMMARY_JSON: 1},
     "map": {MAP_NPZ: 1, RETRIEVAL_NPZ: 1, PAIRS_CSV: 1, f"{COLMAP_DIR}/*": 1, SUMMARY_JSON: 1},
     "match": {MATCHES_CSV: 1, "frames/*.npz": 1, SUMMARY_JSON: 1},
-    "localize": {RESULTS_CSV: 1, f"{INLIERS_DIR}/*.npz": 1, SUMMARY_JSON: 1},
+    "localize": {RESULTS_CSV: 2, f"{INLIERS_DIR}/*.npz": 1, SUMMARY_JSON: 1},
     "evaluate": {ERRORS_CSV: 2, MOTION_CSV: 1, SUMMARY_JSON: 1},
-    "report": {FRAMES_CSV: 2, TABLE_CSV: 1, NOTES_TXT: 1, REPORT_PDF: 2, "trajectory_*.txt": 1, SUMMARY_JSON: 1,
+    "report": {FRAMES_CSV: 2, TABLE_CSV: 2, NOTES_TXT: 1, REPORT_PDF: 2, "trajectory_*.txt": 1, SUMMARY_JSON: 1,
                **{png: 1 for png in REPORT_PNGS}},
 }
 """``{stage: {file pattern: version}}``; a version is raised when the file's content changes meaning

@@ -35,7 +35,7 @@ __all__ = ["ConfigError", "PipelineConfig", "load_config", "stage_config", "to_d
 SECTIONS = ("features", "map", "match", "localize", "evaluate", "report")
 DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "configs" / "pipeline.yaml"
 
-Method = Literal["rs", "rs_refined", "gs_refined"]
+Method = Literal["rs", "rs_refined", "gs_refined", "rs_reselect", "gs_reselect"]
 
 
 @dataclass(frozen=True)
@@ -113,7 +113,9 @@ class LocalizeConfig:
     ``localizer.min_matches`` (see :meth:`options`). The pipeline's RANSAC threshold is 2 px (raw
     pixels); the library default of :class:`~rspose.localize.LocalizerOptions` is 3 px."""
 
-    methods: tuple[Method, ...] = ("rs", "rs_refined", "gs_refined")
+    # The paper's three, then ours (rspose.reselect: refinement with the inliers re-selected under the full
+    # model until the set is stable); the diagnosis's twin runs the paper's three only (diagnosis.rundata).
+    methods: tuple[Method, ...] = ("rs", "rs_refined", "gs_refined", "rs_reselect", "gs_reselect")
     min_matches: int = LocalizerOptions.min_matches
     # A road vehicle: at most 250 km/h (above any car's top speed on public roads) and 2 rad/s of
     # angular rate (a sharp turn is < 1 rad/s; the margin is vibration and shake of the mount).

@@ -4,7 +4,9 @@ Every function returns a :class:`matplotlib.figure.Figure`; :func:`save` puts th
 pages of one PDF and writes those given a file name also as PNG (:data:`PNG_DPI` dots per inch). Legends
 and tables name the methods as the paper does (:func:`method_label`, from the one mapping
 :data:`rspose.study.METHOD_LABELS`: ``rs`` = RS, ``rs_refined`` = RS + refinement, ``gs_refined`` = GS +
-refinement); the CSV files keep the method ids. Every axis states its unit. The figures are\n:class:`matplotlib.figure.Figure` objects made without pyplot (no global state, any backend).
+refinement; ours, ``rs_reselect`` and ``gs_reselect``, "... + full refinement (ours)" and dashed in the
+histograms); the CSV files keep the method ids. Every axis states its unit. The figures are
+:class:`matplotlib.figure.Figure` objects made without pyplot (no global state, any backend).
 
 Histograms count values on ``[0, vmax]`` in equal bins, the last bin also counting everything above
 ``vmax`` (paper Figure 6: "the last bin expands to infinity").
@@ -18,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..study import METHOD_LABELS
+from ..study import METHOD_LABELS, RESELECT_METHODS
 
 PNG_DPI = 120
 PAGE = (11.69, 8.27)  # landscape A4, inches
@@ -34,6 +36,11 @@ AXIS_NAMES = ("x", "y", "z")
 def method_label(method: str) -> str:
     """The paper's name of a method id (the id itself if the paper has none)."""
     return METHOD_LABELS.get(method, method)
+
+
+def _ls(method: str) -> str:
+    """Line style of a method: ours (not the paper's) dashed."""
+    return "--" if method in RESELECT_METHODS else "-"
 
 
 def _fmt(x: float, missing: str = "–", digits: int = 3) -> str:
@@ -65,12 +72,12 @@ def _lw(i: int) -> float:
     return max(3.0 - 0.9 * i, 1.0)
 
 
-def _open_hist(ax, values, vmax: float, bins: int, label: str, lw: float = 1.5) -> None:
+def _open_hist(ax, values, vmax: float, bins: int, label: str, lw: float = 1.5, ls: str = "-") -> None:
     """Step histogram on [0, vmax] whose last bin also counts everything above vmax."""
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]
     edges = np.linspace(0, vmax, bins + 1)
-    ax.hist(np.minimum(v, vmax * (1 - 1e-9)), bins=edges, histtype="step", lw=lw, label=label)
+    ax.hist(np.minimum(v, vmax * (1 - 1e-9)), bins=edges, histtype="step", lw=lw, ls=ls, label=label)
     ticks = edges[:: max(1, bins // 4)]
     ax.set_xticks(ticks)
     ax.set_xticklabels([f"{x:g}" for x in ticks[:-1]] + [f"≥{ticks[-1]:g}" if ticks[-1] == vmax else f"{ticks[-1]:g}"])
@@ -86,13 +93,14 @@ def table_figure(ds_name: str, table: pd.DataFrame, paper: pd.DataFrame, paper_m
     fig.suptitle(f"rspose — {ds_name}: Table I (paper Section IV-B)", fontsize=14)
     nq = int(table.n_queries.iloc[0]) if len(table) else 0
     speed_missing = "n/a (GS)" if global_shutter else "–"
-    ours = [[method_label(r.method), f"{r.n_localized} / {r.n_ill_conditioned} / {r.n_implausible} / {r.n_failed}",
+    ours = [[method_label(r.method),
+             f"{r.n_localized} / {r.n_ill_conditioned} / {r.n_implausible} / {r.n_not_converged} / {r.n_failed}",
              _fmt(r.median_dtheta_rad), _fmt(r.median_dt_m), _fmt(r.median_speed_err_kmh, speed_missing)]
             for r in table.itertuples()]
     ax = fig.add_axes([0.04, 0.62, 0.92, 0.26])
     ax.axis("off")
     ax.set_title(f"Ours, {ds_name}: {nq} query frames; medians over the localised frames", fontsize=12, loc="left")
-    t = ax.table(cellText=ours, colLabels=["method", "localised / ill-conditioned /\nimplausible / failed",
+    t = ax.table(cellText=ours, colLabels=["method", "localised / ill-conditioned /\nimplausible /\nnot converged / failed",
                                            "median rotation\nerror δθ (rad)", "median centre\nerror δt (m)",
                                            "median speed\nerror (km/h)"], bbox=[0, 0, 1, 1], cellLoc="center")
     t.auto_set_font_size(False)
@@ -129,8 +137,8 @@ def error_figure(ok: pd.DataFrame, methods: list[str], bins: int, rot_max_rad: f
     axs = fig.subplots(1, 2)
     for i, mth in enumerate(methods):
         g = ok[ok.method == mth]
-        _open_hist(axs[0], g.dtheta_rad, rot_max_rad, bins, method_label(mth), _lw(i))
-        _open_hist(axs[1], g.dt_m, trans_max_m, bins, method_label(mth), _lw(i))
+        _open_hist(axs[0], g.dtheta_rad, rot_max_rad, bins, method_label(mth), _lw(i), _ls(mth))
+        _open_hist(axs[1], g.dt_m, trans_max_m, bins, method_label(mth), _lw(i), _ls(mth))
     axs[0].set_xlabel("rotation error δθ (rad), Eq. 10")
     axs[1].set_xlabel("translation error δt (m), Eq. 11")
     for a in axs:
@@ -152,7 +160,7 @@ def speed_figure(t_s: np.ndarray, speed_gt_kmh: np.ndarray, ok: pd.DataFrame, t_
         g = ok[(ok.method == mth) & ok.speed_est_kmh.notna()]
         if len(g):
             axs[0].plot([t_of[int(f)] for f in g.frame_id], g.speed_est_kmh, ".", label=f"estimated, {method_label(mth)}")
-            _open_hist(axs[1], g.speed_err_kmh, speed_max_kmh, bins, method_label(mth), _lw(i))
+            _open_hist(axs[1], g.speed_err_kmh, speed_max_kmh, bins, method_label(mth), _lw(i), _ls(mth))
     axs[0].set_xlabel("time (s)")
     axs[0].set_ylabel("speed (km/h)")
     axs[0].legend()

@@ -6,7 +6,11 @@ Modules: :mod:`.config` (typed defaults; configs/synthetic.yaml overrides), :mod
 :mod:`.plots` (figures laid out like the paper's).
 """
 
-METHODS = ("gs_refined", "rs", "rs_refined")
+PAPER_METHODS = ("gs_refined", "rs", "rs_refined")
+RESELECT_METHODS = ("rs_reselect", "gs_reselect")
+"""Ours, beyond the paper: refinement with inliers re-selected under the full model (:mod:`rspose.reselect`)."""
+METHODS = PAPER_METHODS + RESELECT_METHODS
 BOUND = "crb"
 METHOD_LABELS = {"gs_refined": "GS + refinement", "rs": "RS", "rs_refined": "RS + refinement",
+                 "rs_reselect": "RS + full refinement (ours)", "gs_reselect": "GS + full refinement (ours)",
                  BOUND: "accuracy limit (CRB)"}

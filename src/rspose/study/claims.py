@@ -14,6 +14,13 @@ evidence quotes the numbers. Thresholds come from ``claims`` in the config:
   RS + refinement is <= ``best_tolerance`` x the best other method's.
 * fig3 inliers: GS's RANSAC inlier count (median) at ``inlier_drop_speed_mps``
   is more than ``inlier_drop_min`` below its count at 0 m/s.
+
+Ours, not the paper's (claims named ``ours: ...``; the paper's rules above do not
+look at our methods, so their verdicts do not change with them):
+
+* at the limit: in every figure and setting, at every sweep point with pixel
+  noise > 0, ``rs_reselect``'s median (rotation and translation) is <=
+  ``reselect_bound_ratio`` x the accuracy limit's median.
 """
 
 from __future__ import annotations
@@ -110,4 +117,21 @@ def check_claims(summary: pd.DataFrame, rules: dict[str, Any]) -> pd.DataFrame:
                          f"{_f(rr.loc[worst_at])} vs {_f(others.loc[worst_at])}; tolerance x{rules['best_tolerance']})")
         add(f"fig5 [{st}]: RS+refinement most accurate over {lo:g}-{hi:g} rad/s", ok if any_pt else None,
             "; ".join(parts) if any_pt else "no sweep value in range")
+    for fig in dict.fromkeys(summary["figure"]):
+        for st in settings:
+            d = summary[(summary["figure"] == fig) & (summary["setting"] == st) & (summary["method"] == "rs_reselect")
+                        & ~((summary["sweep_param"] == "noise_px") & (summary["sweep_value"] == 0))]
+            if d.empty:
+                continue
+            lim = float(rules["reselect_bound_ratio"])
+            parts, ok = [], True
+            for name, (col, bcol) in {"rotation": ("median_rot_err_rad", "bound_rot_rad"),
+                                      "translation": ("median_trans_err_m", "bound_trans_m")}.items():
+                ratio = (d[col] / d[bcol]).replace([np.inf, -np.inf], np.inf).fillna(np.inf)
+                i = int(np.argmax(ratio.to_numpy()))
+                ok = ok and bool(np.all(ratio <= lim))
+                parts.append(f"{name}: worst x{float(ratio.iloc[i]):.3g} at {d['sweep_value'].iloc[i]:g} "
+                             f"({_f(d[col].iloc[i])} vs limit {_f(d[bcol].iloc[i])})")
+            add(f"ours: {fig} [{st}]: RS + full refinement within x{lim:g} of the accuracy limit "
+                f"at every noisy point", ok, "; ".join(parts))
     return pd.DataFrame(rows, columns=["claim", "status", "evidence"])

@@ -67,6 +67,7 @@ class Methods:
     rs_lo_rounds: int = 3               # local optimisation of the RS RANSAC
     refine_loss: Literal["linear", "soft_l1", "huber", "cauchy", "arctan"] = "linear"   # paper Eq. 8: least squares
     refine_max_evaluations: int = 100
+    reselect_max_rounds: int = 10       # ours (rs_reselect, gs_reselect): cap on the refinements
 
 
 @dataclass
@@ -104,6 +105,8 @@ class Claims:
     best_range_rad_s: list[float] = field(default_factory=lambda: [0.0, 2.2])
     inlier_drop_min: float = 0.70       # GS inlier count at the top speed below (1 - 0.70) x its count at 0 m/s
     inlier_drop_speed_mps: float = 12.0
+    # Ours (not the paper's): rs_reselect's median within 1.2 x the accuracy limit at every noisy point.
+    reselect_bound_ratio: float = 1.2
 
 
 @dataclass

@@ -27,17 +27,10 @@ from ..metrics import scanline_errors
 from ..gs import ransac_gs
 from ..ransac import ransac_rs
 from ..refine import refine_rs
+from ..reselect import reselect_refine
 from ..simulate import make_correspondences
 from .crb import bound_errors, fisher_information
 from .protocol import random_trial_pose, study_camera, sweep_points, threshold_px, trial_seed
-
-
-def full_model_inliers(pose, x, X, s, thr_norm: float) -> np.ndarray:
-    """``|pi(expm([w] s)(R X + t - s v)) - x| < thr_norm`` and in front of the camera."""
-    Y = pose.transform(X, s)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = Y[:, :2] / Y[:, 2:3] - x
-    return (Y[:, 2] > 0) & (np.einsum("ni,ni->n", r, r) < thr_norm**2)
 
 
 def _trial_data(cfg: dict[str, Any], point, trial: int):
@@ -109,14 +102,10 @@ def reselect_refinement(cfg: dict[str, Any], values: list[float], n_trials: int,
             m = rr.inliers
             pose = refine_rs(rr.pose, c.x[m], c.X[m], c.s[m], focal_px=focal, loss=M["refine_loss"]).pose
             paper.append(scanline_errors(pose, R_gt, t_gt, s))
-            for _ in range(rounds):
-                m_new = full_model_inliers(pose, c.x, c.X, c.s, thr / focal)
-                if np.array_equal(m_new, m) or m_new.sum() < 12:
-                    break
-                m = m_new
-                pose = refine_rs(pose, c.x[m], c.X[m], c.s[m], focal_px=focal, loss=M["refine_loss"]).pose
-            resel.append(scanline_errors(pose, R_gt, t_gt, s))
-            n_inl.append((rr.n_inliers, int(m.sum())))
+            res = reselect_refine(rr.pose, m, c.x, c.X, c.s, focal_px=focal, threshold_px=thr,
+                                  max_rounds=rounds + 1, loss=M["refine_loss"])
+            resel.append(scanline_errors(res.pose, R_gt, t_gt, s))
+            n_inl.append((rr.n_inliers, int(res.inliers.sum())))
         a, b = np.median(paper, 0), np.median(resel, 0)
         ni = np.median(n_inl, 0) if n_inl else (np.nan, np.nan)
         rows.append({"diagnostic": f"reselect_refinement_{method}", "figure": figure, "setting": p.setting,

@@ -21,7 +21,9 @@ import pandas as pd  # noqa: E402
 
 from . import BOUND, METHOD_LABELS, METHODS  # noqa: E402
 
-STYLE = {"gs_refined": ("tab:red", "s"), "rs": ("tab:blue", "o"), "rs_refined": ("tab:green", "^")}
+STYLE = {"gs_refined": ("tab:red", "s", "-"), "rs": ("tab:blue", "o", "-"), "rs_refined": ("tab:green", "^", "-"),
+         "rs_reselect": ("tab:purple", "D", ":"), "gs_reselect": ("tab:orange", "P", ":")}
+"""Colour, marker and line style per method; ours (not the paper's) dotted."""
 XLABEL = {"speed_mps": "translational velocity [m/s]", "noise_px": "pixel noise std [px]",
           "angular_rad_s": "angular velocity [rad/s]"}
 TITLES = {
@@ -60,10 +62,12 @@ def plot_figure(summary: pd.DataFrame, figure: str, out_stem: Path) -> list[Path
             for m in METHODS:
                 dm = ds[ds["method"] == m].sort_values("sweep_value")
                 x, y = dm["sweep_value"].to_numpy(float), dm[col].to_numpy(float)
-                c, mk = STYLE[m]
+                if dm.empty:
+                    continue
+                c, mk, ls = STYLE[m]
                 fin = np.isfinite(y)
                 on = fin & (y >= lo)
-                ax.plot(x[on], y[on], color=c, marker=mk, ms=4, lw=1.3, label=METHOD_LABELS[m])
+                ax.plot(x[on], y[on], color=c, marker=mk, ms=4, lw=1.3, ls=ls, label=METHOD_LABELS[m])
                 below = fin & (y < lo)
                 if below.any():
                     off_scale = True

@@ -10,11 +10,13 @@ A trial at sweep point (figure, setting, value) with seed ``k``:
   rolling-shutter projection, Gaussian pixel noise (:func:`rspose.simulate.make_correspondences`);
 * methods on the same correspondences: ``rs`` (5-point RANSAC), ``rs_refined``
   (the same RANSAC result refined: R, t, v, w on its inliers), ``gs_refined``
-  (P3P RANSAC, then the same refinement on its inliers), and the accuracy limit
-  ``crb`` (:mod:`.crb`);
+  (P3P RANSAC, then the same refinement on its inliers), ours: ``rs_reselect`` and
+  ``gs_reselect`` (the same two RANSAC results, refined with the inliers re-selected under
+  the full model until the set is stable, :mod:`rspose.reselect`; status ``not_converged``
+  at the cap), and the accuracy limit ``crb`` (:mod:`.crb`);
 * errors: Eq. 10/11 over all scanlines (:func:`rspose.metrics.scanline_errors`,
   i.e. ``rspose_errors``); ``n_inliers`` is the RANSAC inlier count (the set
-  that is refined).
+  that is refined), for ours the last re-selected set.
 
 RANSAC threshold ``max(threshold_min_px, threshold_sigma_multiple * noise_px)``.
 The trial's generator is ``default_rng(seed)``; RS RANSAC uses ``seed``, P3P
@@ -36,6 +38,7 @@ from ..metrics import scanline_errors
 from ..model import RSPose
 from ..ransac import ransac_rs
 from ..refine import refine_rs
+from ..reselect import reselect_refine
 from ..simulate import make_correspondences, paper_camera
 from . import BOUND
 from .config import FIGURES
@@ -111,7 +114,8 @@ def random_trial_pose(rng: np.random.Generator, protocol: dict[str, Any], point:
 
 
 def run_trial(cfg: dict[str, Any], point: SweepPoint, trial: int) -> list[dict[str, Any]]:
-    """Rows (see ``TRIAL_COLUMNS``) for the three methods and the bound's draws of one trial."""
+    """Rows (see ``TRIAL_COLUMNS``) for the paper's three methods, ours (``rs_reselect``,
+    ``gs_reselect``: the same RANSAC estimates, refined with re-selection) and the bound's draws."""
     P, M = cfg["protocol"], cfg["methods"]
     seed = trial_seed(cfg["seed"], point, trial)
     rng = np.random.default_rng(seed)
@@ -142,11 +146,25 @@ def run_trial(cfg: dict[str, Any], point: SweepPoint, trial: int) -> list[dict[s
         return refine_rs(pose, c.x[m], c.X[m], c.s[m], focal_px=focal, loss=M["refine_loss"],
                          max_evaluations=int(M["refine_max_evaluations"]))
 
+    def reselect(method: str, rr, first, t_first: float) -> None:
+        """``method`` from the robust estimate ``rr`` and its paper refinement ``first`` (RANSAC and
+        refinement took ``t_first`` seconds; the first round is that refinement, not run again)."""
+        if rr.pose is None:
+            add(method, None, "ransac_failed", 0, t_first)
+            return
+        t1 = time.perf_counter()
+        res = reselect_refine(rr.pose, rr.inliers, c.x, c.X, c.s, focal_px=focal, threshold_px=thr,
+                              max_rounds=int(M["reselect_max_rounds"]), first=first, loss=M["refine_loss"],
+                              max_evaluations=int(M["refine_max_evaluations"]))
+        status = "ok" if res.converged else ("refinement_failed" if not res.success else "not_converged")
+        add(method, res.pose, status, int(res.inliers.sum()), t_first + time.perf_counter() - t1)
+
     # RS: one RANSAC serves `rs` and `rs_refined`.
     t0 = time.perf_counter()
     rr = ransac_rs(c.x, c.X, c.s, threshold_px=thr, focal_px=focal, confidence=float(M["confidence"]),
                    max_iterations=int(M["max_iterations"]), seed=seed, lo_rounds=int(M["rs_lo_rounds"]))
     t_rs = time.perf_counter() - t0
+    ref, t_ref = None, t_rs
     if rr.pose is None:
         add("rs", None, "ransac_failed", 0, t_rs)
         add("rs_refined", None, "ransac_failed", 0, t_rs)
@@ -154,18 +172,21 @@ def run_trial(cfg: dict[str, Any], point: SweepPoint, trial: int) -> list[dict[s
         add("rs", rr.pose, "ok", rr.n_inliers, t_rs)
         t0 = time.perf_counter()
         ref = refine(rr.pose, rr.inliers)
-        add("rs_refined", ref.pose, "ok" if ref.success else "refinement_failed", rr.n_inliers,
-            t_rs + time.perf_counter() - t0)
+        t_ref = t_rs + time.perf_counter() - t0
+        add("rs_refined", ref.pose, "ok" if ref.success else "refinement_failed", rr.n_inliers, t_ref)
+    reselect("rs_reselect", rr, ref, t_ref)
 
     t0 = time.perf_counter()
     gr = ransac_gs(c.x, c.X, threshold_px=thr, focal_px=focal, confidence=float(M["confidence"]),
                    max_iterations=int(M["max_iterations"]), seed=seed + 1)
+    ref = None
     if gr.pose is None:
         add("gs_refined", None, "ransac_failed", 0, time.perf_counter() - t0)
     else:
         ref = refine(gr.pose, gr.inliers)
         add("gs_refined", ref.pose, "ok" if ref.success else "refinement_failed", gr.n_inliers,
             time.perf_counter() - t0)
+    reselect("gs_reselect", gr, ref, time.perf_counter() - t0)
 
     # The accuracy limit at this trial's true pose and points (all are inliers: outlier_ratio is 0).
     t0 = time.perf_counter()

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..diagnosis.config import load_diagnosis_config
 from ..diagnosis.diagnose import diagnose_run
-from ..diagnosis.pipeline_access import load_pipeline_config, pipeline_run
+from ..diagnosis.pipeline_access import pipeline_run, validation_pipeline_config
 from ..diagnosis.registry import CATALOGUE
 from . import REPO_ROOT
 from .protocol import true_theta
@@ -49,7 +49,7 @@ def trial_tag(seed: int, name: str | None) -> str:
 
 def trial_run(ds_dir: Path, work: Path):
     """Run (or reuse, the stages are cached) the pipeline on a trial's dataset; its RunData and map config."""
-    return pipeline_run(load_pipeline_config(), ds_dir, work / "build", work / "reports")
+    return pipeline_run(validation_pipeline_config(), ds_dir, work / "build", work / "reports")
 
 
 def diagnose_folder(ds_dir: Path, cfg: dict, work: Path) -> dict:
