@@ -103,3 +103,22 @@ def test_attach_mdb_is_a_function_of_the_thresholds_and_names_every_effect(base)
     attach_mdb(strict, as_config({"nominal_noise_dof": float("inf"), "z_consistency": 5.0}))
     assert strict["effects"][0]["mdb"]["value"] > by["focal_error"]["value"]
     assert strict["effects"][0]["mdb"]["alpha"] < by["focal_error"]["alpha"]
+
+
+def test_noncentral_t_tail_is_right_where_scipys_series_fails(monkeypatch):
+    """Far in the tail scipy's non-central t returned 1 for a certain 0 and took ~30 s per call (the
+    MDB's power grid met such arguments); the integral agrees with scipy where scipy is reliable."""
+    import time
+
+    from scipy import stats
+
+    import rspose.diagnosis.mdb as M
+
+    t0 = time.perf_counter()
+    assert M.nct_sf(3.64722571e8, 11, -6.63089343e8) < 1e-12          # mean far below the threshold
+    # x, ncp >> 1: Z is negligible, P(T >= x) -> P(sqrt(V / df) <= ncp / x), a chi2 cdf
+    assert abs(M.nct_sf(3.0e8, 11, 6.0e8) - stats.chi2.cdf(11 * 2.0**2, 11)) < 1e-8
+    assert time.perf_counter() - t0 < 5.0
+    monkeypatch.setattr(M, "NCT_EXACT_LIMIT", -1.0)                     # the integral everywhere
+    for df, ncp, x in [(11, 3.0, 2.5), (30, -2.0, 1.0), (100, 40.0, 35.0), (11, 200.0, 400.0)]:
+        assert abs(M.nct_sf(x, df, ncp) - stats.nct.sf(x, df, ncp)) < 5e-4, (df, ncp, x)

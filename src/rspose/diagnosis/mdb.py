@@ -246,6 +246,31 @@ def mdb_reference(report: dict, c: DiagnosisConfig) -> dict | None:
     return {"effects": named, "theta": theta, "codes": codes}
 
 
+NCT_EXACT_LIMIT = 1e3
+"""Above this ``|x|`` or ``|ncp|`` :func:`nct_sf` integrates the tail itself: scipy's non-central t
+tail (boost's series) there takes up to 30 s per call and can return 1 where the answer is 0
+(e.g. ``sf(3.6e8, 11, -6.6e8)``)."""
+
+
+def nct_sf(x: float, df: float, ncp: float) -> float:
+    """``P(T >= x)`` for ``T = (Z + ncp) / sqrt(V / df)``, ``V ~ chi2(df)``: scipy's tail for moderate
+    arguments, else the one-dimensional integral ``E_V[Phi(ncp - x sqrt(V / df))]`` over the chi2
+    density (adaptive quadrature, split where ``x sqrt(V / df) = ncp``; within 5e-4 of scipy's tail
+    where both apply: df 5-100, ``|x|, |ncp| <= 1e3``)."""
+    if abs(x) <= NCT_EXACT_LIMIT and abs(ncp) <= NCT_EXACT_LIMIT:
+        return float(stats.nct.sf(x, df, ncp))
+    from scipy.integrate import quad
+
+    hi = float(stats.chi2.isf(1e-16, df))
+    pts = [df * (ncp / x) ** 2] if x != 0 and ncp / x > 0 and df * (ncp / x) ** 2 < hi else None
+
+    def f(v):
+        return stats.norm.cdf(ncp - x * np.sqrt(v / df)) * stats.chi2.pdf(v, df)
+
+    val, _ = quad(f, 0.0, hi, points=pts, limit=200, epsabs=1e-13)
+    return float(min(max(val, 0.0), 1.0))
+
+
 def power_at(m: float, d: dict, z: float, g_min: float) -> float:
     """``P(t >= z) P(gain >= g_min)`` of the test at magnitude ``m`` along one direction's
     measurements ``d`` (module docstring)."""
@@ -262,7 +287,7 @@ def power_at(m: float, d: dict, z: float, g_min: float) -> float:
         return 1.0 if np.mean(mu) > 0 else 0.0
     ncp = np.sqrt(n) * float(np.mean(mu)) / np.sqrt(mv)
     widen = np.sqrt(1.0 + float(np.var(mu)) / mv)
-    p_t = float(stats.nct.sf(z * widen, n - 1, ncp))
+    p_t = nct_sf(z * widen, n - 1, ncp)
     g_mean = (a.sum() - eps.sum()) / c0.sum()
     g_sd = 2 * m * np.sqrt(np.sum(s**2)) / c0.sum()
     p_g = float(stats.norm.sf((g_min - g_mean) / g_sd)) if g_sd > 0 else float(g_mean >= g_min)
@@ -273,11 +298,11 @@ def mdb_of_direction(d: dict, z: float, g_min: float, m_max: float, power: float
     """The smallest magnitude whose power reaches ``power`` (None below ``m_max``): a log grid,
     then bisection on the first bracket."""
     grid = np.geomspace(m_max * 1e-5, m_max, 121)
-    p = np.array([power_at(m, d, z, g_min) for m in grid])
-    hit = np.flatnonzero(p >= power)
-    if len(hit) == 0:
+    # Up the grid to the first point with enough power (the points above it are not needed, and
+    # the non-central t tail is slowest there).
+    j = next((k for k, m in enumerate(grid) if power_at(m, d, z, g_min) >= power), None)
+    if j is None:
         return None
-    j = int(hit[0])
     if j == 0:
         return float(grid[0])
     lo, hi = grid[j - 1], grid[j]
