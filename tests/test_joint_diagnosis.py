@@ -29,6 +29,11 @@ BORESIGHT = np.array([0.004, -0.003, 0.002])
 READOUT = 0.15
 
 
+# One worker for the tests of the `two` run: under --dist loadgroup a module fixture is otherwise
+# computed once per worker (two diagnose_runs, ~3 min each on this machine).
+pytestmark = pytest.mark.xdist_group("joint-two")
+
+
 @pytest.fixture(scope="module")
 def two(tmp_path_factory):
     base = make_synthetic_run(tmp_path_factory.mktemp("synth"), seed=1, noise_px=NOISE)
