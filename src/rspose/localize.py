@@ -139,11 +139,12 @@ def localize_frame(
     ``ransac``: a robust estimate of the same correspondences to start from
     instead of running RANSAC again (``rs_refined`` can reuse the ``rs``
     result: they share the 5-point RANSAC); its runtime is counted in this
-    result's ``runtime_s`` (every method but ``rs`` refines it; ``rs_refined`` and
-    ``rs_reselect`` share the 5-point RANSAC, ``gs_refined`` and ``gs_reselect`` the P3P one).
+    result's ``runtime_s``. ``rs``, ``rs_refined`` and ``rs_reselect`` can share the 5-point
+    RANSAC, ``gs_refined`` and ``gs_reselect`` the P3P one.
     ``refinement``: the first refinement of that estimate on its inliers with the same options
-    (``result.refinement`` of a method of the same family), which a re-selecting method then starts
-    from instead of running it again; its runtime is counted too. ``cfg``: :class:`LocalizerOptions` or a dict of some of its fields.
+    (``result.refinement`` of a refining method of the same family), which the method uses instead
+    of running it again; its runtime is counted too. ``cfg``: :class:`LocalizerOptions` or a dict
+    of some of its fields.
 
     ``vehicle`` (:class:`rspose.vehicle.VehicleMotion`): the vehicle-motion constraint
     ``v = lam d + w x o`` in the RANSAC (the known-direction solver, with the model check at
