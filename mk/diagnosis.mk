@@ -1,5 +1,5 @@
 # Sim-to-real diagnosis.
-.PHONY: diagnose validate-diagnosis validate-diagnosis-quick measure-floors measure-detector-noise measure-shake-warp measure-blur-response
+.PHONY: diagnose validate-diagnosis validate-semi-real validate-diagnosis-quick measure-floors measure-detector-noise measure-shake-warp measure-blur-response
 
 diagnose: pipeline-dataset  ## diagnose the sim-to-real gap of DATASET -> reports/<name>/diagnosis.json, .pdf
 	$(PY) -m pipeline.diagnose --dataset $(DATASET) --config $(CONFIG) --workers $(WORKERS) $(if $(NAME),--name $(NAME)) \
@@ -7,6 +7,9 @@ diagnose: pipeline-dataset  ## diagnose the sim-to-real gap of DATASET -> report
 
 validate-diagnosis: $(STAMP)  ## validate the diagnosis on rendered datasets with withheld effects, in [2x floor, max]
 	$(PY) scripts/validate_diagnosis.py --protocol configs/validation.yaml --trials 3 --jobs $(WORKERS)
+
+validate-semi-real: $(STAMP)  ## the diagnosis on copies of kitti-seq1 declaring a calibration off by known amounts (configs/semi_real.yaml)
+	$(PY) scripts/validate_semi_real.py --jobs $(WORKERS) $(if $(DATASET_SEMI_REAL),--dataset $(DATASET_SEMI_REAL))
 
 measure-floors: PRESET ?= diag
 measure-floors: $(STAMP)  ## a validation round uniform in the realistic ranges on PRESET: its detection_floors.csv

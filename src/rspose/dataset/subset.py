@@ -3,8 +3,8 @@
 Contract: :func:`subset_dataset` reads ``src`` (never writes it) and writes
 ``dst`` with the same ``dataset.yaml`` (its ``format`` and ``platform`` kept,
 ``name`` replaced if given),
-``ins.csv``, the first ``n_frames`` rows of ``frames.csv`` and copies of
-their images. ``corrupt`` lists frame ids whose image is replaced by
+``ins.csv``, ``n_frames`` rows of ``frames.csv`` from row ``skip`` on (default: the first) and
+copies of their images. ``corrupt`` lists frame ids whose image is replaced by
 undecodable bytes (to exercise per-frame failure handling).
 """
 
@@ -18,14 +18,14 @@ import yaml
 
 
 def subset_dataset(src: str | Path, dst: str | Path, n_frames: int, name: str | None = None,
-                   corrupt: tuple[int, ...] = ()) -> Path:
+                   corrupt: tuple[int, ...] = (), skip: int = 0) -> Path:
     src, dst = Path(src), Path(dst)
     meta = yaml.safe_load((src / "dataset.yaml").read_text())
     if name:
         meta["name"] = name
     frames_file = meta["frames"]["file"]
     images_dir = meta.get("images_dir", "images")
-    frames = pd.read_csv(src / frames_file, dtype={"image": str}).iloc[:n_frames]
+    frames = pd.read_csv(src / frames_file, dtype={"image": str}).iloc[skip:skip + n_frames]
     (dst / images_dir).mkdir(parents=True, exist_ok=True)
     (dst / "dataset.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
     shutil.copyfile(src / meta["ins"]["file"], dst / meta["ins"]["file"])

@@ -1,0 +1,388 @@
+"""Semi-real validation: a real dataset whose *declared* calibration is off by known amounts.
+
+A copy of the dataset keeps its images, frames and GPS/INS (links, :mod:`rspose.dataset.derived`);
+only its ``dataset.yaml`` declares other values. In the diagnosis's conventions
+(:mod:`rspose.diagnosis.effects`), an injection ``d`` of an effect changes the declared values as
+
+================  =====================================  ==============================================
+effect            declared value of the copy             the effect's parameter in the copy
+================  =====================================  ==============================================
+focal_error       ``fx, fy -> (1 + d) fx, (1 + d) fy``     ``(1 + theta0)(1 + d) - 1``
+principal_point   ``cx, cy -> cx + d_x, cy + d_y``        ``theta0 + d``
+boresight         ``R -> exp([d]_x) R``, ``t`` kept        ``log(exp([d]_x) exp([theta0]_x))``
+lever_arm         ``t -> t + d``                          ``theta0 + d``
+ins_time_offset   ``ins.time_offset_s: o -> o - d``       ``theta0 + d``
+================  =====================================  ==============================================
+
+(``cam_from_ins = (R, t)``; ``theta0`` the original's value of the parameter; the INS rows stamped
+``t + m`` for the pose of time ``t`` are read at ``t + o``, so the copy's effective offset is ``m - o``.)
+The images being the same, the change of a fit between the copy and the original has no sampling
+noise of its own: the round tests the diagnosis's response to a known change (bias, attenuation,
+cross-talk into other effects), not its intervals.
+
+The protocol (``configs/semi_real.yaml``, :class:`SemiRealProtocol`) lists the single-effect cases
+(an effect, an axis of a vector effect, magnitudes as multiples of the original's mdb along that
+axis or as values) and the two-effect cases. :func:`plan` turns it and the original's diagnosis into
+copies; every copy gets a neutral name (``<dataset>-sr<8 hex>``, from the protocol's seed and the
+copy's index), so nothing in what the diagnosis sees names the injection. :func:`score` compares a
+copy's diagnosis with the original's.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .. import config as C
+from ..diagnosis.registry import CATALOGUE
+from ..geometry import quat_to_rotmat, rotmat_to_quat, so3_exp, so3_log
+
+EFFECTS = ("focal_error", "principal_point", "boresight", "lever_arm", "ins_time_offset")
+"""The effects a declared-calibration copy can carry (the issue's list: focal length, principal
+point, ``cam_from_ins`` rotation and translation, INS timestamps)."""
+
+
+@dataclass
+class Injection:
+    """One effect of a case: ``axis`` of a vector effect (None for a scalar), and the magnitude as
+    ``mdb_multiple`` times the original's mdb along that axis, or as ``value`` (the effect's unit)."""
+    effect: str = ""
+    axis: int | None = None
+    mdb_multiple: float | None = None
+    value: float | None = None
+
+
+@dataclass
+class Series:
+    """Single-effect cases: one per magnitude, on one effect and axis."""
+    effect: str = ""
+    axis: int | None = None
+    mdb_multiples: list[float] = field(default_factory=list)
+    values: list[float] = field(default_factory=list)
+    reason: str = ""
+
+
+@dataclass
+class SemiRealProtocol:
+    """``configs/semi_real.yaml``: the single-effect series, the two-effect cases, the seed of the
+    copies' names and the scoring limits."""
+    seed: int = 0
+    singles: list[Series] = field(default_factory=list)
+    pairs: list[list[Injection]] = field(default_factory=list)
+    trim_frames: int = 1                   # frames dropped at each end of the source (INS offsets move its range)
+    change_tolerance: float = 0.25        # |fitted change - injected| <= this x |injected|
+    named_at_mdb_multiple: float = 2.0     # named is scored at >= this x the original's mdb
+
+
+def load_protocol(path: str | Path) -> SemiRealProtocol:
+    """The protocol at ``path``, checked (unknown keys, effects or axes are one-line errors)."""
+    p = C.load(SemiRealProtocol, path)
+    for inj in [Injection(s.effect, s.axis) for s in p.singles] + [i for pair in p.pairs for i in pair]:
+        if inj.effect not in EFFECTS:
+            raise C.ConfigError(f"{path}: effect {inj.effect!r} is not one of {EFFECTS}")
+        n = CATALOGUE[inj.effect].n_params
+        if (n > 1) != (inj.axis is not None) or (inj.axis is not None and not 0 <= inj.axis < n):
+            raise C.ConfigError(f"{path}: {inj.effect} needs axis in 0..{n - 1}" if n > 1 else
+                                f"{path}: {inj.effect} is a scalar: no axis")
+    for s in p.singles:
+        if bool(s.mdb_multiples) == bool(s.values):
+            raise C.ConfigError(f"{path}: series {s.effect}/{s.axis}: give mdb_multiples or values, not both")
+    return p
+
+
+# ------------------------------------------------------------------ the original's diagnosis
+def effect_entry(report: dict, name: str) -> dict:
+    return next(e for e in report["effects"] if e["name"] == name)
+
+
+def corrected_theta(report: dict, name: str) -> np.ndarray:
+    """The diagnosis's estimate of an effect's parameters: its fit over its residual attenuation (the
+    value a ``named`` entry reports)."""
+    e = effect_entry(report, name)
+    att = float(e.get("residual_attenuation") or 1.0)
+    return np.atleast_1d(np.asarray(e["theta"], float)) / att
+
+
+def axis_mdb(report: dict, name: str, axis: int | None) -> float:
+    """The original's mdb of ``name`` along ``axis`` (its scalar mdb for a scalar effect); NaN if none."""
+    m = effect_entry(report, name).get("mdb") or {}
+    if axis is not None and m.get("per_axis") is not None:
+        return float(m["per_axis"][axis])
+    v = m.get("value")
+    return float(v) if v is not None else float("nan")
+
+
+def named_names(report: dict) -> list[str]:
+    return [n["name"] for n in report.get("named") or []]
+
+
+# ------------------------------------------------------------------ the copies
+@dataclass
+class Case:
+    """One copy: its neutral ``tag``, the injections as ``{effect: parameter change d}`` (the full
+    parameter vector), and per effect the multiple of the original's mdb (NaN without an mdb)."""
+    index: int
+    tag: str
+    kind: str                       # "single" | "pair"
+    deltas: dict[str, list[float]]
+    mdb_multiples: dict[str, float]
+
+
+def neutral_tag(seed: int, index: int) -> str:
+    return "sr" + hashlib.sha1(f"semi-real/{seed}/{index}".encode()).hexdigest()[:8]
+
+
+def _delta(inj: Injection, report: dict) -> tuple[np.ndarray, float]:
+    n = CATALOGUE[inj.effect].n_params
+    mdb = axis_mdb(report, inj.effect, inj.axis)
+    mag = inj.mdb_multiple * mdb if inj.mdb_multiple is not None else float(inj.value)
+    d = np.zeros(n)
+    d[inj.axis or 0] = mag
+    return d, (abs(mag) / mdb if np.isfinite(mdb) and mdb > 0 else float("nan"))
+
+
+def plan(protocol: SemiRealProtocol, original: dict) -> list[Case]:
+    """The copies of the protocol, their magnitudes from the original's diagnosis ``original``."""
+    cases: list[Case] = []
+
+    def add(kind: str, injections: list[Injection]) -> None:
+        deltas, mult = {}, {}
+        for inj in injections:
+            d, m = _delta(inj, original)
+            deltas[inj.effect] = (np.asarray(deltas.get(inj.effect, 0.0)) + d).tolist()
+            mult[inj.effect] = m
+        i = len(cases)
+        cases.append(Case(i, neutral_tag(protocol.seed, i), kind, deltas, mult))
+
+    for s in protocol.singles:
+        for k in s.mdb_multiples:
+            add("single", [Injection(s.effect, s.axis, mdb_multiple=k)])
+        for v in s.values:
+            add("single", [Injection(s.effect, s.axis, value=v)])
+    for pair in protocol.pairs:
+        add("pair", pair)
+    return cases
+
+
+def perturbed_meta(meta: dict, deltas: dict[str, list[float]], name: str) -> dict:
+    """``dataset.yaml`` of a copy: ``meta`` with the declared values changed by ``deltas`` (module
+    docstring's table) and ``name``."""
+    out = copy.deepcopy(meta)
+    out["name"] = name
+    cam = out["camera"]
+    if cam["model"] not in ("PINHOLE", "OPENCV", "FULL_OPENCV"):
+        raise ValueError(f"semi-real copies need a camera with fx, fy, cx, cy; got {cam['model']}")
+    p = [float(v) for v in cam["params"]]
+    ci = out["ins"]["cam_from_ins"]
+    R = quat_to_rotmat(np.array([ci["qw"], ci["qx"], ci["qy"], ci["qz"]], float))
+    t = np.array([ci["tx"], ci["ty"], ci["tz"]], float)
+    for effect, d in deltas.items():
+        d = np.asarray(d, float)
+        if effect == "focal_error":
+            p[0], p[1] = p[0] * (1 + d[0]), p[1] * (1 + d[0])
+        elif effect == "principal_point":
+            p[2], p[3] = p[2] + d[0], p[3] + d[1]
+        elif effect == "boresight":
+            R = so3_exp(d) @ R
+        elif effect == "lever_arm":
+            t = t + d
+        elif effect == "ins_time_offset":
+            out["ins"]["time_offset_s"] = float(out["ins"].get("time_offset_s", 0.0)) - float(d[0])
+            out["format"] = "rspose-dataset/1.1"
+        else:
+            raise ValueError(f"no declared value carries {effect!r}")
+    cam["params"] = [float(v) for v in p]
+    q = rotmat_to_quat(R)
+    out["ins"]["cam_from_ins"] = {"qw": float(q[0]), "qx": float(q[1]), "qy": float(q[2]), "qz": float(q[3]),
+                                  "tx": float(t[0]), "ty": float(t[1]), "tz": float(t[2])}
+    return out
+
+
+def expected_theta(effect: str, theta0: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """The effect's parameter in a copy whose injection is ``d`` (module docstring's table)."""
+    theta0, d = np.asarray(theta0, float), np.asarray(d, float)
+    if effect == "focal_error":
+        return (1 + theta0) * (1 + d) - 1
+    if effect == "boresight":
+        return so3_log(so3_exp(d) @ so3_exp(theta0))
+    return theta0 + d
+
+
+def write_copy(source: Path, case: Case, out: Path):
+    """The copy of ``source`` for ``case`` at ``out`` (links to the source's files); its Dataset."""
+    from ..dataset.derived import derived_dataset
+
+    meta = yaml.safe_load((Path(source) / "dataset.yaml").read_text())
+    name = f"{meta['name']}-{case.tag}"
+    return derived_dataset(source, yaml.safe_dump(perturbed_meta(meta, case.deltas, name), sort_keys=False), out)
+
+
+# ------------------------------------------------------------------ scoring
+def _at_bound(report: dict, name: str) -> bool:
+    e = effect_entry(report, name)
+    return "search bound" in str(e.get("note", "")) or bool(e.get("at_bound"))
+
+
+def score(case: Case, original: dict, report: dict, protocol: SemiRealProtocol) -> list[dict]:
+    """One row per injected effect of ``case``: the injection, the fitted change (``corrected_theta``
+    of the copy minus the original's, or the joint ``named`` value's change when both are named in a
+    two-effect copy), whether it is within the tolerance, whether the effect is named, and the
+    largest move of every other effect's fit in units of the half-width of its original interval."""
+    rows = []
+    named = {n["name"]: n for n in report.get("named") or []}
+    named0 = {n["name"]: n for n in original.get("named") or []}
+    for effect, d in case.deltas.items():
+        d = np.asarray(d, float)
+        th0 = corrected_theta(original, effect)
+        if case.kind == "pair" and effect in named and effect in named0 and named[effect].get("value") is not None:
+            th0 = np.atleast_1d(np.asarray(named0[effect]["value"], float))
+            th1 = np.atleast_1d(np.asarray(named[effect]["value"], float))
+        elif case.kind == "pair" and effect in named and CATALOGUE[effect].n_params == 1:
+            th1 = np.atleast_1d(float(named[effect]["magnitude"]))
+        else:
+            th1 = corrected_theta(report, effect)
+        expected = expected_theta(effect, th0, d) - th0
+        change = th1 - th0
+        err = float(np.linalg.norm(change - expected))
+        rel = err / float(np.linalg.norm(expected)) if np.linalg.norm(expected) > 0 else float("nan")
+        bound = _at_bound(original, effect) or _at_bound(report, effect)
+        cross = []
+        for e in report["effects"]:
+            o = e["name"]
+            if o in case.deltas or CATALOGUE[o].kind != "geometric" or _at_bound(original, o) or _at_bound(report, o):
+                continue
+            lo, hi = effect_entry(original, o).get("interval") or (None, None)
+            if lo is None or not np.isfinite(hi - lo) or hi <= lo:
+                continue
+            move = float(np.linalg.norm(corrected_theta(report, o) - corrected_theta(original, o)))
+            cross.append((move / (0.5 * (hi - lo)), o))
+        worst = max(cross) if cross else (float("nan"), "")
+        mult = case.mdb_multiples.get(effect, float("nan"))
+        rows.append({
+            "index": case.index, "tag": case.tag, "kind": case.kind, "effect": effect,
+            "injected": d.tolist(), "injected_magnitude": float(np.linalg.norm(d)), "mdb_multiple": mult,
+            "scored_for_named": bool(np.isfinite(mult) and mult >= protocol.named_at_mdb_multiple),
+            "expected_change": expected.tolist(), "fitted_change": change.tolist(),
+            "change_error_rel": rel, "within_tolerance": bool(np.isfinite(rel) and rel <= protocol.change_tolerance),
+            "at_bound": bound, "named": effect in named, "verdict": report.get("verdict"),
+            "named_all": ",".join(named_names(report)), "ambiguous": ",".join(report.get("ambiguous") or []),
+            "worst_cross_talk": worst[0], "worst_cross_talk_effect": worst[1],
+            "cross_talk_ok": bool(not cross or worst[0] < 1.0),
+        })
+    return rows
+
+
+def summarise(rows) -> "pd.DataFrame":
+    """Per effect and case kind: the counts the issue's targets read (named at >= the mdb multiple,
+    change within tolerance where the fit is not at a bound, cross-talk below the interval)."""
+    import pandas as pd
+
+    df = pd.DataFrame(rows)
+    out = []
+    for (kind, effect), g in df.groupby(["kind", "effect"], sort=False):
+        s = g[g.scored_for_named]
+        free = g[~g.at_bound]
+        out.append({"kind": kind, "effect": effect, "n": len(g),
+                    "n_at_2x_mdb": len(s), "named_at_2x_mdb": int(s.named.sum()),
+                    "n_not_at_bound": len(free), "within_tolerance": int(free.within_tolerance.sum()),
+                    "cross_talk_ok": int(g.cross_talk_ok.sum()),
+                    "median_change_error_rel": float(free.change_error_rel.median()) if len(free) else float("nan")})
+    return pd.DataFrame(out)
+
+
+# ------------------------------------------------------------------ a round
+def trimmed_source(source: Path, trim: int, work: Path) -> Path:
+    """``source`` without its first and last ``trim`` frames (``work/source``, made once): the
+    original of the round. An INS time offset moves the INS rows' range on the camera clock, and every
+    frame of every copy must stay inside it; the original and the copies share these frames."""
+    if trim <= 0:
+        return source
+    import pandas as pd
+
+    from ..dataset.subset import subset_dataset
+
+    dst = work / "source"
+    meta = yaml.safe_load((source / "dataset.yaml").read_text())
+    n = len(pd.read_csv(source / meta["frames"]["file"]))
+    if not (dst / "dataset.yaml").exists():
+        subset_dataset(source, dst, n - 2 * trim, skip=trim)
+    return dst
+
+
+def _diagnose_copy(source: str, case: Case | None, cfg: dict, work: str) -> tuple[int, dict]:
+    """Make ``case``'s copy of ``source`` (None: the original itself), run the pipeline and diagnose
+    it in ``work``; (case index or -1, report). A copy whose dataset folder exists is reused."""
+    from .trials import diagnose_folder
+
+    work_p = Path(work)
+    if case is None:
+        ds_dir = Path(source)
+    else:
+        ds_dir = work_p / "datasets" / case.tag
+        if not (ds_dir / "dataset.yaml").exists():
+            write_copy(Path(source), case, ds_dir)
+    return (-1 if case is None else case.index), diagnose_folder(ds_dir, cfg, work_p)
+
+
+def run_round(source: Path, protocol_path: Path, work: Path, out: Path, jobs: int = 1,
+              only: list[int] | None = None) -> "pd.DataFrame":
+    """Diagnose the original, write the plan (``out/plan.csv``) before any copy runs, then diagnose
+    every copy (``only``: those indices) in ``jobs`` processes, saving each report as
+    ``out/reports/<tag>.json`` (a saved report is not rerun); score all saved copies into
+    ``out/trials.csv`` and ``out/summary.csv``. Returns the scored rows."""
+    import json
+    import time
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    import pandas as pd
+    from tqdm import tqdm
+
+    from .trials import diagnosis_config, jsonable
+
+    protocol = load_protocol(protocol_path)
+    cfg = diagnosis_config()
+    out.mkdir(parents=True, exist_ok=True)
+    source = trimmed_source(Path(source), protocol.trim_frames, Path(work))
+    saved = out / "reports"
+    saved.mkdir(exist_ok=True)
+    t0 = time.perf_counter()
+    orig_file = saved / "original.json"
+    if orig_file.exists():
+        original = json.loads(orig_file.read_text())
+    else:
+        original = _diagnose_copy(str(source), None, cfg, str(work))[1]
+        orig_file.write_text(json.dumps(original, default=jsonable))
+    cases = plan(protocol, original)
+    pd.DataFrame([{"index": c.index, "tag": c.tag, "kind": c.kind,
+                   "deltas": json.dumps(c.deltas), "mdb_multiples": json.dumps(c.mdb_multiples)} for c in cases]
+                 ).to_csv(out / "plan.csv", index=False)
+    todo = [c for c in cases if (only is None or c.index in only) and not (saved / f"{c.tag}.json").exists()]
+
+    def keep(index: int, report: dict) -> None:
+        (saved / f"{cases[index].tag}.json").write_text(json.dumps(report, default=jsonable))
+
+    if jobs > 1 and len(todo) > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futs = [pool.submit(_diagnose_copy, str(source), c, cfg, str(work)) for c in todo]
+            for fut in tqdm(as_completed(futs), total=len(futs), desc="semi-real copies"):
+                keep(*fut.result())
+    else:
+        for c in tqdm(todo, desc="semi-real copies"):
+            keep(*_diagnose_copy(str(source), c, cfg, str(work)))
+    rows = []
+    for c in cases:
+        f = saved / f"{c.tag}.json"
+        if f.exists():
+            rows += score(c, original, json.loads(f.read_text()), protocol)
+    df = pd.DataFrame(rows)
+    df.to_csv(out / "trials.csv", index=False)
+    if len(df):
+        summarise(rows).to_csv(out / "summary.csv", index=False)
+    print(f"[validate-semi-real] {len(todo)} copies diagnosed, {len(rows)} rows scored "
+          f"in {time.perf_counter() - t0:.0f} s -> {out}")
+    return df

@@ -1,0 +1,137 @@
+"""Semi-real validation (``rspose.validation.semi_real``): copies of a dataset declaring a calibration
+off by known amounts in the diagnosis's conventions, their plan, neutral names and scoring.
+
+The convention check: a truth T, a copy D0 of T off by theta0 (the original's own error), a copy D1
+of D0 off by d; the diagnosis's forward model at ``expected_theta(theta0, d)`` applied to D1's
+GPS/INS world gives T's camera and motion. So the fit's change between D1 and D0 that the round
+scores is the injection as the diagnosis defines it (to first order for the boresight, exactly
+otherwise).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from rspose.config import ConfigError
+from rspose.dataset import load_dataset
+from rspose.diagnosis.registry import CATALOGUE
+from rspose.diagnosis.twin import ins_world
+from rspose.validation import semi_real as SR
+
+from test_corrected import S, assert_same_camera, write
+
+THETA0 = {"focal_error": [0.02], "principal_point": [3.0, -2.0], "boresight": [0.004, -0.002, 0.006],
+          "lever_arm": [0.03, -0.05, 0.02], "ins_time_offset": [0.012]}
+DELTA = {"focal_error": [-0.03], "principal_point": [-5.0, 1.5], "boresight": [-0.003, 0.005, 0.002],
+         "lever_arm": [0.1, 0.04, -0.06], "ins_time_offset": [-0.02]}
+
+
+def _case(deltas, index=0):
+    return SR.Case(index, SR.neutral_tag(0, index), "single", {k: list(v) for k, v in deltas.items()}, {})
+
+
+@pytest.mark.parametrize("effect", SR.EFFECTS)
+def test_a_copy_declares_the_injection_in_the_diagnosis_convention(effect, tmp_path):
+    truth = load_dataset(write(tmp_path / "t"))
+    d0 = SR.write_copy(truth.root, _case({effect: THETA0[effect]}, 0), tmp_path / "d0")
+    d1 = SR.write_copy(d0.root, _case({effect: DELTA[effect]}, 1), tmp_path / "d1")
+    theta = SR.expected_theta(effect, np.array(THETA0[effect]), np.array(DELTA[effect]))
+    w1 = CATALOGUE[effect].apply(ins_world(d1, 0.0), theta, d1, np.random.default_rng(0))
+    wt = ins_world(truth, 0.0)
+    assert_same_camera(w1.true_camera, truth.camera)
+    # first order in the boresight composition (|theta0| |d| ~ 3e-5 rad), exact otherwise
+    atol = 1e-6 if effect == "boresight" else 1e-9
+    for f in truth.frame_ids:
+        for a, b in zip(w1.true_motion[f].cam_from_world(S), wt.true_motion[f].cam_from_world(S)):
+            np.testing.assert_allclose(a, b, atol=atol)
+    # and the copy is off (the check above can fail): the wrong sign of the injection is not the truth
+    wrong = CATALOGUE[effect].apply(ins_world(d1, 0.0), -theta, d1, np.random.default_rng(0))
+    with pytest.raises(AssertionError):
+        assert_same_camera(wrong.true_camera, truth.camera)
+        for f in truth.frame_ids:
+            for a, b in zip(wrong.true_motion[f].cam_from_world(S), wt.true_motion[f].cam_from_world(S)):
+                np.testing.assert_allclose(a, b, atol=atol)
+
+
+def test_copy_names_are_neutral_and_the_files_are_the_originals(tmp_path):
+    truth = load_dataset(write(tmp_path / "t"))
+    c = _case({"ins_time_offset": [0.02], "boresight": [0.0, 0.01, 0.0]}, 3)
+    d = SR.write_copy(truth.root, c, tmp_path / "c")
+    assert d.name == f"truth-{c.tag}" and c.tag == SR.neutral_tag(0, 3)
+    for word in ("ins", "time", "offset", "boresight", "0.02"):
+        assert word not in c.tag
+    assert SR.neutral_tag(0, 3) != SR.neutral_tag(0, 4) != SR.neutral_tag(1, 3)
+    meta = yaml.safe_load((d.root / "dataset.yaml").read_text())
+    assert meta["format"] == "rspose-dataset/1.1" and meta["ins"]["time_offset_s"] == pytest.approx(-0.02)
+    assert (d.root / "images").resolve() == (truth.root / "images").resolve() or \
+        all((d.root / "images" / p.name).read_bytes() == p.read_bytes() for p in (truth.root / "images").iterdir())
+
+
+def _report(thetas, named=(), mdb=None, at_bound=()):
+    effects = []
+    for n, th in thetas.items():
+        e = {"name": n, "theta": list(th), "residual_attenuation": 1.0, "interval": [0.0, 0.002],
+             "note": "fit at the search bound" if n in at_bound else ""}
+        if mdb and n in mdb:
+            e["mdb"] = {"per_axis": mdb[n], "value": max(mdb[n])} if len(mdb[n]) > 1 else {"value": mdb[n][0]}
+        effects.append(e)
+    return {"verdict": named[0] if named else "none", "ambiguous": [], "effects": effects,
+            "named": [{"name": n, "magnitude": float(np.linalg.norm(thetas[n])), "value": list(thetas[n])}
+                      for n in named]}
+
+
+def test_plan_reads_the_mdb_per_axis_and_the_protocol_is_checked(tmp_path):
+    p = tmp_path / "p.yaml"
+    p.write_text(yaml.safe_dump({"seed": 2, "singles": [
+        {"effect": "boresight", "axis": 1, "mdb_multiples": [2.0, -4.0]},
+        {"effect": "focal_error", "values": [-0.01]}],
+        "pairs": [[{"effect": "boresight", "axis": 0, "mdb_multiple": 3.0},
+                   {"effect": "ins_time_offset", "value": 0.05}]]}))
+    orig = _report({"boresight": [0.003, 0.002, 0.008], "focal_error": [0.1], "ins_time_offset": [0.001]},
+                   named=("boresight",), mdb={"boresight": [0.001, 0.0015, 0.05], "ins_time_offset": [0.02]})
+    cases = SR.plan(SR.load_protocol(p), orig)
+    assert [c.kind for c in cases] == ["single", "single", "single", "pair"]
+    np.testing.assert_allclose(cases[0].deltas["boresight"], [0.0, 0.003, 0.0])
+    np.testing.assert_allclose(cases[1].deltas["boresight"], [0.0, -0.006, 0.0])
+    assert cases[1].mdb_multiples["boresight"] == pytest.approx(4.0)
+    assert np.isnan(cases[2].mdb_multiples["focal_error"])    # no mdb in the report
+    assert cases[3].deltas == {"boresight": [0.003, 0.0, 0.0], "ins_time_offset": [0.05]}
+    assert cases[3].mdb_multiples["ins_time_offset"] == pytest.approx(2.5)
+    for bad in ({"singles": [{"effect": "k2", "values": [0.01]}]},                     # not a declared value
+                {"singles": [{"effect": "boresight", "values": [0.01]}]},               # vector without axis
+                {"singles": [{"effect": "focal_error", "axis": 0, "values": [0.01]}]},  # scalar with axis
+                {"singles": [{"effect": "focal_error", "values": [0.01], "mdb_multiples": [1.0]}]},
+                {"singles": [], "colour": 1}):
+        p.write_text(yaml.safe_dump(bad))
+        with pytest.raises(ConfigError):
+            SR.load_protocol(p)
+
+
+def test_score_reads_the_change_the_named_flag_and_cross_talk():
+    proto = SR.SemiRealProtocol()
+    orig = _report({"boresight": [0.003, 0.002, 0.008], "ins_time_offset": [0.001], "focal_error": [0.1],
+                    "k2": [0.004]}, named=("boresight",), at_bound=("focal_error",))
+    case = SR.Case(0, "sr0", "single", {"boresight": [0.004, 0.0, 0.0]}, {"boresight": 4.0})
+    th0 = np.array([0.003, 0.002, 0.008])
+    expected = SR.expected_theta("boresight", th0, np.array([0.004, 0.0, 0.0])) - th0
+    # the copy: boresight moved by 0.6 of the expected change, k2 by 1.5 half-widths (0.0015), focal at bound
+    copy = _report({"boresight": list(th0 + 0.6 * expected), "ins_time_offset": [0.0012], "focal_error": [0.1],
+                    "k2": [0.0055]}, named=("boresight",), at_bound=("focal_error",))
+    (row,) = SR.score(case, orig, copy, proto)
+    assert row["named"] and row["scored_for_named"]
+    assert row["change_error_rel"] == pytest.approx(0.4, rel=1e-9)
+    assert not row["within_tolerance"]
+    assert row["worst_cross_talk_effect"] == "k2" and row["worst_cross_talk"] == pytest.approx(1.5)
+    assert not row["cross_talk_ok"]
+    copy["effects"][0]["theta"] = list(SR.expected_theta("boresight", np.array([0.003, 0.002, 0.008]),
+                                                         np.array([0.004, 0.0, 0.0])))
+    copy["effects"][3]["theta"] = [0.0045]
+    (row,) = SR.score(case, orig, copy, proto)
+    assert row["change_error_rel"] < 1e-12 and row["within_tolerance"] and row["cross_talk_ok"]
+    s = SR.summarise([row])
+    assert s.loc[0, "named_at_2x_mdb"] == 1 and s.loc[0, "within_tolerance"] == 1
+    json.dumps(row)   # a row is plain data
