@@ -41,7 +41,7 @@ def main(cfg, dataset: str | Path, diag_cfg: DiagnosisConfig | None = None, buil
     out = Path(reports_root) / (name or run.dataset.name)
     out.mkdir(parents=True, exist_ok=True)
     js = write_json({"schema": schema_id(None, DIAGNOSIS_JSON), **diag.report}, out / DIAGNOSIS_JSON)
-    write_pdf(diag, out / "diagnosis.pdf")
+    write_pdf(diag, out / "diagnosis.pdf", run.dataset)
     write_corrected(diag.report, run.dataset, out)
     if not quiet:
         print(verdict_text(diag.report))

@@ -313,3 +313,28 @@ def test_corrected_yaml_gives_back_the_errors_of_the_unperturbed_dataset(tmp_pat
             assert t2.loc[m, q] == pytest.approx(t0.loc[m, q], rel=0.02), (m, q, t0.loc[m, q], t2.loc[m, q])
         assert t2.loc[m, "n_localized"] == t0.loc[m, "n_localized"]
     print({n: t.loc["rs_refined", ["median_dtheta_rad", "median_dt_m"]].to_dict() for n, t in tables.items()})
+
+
+def test_the_pdf_page_lists_declared_and_corrected_fields(tmp_path):
+    """The corrected calibration as the PDF shows it (``report.corrected_lines``): the applied effect
+    with its unit, the changed field declared beside corrected, and what was not applied; a page
+    of the PDF when the dataset is given."""
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    from rspose.diagnosis.report import _page_corrected, corrected_lines
+
+    d1 = load_dataset(write(tmp_path / "d1", name="perturbed", **perturbed("focal_error", np.array([0.03]), camera())))
+    report = {"verdict": "focal_error", "ambiguous": [], "effects": [],
+              "named": [{"name": "focal_error", "magnitude": 0.03}, {"name": "image_noise", "magnitude": 7.0}]}
+    lines = corrected_lines(report, d1)
+    text = "\n".join(lines)
+    assert "focal_error = [0.03] (rel.): changes camera" in text
+    i = next(k for k, line in enumerate(lines) if line.strip() == "camera:")
+    assert "declared" in lines[i + 1] and "corrected" in lines[i + 2]
+    assert "36.05" in lines[i + 1] and "35" in lines[i + 2]      # fx declared 35 x 1.03, corrected 35
+    assert "not applied: image_noise (a noise effect, not a declared field)" in text
+    none = corrected_lines({"verdict": "none", "effects": [], "named": []}, d1)
+    assert "nothing applied" in none[1]
+    with PdfPages(tmp_path / "p.pdf") as pdf:
+        _page_corrected(pdf, report, d1)
+    assert (tmp_path / "p.pdf").stat().st_size > 1000

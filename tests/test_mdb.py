@@ -122,3 +122,19 @@ def test_noncentral_t_tail_is_right_where_scipys_series_fails(monkeypatch):
     monkeypatch.setattr(M, "NCT_EXACT_LIMIT", -1.0)                     # the integral everywhere
     for df, ncp, x in [(11, 3.0, 2.5), (30, -2.0, 1.0), (100, 40.0, 35.0), (11, 200.0, 400.0)]:
         assert abs(M.nct_sf(x, df, ncp) - stats.nct.sf(x, df, ncp)) < 5e-4, (df, ncp, x)
+
+
+def test_a_rejected_fit_below_its_mdb_says_so():
+    """``named.below_mdb``: a scalar below its mdb, a vector below on every axis (not on one), nothing
+    without an mdb; the reason's text carries the unit."""
+    from rspose.diagnosis.named import below_mdb
+
+    scalar = {"name": "ins_time_offset", "magnitude": 0.002, "mdb": {"value": 0.023, "unit": "s"}}
+    assert below_mdb(scalar).startswith("below its mdb (0.002 s < 0.023 s)")
+    assert below_mdb({**scalar, "magnitude": 0.03}) == ""
+    assert below_mdb({**scalar, "mdb": {"value": None, "note": "no analytic MDB"}}) == ""
+    vec = {"name": "boresight", "magnitude": 0.0099, "theta": [0.0032, 0.0021, 0.0083],
+           "mdb": {"value": 0.047, "unit": "rad", "per_axis": [0.00094, 0.00136, 0.047]}}
+    assert below_mdb(vec) == ""                                # pitch and yaw are above their axes' mdb
+    vec["theta"] = [0.0005, 0.001, 0.02]
+    assert "every axis" in below_mdb(vec) and "rad" in below_mdb(vec)

@@ -135,3 +135,38 @@ def test_score_reads_the_change_the_named_flag_and_cross_talk():
     s = SR.summarise([row])
     assert s.loc[0, "named_at_2x_mdb"] == 1 and s.loc[0, "within_tolerance"] == 1
     json.dumps(row)   # a row is plain data
+
+
+def test_consistency_of_rig_effects_across_two_recordings(tmp_path):
+    """``validation.consistency.compare``: a vector named on both agrees by chi-square or not; a scalar
+    by its intervals; a fit at its bound agrees with nothing; a per-frame effect is not a rig effect.
+    ``split_halves`` gives the first half of the frames and the rest."""
+    from rspose.validation.consistency import compare, split_halves
+
+    def rep(bore, cov, ins_iv, named, bound=()):
+        effects = [{"name": n, "theta": [0.0], "magnitude": 0.0, "interval": [0.0, 0.0],
+                    "note": "fit at the search bound" if n in bound else ""} for n in CATALOGUE]
+        for e in effects:
+            if e["name"] == "ins_time_offset":
+                e.update(magnitude=sum(ins_iv) / 2, interval=list(ins_iv))
+        nm = [{"name": "boresight", "magnitude": float(np.linalg.norm(bore)), "interval": [0.0, 1.0],
+               "value": list(bore), "covariance": (np.eye(3) * cov).tolist()}] if "boresight" in named else []
+        nm += [{"name": "angular_velocity", "magnitude": 0.3, "interval": [0.2, 0.4]}] if "angular_velocity" in named else []
+        return {"effects": effects, "named": nm}
+
+    a = rep([0.003, 0.002, 0.008], 1e-6, (0.001, 0.004), ("boresight", "angular_velocity"))
+    b = rep([0.0035, 0.0015, 0.009], 1e-6, (0.003, 0.006), ("boresight",))
+    t = compare(a, b).set_index("effect")
+    assert bool(t.loc["boresight", "agree"]) and t.loc["boresight", "test"] == "chi2_3"
+    assert "angular_velocity" not in t.index and "ins_time_offset" not in t.index   # not a rig effect / not named
+    b = rep([0.006, 0.002, -0.004], 1e-6, (0.005, 0.009), ("boresight",), bound=("lever_arm",))
+    t = compare(a, b).set_index("effect")
+    assert not bool(t.loc["boresight", "agree"]) and t.loc["boresight", "reading"].startswith("DISAGREE")
+    assert not bool(t.loc["lever_arm", "agree"]) and "search bound on b" in t.loc["lever_arm", "reading"]
+    a["named"].append({"name": "ins_time_offset", "magnitude": 0.0025, "interval": [0.001, 0.004]})
+    t = compare(a, b).set_index("effect")
+    assert not bool(t.loc["ins_time_offset", "agree"])                  # [1, 4] ms against [5, 9] ms
+    truth = load_dataset(write(tmp_path / "t"))
+    h1, h2 = split_halves(truth.root, tmp_path / "h")
+    f1, f2 = load_dataset(h1), load_dataset(h2)
+    assert list(f1.frame_ids) + list(f2.frame_ids) == list(truth.frame_ids) and len(f1.frame_ids) == 3

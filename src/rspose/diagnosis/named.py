@@ -246,4 +246,29 @@ def reasons(report: dict, candidates: set[str], c: DiagnosisConfig) -> dict[str,
             out[n] = f"rejected: explains {100 * e['explained']:.0f} % of the gap (< {100 * c.min_explained:.0f} %)"
         else:
             out[n] = f"rejected: {gain}, explains {100 * e['explained']:.0f} %"
+        below = below_mdb(e)
+        if below and out[n].startswith("rejected"):
+            out[n] += f"; {below}"
     return out
+
+
+def below_mdb(e: dict) -> str:
+    """"below its mdb (fit < mdb)" for an effect whose fit is below the minimal detectable bias of
+    this dataset (:mod:`.mdb`): a scalar's magnitude below its mdb, a vector's every component below
+    the mdb of its axis; else ""."""
+    m = e.get("mdb") or {}
+    v, mag = m.get("value"), e.get("magnitude")
+    if v is None or mag is None or m.get("note") or not np.isfinite(v):
+        return ""
+    u = m.get("unit", UNITS.get(e["name"], ""))
+    axes = m.get("per_axis")
+    if axes is not None:
+        th = np.abs(np.atleast_1d(np.asarray(e.get("theta", []), float)))
+        ax = np.array([np.inf if a is None else a for a in axes], float)
+        if th.shape != ax.shape or not np.all(th < ax):
+            return ""
+        return (f"below its mdb on every axis ([{', '.join(f'{x:.3g}' for x in th)}] < "
+                f"[{', '.join(f'{x:.3g}' for x in ax)}] {u}): this dataset could not have shown it")
+    if not abs(mag) < v:
+        return ""
+    return f"below its mdb ({_fmt(abs(mag), u)} < {_fmt(v, u)}): this dataset could not have shown it"

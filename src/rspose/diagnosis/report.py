@@ -7,7 +7,8 @@ each effect to the twin; page 2 the named effects (magnitudes with units),
 the minimal detectable bias of every geometric effect (:mod:`.mdb`) and,
 for every effect, why it was named or rejected (held-out gain and t, bound hit,
 below its floor or threshold, ambiguous with another), and the forward
-selection's steps; page 3 the real and twin statistics of every stage side by
+selection's steps; with the dataset, a page with the mdb table and the corrected calibration
+(declared and corrected fields side by side); then the real and twin statistics of every stage side by
 side; page 4 the refined inlier residuals against image row, column, radius and
 depth, real next to twin.
 """
@@ -163,9 +164,10 @@ def _page1(pdf, r):
     ax2.set_title("Which: ranked effects", fontsize=10)
     ax3 = fig.add_axes([0.52, 0.08, 0.46, 0.42])
     ax3.axis("off")
-    rows = [[("* " if e["name"] == r["verdict"] else "") + e["name"], f"{e['magnitude']:.3g}", f"[{e['interval'][0]:.2g}, {e['interval'][1]:.2g}]",
+    rows = [[("* " if e["name"] == r["verdict"] else "") + e["name"], f"{e['magnitude']:.3g}",
+             f"[{e['interval'][0]:.2g}, {e['interval'][1]:.2g}]", UNITS.get(e["name"], ""),
              f"{e['gap_before']:.2f}", f"{e['gap_after']:.2f}"] for e in eff]
-    tb = ax3.table(cellText=rows, colLabels=["effect", "fit", "90 % int.", "gap before", "after"],
+    tb = ax3.table(cellText=rows, colLabels=["effect", "fit", "90 % int.", "unit", "gap before", "after"],
                    loc="upper center", fontsize=6)
     tb.auto_set_font_size(False)
     tb.set_fontsize(6)
@@ -261,15 +263,50 @@ def _page3(pdf, diag):
     plt.close(fig)
 
 
-def write_pdf(diag, path: Path) -> Path:
+def corrected_lines(r: dict, ds) -> list[str]:
+    """The corrected calibration as text: every declared field the named effects change, declared
+    and corrected side by side, the effects applied and those not applied with the reason
+    (:func:`.corrected.corrected_calibration`; the same values as ``corrected_dataset.yaml``)."""
+    from .corrected import _fields, corrected_calibration, named_effects
+
+    corr = corrected_calibration(ds, named_effects(r))
+    lines = ["Corrected calibration (corrected_dataset.yaml; each named effect applied through its forward model):"]
+    if not corr.applied:
+        lines.append("  nothing applied (no calibration effect named): the declared calibration stands.")
+    before, after = _fields(corr.declared), _fields(corr.corrected)
+    for name, theta, keys in corr.applied:
+        lines.append(f"  {name} = [{', '.join(f'{x:.4g}' for x in theta)}] {UNITS.get(name, '')}".rstrip()
+                     + f": changes {', '.join(keys) or 'no field'}")
+    for k in after:
+        if after[k] != before[k]:
+            lines += [f"  {k}:", f"    declared   {before[k]}", f"    corrected  {after[k]}"]
+    lines += [f"  not applied: {n} ({why})" for n, why in corr.not_applied]
+    return lines
+
+
+def _page_corrected(pdf, r, ds):
+    import textwrap
+    fig = plt.figure(figsize=(8.27, 11.69))
+    fig.text(0.06, 0.96, "What this dataset could have seen, and the corrected calibration", fontsize=13,
+             weight="bold")
+    lines = mdb_lines(r) or ["No minimal detectable bias (no geometric effect fitted)."]
+    lines += [""] + [w for line in corrected_lines(r, ds) for w in textwrap.wrap(line, 110, subsequent_indent="      ")]
+    fig.text(0.06, 0.93, "\n".join(lines), fontsize=7.5, va="top", family="monospace")
+    pdf.savefig(fig)
+    plt.close(fig)
+
+
+def write_pdf(diag, path: Path, ds=None) -> Path:
     tmp = path.with_suffix(".pdf.tmp")
     with PdfPages(tmp) as pdf:
         _page1(pdf, diag.report)
         _page_reasons(pdf, diag.report)
+        if ds is not None:
+            _page_corrected(pdf, diag.report, ds)
         _page2(pdf, diag)
         _page3(pdf, diag)
     tmp.replace(path)
     return path
 
 
-__all__ = ["write_json", "write_pdf", "verdict_text", "named_text", "mdb_sentence", "mdb_lines"]
+__all__ = ["write_json", "write_pdf", "verdict_text", "named_text", "mdb_sentence", "mdb_lines", "corrected_lines"]
