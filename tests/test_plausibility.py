@@ -122,3 +122,25 @@ def test_noise_free_bound_is_tiny_and_status_ok(direction):
     c = make_correspondences(rng, cam, truth, 200, depth=(10.0, 30.0))
     r = localize_frame("rs_refined", c.x, c.X, c.s, cam, seed=0)
     assert r.status == "ok" and r.bound.dtheta_rad < 1e-6
+
+
+def test_bound_on_a_few_scanlines_equals_the_bound_on_all():
+    """``frame_bound`` evaluates Eq. 10/11 on ``BOUND_SCANLINES`` evenly spaced scanlines when given
+    more: its medians match those over all 1944 scanlines of a full-resolution readout to 0.5 % (the
+    draws' own Monte Carlo spread is ~10 %), and ``bound_errors`` over the subsample reproduces them
+    exactly (the same seeded draws)."""
+    from rspose.bound import BOUND_SCANLINES
+    from rspose.study.crb import bound_errors
+
+    rng = np.random.default_rng(3)
+    cam = RollingShutterCamera.create("SIMPLE_PINHOLE", 2592, 1944, [2000.0, 1296.0, 972.0], 0.072, "top_to_bottom")
+    truth = RSPose(np.eye(3), np.array([0.2, -0.1, 0.3]), np.array([1.0, 0.0, 11.1]), np.array([0.3, -0.5, 0.2]))
+    c = make_correspondences(rng, cam, truth, 300, depth=(10.0, 30.0))
+    scan = cam.scanline_times()
+    assert len(scan) == 1944 > BOUND_SCANLINES
+    b = frame_bound(truth, c.x, c.X, c.s, cam.focal_px, scan, motion="full", sigma_px=0.5)
+    full = bound_errors(np.random.default_rng(0), truth, b.cov, scan, n_draws=100)
+    assert b.dtheta_rad == pytest.approx(np.median(full[:, 0]), rel=5e-3)
+    assert b.dt_m == pytest.approx(np.median(full[:, 1]), rel=5e-3)
+    sub = bound_errors(np.random.default_rng(0), truth, b.cov, np.linspace(scan[0], scan[-1], BOUND_SCANLINES), 100)
+    assert b.dtheta_rad == np.median(sub[:, 0]) and b.dt_m == np.median(sub[:, 1])

@@ -100,3 +100,20 @@ def rspose_errors(est: RSPose, gt: RSPose, s: np.ndarray) -> tuple[float, float]
 def speed_error_kmh(est: RSPose, speed_gt_mps: float) -> float:
     """Absolute speed error ``| |v_est| - speed_gt |`` in km/h."""
     return abs(est.speed_kmh - MPS_TO_KMH * float(speed_gt_mps))
+
+
+@njit(cache=True, error_model="numpy")
+def perturbed_scanline_errors(gR, gt, s, R, t, v, w, DP):
+    """``(k, 2)``: :func:`scanline_errors` of the poses at parameter errors ``DP`` (k, 12) =
+    ``(d, dt, dv, dw)`` from ``(R, t, v, w)``: ``expm([d]_x) R``, the rest additive (one pass, no
+    Python per pose)."""
+    out = np.empty((DP.shape[0], 2))
+    E = np.empty((3, 3))
+    Jr = np.empty((3, 3))
+    n = s.shape[0]
+    for k in range(DP.shape[0]):
+        _exp_and_jr(DP[k, 0:3], E, Jr)
+        a, c = _scanline_error_sums(gR, gt, s, E @ R, t + DP[k, 3:6], v + DP[k, 6:9], w + DP[k, 9:12])
+        out[k, 0] = a / n
+        out[k, 1] = c / n
+    return out

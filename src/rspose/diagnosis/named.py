@@ -246,7 +246,7 @@ def reasons(report: dict, candidates: set[str], c: DiagnosisConfig) -> dict[str,
             out[n] = f"rejected: explains {100 * e['explained']:.0f} % of the gap (< {100 * c.min_explained:.0f} %)"
         else:
             out[n] = f"rejected: {gain}, explains {100 * e['explained']:.0f} %"
-        below = below_mdb(e)
+        below = below_mdb(e) if "search bound" not in (e.get("note") or "") else ""   # a bound hit wants more
         if below and out[n].startswith("rejected"):
             out[n] += f"; {below}"
     return out

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import so3_exp
-from ..metrics import scanline_errors
+from ..metrics import perturbed_scanline_errors
 from ..model import RSPose
 from ..refine import N_PARAMS, jacobian
 
@@ -73,8 +73,12 @@ def bound_errors(rng: np.random.Generator, pose: RSPose, cov: np.ndarray, scan_s
     d = np.sqrt(np.maximum(np.diag(cov), 0.0))
     d[d == 0] = 1.0
     L = np.linalg.cholesky(cov / np.outer(d, d) + 1e-12 * np.eye(N_PARAMS)) * d[:, None]
-    out = np.empty((n_draws, 2))
-    for k in range(n_draws):
-        dp = L @ rng.standard_normal(N_PARAMS)
-        out[k] = scanline_errors(perturb(pose, dp), R_gt, t_gt, scan_s)
-    return out
+    Z = rng.standard_normal((n_draws, N_PARAMS))      # the same stream as n_draws draws of 12
+    DP = np.ascontiguousarray(Z @ L.T)
+    s = np.asarray(scan_s, dtype=float).reshape(-1)
+    if len(s) == 0:
+        return np.full((n_draws, 2), np.nan)
+    return perturbed_scanline_errors(np.ascontiguousarray(np.asarray(R_gt, float).reshape(-1, 3, 3)),
+                                     np.ascontiguousarray(np.asarray(t_gt, float).reshape(-1, 3)), s,
+                                     np.asarray(pose.R, float), np.asarray(pose.t, float), np.asarray(pose.v, float),
+                                     np.asarray(pose.w, float), DP)
