@@ -73,8 +73,13 @@ class InsTrajectory:
         return quat_slerp(self.quats[i], self.quats[i + 1], a)
 
     def world_from_ins(self, t: np.ndarray, clamp: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """``(R (n,3,3), t (n,3))`` of ``world_from_ins`` at absolute times ``t``."""
-        return quat_to_rotmat(self.quats_at(t, clamp)), self.positions_at(t, clamp)
+        """``(R (n,3,3), t (n,3))`` of ``world_from_ins`` at absolute times ``t`` (what
+        :meth:`quats_at` and :meth:`positions_at` give, the segments found once)."""
+        _, i, a = self._segments(t, clamp)
+        if len(self.times) == 1:
+            return quat_to_rotmat(np.repeat(self.quats[:1], len(a), axis=0)), np.repeat(self.positions[:1], len(a), axis=0)
+        pos = (1.0 - a)[:, None] * self.positions[i] + a[:, None] * self.positions[i + 1]
+        return quat_to_rotmat(quat_slerp(self.quats[i], self.quats[i + 1], a)), pos
 
     def length_m(self) -> float:
         """Length of the polyline through the INS positions, metres."""
