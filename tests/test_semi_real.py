@@ -170,3 +170,24 @@ def test_consistency_of_rig_effects_across_two_recordings(tmp_path):
     h1, h2 = split_halves(truth.root, tmp_path / "h")
     f1, f2 = load_dataset(h1), load_dataset(h2)
     assert list(f1.frame_ids) + list(f2.frame_ids) == list(truth.frame_ids) and len(f1.frame_ids) == 3
+
+
+def test_score_reads_the_determined_axes_and_the_unambiguous_cross_talk():
+    """A boresight whose roll mdb exceeds the realistic maximum: the change is also scored on pitch and
+    yaw alone; a principal point the original lists as ambiguous with it is left out of the second
+    cross-talk reading."""
+    proto = SR.SemiRealProtocol()
+    orig = _report({"boresight": [0.003, 0.002, 0.008], "principal_point": [1.5, -2.0], "k2": [0.004]},
+                   named=("boresight",), mdb={"boresight": [0.001, 0.0014, 0.047]})
+    orig["ambiguous"] = ["principal_point"]
+    case = SR.Case(0, "sr0", "single", {"boresight": [0.004, 0.0, 0.0]}, {"boresight": 4.0})
+    th0 = np.array([0.003, 0.002, 0.008])
+    expected = SR.expected_theta("boresight", th0, np.array([0.004, 0.0, 0.0])) - th0
+    moved = th0 + expected + np.array([0.0, 0.0, 0.008])          # roll wanders by 8 mrad
+    copy = _report({"boresight": list(moved), "principal_point": [4.5, -2.0], "k2": [0.0042]}, named=("boresight",))
+    np.testing.assert_array_equal(SR.determined_axes(orig, "boresight"), [True, True, False])
+    (row,) = SR.score(case, orig, copy, proto)
+    assert not row["within_tolerance"] and row["within_tolerance_determined"]
+    assert row["change_error_rel_determined"] < 1e-12
+    assert not row["cross_talk_ok"] and row["worst_cross_talk_effect"] == "principal_point"
+    assert row["cross_talk_ok_unambiguous"] and row["worst_cross_talk_unambiguous_effect"] == "k2"

@@ -117,6 +117,18 @@ def axis_mdb(report: dict, name: str, axis: int | None) -> float:
     return float(v) if v is not None else float("nan")
 
 
+def determined_axes(report: dict, name: str) -> np.ndarray:
+    """(n_params,) bool: the axes of ``name`` whose mdb in ``report`` is at most the effect's realistic
+    maximum (an axis whose mdb exceeds it is not seen on this drive, like the roll about a straight
+    drive); every axis of an effect without a per-axis mdb."""
+    n = CATALOGUE[name].n_params
+    per = (effect_entry(report, name).get("mdb") or {}).get("per_axis")
+    if per is None:
+        return np.ones(n, bool)
+    hi = abs(CATALOGUE[name].realistic_range[1])
+    return np.array([a is not None and float(a) <= hi for a in per], bool)
+
+
 def named_names(report: dict) -> list[str]:
     return [n["name"] for n in report.get("named") or []]
 
@@ -232,7 +244,10 @@ def score(case: Case, original: dict, report: dict, protocol: SemiRealProtocol) 
     """One row per injected effect of ``case``: the injection, the fitted change (``corrected_theta``
     of the copy minus the original's, or the joint ``named`` value's change when both are named in a
     two-effect copy), whether it is within the tolerance, whether the effect is named, and the
-    largest move of every other effect's fit in units of the half-width of its original interval."""
+    largest move of every other effect's fit in units of the half-width of its original interval.
+    Two further readings, added after round 1 (the protocol's scores are the ones above): the change
+    on the :func:`determined_axes` only, and the cross-talk into effects the original does not list
+    as ``ambiguous`` (an effect the data cannot tell from the injected one moves with it)."""
     rows = []
     named = {n["name"]: n for n in report.get("named") or []}
     named0 = {n["name"]: n for n in original.get("named") or []}
@@ -250,7 +265,12 @@ def score(case: Case, original: dict, report: dict, protocol: SemiRealProtocol) 
         change = th1 - th0
         err = float(np.linalg.norm(change - expected))
         rel = err / float(np.linalg.norm(expected)) if np.linalg.norm(expected) > 0 else float("nan")
+        det = determined_axes(original, effect)
+        e_det = expected[det]
+        rel_det = (float(np.linalg.norm(change[det] - e_det)) / float(np.linalg.norm(e_det))
+                   if det.any() and np.linalg.norm(e_det) > 0 else float("nan"))
         bound = _at_bound(original, effect) or _at_bound(report, effect)
+        amb0 = set(original.get("ambiguous") or [])
         cross = []
         for e in report["effects"]:
             o = e["name"]
@@ -262,6 +282,8 @@ def score(case: Case, original: dict, report: dict, protocol: SemiRealProtocol) 
             move = float(np.linalg.norm(corrected_theta(report, o) - corrected_theta(original, o)))
             cross.append((move / (0.5 * (hi - lo)), o))
         worst = max(cross) if cross else (float("nan"), "")
+        clear = [c for c in cross if c[1] not in amb0]
+        worst_clear = max(clear) if clear else (float("nan"), "")
         mult = case.mdb_multiples.get(effect, float("nan"))
         rows.append({
             "index": case.index, "tag": case.tag, "kind": case.kind, "effect": effect,
@@ -269,10 +291,14 @@ def score(case: Case, original: dict, report: dict, protocol: SemiRealProtocol) 
             "scored_for_named": bool(np.isfinite(mult) and mult >= protocol.named_at_mdb_multiple),
             "expected_change": expected.tolist(), "fitted_change": change.tolist(),
             "change_error_rel": rel, "within_tolerance": bool(np.isfinite(rel) and rel <= protocol.change_tolerance),
+            "determined_axes": det.tolist(), "change_error_rel_determined": rel_det,
+            "within_tolerance_determined": bool(np.isfinite(rel_det) and rel_det <= protocol.change_tolerance),
             "at_bound": bound, "named": effect in named, "verdict": report.get("verdict"),
             "named_all": ",".join(named_names(report)), "ambiguous": ",".join(report.get("ambiguous") or []),
             "worst_cross_talk": worst[0], "worst_cross_talk_effect": worst[1],
             "cross_talk_ok": bool(not cross or worst[0] < 1.0),
+            "worst_cross_talk_unambiguous": worst_clear[0], "worst_cross_talk_unambiguous_effect": worst_clear[1],
+            "cross_talk_ok_unambiguous": bool(not clear or worst_clear[0] < 1.0),
         })
     return rows
 
@@ -290,7 +316,9 @@ def summarise(rows) -> "pd.DataFrame":
         out.append({"kind": kind, "effect": effect, "n": len(g),
                     "n_at_2x_mdb": len(s), "named_at_2x_mdb": int(s.named.sum()),
                     "n_not_at_bound": len(free), "within_tolerance": int(free.within_tolerance.sum()),
+                    "within_tolerance_determined": int(free.within_tolerance_determined.sum()),
                     "cross_talk_ok": int(g.cross_talk_ok.sum()),
+                    "cross_talk_ok_unambiguous": int(g.cross_talk_ok_unambiguous.sum()),
                     "median_change_error_rel": float(free.change_error_rel.median()) if len(free) else float("nan")})
     return pd.DataFrame(out)
 
