@@ -11,6 +11,7 @@ on either, or at their search bound on either, are compared. Writes --out/<label
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 from pathlib import Path
 
@@ -38,7 +39,7 @@ def main(argv=None) -> None:
     cfg = diagnosis_config()
     reports = []
     for f in folders:
-        saved = out / "reports" / f"{f.name}.json"
+        saved = out / "reports" / f"{f.name}-{hashlib.sha1(str(f.resolve()).encode()).hexdigest()[:8]}.json"
         if saved.exists():
             reports.append(json.loads(saved.read_text()))
             continue

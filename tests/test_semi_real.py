@@ -191,3 +191,18 @@ def test_score_reads_the_determined_axes_and_the_unambiguous_cross_talk():
     assert row["change_error_rel_determined"] < 1e-12
     assert not row["cross_talk_ok"] and row["worst_cross_talk_effect"] == "principal_point"
     assert row["cross_talk_ok_unambiguous"] and row["worst_cross_talk_unambiguous_effect"] == "k2"
+
+
+def test_a_copy_that_cannot_be_a_dataset_is_reported_not_run(tmp_path):
+    """``check_copy``: an INS offset that moves a frame outside the INS rows is not a dataset (reason
+    given, nothing left behind); a valid copy is made; an existing folder declaring other values than
+    the plan's is refused (a changed protocol never reuses another case's copy)."""
+    truth = load_dataset(write(tmp_path / "t"))          # INS rows 0..2 s, frames 0.2..1.45 s
+    far = _case({"ins_time_offset": [-1.0]}, 0)
+    why = SR.check_copy(truth.root, far, tmp_path / "w" / far.tag)
+    assert why.startswith("not a valid dataset") and not (tmp_path / "w" / far.tag).exists()
+    ok = _case({"ins_time_offset": [0.05]}, 1)
+    assert SR.check_copy(truth.root, ok, tmp_path / "w" / ok.tag) == ""
+    assert load_dataset(tmp_path / "w" / ok.tag).ins_time_offset_s == pytest.approx(-0.05)
+    other = SR.Case(1, ok.tag, "single", {"ins_time_offset": [0.06]}, {})
+    assert "other values" in SR.check_copy(truth.root, other, tmp_path / "w" / ok.tag)

@@ -2,15 +2,16 @@
 
 The PDF reads in five minutes: page 1 holds the one-paragraph verdict, the
 where-plot (gap over noise floor per stage), the ranked effects with their
-fitted magnitudes and 90 % intervals, and the gap before and after adding
+fitted magnitudes, units and 90 % intervals, and the gap before and after adding
 each effect to the twin; page 2 the named effects (magnitudes with units),
 the minimal detectable bias of every geometric effect (:mod:`.mdb`) and,
 for every effect, why it was named or rejected (held-out gain and t, bound hit,
-below its floor or threshold, ambiguous with another), and the forward
-selection's steps; with the dataset, a page with the mdb table and the corrected calibration
-(declared and corrected fields side by side); then the real and twin statistics of every stage side by
-side; page 4 the refined inlier residuals against image row, column, radius and
-depth, real next to twin.
+below its floor, threshold or mdb, ambiguous with another), and the forward
+selection's steps; with the dataset (as ``make diagnose`` writes it), a page
+with the mdb table and the corrected calibration, declared and corrected fields
+side by side; then the real and twin statistics of every stage side by side,
+and the refined inlier residuals against image row, column, radius and depth,
+real next to twin.
 """
 
 from __future__ import annotations
@@ -267,13 +268,15 @@ def corrected_lines(r: dict, ds) -> list[str]:
     """The corrected calibration as text: every declared field the named effects change, declared
     and corrected side by side, the effects applied and those not applied with the reason
     (:func:`.corrected.corrected_calibration`; the same values as ``corrected_dataset.yaml``)."""
-    from .corrected import _fields, corrected_calibration, named_effects
+    from .corrected import _fields, _plain_camera_block, corrected_calibration, named_effects
 
     corr = corrected_calibration(ds, named_effects(r))
     lines = ["Corrected calibration (corrected_dataset.yaml; each named effect applied through its forward model):"]
     if not corr.applied:
         lines.append("  nothing applied (no calibration effect named): the declared calibration stands.")
     before, after = _fields(corr.declared), _fields(corr.corrected)
+    for f in (before, after):     # as corrected_dataset.yaml writes it (an OPENCV without distortion: PINHOLE)
+        f["camera"] = _plain_camera_block(f["camera"], ds.camera.model)
     for name, theta, keys in corr.applied:
         lines.append(f"  {name} = [{', '.join(f'{x:.4g}' for x in theta)}] {UNITS.get(name, '')}".rstrip()
                      + f": changes {', '.join(keys) or 'no field'}")

@@ -5,10 +5,12 @@ sequence it records, so an effect of that kind named on one recording must agree
 another. :func:`split_halves` makes two recordings of one dataset (its first and second half of
 frames); :func:`compare` reads the two diagnoses:
 
-* a scalar effect agrees when the two 90 % intervals of its fit overlap;
-* a vector effect named on both agrees when the difference of the two values passes the chi-square
-  test at 90 % with the sum of their covariances, ``d^T (C_a + C_b)^-1 d <= chi2_k(0.9)``; named on
-  one only, when the other's interval of the norm holds the named one's norm, or overlaps its interval;
+* a scalar effect agrees when the two 90 % intervals of its fit overlap (a looser test than a 90 %
+  test of the difference: it is the reading a user makes of two reports);
+* a vector effect named on both, each with its covariance, agrees when the difference of the two
+  values passes the chi-square test at 90 % with the sum of their covariances (pseudo-inverse),
+  ``d^T (C_a + C_b)^+ d <= chi2_k(0.9)``; otherwise (named on one only, or without a covariance) when
+  the intervals of the norm overlap, which cannot see a change of direction;
 * a fit at its search bound on either recording agrees with nothing: the model does not fit there,
   and the row says so.
 
@@ -85,7 +87,8 @@ def compare(a: dict, b: dict, labels: tuple[str, str] = ("a", "b")) -> pd.DataFr
                 and nb[name].get("covariance") is not None:
             d = np.asarray(na[name]["value"], float) - np.asarray(nb[name]["value"], float)
             C = np.asarray(na[name]["covariance"], float) + np.asarray(nb[name]["covariance"], float)
-            stat = float(d @ np.linalg.solve(C, d))
+            C = np.where(np.isfinite(C), C, 0.0)
+            stat = float(d @ np.linalg.pinv(C) @ d)     # a direction neither recording determines adds nothing
             lim = float(chi2.ppf(LEVEL, model.n_params))
             row.update(agree=stat <= lim, test=f"chi2_{model.n_params}", statistic=stat,
                        reading=(f"agree (chi2 {stat:.3g} <= {lim:.3g})" if stat <= lim else

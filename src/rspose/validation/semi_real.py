@@ -17,8 +17,9 @@ ins_time_offset   ``ins.time_offset_s: o -> o - d``       ``theta0 + d``
 (``cam_from_ins = (R, t)``; ``theta0`` the original's value of the parameter; the INS rows stamped
 ``t + m`` for the pose of time ``t`` are read at ``t + o``, so the copy's effective offset is ``m - o``.)
 The images being the same, the change of a fit between the copy and the original has no sampling
-noise of its own: the round tests the diagnosis's response to a known change (bias, attenuation,
-cross-talk into other effects), not its intervals.
+noise of the images' own (the bootstrap that corrects a fit's attenuation re-draws its replicates
+per copy, :func:`raw_theta`): the round tests the diagnosis's response to a known change (bias,
+attenuation, cross-talk into other effects), not its intervals.
 
 The protocol (``configs/semi_real.yaml``, :class:`SemiRealProtocol`) lists the single-effect cases
 (an effect, an axis of a vector effect, magnitudes as multiples of the original's mdb along that
@@ -108,11 +109,24 @@ def corrected_theta(report: dict, name: str) -> np.ndarray:
     return np.atleast_1d(np.asarray(e["theta"], float)) / att
 
 
+def raw_theta(report: dict, name: str) -> np.ndarray:
+    """The fit before its bootstrap attenuation correction (``theta x attenuation``; each copy
+    re-estimates that correction from its own replicates, so it adds noise to a change)."""
+    e = effect_entry(report, name)
+    return np.atleast_1d(np.asarray(e["theta"], float)) * float(e.get("attenuation") or 1.0)
+
+
+def named_value(x: dict) -> np.ndarray:
+    """A ``named`` entry's parameters: its vector ``value``, else its ``magnitude``."""
+    return np.atleast_1d(np.asarray(x["value"] if x.get("value") is not None else x["magnitude"], float))
+
+
 def axis_mdb(report: dict, name: str, axis: int | None) -> float:
     """The original's mdb of ``name`` along ``axis`` (its scalar mdb for a scalar effect); NaN if none."""
     m = effect_entry(report, name).get("mdb") or {}
     if axis is not None and m.get("per_axis") is not None:
-        return float(m["per_axis"][axis])
+        a = m["per_axis"][axis]
+        return float("nan") if a is None else float(a)
     v = m.get("value")
     return float(v) if v is not None else float("nan")
 
@@ -152,6 +166,8 @@ def neutral_tag(seed: int, index: int) -> str:
 def _delta(inj: Injection, report: dict) -> tuple[np.ndarray, float]:
     n = CATALOGUE[inj.effect].n_params
     mdb = axis_mdb(report, inj.effect, inj.axis)
+    if inj.mdb_multiple is not None and not (np.isfinite(mdb) and mdb > 0):
+        raise C.ConfigError(f"{inj.effect} axis {inj.axis}: the original has no finite mdb to take a multiple of")
     mag = inj.mdb_multiple * mdb if inj.mdb_multiple is not None else float(inj.value)
     d = np.zeros(n)
     d[inj.axis or 0] = mag
@@ -242,8 +258,8 @@ def _at_bound(report: dict, name: str) -> bool:
 
 def score(case: Case, original: dict, report: dict, protocol: SemiRealProtocol) -> list[dict]:
     """One row per injected effect of ``case``: the injection, the fitted change (``corrected_theta``
-    of the copy minus the original's, or the joint ``named`` value's change when both are named in a
-    two-effect copy), whether it is within the tolerance, whether the effect is named, and the
+    of the copy minus the original's, or, in a two-effect copy whose effect both name, the change of
+    the joint ``named`` value), the change of the raw fits (:func:`raw_theta`, a diagnostic), whether it is within the tolerance, whether the effect is named, and the
     largest move of every other effect's fit in units of the half-width of its original interval.
     Two further readings, added after round 1 (the protocol's scores are the ones above): the change
     on the :func:`determined_axes` only, and the cross-talk into effects the original does not list
@@ -253,14 +269,11 @@ def score(case: Case, original: dict, report: dict, protocol: SemiRealProtocol) 
     named0 = {n["name"]: n for n in original.get("named") or []}
     for effect, d in case.deltas.items():
         d = np.asarray(d, float)
-        th0 = corrected_theta(original, effect)
-        if case.kind == "pair" and effect in named and effect in named0 and named[effect].get("value") is not None:
-            th0 = np.atleast_1d(np.asarray(named0[effect]["value"], float))
-            th1 = np.atleast_1d(np.asarray(named[effect]["value"], float))
-        elif case.kind == "pair" and effect in named and CATALOGUE[effect].n_params == 1:
-            th1 = np.atleast_1d(float(named[effect]["magnitude"]))
+        if case.kind == "pair" and effect in named and effect in named0:
+            th0, th1 = named_value(named0[effect]), named_value(named[effect])
         else:
-            th1 = corrected_theta(report, effect)
+            th0, th1 = corrected_theta(original, effect), corrected_theta(report, effect)
+        raw_change = raw_theta(report, effect) - raw_theta(original, effect)
         expected = expected_theta(effect, th0, d) - th0
         change = th1 - th0
         err = float(np.linalg.norm(change - expected))
@@ -290,6 +303,7 @@ def score(case: Case, original: dict, report: dict, protocol: SemiRealProtocol) 
             "injected": d.tolist(), "injected_magnitude": float(np.linalg.norm(d)), "mdb_multiple": mult,
             "scored_for_named": bool(np.isfinite(mult) and mult >= protocol.named_at_mdb_multiple),
             "expected_change": expected.tolist(), "fitted_change": change.tolist(),
+            "raw_fit_change": raw_change.tolist(),
             "change_error_rel": rel, "within_tolerance": bool(np.isfinite(rel) and rel <= protocol.change_tolerance),
             "determined_axes": det.tolist(), "change_error_rel_determined": rel_det,
             "within_tolerance_determined": bool(np.isfinite(rel_det) and rel_det <= protocol.change_tolerance),
@@ -309,6 +323,8 @@ def summarise(rows) -> "pd.DataFrame":
     import pandas as pd
 
     df = pd.DataFrame(rows)
+    if "not_run" in df:
+        df = df[df.not_run.isna() | (df.not_run == "")]
     out = []
     for (kind, effect), g in df.groupby(["kind", "effect"], sort=False):
         s = g[g.scored_for_named]
@@ -342,19 +358,52 @@ def trimmed_source(source: Path, trim: int, work: Path) -> Path:
     return dst
 
 
+def _copy_meta(source: Path, case: Case) -> dict:
+    meta = yaml.safe_load((Path(source) / "dataset.yaml").read_text())
+    return perturbed_meta(meta, case.deltas, f"{meta['name']}-{case.tag}")
+
+
+def check_copy(source: Path, case: Case, ds_dir: Path) -> str:
+    """"" when ``case``'s copy can be used at ``ds_dir`` (made here, in a scratch folder first, if it
+    does not exist; an existing one must declare exactly the plan's values), else why not."""
+    import shutil
+    import tempfile
+
+    from ..dataset import DatasetError
+
+    want = _copy_meta(source, case)
+    if (ds_dir / "dataset.yaml").exists():
+        have = yaml.safe_load((ds_dir / "dataset.yaml").read_text())
+        return "" if have == want else f"{ds_dir}: an existing copy declares other values than the plan's"
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            write_copy(Path(source), case, Path(tmp) / "copy")
+        except DatasetError as exc:
+            return f"not a valid dataset: {str(exc).splitlines()[0]}"
+    ds_dir.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        write_copy(Path(source), case, ds_dir)
+    except Exception:
+        shutil.rmtree(ds_dir, ignore_errors=True)
+        raise
+    return ""
+
+
 def _diagnose_copy(source: str, case: Case | None, cfg: dict, work: str) -> tuple[int, dict]:
-    """Make ``case``'s copy of ``source`` (None: the original itself), run the pipeline and diagnose
-    it in ``work``; (case index or -1, report). A copy whose dataset folder exists is reused."""
+    """Run the pipeline on ``case``'s copy of ``source`` (None: the original itself; the copy made by
+    :func:`check_copy` beforehand) and diagnose it in ``work``; (case index or -1, report), or
+    ``{"error": ...}`` for a copy whose run failed (the round goes on)."""
     from .trials import diagnose_folder
 
     work_p = Path(work)
+    ds_dir = Path(source) if case is None else work_p / "datasets" / case.tag
+    index = -1 if case is None else case.index
     if case is None:
-        ds_dir = Path(source)
-    else:
-        ds_dir = work_p / "datasets" / case.tag
-        if not (ds_dir / "dataset.yaml").exists():
-            write_copy(Path(source), case, ds_dir)
-    return (-1 if case is None else case.index), diagnose_folder(ds_dir, cfg, work_p)
+        return index, diagnose_folder(ds_dir, cfg, work_p)
+    try:
+        return index, diagnose_folder(ds_dir, cfg, work_p)
+    except Exception as exc:      # one copy's failure is recorded, not the round's end
+        return index, {"error": f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"}
 
 
 def run_round(source: Path, protocol_path: Path, work: Path, out: Path, jobs: int = 1,
@@ -386,10 +435,15 @@ def run_round(source: Path, protocol_path: Path, work: Path, out: Path, jobs: in
         original = _diagnose_copy(str(source), None, cfg, str(work))[1]
         orig_file.write_text(json.dumps(original, default=jsonable))
     cases = plan(protocol, original)
-    pd.DataFrame([{"index": c.index, "tag": c.tag, "kind": c.kind,
-                   "deltas": json.dumps(c.deltas), "mdb_multiples": json.dumps(c.mdb_multiples)} for c in cases]
+    problems = {c.index: check_copy(source, c, Path(work) / "datasets" / c.tag) for c in cases}
+    pd.DataFrame([{"index": c.index, "tag": c.tag, "kind": c.kind, "deltas": json.dumps(c.deltas),
+                   "mdb_multiples": json.dumps(c.mdb_multiples), "not_run": problems[c.index]} for c in cases]
                  ).to_csv(out / "plan.csv", index=False)
-    todo = [c for c in cases if (only is None or c.index in only) and not (saved / f"{c.tag}.json").exists()]
+    for i, why in problems.items():
+        if why:
+            print(f"[validate-semi-real] copy {i} ({cases[i].tag}) is not run: {why}")
+    todo = [c for c in cases if (only is None or c.index in only) and not problems[c.index]
+            and not (saved / f"{c.tag}.json").exists()]
 
     def keep(index: int, report: dict) -> None:
         (saved / f"{cases[index].tag}.json").write_text(json.dumps(report, default=jsonable))
@@ -405,8 +459,12 @@ def run_round(source: Path, protocol_path: Path, work: Path, out: Path, jobs: in
     rows = []
     for c in cases:
         f = saved / f"{c.tag}.json"
-        if f.exists():
-            rows += score(c, original, json.loads(f.read_text()), protocol)
+        rep = json.loads(f.read_text()) if f.exists() else None
+        if rep is not None and "error" not in rep:
+            rows += score(c, original, rep, protocol)
+        elif rep is not None or problems[c.index]:
+            rows += [{"index": c.index, "tag": c.tag, "kind": c.kind, "effect": e, "injected": d,
+                      "not_run": problems[c.index] or rep["error"]} for e, d in c.deltas.items()]
     df = pd.DataFrame(rows)
     df.to_csv(out / "trials.csv", index=False)
     if len(df):
