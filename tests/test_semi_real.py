@@ -206,3 +206,15 @@ def test_a_copy_that_cannot_be_a_dataset_is_reported_not_run(tmp_path):
     assert load_dataset(tmp_path / "w" / ok.tag).ins_time_offset_s == pytest.approx(-0.05)
     other = SR.Case(1, ok.tag, "single", {"ins_time_offset": [0.06]}, {})
     assert "other values" in SR.check_copy(truth.root, other, tmp_path / "w" / ok.tag)
+
+
+def test_no_determined_axes_reading_for_an_injection_along_an_undetermined_axis():
+    proto = SR.SemiRealProtocol()
+    orig = _report({"boresight": [0.003, 0.002, 0.008]}, named=("boresight",), mdb={"boresight": [0.001, 0.0014, 0.047]})
+    th0 = np.array([0.003, 0.002, 0.008])
+    case = SR.Case(0, "sr0", "single", {"boresight": [0.0, 0.0, 0.01]}, {"boresight": 0.2})
+    expected = SR.expected_theta("boresight", th0, np.array([0.0, 0.0, 0.01])) - th0
+    copy = _report({"boresight": list(th0 + expected)}, named=("boresight",))
+    (row,) = SR.score(case, orig, copy, proto)
+    assert row["within_tolerance"] and np.isnan(row["change_error_rel_determined"])
+    assert not row["within_tolerance_determined"]

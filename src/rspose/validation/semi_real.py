@@ -280,8 +280,10 @@ def score(case: Case, original: dict, report: dict, protocol: SemiRealProtocol) 
         rel = err / float(np.linalg.norm(expected)) if np.linalg.norm(expected) > 0 else float("nan")
         det = determined_axes(original, effect)
         e_det = expected[det]
+        # only for an injection mostly on determined axes (along an undetermined one, the expected
+        # change on the others is the composition's second-order term: no reading)
         rel_det = (float(np.linalg.norm(change[det] - e_det)) / float(np.linalg.norm(e_det))
-                   if det.any() and np.linalg.norm(e_det) > 0 else float("nan"))
+                   if det.any() and np.linalg.norm(e_det) >= 0.5 * np.linalg.norm(expected) > 0 else float("nan"))
         bound = _at_bound(original, effect) or _at_bound(report, effect)
         amb0 = set(original.get("ambiguous") or [])
         cross = []
@@ -332,6 +334,7 @@ def summarise(rows) -> "pd.DataFrame":
         out.append({"kind": kind, "effect": effect, "n": len(g),
                     "n_at_2x_mdb": len(s), "named_at_2x_mdb": int(s.named.sum()),
                     "n_not_at_bound": len(free), "within_tolerance": int(free.within_tolerance.sum()),
+                    "n_determined_reading": int(np.isfinite(free.change_error_rel_determined.astype(float)).sum()),
                     "within_tolerance_determined": int(free.within_tolerance_determined.sum()),
                     "cross_talk_ok": int(g.cross_talk_ok.sum()),
                     "cross_talk_ok_unambiguous": int(g.cross_talk_ok_unambiguous.sum()),
