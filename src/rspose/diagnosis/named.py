@@ -243,7 +243,7 @@ def reasons(report: dict, candidates: set[str], c: DiagnosisConfig) -> dict[str,
                                         if e["kind"] not in CROSS_FITTED else
                                         "no joint model is fitted under a per-frame or noise verdict"))
         elif n in candidates:
-            out[n] = f"rejected: explains {100 * e['explained']:.0f} % of the gap (< {100 * c.min_explained:.0f} %)"
+            out[n] = f"rejected: explains {100 * e['explained']:.1f} % of the gap (< {100 * c.min_explained:.0f} %)"
         else:
             out[n] = f"rejected: {gain}, explains {100 * e['explained']:.0f} %"
         below = below_mdb(e) if "search bound" not in (e.get("note") or "") else ""   # a bound hit wants more
