@@ -218,3 +218,14 @@ def test_no_determined_axes_reading_for_an_injection_along_an_undetermined_axis(
     (row,) = SR.score(case, orig, copy, proto)
     assert row["within_tolerance"] and np.isnan(row["change_error_rel_determined"])
     assert not row["within_tolerance_determined"]
+
+
+def test_summary_leaves_out_the_copies_not_run():
+    proto = SR.SemiRealProtocol()
+    orig = _report({"ins_time_offset": [0.001]}, mdb={"ins_time_offset": [0.02]})
+    case = SR.Case(0, "sr0", "single", {"ins_time_offset": [0.04]}, {"ins_time_offset": 2.0})
+    copy = _report({"ins_time_offset": [0.041]}, named=("ins_time_offset",))
+    rows = SR.score(case, orig, copy, proto) + [{"index": 1, "tag": "sr1", "kind": "single",
+                                                 "effect": "ins_time_offset", "injected": [0.2], "not_run": "no"}]
+    s = SR.summarise(rows)
+    assert s.loc[0, "n"] == 1 and s.loc[0, "named_at_2x_mdb"] == 1 and s.loc[0, "within_tolerance"] == 1

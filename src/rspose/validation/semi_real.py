@@ -326,7 +326,10 @@ def summarise(rows) -> "pd.DataFrame":
 
     df = pd.DataFrame(rows)
     if "not_run" in df:
-        df = df[df.not_run.isna() | (df.not_run == "")]
+        df = df[df.not_run.isna() | (df.not_run == "")].copy()
+        for col in ("at_bound", "named", "scored_for_named", "within_tolerance", "within_tolerance_determined",
+                    "cross_talk_ok", "cross_talk_ok_unambiguous"):
+            df[col] = df[col].astype(bool)
     out = []
     for (kind, effect), g in df.groupby(["kind", "effect"], sort=False):
         s = g[g.scored_for_named]
