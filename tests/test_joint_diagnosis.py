@@ -73,6 +73,12 @@ def test_two_separable_effects_are_both_named_within_their_intervals(two):
     # The time offset, which alone trades off against the readout error, earns nothing once the
     # readout error is fitted, and is not named.
     assert "ins_time_offset" not in named
+    # Every geometric candidate of a step keeps its conditional fit on both folds (the cross-talk a
+    # semi-real round reads), in the effect's parameters.
+    for step in r["joint"]["steps"]:
+        for c in step["ranking"]:
+            if CATALOGUE[c["name"]].kind == "geometric":
+                assert [len(f) for f in c["theta_folds"]] == [CATALOGUE[c["name"]].n_params] * 2, c
 
 
 def test_named_survives_the_json_round_trip_and_re_decides(two, tmp_path):

@@ -245,7 +245,16 @@ class _Folds:
 
 
 def _ranking(ranking: list[dict]) -> list[dict]:
-    return [{k: r[k] for k in ("name", "held_gain", "held_z", "at_bound")} for r in ranking]
+    """A step's candidates as the report keeps them: the held-out test and, for a geometric
+    candidate, ``theta_folds``, its conditional fit on each fold (the selected effects held at
+    theirs): what that effect's fit is once the named ones are modelled."""
+    out = []
+    for r in ranking:
+        th = r.get("theta") or {}
+        folds = [None if th.get(f) is None else [float(x) for x in np.atleast_1d(th[f])] for f in ("a", "b")]
+        out.append({**{k: r[k] for k in ("name", "held_gain", "held_z", "at_bound")},
+                    "theta_folds": folds if any(x is not None for x in folds) else None})
+    return out
 
 
 def _unit(v) -> np.ndarray:
