@@ -229,3 +229,28 @@ def test_summary_leaves_out_the_copies_not_run():
                                                  "effect": "ins_time_offset", "injected": [0.2], "not_run": "no"}]
     s = SR.summarise(rows)
     assert s.loc[0, "n"] == 1 and s.loc[0, "named_at_2x_mdb"] == 1 and s.loc[0, "within_tolerance"] == 1
+
+
+def test_cross_talk_of_the_conditional_fits():
+    """The other effects' fits given the selected ones (``joint.steps[-1].ranking[].theta_folds``):
+    their move between original and copy in half-widths of the original's interval; None when a
+    report has no conditional fits."""
+    proto = SR.SemiRealProtocol()
+
+    def with_joint(rep, k2_folds):
+        rep["joint"] = {"steps": [{"effects": ["boresight"], "ranking": [
+            {"name": "k2", "theta_folds": k2_folds}, {"name": "aspect", "theta_folds": None}]}]}
+        return rep
+
+    orig = with_joint(_report({"boresight": [0.003, 0.002, 0.008], "k2": [0.004]}, named=("boresight",)),
+                      [[0.004], [0.0042]])
+    case = SR.Case(0, "sr0", "single", {"boresight": [0.004, 0.0, 0.0]}, {"boresight": 4.0})
+    copy = with_joint(_report({"boresight": [0.007, 0.002, 0.008], "k2": [0.009]}, named=("boresight",)),
+                      [[0.0045], [0.0047]])
+    (row,) = SR.score(case, orig, copy, proto)
+    assert not row["cross_talk_ok_unambiguous"]                       # the single k2 fit moved 5 half-widths
+    assert row["worst_cross_talk_conditional_effect"] == "k2"
+    assert row["worst_cross_talk_conditional"] == pytest.approx(0.5) and row["cross_talk_ok_conditional"]
+    del copy["joint"]
+    (row,) = SR.score(case, orig, copy, proto)
+    assert row["cross_talk_ok_conditional"] is None

@@ -143,6 +143,19 @@ def determined_axes(report: dict, name: str) -> np.ndarray:
     return np.array([a is not None and float(a) <= hi for a in per], bool)
 
 
+def conditional_fits(report: dict) -> dict[str, np.ndarray]:
+    """Each geometric candidate's fit at the joint selection's last step, given the effects selected
+    there (the mean of its two folds' ``theta_folds``): an effect's fit once the named ones are
+    modelled. Empty for a report without them (reports before the field existed)."""
+    steps = (report.get("joint") or {}).get("steps") or []
+    out = {}
+    for c in (steps[-1].get("ranking") or []) if steps else []:
+        tf = c.get("theta_folds")
+        if tf and all(t is not None for t in tf):
+            out[c["name"]] = np.mean(np.asarray(tf, float), axis=0)
+    return out
+
+
 def named_names(report: dict) -> list[str]:
     return [n["name"] for n in report.get("named") or []]
 
@@ -261,9 +274,11 @@ def score(case: Case, original: dict, report: dict, protocol: SemiRealProtocol) 
     of the copy minus the original's, or, in a two-effect copy whose effect both name, the change of
     the joint ``named`` value), the change of the raw fits (:func:`raw_theta`, a diagnostic), whether it is within the tolerance, whether the effect is named, and the
     largest move of every other effect's fit in units of the half-width of its original interval.
-    Two further readings, added after round 1 (the protocol's scores are the ones above): the change
-    on the :func:`determined_axes` only, and the cross-talk into effects the original does not list
-    as ``ambiguous`` (an effect the data cannot tell from the injected one moves with it)."""
+    Further readings, added after round 1's first copies (the protocol's scores are the ones above):
+    the change on the :func:`determined_axes` only, the cross-talk into effects the original does
+    not list as ``ambiguous`` (an effect the data cannot tell from the injected one moves with it),
+    and the cross-talk of the :func:`conditional_fits` (each report's other effects given its own
+    selected ones; None where a report has none)."""
     rows = []
     named = {n["name"]: n for n in report.get("named") or []}
     named0 = {n["name"]: n for n in original.get("named") or []}
@@ -299,6 +314,13 @@ def score(case: Case, original: dict, report: dict, protocol: SemiRealProtocol) 
         worst = max(cross) if cross else (float("nan"), "")
         clear = [c for c in cross if c[1] not in amb0]
         worst_clear = max(clear) if clear else (float("nan"), "")
+        cond0, cond1 = conditional_fits(original), conditional_fits(report)
+        cond = []
+        for o in sorted(set(cond0) & set(cond1) - set(case.deltas)):
+            lo, hi = effect_entry(original, o).get("interval") or (None, None)
+            if lo is not None and np.isfinite(hi - lo) and hi > lo and not (_at_bound(original, o) or _at_bound(report, o)):
+                cond.append((float(np.linalg.norm(cond1[o] - cond0[o])) / (0.5 * (hi - lo)), o))
+        worst_cond = max(cond) if cond else (float("nan"), "")
         mult = case.mdb_multiples.get(effect, float("nan"))
         rows.append({
             "index": case.index, "tag": case.tag, "kind": case.kind, "effect": effect,
@@ -315,6 +337,8 @@ def score(case: Case, original: dict, report: dict, protocol: SemiRealProtocol) 
             "cross_talk_ok": bool(not cross or worst[0] < 1.0),
             "worst_cross_talk_unambiguous": worst_clear[0], "worst_cross_talk_unambiguous_effect": worst_clear[1],
             "cross_talk_ok_unambiguous": bool(not clear or worst_clear[0] < 1.0),
+            "worst_cross_talk_conditional": worst_cond[0], "worst_cross_talk_conditional_effect": worst_cond[1],
+            "cross_talk_ok_conditional": (bool(worst_cond[0] < 1.0) if cond else None),
         })
     return rows
 
@@ -341,6 +365,8 @@ def summarise(rows) -> "pd.DataFrame":
                     "within_tolerance_determined": int(free.within_tolerance_determined.sum()),
                     "cross_talk_ok": int(g.cross_talk_ok.sum()),
                     "cross_talk_ok_unambiguous": int(g.cross_talk_ok_unambiguous.sum()),
+                    "n_conditional_reading": int(g.cross_talk_ok_conditional.notna().sum()),
+                    "cross_talk_ok_conditional": int((g.cross_talk_ok_conditional == True).sum()),  # noqa: E712
                     "median_change_error_rel": float(free.change_error_rel.median()) if len(free) else float("nan")})
     return pd.DataFrame(out)
 
