@@ -58,28 +58,30 @@ class InsTrajectory:
         a = (t - self.times[i]) / (self.times[i + 1] - self.times[i])
         return t, i, np.clip(a, 0.0, 1.0)
 
-    def positions_at(self, t: np.ndarray, clamp: bool = False) -> np.ndarray:
-        """Interpolated INS origin in world coordinates, (n, 3)."""
-        _, i, a = self._segments(t, clamp)
+    def _positions(self, i: np.ndarray, a: np.ndarray) -> np.ndarray:
         if len(self.times) == 1:
             return np.repeat(self.positions[:1], len(a), axis=0)
         return (1.0 - a)[:, None] * self.positions[i] + a[:, None] * self.positions[i + 1]
 
-    def quats_at(self, t: np.ndarray, clamp: bool = False) -> np.ndarray:
-        """Interpolated scalar-first unit quaternions of ``world_from_ins``, (n, 4)."""
-        _, i, a = self._segments(t, clamp)
+    def _quats(self, i: np.ndarray, a: np.ndarray) -> np.ndarray:
         if len(self.times) == 1:
             return np.repeat(self.quats[:1], len(a), axis=0)
         return quat_slerp(self.quats[i], self.quats[i + 1], a)
 
-    def world_from_ins(self, t: np.ndarray, clamp: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """``(R (n,3,3), t (n,3))`` of ``world_from_ins`` at absolute times ``t`` (what
-        :meth:`quats_at` and :meth:`positions_at` give, the segments found once)."""
+    def positions_at(self, t: np.ndarray, clamp: bool = False) -> np.ndarray:
+        """Interpolated INS origin in world coordinates, (n, 3)."""
         _, i, a = self._segments(t, clamp)
-        if len(self.times) == 1:
-            return quat_to_rotmat(np.repeat(self.quats[:1], len(a), axis=0)), np.repeat(self.positions[:1], len(a), axis=0)
-        pos = (1.0 - a)[:, None] * self.positions[i] + a[:, None] * self.positions[i + 1]
-        return quat_to_rotmat(quat_slerp(self.quats[i], self.quats[i + 1], a)), pos
+        return self._positions(i, a)
+
+    def quats_at(self, t: np.ndarray, clamp: bool = False) -> np.ndarray:
+        """Interpolated scalar-first unit quaternions of ``world_from_ins``, (n, 4)."""
+        _, i, a = self._segments(t, clamp)
+        return self._quats(i, a)
+
+    def world_from_ins(self, t: np.ndarray, clamp: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """``(R (n,3,3), t (n,3))`` of ``world_from_ins`` at absolute times ``t`` (the segments found once)."""
+        _, i, a = self._segments(t, clamp)
+        return quat_to_rotmat(self._quats(i, a)), self._positions(i, a)
 
     def length_m(self) -> float:
         """Length of the polyline through the INS positions, metres."""

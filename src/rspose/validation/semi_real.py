@@ -258,9 +258,13 @@ def write_copy(source: Path, case: Case, out: Path):
     """The copy of ``source`` for ``case`` at ``out`` (links to the source's files); its Dataset."""
     from ..dataset.derived import derived_dataset
 
+    return derived_dataset(source, yaml.safe_dump(_copy_meta(source, case), sort_keys=False), out)
+
+
+def _copy_meta(source: Path, case: Case) -> dict:
+    """The ``dataset.yaml`` of ``case``'s copy of ``source``, named ``<source name>-<tag>``."""
     meta = yaml.safe_load((Path(source) / "dataset.yaml").read_text())
-    name = f"{meta['name']}-{case.tag}"
-    return derived_dataset(source, yaml.safe_dump(perturbed_meta(meta, case.deltas, name), sort_keys=False), out)
+    return perturbed_meta(meta, case.deltas, f"{meta['name']}-{case.tag}")
 
 
 # ------------------------------------------------------------------ scoring
@@ -390,34 +394,20 @@ def trimmed_source(source: Path, trim: int, work: Path) -> Path:
     return dst
 
 
-def _copy_meta(source: Path, case: Case) -> dict:
-    meta = yaml.safe_load((Path(source) / "dataset.yaml").read_text())
-    return perturbed_meta(meta, case.deltas, f"{meta['name']}-{case.tag}")
-
-
 def check_copy(source: Path, case: Case, ds_dir: Path) -> str:
-    """"" when ``case``'s copy can be used at ``ds_dir`` (made here, in a scratch folder first, if it
-    does not exist; an existing one must declare exactly the plan's values), else why not."""
-    import shutil
-    import tempfile
-
+    """"" when ``case``'s copy can be used at ``ds_dir`` (made here if it does not exist; an existing
+    one must declare exactly the plan's values), else why not. A copy that does not load as a
+    dataset leaves no folder behind (:func:`rspose.dataset.derived.derived_dataset`)."""
     from ..dataset import DatasetError
 
-    want = _copy_meta(source, case)
     if (ds_dir / "dataset.yaml").exists():
         have = yaml.safe_load((ds_dir / "dataset.yaml").read_text())
-        return "" if have == want else f"{ds_dir}: an existing copy declares other values than the plan's"
-    with tempfile.TemporaryDirectory() as tmp:
-        try:
-            write_copy(Path(source), case, Path(tmp) / "copy")
-        except DatasetError as exc:
-            return f"not a valid dataset: {str(exc).splitlines()[0]}"
+        return "" if have == _copy_meta(source, case) else f"{ds_dir}: an existing copy declares other values than the plan's"
     ds_dir.parent.mkdir(parents=True, exist_ok=True)
     try:
         write_copy(Path(source), case, ds_dir)
-    except Exception:
-        shutil.rmtree(ds_dir, ignore_errors=True)
-        raise
+    except DatasetError as exc:
+        return f"not a valid dataset: {str(exc).splitlines()[0]}"
     return ""
 
 
