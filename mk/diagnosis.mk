@@ -1,5 +1,5 @@
 # Sim-to-real diagnosis.
-.PHONY: diagnose validate-diagnosis validate-semi-real validate-diagnosis-quick measure-floors measure-detector-noise measure-shake-warp measure-blur-response
+.PHONY: diagnose validate-diagnosis validate-semi-real validate-open-world validate-diagnosis-quick measure-floors measure-detector-noise measure-shake-warp measure-blur-response
 
 diagnose: pipeline-dataset  ## diagnose the sim-to-real gap of DATASET -> reports/<name>/diagnosis.json, .pdf
 	$(PY) -m pipeline.diagnose --dataset $(DATASET) --config $(CONFIG) --workers $(WORKERS) $(if $(NAME),--name $(NAME)) \
@@ -10,6 +10,9 @@ validate-diagnosis: $(STAMP)  ## validate the diagnosis on rendered datasets wit
 
 validate-semi-real: $(STAMP)  ## the diagnosis on copies of kitti-seq1 declaring a calibration off by known amounts (configs/semi_real.yaml)
 	$(PY) scripts/validate_semi_real.py --jobs $(WORKERS) $(if $(DATASET_SEMI_REAL),--dataset $(DATASET_SEMI_REAL))
+
+validate-open-world: $(STAMP)  ## the open-world round on renders: mdb-scaled magnitudes, pairs, out-of-catalogue effects (configs/open_world.yaml)
+	$(PY) scripts/validate_open_world.py --jobs $(WORKERS)
 
 measure-floors: PRESET ?= diag
 measure-floors: $(STAMP)  ## a validation round uniform in the realistic ranges on PRESET: its detection_floors.csv

@@ -30,6 +30,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--preset", required=True, help="preset name in configs/presets (tiny, default, a-e) or a YAML path")
     p.add_argument("--out", required=True, help="dataset folder to write")
     p.add_argument("--seed", type=int, default=None, help="override the preset's seed")
+    p.add_argument("--route-seed", type=int, default=None,
+                   help="take the street and the drive from this seed, the effects and noise from --seed "
+                        "(two route seeds, one seed: two recordings of one rig)")
     p.add_argument("--effect", action="append", default=[], metavar="NAME=MAGNITUDE", help="inject an effect (repeatable)")
     p.add_argument("--truth-out", default=None, help="write the true values here (.npz, outside the dataset folder)")
     p.add_argument("--workers", type=int, default=None, help="worker processes (default: the preset's, 2)")
@@ -47,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     t = time.perf_counter()
     try:
         out = generate(preset, a.out, seed=a.seed, effects=effects, truth_out=a.truth_out, workers=a.workers,
-                       force=a.force, progress=not a.no_progress)
+                       force=a.force, progress=not a.no_progress, route_seed=a.route_seed)
     except (FileExistsError, ValueError) as exc:
         print(f"make_dataset: error: {exc}", file=sys.stderr)
         return 2

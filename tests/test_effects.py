@@ -512,3 +512,23 @@ def test_a_rendering_without_the_new_effects_keeps_its_truth_layout():
         "cam_from_ins_declared", "exposure_s", "ins_noise", "ins_time_offset_s", "lever_arm_direction",
         "boresight_axis", "scanline_times", "quaternions"}
     assert world({"boresight": 0.01}).camera_true.model == "SIMPLE_RADIAL"
+
+
+def test_route_seed_changes_the_street_not_the_rig():
+    """Two route seeds with one seed: another city and drive, the same effect axes and true calibration
+    (two recordings of one rig); without a route seed the route is the seed's, as before."""
+    p = micro_preset()
+    eff = {"boresight": 0.01, "lever_arm": 0.1, "principal_point": 2.0}
+    plain = Rendering(p, 7, eff)
+    same = Rendering(p, 7, eff, route_seed=7)
+    other = Rendering(p, 7, eff, route_seed=8)
+    t = np.linspace(0.0, plain.t_end - 0.01, 20)
+    assert np.allclose(plain.drive.world_from_ins(t)[1], same.drive.world_from_ins(t)[1])
+    assert not np.allclose(plain.drive.world_from_ins(t)[1], other.drive.world_from_ins(t)[1], atol=0.5)
+    for a, b in zip(plain.cam_from_ins_true, other.cam_from_ins_true):
+        assert np.allclose(a, b)
+    assert np.allclose(plain.bore_axis, other.bore_axis) and np.allclose(plain.lever_dir, other.lever_dir)
+    assert plain.camera_true.to_dict() == other.camera_true.to_dict()
+    # independent noise for the other recording, the seed's own noise without a route seed
+    assert plain.noise_rng(4, 0).normal() != other.noise_rng(4, 0).normal()
+    assert plain.noise_rng(4, 0).normal() == Rendering(p, 7, eff).noise_rng(4, 0).normal()

@@ -43,6 +43,9 @@
 6. **How far it shrinks** in the estimator: when the verdict is a correctable error of the declared
    model, the real observations of the held-out frames are re-run through the map, localize and
    evaluate stages with it corrected (:mod:`.correct`; ``report["correction"]``).
+7. **Where the residual lives** (:mod:`.residual_location`): the real refined residuals' excess
+   over the twin's by readout band, image region and query frame, and the bin it concentrates in
+   (``report["residual_location"]``; the pointer of an ``unexplained`` verdict).
 
 Reads only the dataset folder and the pipeline's outputs.
 """
@@ -68,6 +71,7 @@ from .fitting import blur_twin, fit_all, twin_calibration
 from .joint import select_joint
 from .mdb import mdb_information, mdb_reference
 from .registry import CATALOGUE
+from .residual_location import residual_location
 from .result import DiagnosisReport, EffectEstimate, HeldOutGap
 from .rundata import RunData
 from .stats import GAP_QUANTITIES, RESIDUAL_QUANTITY, frame_table_real, frame_table_twin, samples
@@ -154,6 +158,10 @@ def diagnose_run(run: RunData, cfg: DiagnosisConfig | Mapping | None = None, map
     report["mdb_information"] = mdb_information(run, q, c, mdb_reference(report, c), say)
     phases.end("mdb")
     decide(report, c)
+    real_profile = real_residual_profile(run)
+    report["residual_location"] = residual_location(
+        real_profile, [t.residuals for t in twins], run.dataset.camera,
+        {f: run.dataset.t_first_row(f) for f in q})
     report["prediction"] = prediction(held.real, held.nominal, report["effects"], report["verdict"])
     say("re-running the estimator with the verdict corrected")
     report["correction"] = correction_runs(run, report, held_frames, map_cfg)
@@ -161,7 +169,7 @@ def diagnose_run(run: RunData, cfg: DiagnosisConfig | Mapping | None = None, map
     report["timings_s"] = phases.timings
     report["runtime_s"] = time.perf_counter() - t_start
     return Diagnosis(report, real_table, twin_tables, effect_tables, run.error_px, twins[0].map_error_px,
-                     real_residual_profile(run), twins[0].residuals, twin_s)
+                     real_profile, twins[0].residuals, twin_s)
 
 
 def hybrid_medians(run: RunData, nominal: TwinWorld, twin_table, real_table, map_cfg) -> dict:
@@ -245,7 +253,7 @@ def real_residual_profile(run: RunData) -> dict:
         m = q.inliers.get("rs_refined")
         if p is None or m is None or not m.any():
             continue
-        prof.append(residual_profile(run.dataset.camera, p, q.xy[m], run.xyz[q.point[m]]))
+        prof.append(residual_profile(run.dataset.camera, p, q.xy[m], run.xyz[q.point[m]], f))
     return merge_profiles(prof)
 
 

@@ -35,6 +35,12 @@ def where_oracle(run: RunData, effect: str, theta, cfg: dict | None = None, map_
 
     ``twin_samples``: the nominal twins' samples of a diagnosis of the same run and config
     (:attr:`.diagnose.Diagnosis.twin_samples`), which are then not run again."""
+    return where_oracle_of({effect: theta}, run, cfg, map_cfg, twin_samples)
+
+
+def where_oracle_of(thetas: dict, run: RunData, cfg: dict | None = None, map_cfg: dict | None = None,
+                    twin_samples: list | None = None) -> dict:
+    """:func:`where_oracle` of several effects at once, ``{effect: theta}``, applied to the twin in order."""
     c = as_config(cfg).as_dict()
     ds = run.dataset
     nominal = nominal_twin_with_params(ds, c)
@@ -42,8 +48,10 @@ def where_oracle(run: RunData, effect: str, theta, cfg: dict | None = None, map_
     if twin_s is None:
         twins = [run_twin(run, nominal, seed=1000 * (k + 1), map_cfg=map_cfg) for k in range(int(c["n_twin_seeds"]))]
         twin_s = [samples(frame_table_twin(t.frames), t.map_error_px) for t in twins]
-    world = CATALOGUE[effect].apply(nominal, np.atleast_1d(np.asarray(theta, float)), ds,
-                                    np.random.default_rng(c["seed"] + 7))
+    world = nominal
+    for effect, theta in thetas.items():
+        world = CATALOGUE[effect].apply(world, np.atleast_1d(np.asarray(theta, float)), ds,
+                                        np.random.default_rng(c["seed"] + 7))
     tw = run_twin(run, world, seed=1000, map_cfg=map_cfg)
     stages = stage_gaps(samples(frame_table_twin(tw.frames), tw.map_error_px), twin_s)
     return {"where": first_gap_stage(stages, c["z_threshold"]),

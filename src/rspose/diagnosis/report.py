@@ -69,7 +69,8 @@ def verdict_text(r: dict) -> str:
         best = r["effects"][0] if r["effects"] else None
         tail = (f"No effect of the catalogue explains enough of it (best: {best['name']}, "
                 f"{100 * best['explained']:.0f} %)." if best else "No effect was fitted.")
-        return head + where + tail
+        loc = (r.get("residual_location") or {}).get("summary")
+        return head + where + tail + (f" Where it lives: {loc}." if loc else "")
     residuals_only = g.get("residuals_real") and not g.get("errors_real")
     if g.get("residuals_real"):
         res = g["residuals"]

@@ -135,7 +135,7 @@ def localize_twin_frame(run: RunData, world: TwinWorld, f: int, X_map: np.ndarra
             Y = r.pose.transform(X[r.inliers], s[r.inliers])
             res = cam.focal_px * np.linalg.norm(Y[:, :2] / Y[:, 2:3] - x_n[r.inliers], axis=1)
             if collect is not None and m == "rs_refined":
-                collect.append(residual_profile(cam, r.pose, xy[r.inliers], X[r.inliers]))
+                collect.append(residual_profile(cam, r.pose, xy[r.inliers], X[r.inliers], f))
             row["residual_px"] = float(np.sqrt(np.mean(res**2))) if len(res) else np.nan
         else:
             row["residual_px"] = np.nan
@@ -158,20 +158,23 @@ def gt_residual_rms(cam: RollingShutterCamera, motion: FrameMotion, xy: np.ndarr
 
 
 
-def residual_profile(cam: RollingShutterCamera, pose: RSPose, xy: np.ndarray, X: np.ndarray) -> dict:
-    """Residual vectors (px) of a pose on its inliers with their row, column, radius and depth."""
+def residual_profile(cam: RollingShutterCamera, pose: RSPose, xy: np.ndarray, X: np.ndarray,
+                     frame_id: int = -1) -> dict:
+    """Residual vectors (px) of a pose on its inliers with their row, column, radius, depth and query
+    frame (``frame_id``, -1 when not given)."""
     s = cam.time_of_pixel(xy)
     Y = pose.transform(X, s)
     r = cam.focal_px * (Y[:, :2] / Y[:, 2:3] - cam.undistort(xy))
     pp = np.array([cam.width / 2.0, cam.height / 2.0])
-    return {"r": r, "row": xy[:, 1], "col": xy[:, 0], "radius": np.linalg.norm(xy - pp, axis=1), "depth": Y[:, 2]}
+    return {"r": r, "row": xy[:, 1], "col": xy[:, 0], "radius": np.linalg.norm(xy - pp, axis=1), "depth": Y[:, 2],
+            "frame": np.full(len(xy), int(frame_id))}
 
 
 
 def merge_profiles(profiles: list[dict]) -> dict:
-    keys = ("r", "row", "col", "radius", "depth")
+    keys = ("r", "row", "col", "radius", "depth", "frame")
     if not profiles:
-        return {"r": np.zeros((0, 2)), "row": np.zeros(0), "col": np.zeros(0), "radius": np.zeros(0), "depth": np.zeros(0)}
+        return {"r": np.zeros((0, 2)), **{k: np.zeros(0) for k in keys[1:]}}
     return {k: np.concatenate([p[k] for p in profiles]) for k in keys}
 
 

@@ -16,7 +16,12 @@ added after the first twelve appear only when those effects are given, so a
 rendering without them keeps the truth file it always had.
 
 Seeds: every random stream is ``SeedSequence([seed, stream, ...])`` so the
-same seed gives the same bytes, whatever the number of workers.
+same seed gives the same bytes, whatever the number of workers. An optional
+``route_seed`` takes the city and the drive (the route) from its own streams,
+the effects' axes and every noise from ``seed``: two renders with one ``seed``
+and two route seeds are two recordings of one rig (the same injected
+calibration error) on two streets. Without it the route comes from ``seed``,
+so a rendering without it keeps the bytes it always had.
 
 Resume: images are written atomically; ``<out>.render-state.json`` next to
 the folder records a hash of the configuration. A rerun with the same
@@ -205,17 +210,19 @@ def bump_window(tau: np.ndarray, half: float) -> np.ndarray:
 class Rendering:
     """True and declared quantities of one rendering (see module docstring)."""
 
-    def __init__(self, preset: Preset, seed: int, effects: dict[str, float | str]):
+    def __init__(self, preset: Preset, seed: int, effects: dict[str, float | str], route_seed: int | None = None):
         self.preset = preset
         self.seed = seed
+        self.route_seed = route_seed
         self.effects = effects
         P = preset
-        self.scene = build_city(int(_rng(seed, STREAM["city"]).integers(2**31)), P.city)
+        rs = seed if route_seed is None else int(route_seed)
+        self.scene = build_city(int(_rng(rs, STREAM["city"]).integers(2**31)), P.city)
         n = P.frames
         need = P.first_frame_s + (n - 1) / P.frame_rate_hz + P.camera.readout_time_s + 1.0
         dp = deepcopy(P.drive)
         dp.duration_s = need
-        drive_seed = int(_rng(seed, STREAM["drive"]).integers(2**31))
+        drive_seed = int(_rng(rs, STREAM["drive"]).integers(2**31))
         for _ in range(8):
             self.drive = Drive(self.scene.xs, self.scene.ys, dp, drive_seed)
             if self.drive.duration >= need:
@@ -293,6 +300,11 @@ class Rendering:
     def cam_from_world_true(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return invert_rigid(*self.world_from_cam_true(t))
 
+    def noise_rng(self, *stream: int) -> np.random.Generator:
+        """The generator of a noise stream: from ``seed``, and from the route seed too when one is given
+        (two recordings of one rig get independent noise)."""
+        return _rng(self.seed, *stream) if self.route_seed is None else _rng(self.seed, *stream, self.route_seed)
+
     # declared INS ---------------------------------------------------------
     def ins_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """INS rows as written: times (with clock offset), positions, quaternions (with noise)."""
@@ -301,7 +313,7 @@ class Rendering:
         R, p = self.world_from_ins_true(t)
         sig = float(self.effects.get("ins_noise", 0.0))
         if sig > 0:
-            rng = _rng(self.seed, STREAM["ins_noise"])
+            rng = self.noise_rng(STREAM["ins_noise"])
             rho = np.exp(-dt / INS_NOISE_TAU_S)
             e = np.empty((len(t), 6))
             e[0] = rng.normal(size=6)
@@ -333,6 +345,7 @@ class Rendering:
             "format": "rspose-truth/1",
             "preset": self.preset.name,
             "seed": self.seed,
+            **({} if self.route_seed is None else {"route_seed": int(self.route_seed)}),
             "effects": self.effects,
             "camera_true": cam.to_dict(),
             "camera_declared": self.camera_declared.to_dict(),
@@ -420,8 +433,8 @@ def render_image(world: Rendering, k: int) -> np.ndarray:
                       edge_aa=P.render.edge_aa, exposure_s=world.exposure_s, blur_samples=P.render.blur_samples,
                       movers=None if world.traffic is None else (world.traffic, t0))
     extra = float(world.effects.get("image_noise", 0.0))
-    return expose(fb.value, P.sensor, _rng(world.seed, STREAM["noise"], k), extra,
-                  _rng(world.seed, STREAM["extra_noise"], k))
+    return expose(fb.value, P.sensor, world.noise_rng(STREAM["noise"], k), extra,
+                  world.noise_rng(STREAM["extra_noise"], k))
 
 
 def _render_to_file(k: int, path: str) -> tuple[int, float, float]:
@@ -434,9 +447,11 @@ def _render_to_file(k: int, path: str) -> tuple[int, float, float]:
     return k, time.perf_counter() - t, time.process_time() - c
 
 
-def config_hash(preset: Preset, seed: int, effects: dict) -> str:
-    blob = json.dumps({"preset": preset.to_dict(), "seed": seed, "effects": effects, "v": RENDER_VERSION},
-                      sort_keys=True, default=str)
+def config_hash(preset: Preset, seed: int, effects: dict, route_seed: int | None = None) -> str:
+    cfg = {"preset": preset.to_dict(), "seed": seed, "effects": effects, "v": RENDER_VERSION}
+    if route_seed is not None:
+        cfg["route_seed"] = int(route_seed)
+    blob = json.dumps(cfg, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -446,8 +461,8 @@ def image_name(frame_id: int) -> str:
 
 def generate(preset: Preset, out: str | Path, seed: int | None = None, effects: dict | None = None,
              truth_out: str | Path | None = None, workers: int | None = None, force: bool = False,
-             progress: bool = True, log=print) -> Path:
-    """Render the dataset folder ``out`` (see module docstring). Returns ``out``."""
+             progress: bool = True, log=print, route_seed: int | None = None) -> Path:
+    """Render the dataset folder ``out`` (see module docstring; ``route_seed`` there). Returns ``out``."""
     global _WORLD
     from tqdm import tqdm
 
@@ -459,7 +474,7 @@ def generate(preset: Preset, out: str | Path, seed: int | None = None, effects: 
         if tp == out or out in tp.parents:
             raise ValueError(f"--truth-out {tp} must be outside the dataset folder {out}")
     state_file = out.parent / f"{out.name}.render-state.json"
-    key = config_hash(preset, seed, effects)
+    key = config_hash(preset, seed, effects, route_seed)
     resume = False
     if out.exists() and any(out.iterdir()):
         state = json.loads(state_file.read_text()) if state_file.is_file() else {}
@@ -468,13 +483,13 @@ def generate(preset: Preset, out: str | Path, seed: int | None = None, effects: 
         elif force:
             shutil.rmtree(out)
         else:
-            raise FileExistsError(f"{out} exists and was not made by this configuration (preset, seed, effects); "
+            raise FileExistsError(f"{out} exists and was not made by this configuration (preset, seeds, effects); "
                                   "use --force to overwrite")
     (out / "images").mkdir(parents=True, exist_ok=True)
     state_file.write_text(json.dumps({"config": key, "complete": False}))
 
     t_setup = time.perf_counter()
-    world = Rendering(preset, seed, effects)
+    world = Rendering(preset, seed, effects, route_seed)
     _WORLD = world
     names = [image_name(int(f)) for f in world.frame_ids]
     todo = [k for k, n in enumerate(names) if not (resume and (out / "images" / n).is_file())]

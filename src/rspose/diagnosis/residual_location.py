@@ -1,0 +1,122 @@
+"""Where the unexplained residual lives: the real query residuals against the twin's, by readout
+position, image region and query frame.
+
+The refined poses' inlier residuals (raw px, :func:`.twin_run.residual_profile`) of the real run
+and of the nominal twin runs (pooled) are binned three ways (:data:`PARTITIONS`):
+
+* ``scanline``: :data:`N_BANDS` bands of the readout coordinate ``u = s / T`` in [0, 1] (``s`` the
+  observation's time after the first scanline, ``T`` the declared readout time; the row or column
+  by the declared direction, the image row for a global shutter);
+* ``region``: a 3 x 3 grid of the image (columns left / centre / right, rows top / middle / bottom);
+* ``frame``: each query frame (its declared first-row time is the report's ``t_s``).
+
+Per bin ``b`` with ``n_b`` real residuals (``n'_b`` the twin's), ``m_b`` the median residual norm of
+the real run, ``m'_b`` the twin's in the same bin, and ``rho = median real / median twin`` over all
+residuals (``excess_ratio``: an even inflation, or a twin whose noise is off everywhere),
+
+    e_b = n_b max(m_b^2 - rho^2 m'_b^2, 0),   share_b = e_b / sum_c e_c,   concentration_b = share_b / (n_b / n),
+    z_b = log(m_b / (rho m'_b)) / sqrt(1 / n_b + 1 / n'_b),
+
+the residual energy above the even level, its share, how much more of it the bin holds than its
+share of the observations, and the bin's excess in standard errors of a log median (``1 / sqrt(n)``
+bounds it for residual norms with tails up to a Student t with 3 degrees of freedom). The
+systematic part is the bin's mean residual vector, real minus twin, over its standard error
+(``bias_z``). A partition's *pointer* is its bin of largest share when that bin's concentration is at
+least :data:`CONCENTRATION` and ``z_b >= ``:data:`MIN_Z`; otherwise the excess is spread evenly and
+the partition points nowhere. Bins with fewer than :data:`MIN_BIN` residuals on either side are
+left out.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+N_BANDS = 8
+CONCENTRATION = 1.5
+MIN_Z = 3.0
+MIN_BIN = 20
+PARTITIONS = ("scanline", "region", "frame")
+_COLS = ("left", "centre", "right")
+_ROWS = ("top", "middle", "bottom")
+
+
+def _labels(prof: dict, cam, partition: str) -> np.ndarray:
+    """The bin label of every residual of ``prof`` under ``partition``."""
+    col, row = np.asarray(prof["col"], float), np.asarray(prof["row"], float)
+    if partition == "scanline":
+        T = float(cam.readout_time_s)
+        u = cam.time_of_pixel(np.c_[col, row]) / T if T > 0 else row / cam.height
+        k = np.clip((np.asarray(u) * N_BANDS).astype(int), 0, N_BANDS - 1)
+        return np.array([f"{b / N_BANDS:.3g}-{(b + 1) / N_BANDS:.3g}" for b in k])
+    if partition == "region":
+        i = np.clip((col / cam.width * 3).astype(int), 0, 2)
+        j = np.clip((row / cam.height * 3).astype(int), 0, 2)
+        return np.array([f"{_ROWS[b]} {_COLS[a]}" for a, b in zip(i, j)])
+    if partition == "frame":
+        return np.asarray(prof["frame"]).astype(int).astype(str)
+    raise ValueError(f"unknown partition {partition!r}")
+
+
+def _order(partition: str, label: str):
+    if partition == "region":
+        r, c = label.split()
+        return _ROWS.index(r), _COLS.index(c)
+    return float(label.split("-")[0]) if partition == "scanline" else int(label)
+
+
+def _bins(real: dict, twin: dict, cam, partition: str, rho: float) -> list[dict]:
+    lr, lt = _labels(real, cam, partition), _labels(twin, cam, partition)
+    rr, rt = np.asarray(real["r"], float), np.asarray(twin["r"], float)
+    nr, nt = np.linalg.norm(rr, axis=1), np.linalg.norm(rt, axis=1)
+    order = sorted(set(lr), key=lambda x: _order(partition, x))
+    out = []
+    for b in order:
+        a, c = lr == b, lt == b
+        if a.sum() < MIN_BIN or c.sum() < MIN_BIN:
+            continue
+        d = rr[a].mean(axis=0) - rt[c].mean(axis=0)
+        se = np.sqrt(rr[a].var(axis=0) / a.sum() + rt[c].var(axis=0) / c.sum())
+        m, mt = float(np.median(nr[a])), float(np.median(nt[c]))
+        out.append({"bin": b, "n": int(a.sum()), "median_real_px": m, "median_twin_px": mt,
+                    "z": float(np.log(m / (rho * mt)) / np.sqrt(1.0 / a.sum() + 1.0 / c.sum())) if m > 0 and mt > 0
+                    else 0.0,
+                    "bias_px": d.tolist(), "bias_z": float(np.linalg.norm(d / np.maximum(se, 1e-12)))})
+    n = sum(x["n"] for x in out)
+    e = np.array([x["n"] * max(x["median_real_px"] ** 2 - (rho * x["median_twin_px"]) ** 2, 0.0) for x in out])
+    tot = e.sum()
+    for x, eb in zip(out, e):
+        x["share"] = float(eb / tot) if tot > 0 else 0.0
+        x["concentration"] = x["share"] / (x["n"] / n) if n else 0.0
+    return out
+
+
+def residual_location(real: dict | None, twins: list[dict | None], cam, frame_times: dict[int, float] | None = None) -> dict:
+    """``report["residual_location"]``: per partition its bins and pointer (module docstring), the
+    overall ``excess_ratio`` and a one-line ``summary``. ``frame_times``: query frame -> declared
+    first-row time (s), given to the frame pointer."""
+    twins = [t for t in twins if t is not None and len(t["r"])]
+    if real is None or not len(real["r"]) or not twins:
+        return {"excess_ratio": None, "partitions": {}, "summary": "no residuals to locate"}
+    twin = {k: np.concatenate([t[k] for t in twins]) for k in ("r", "row", "col", "frame")}
+    ratio = float(np.median(np.linalg.norm(real["r"], axis=1)) / np.median(np.linalg.norm(twin["r"], axis=1)))
+    parts, said = {}, []
+    for p in PARTITIONS:
+        bins = _bins(real, twin, cam, p, ratio)
+        top = max(bins, key=lambda x: x["share"]) if bins else None
+        pointer = None
+        if top is not None and top["concentration"] >= CONCENTRATION and top["z"] >= MIN_Z:
+            pointer = {k: top[k] for k in ("bin", "share", "concentration", "z", "bias_px", "bias_z")}
+            if p == "frame" and frame_times is not None:
+                pointer["t_s"] = frame_times.get(int(top["bin"]))
+            what = {"scanline": f"scanlines {top['bin']} of the readout", "region": f"the {top['bin']} of the image",
+                    "frame": f"query frame {top['bin']}"}[p]
+            said.append(f"{what} ({100 * top['share']:.0f} % of the excess, {top['concentration']:.1f}x its share "
+                        f"of the observations)")
+        parts[p] = {"bins": bins, "pointer": pointer}
+    level = f"the real residuals are {ratio:.2f}x the twin's overall"
+    summary = (level + "; above that level the excess lives mostly in " + "; ".join(said)) if said else \
+        (level + ", evenly over readout, image and frames")
+    return {"excess_ratio": ratio, "partitions": parts, "summary": summary,
+            "definition": "residual energy above the even level, n_b (median_real^2 - (rho median_twin)^2)+ per "
+                          f"bin; pointer: the bin of largest share at >= {CONCENTRATION}x its share of the "
+                          f"observations and >= {MIN_Z} standard errors above the even level"}
