@@ -138,31 +138,55 @@ def test_score_reads_the_change_the_named_flag_and_cross_talk():
 
 
 def test_consistency_of_rig_effects_across_two_recordings(tmp_path):
-    """``validation.consistency.compare``: a vector named on both agrees by chi-square or not; a scalar
-    by its intervals; a fit at its bound agrees with nothing; a per-frame effect is not a rig effect.
-    ``split_halves`` gives the first half of the frames and the rest."""
+    """``validation.consistency.compare``: a vector named on both is compared on the axes both
+    recordings determine (an undetermined roll is left out); a vector named on one is tested with the
+    other's fit and its mdb's standard error; a named effect against the other's ambiguous alternative
+    gets no verdict; a scalar by its intervals; a fit at its bound agrees with nothing; a per-frame
+    effect is not a rig effect. ``split_halves`` gives the first half of the frames and the rest."""
     from rspose.validation.consistency import compare, split_halves
 
-    def rep(bore, cov, ins_iv, named, bound=()):
-        effects = [{"name": n, "theta": [0.0], "magnitude": 0.0, "interval": [0.0, 0.0],
+    def rep(bore, cov, ins_iv, named, bound=(), roll_mdb=0.047, amb=None):
+        effects = [{"name": n, "theta": [0.0] * CATALOGUE[n].n_params, "magnitude": 0.0, "interval": [0.0, 0.0],
                     "note": "fit at the search bound" if n in bound else ""} for n in CATALOGUE]
         for e in effects:
             if e["name"] == "ins_time_offset":
                 e.update(magnitude=sum(ins_iv) / 2, interval=list(ins_iv))
+            if e["name"] == "boresight":
+                e.update(theta=list(bore), magnitude=float(np.linalg.norm(bore)),
+                         mdb={"per_axis": [0.001, 0.0014, roll_mdb], "alpha": 0.003, "power": 0.8})
         nm = [{"name": "boresight", "magnitude": float(np.linalg.norm(bore)), "interval": [0.0, 1.0],
                "value": list(bore), "covariance": (np.eye(3) * cov).tolist()}] if "boresight" in named else []
         nm += [{"name": "angular_velocity", "magnitude": 0.3, "interval": [0.2, 0.4]}] if "angular_velocity" in named else []
-        return {"effects": effects, "named": nm}
+        nm += [{"name": "principal_point", "magnitude": 2.0, "interval": [1.0, 3.0], "value": [1.5, -1.3]}] \
+            if "principal_point" in named else []
+        return {"effects": effects, "named": nm, "ambiguous_with": amb or {}}
 
     a = rep([0.003, 0.002, 0.008], 1e-6, (0.001, 0.004), ("boresight", "angular_velocity"))
-    b = rep([0.0035, 0.0015, 0.009], 1e-6, (0.003, 0.006), ("boresight",))
+    b = rep([0.0035, 0.0015, -0.02], 1e-6, (0.003, 0.006), ("boresight",))     # the roll differs, undetermined
     t = compare(a, b).set_index("effect")
-    assert bool(t.loc["boresight", "agree"]) and t.loc["boresight", "test"] == "chi2_3"
+    assert bool(t.loc["boresight", "agree"]) and t.loc["boresight", "test"] == "per axis"
+    assert "axes 2 not determined on both" in t.loc["boresight", "reading"]
     assert "angular_velocity" not in t.index and "ins_time_offset" not in t.index   # not a rig effect / not named
+    c = rep([0.003, 0.002, 0.008], 1e-6, (0.001, 0.004), ("boresight",), roll_mdb=0.005)
+    d = rep([0.003, 0.002, -0.008], 1e-6, (0.001, 0.004), ("boresight",), roll_mdb=0.005)
+    t = compare(c, d).set_index("effect")                                       # a determined roll: 16 mrad apart
+    assert not bool(t.loc["boresight", "agree"]) and "axis 2" in t.loc["boresight", "reading"]
     b = rep([0.006, 0.002, -0.004], 1e-6, (0.005, 0.009), ("boresight",), bound=("lever_arm",))
     t = compare(a, b).set_index("effect")
     assert not bool(t.loc["boresight", "agree"]) and t.loc["boresight", "reading"].startswith("DISAGREE")
     assert not bool(t.loc["lever_arm", "agree"]) and "search bound on b" in t.loc["lever_arm", "reading"]
+    # named on one only: the other's fit, with its mdb's standard error (0.001 / 2 / (z_0.997 + z_0.8) ~ 1.4e-4)
+    e = rep([0.0032, 0.0021, 0.0], 1e-6, (0.001, 0.004), ())
+    t = compare(a, e).set_index("effect")
+    assert bool(t.loc["boresight", "agree"]) and t.loc["boresight", "named_on"] == "a"
+    e = rep([0.0, 0.0, 0.0], 1e-6, (0.001, 0.004), ())
+    assert not bool(compare(a, e).set_index("effect").loc["boresight", "agree"])
+    # named as its ambiguous alternative on the other: no verdict
+    f = rep([0.0, 0.0, 0.0], 1e-6, (0.001, 0.004), ("principal_point",),
+            amb={"boresight": {"with": "principal_point", "correlation": 0.99}})
+    t = compare(a, f).set_index("effect")
+    assert t.loc["boresight", "test"] == "ambiguous alternative" and t.loc["boresight", "agree"] is None
+    assert "b names principal_point" in t.loc["boresight", "reading"]
     a["named"].append({"name": "ins_time_offset", "magnitude": 0.0025, "interval": [0.001, 0.004]})
     t = compare(a, b).set_index("effect")
     assert not bool(t.loc["ins_time_offset", "agree"])                  # [1, 4] ms against [5, 9] ms

@@ -7,10 +7,16 @@ frames); :func:`compare` reads the two diagnoses:
 
 * a scalar effect agrees when the two 90 % intervals of its fit overlap (a looser test than a 90 %
   test of the difference: it is the reading a user makes of two reports);
-* a vector effect named on both, each with its covariance, agrees when the difference of the two
-  values passes the chi-square test at 90 % with the sum of their covariances (pseudo-inverse),
-  ``d^T (C_a + C_b)^+ d <= chi2_k(0.9)``; otherwise (named on one only, or without a covariance) when
-  the intervals of the norm overlap, which cannot see a change of direction;
+* a vector effect is compared axis by axis on the axes *both* recordings determine (the axis's mdb at
+  most the effect's realistic maximum on both: :func:`.semi_real.determined_axes`), each by
+  ``|a_k - b_k| <= z_0.95 sqrt(s_a,k^2 + s_b,k^2)`` with ``s_k`` the named entry's covariance, or for
+  an effect not named on that recording ``mdb_k / (2 (z_{1-alpha} + z_power))`` (the standard error
+  that Baarda's relation of the held-out test gives its mdb: :mod:`rspose.diagnosis.mdb`); the value
+  is the named one, else the fit over its residual attenuation. An axis neither determines is not
+  tested, and a vector with no axis determined on both gets no verdict (``agree`` empty);
+* an effect named on one recording while the other names an effect that either report lists as
+  ambiguous with it (``ambiguous_with``) is an *ambiguous alternative*, no verdict: the data cannot
+  tell the two apart, so naming the other is not a disagreement of the rig (the row says which);
 * a fit at its search bound on either recording agrees with nothing: the model does not fit there,
   and the row says so.
 
@@ -25,7 +31,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import yaml
-from scipy.stats import chi2
 
 from ..diagnosis.registry import CATALOGUE
 
@@ -62,9 +67,61 @@ def _named(report: dict) -> dict:
     return {n["name"]: n for n in report.get("named") or []}
 
 
+def _ambiguous_pairs(*reports: dict) -> set[frozenset]:
+    return {frozenset((n, w["with"])) for r in reports for n, w in (r.get("ambiguous_with") or {}).items()}
+
+
+def _axis_sd(report: dict, name: str, named: dict | None) -> np.ndarray:
+    """Per axis the standard error of ``name``'s value on ``report`` (module docstring)."""
+    from scipy.stats import norm
+
+    n = CATALOGUE[name].n_params
+    if named is not None and named.get("covariance") is not None:
+        C = np.asarray(named["covariance"], float)
+        return np.sqrt(np.where(np.isfinite(np.diag(C)), np.maximum(np.diag(C), 0.0), np.inf))
+    m = _entry(report, name).get("mdb") or {}
+    per = m.get("per_axis")
+    if per is None or m.get("alpha") is None:
+        return np.full(n, np.inf)
+    k = 2.0 * (norm.ppf(1.0 - float(m["alpha"])) + norm.ppf(float(m.get("power", 0.8))))
+    return np.array([np.inf if x is None else float(x) / k for x in per])
+
+
+def _vector_value(report: dict, name: str, named: dict | None) -> np.ndarray:
+    from .semi_real import corrected_theta, named_value
+
+    return named_value(named) if named is not None and named.get("value") is not None else corrected_theta(report, name)
+
+
+def _per_axis(a: dict, b: dict, name: str, na: dict | None, nb: dict | None) -> tuple[bool | None, str, str]:
+    """(agree or None, test, reading) of a vector effect axis by axis on the axes both determine."""
+    from scipy.stats import norm
+
+    from .semi_real import determined_axes
+
+    both = determined_axes(a, name) & determined_axes(b, name)
+    va, vb = _vector_value(a, name, na), _vector_value(b, name, nb)
+    sa, sb = _axis_sd(a, name, na), _axis_sd(b, name, nb)
+    z = float(norm.ppf(0.5 + LEVEL / 2))
+    unit = CATALOGUE[name].unit
+    if not both.any():
+        return None, "per axis", "no axis determined on both recordings: no test"
+    parts, ok = [], True
+    for k in np.flatnonzero(both):
+        lim = z * float(np.hypot(sa[k], sb[k]))
+        d = float(va[k] - vb[k])
+        good = abs(d) <= lim
+        ok &= good
+        parts.append(f"axis {k}: {va[k]:.3g} vs {vb[k]:.3g} ({'ok' if good else 'DIFFER'}, limit {lim:.2g})")
+    undet = [str(k) for k in np.flatnonzero(~both)]
+    tail = f"; axes {', '.join(undet)} not determined on both" if undet else ""
+    return bool(ok), "per axis", ("agree" if ok else "DISAGREE") + f" ({unit}): " + "; ".join(parts) + tail
+
+
 def compare(a: dict, b: dict, labels: tuple[str, str] = ("a", "b")) -> pd.DataFrame:
     """One row per rig effect named on either report or at its bound on either (module docstring)."""
     na, nb = _named(a), _named(b)
+    amb = _ambiguous_pairs(a, b)
     rows = []
     for name, model in CATALOGUE.items():
         if model.kind not in RIG_KINDS:
@@ -80,20 +137,21 @@ def compare(a: dict, b: dict, labels: tuple[str, str] = ("a", "b")) -> pd.DataFr
             row[f"{lab}_magnitude"] = float((x or e)["magnitude"])
             row[f"{lab}_interval"] = list((x or e)["interval"])
             row[f"{lab}_value"] = list(x["value"]) if x and x.get("value") is not None else None
+        alt = None
+        if (name in na) != (name in nb):
+            here, other = (na, nb) if name in na else (nb, na)
+            lab_other = labels[1] if name in na else labels[0]
+            alt = next((m for m in other if frozenset((name, m)) in amb), None)
         if bound:
             row.update(agree=False, test="none", statistic=np.nan,
                        reading=f"fit at its search bound on {', '.join(bound)}: the model does not fit there")
-        elif model.n_params > 1 and name in na and name in nb and na[name].get("covariance") is not None \
-                and nb[name].get("covariance") is not None:
-            d = np.asarray(na[name]["value"], float) - np.asarray(nb[name]["value"], float)
-            C = np.asarray(na[name]["covariance"], float) + np.asarray(nb[name]["covariance"], float)
-            C = np.where(np.isfinite(C), C, 0.0)
-            stat = float(d @ np.linalg.pinv(C) @ d)     # a direction neither recording determines adds nothing
-            lim = float(chi2.ppf(LEVEL, model.n_params))
-            row.update(agree=stat <= lim, test=f"chi2_{model.n_params}", statistic=stat,
-                       reading=(f"agree (chi2 {stat:.3g} <= {lim:.3g})" if stat <= lim else
-                                f"DISAGREE: the two values differ by {np.linalg.norm(d):.3g} {model.unit} "
-                                f"(chi2 {stat:.3g} > {lim:.3g})"))
+        elif alt is not None:
+            row.update(agree=None, test="ambiguous alternative", statistic=np.nan,
+                       reading=f"{lab_other} names {alt} instead, which the data cannot tell apart from {name}: "
+                               "an ambiguity, not a disagreement of the rig")
+        elif model.n_params > 1:
+            agree, test, reading = _per_axis(a, b, name, na.get(name), nb.get(name))
+            row.update(agree=agree, test=test, statistic=np.nan, reading=reading)
         else:
             (la, ha), (lb, hb) = row[f"{labels[0]}_interval"], row[f"{labels[1]}_interval"]
             overlap = max(la, lb) <= min(ha, hb)
