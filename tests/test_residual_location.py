@@ -79,3 +79,12 @@ def test_even_inflation_and_no_excess_point_nowhere():
     assert same["excess_ratio"] == pytest.approx(1.0, abs=0.05)
     assert all(v["pointer"] is None for v in same["partitions"].values())
     assert RL.residual_location(None, _twins(8), cam)["partitions"] == {}
+    # a band 1.25x the rest, what SIFT's content dependence leaves on clean renders: not pointed at,
+    # unless the rule is read with a lower threshold (locate re-reads saved bins)
+    bumped = _profile(np.random.default_rng(11))
+    u = cam.time_of_pixel(np.c_[bumped["col"], bumped["row"]]) / cam.readout_time_s
+    bumped["r"][(u >= 0.5) & (u < 0.625)] *= 1.25
+    loc = RL.residual_location(bumped, _twins(12), cam)
+    assert loc["partitions"]["scanline"]["pointer"] is None
+    again = RL.locate({k: v["bins"] for k, v in loc["partitions"].items()}, loc["excess_ratio"], min_relative=1.1)
+    assert again["partitions"]["scanline"]["pointer"]["bin"] == "0.5-0.625"

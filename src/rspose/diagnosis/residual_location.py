@@ -22,7 +22,10 @@ share of the observations, and the bin's excess in standard errors of a log medi
 bounds it for residual norms with tails up to a Student t with 3 degrees of freedom). The
 systematic part is the bin's mean residual vector, real minus twin, over its standard error
 (``bias_z``). A partition's *pointer* is its bin of largest share when that bin's concentration is at
-least :data:`CONCENTRATION` and ``z_b >= ``:data:`MIN_Z`; otherwise the excess is spread evenly and
+least :data:`CONCENTRATION`, ``z_b >= ``:data:`MIN_Z` and its median at least :data:`MIN_RELATIVE`
+times the even level (``m_b >= MIN_RELATIVE rho m'_b``: on clean renders the ratio of real to twin
+medians varies by up to 30 % between readout bands and image regions, because SIFT's error depends
+on the image content and the twin's noise model only on the keypoint scale); otherwise the excess is spread evenly and
 the partition points nowhere. Bins with fewer than :data:`MIN_BIN` residuals on either side are
 left out.
 """
@@ -34,6 +37,7 @@ import numpy as np
 N_BANDS = 8
 CONCENTRATION = 1.5
 MIN_Z = 3.0
+MIN_RELATIVE = 1.5
 MIN_BIN = 20
 PARTITIONS = ("scanline", "region", "frame")
 _COLS = ("left", "centre", "right")
@@ -99,24 +103,39 @@ def residual_location(real: dict | None, twins: list[dict | None], cam, frame_ti
         return {"excess_ratio": None, "partitions": {}, "summary": "no residuals to locate"}
     twin = {k: np.concatenate([t[k] for t in twins]) for k in ("r", "row", "col", "frame")}
     ratio = float(np.median(np.linalg.norm(real["r"], axis=1)) / np.median(np.linalg.norm(twin["r"], axis=1)))
+    parts = {p: _bins(real, twin, cam, p, ratio) for p in PARTITIONS}
+    return locate(parts, ratio, frame_times)
+
+
+def relative_excess(b: dict, ratio: float) -> float:
+    """A bin's median residual over the even level, ``m_b / (rho m'_b)``."""
+    return b["median_real_px"] / (ratio * b["median_twin_px"]) if b["median_twin_px"] > 0 else float("nan")
+
+
+def locate(bins: dict[str, list[dict]], ratio: float, frame_times: dict[int, float] | None = None,
+           min_relative: float | None = None) -> dict:
+    """Pointers and summary from the bins of every partition (:func:`_bins`; also re-reads a saved
+    report's ``residual_location``); ``min_relative`` defaults to :data:`MIN_RELATIVE`."""
+    min_rel = MIN_RELATIVE if min_relative is None else float(min_relative)
     parts, said = {}, []
-    for p in PARTITIONS:
-        bins = _bins(real, twin, cam, p, ratio)
-        top = max(bins, key=lambda x: x["share"]) if bins else None
+    for p, bs in bins.items():
+        top = max(bs, key=lambda x: x["share"]) if bs else None
         pointer = None
-        if top is not None and top["concentration"] >= CONCENTRATION and top["z"] >= MIN_Z:
+        if top is not None and top["concentration"] >= CONCENTRATION and top["z"] >= MIN_Z \
+                and relative_excess(top, ratio) >= min_rel:
             pointer = {k: top[k] for k in ("bin", "share", "concentration", "z", "bias_px", "bias_z")}
+            pointer["relative"] = relative_excess(top, ratio)
             if p == "frame" and frame_times is not None:
                 pointer["t_s"] = frame_times.get(int(top["bin"]))
             what = {"scanline": f"scanlines {top['bin']} of the readout", "region": f"the {top['bin']} of the image",
                     "frame": f"query frame {top['bin']}"}[p]
-            said.append(f"{what} ({100 * top['share']:.0f} % of the excess, {top['concentration']:.1f}x its share "
-                        f"of the observations)")
-        parts[p] = {"bins": bins, "pointer": pointer}
+            said.append(f"{what} ({pointer['relative']:.1f}x the even level, {100 * top['share']:.0f} % of the "
+                        f"excess, {top['concentration']:.1f}x its share of the observations)")
+        parts[p] = {"bins": bs, "pointer": pointer}
     level = f"the real residuals are {ratio:.2f}x the twin's overall"
     summary = (level + "; above that level the excess lives mostly in " + "; ".join(said)) if said else \
         (level + ", evenly over readout, image and frames")
     return {"excess_ratio": ratio, "partitions": parts, "summary": summary,
             "definition": "residual energy above the even level, n_b (median_real^2 - (rho median_twin)^2)+ per "
                           f"bin; pointer: the bin of largest share at >= {CONCENTRATION}x its share of the "
-                          f"observations and >= {MIN_Z} standard errors above the even level"}
+                          f"observations, >= {MIN_Z} standard errors and >= {min_rel}x the even level"}
