@@ -125,3 +125,19 @@ def test_expected_where_of_a_pair_is_the_earlier_stage():
     assert OW.expected_where(["boresight", "ins_noise"]) == "map"
     assert OW.expected_where(["nonlinear_line_timing"]) == "ground_truth"
     assert OW.expected_where([]) is None
+
+
+def test_location_expectations_of_the_out_of_catalogue_effects():
+    assert OW.location_ok("nonlinear_line_timing", {"scanline": "0.375-0.5", "region": None})
+    assert not OW.location_ok("nonlinear_line_timing", {"scanline": "0.875-1"})
+    assert not OW.location_ok("nonlinear_line_timing", {"region": "middle centre"})
+    assert OW.location_ok("moving_cars", {"region": "middle left"})
+    assert OW.location_ok("moving_cars", {"frame": "13"})
+    assert not OW.location_ok("moving_cars", {"region": "top right", "frame": None})
+    loc = {"excess_ratio": 1.0, "partitions": {"scanline": {"pointer": None, "bins": [
+        {"bin": "0-0.5", "n": 100, "median_real_px": 0.3, "median_twin_px": 0.3, "z": 0.0, "share": 0.0,
+         "concentration": 0.0, "bias_px": [0, 0], "bias_z": 0.0},
+        {"bin": "0.5-1", "n": 100, "median_real_px": 0.6, "median_twin_px": 0.3, "z": 9.0, "share": 1.0,
+         "concentration": 2.0, "bias_px": [0, 0], "bias_z": 0.0}]}}}
+    assert OW._pointers(loc, reread=False) == {"scanline": None}
+    assert OW._pointers(loc, reread=True) == {"scanline": "0.5-1"}

@@ -57,6 +57,37 @@ STAGE_ORDER = ("map", "match", "localize", "refinement", "ground_truth")
 #   (or not at all) and matched from query frames where it has moved: more outlier matches, a lower
 #   inlier ratio: "match".
 EXPECTED_WHERE_OUT = {"nonlinear_line_timing": "ground_truth", "moving_cars": "match"}
+# Where the unexplained residual should live (report["residual_location"]), written before any
+# out-of-catalogue trial was scored: a line timing bent as r (1 - r) is off most in the middle of the
+# readout, so the scanline partition points at a band within [0.25, 0.75]; the cars drive in the
+# oncoming lane, left of the camera, so the image partition points at a left or centre region, or
+# the frame partition at a frame (they pass in a few frames).
+EXPECTED_LOCATION = {"nonlinear_line_timing": "a scanline band within [0.25, 0.75]",
+                     "moving_cars": "a left or centre image region, or a frame"}
+MULTIPLE_BANDS = ((0.0, 1.0), (1.0, 2.0), (2.0, 4.0), (4.0, float("inf")))
+
+
+def location_ok(name: str, pointers: dict) -> bool:
+    """Whether ``pointers`` ({partition: bin or None}) point where :data:`EXPECTED_LOCATION` says."""
+    if name == "nonlinear_line_timing":
+        b = pointers.get("scanline")
+        return b is not None and 0.25 <= float(b.split("-")[0]) and float(b.split("-")[1]) <= 0.75
+    if name == "moving_cars":
+        r = pointers.get("region")
+        return (r is not None and r.split()[1] in ("left", "centre")) or pointers.get("frame") is not None
+    return False
+
+
+def _pointers(loc: dict | None, reread: bool) -> dict:
+    """{partition: pointed bin or None} of a report's residual location, as saved or re-read with the
+    current rule (:func:`rspose.diagnosis.residual_location.locate`)."""
+    from ..diagnosis.residual_location import locate
+
+    if not loc or not loc.get("partitions"):
+        return {}
+    if reread:
+        loc = locate({k: v["bins"] for k, v in loc["partitions"].items()}, loc["excess_ratio"])
+    return {k: (v["pointer"] or {}).get("bin") for k, v in loc["partitions"].items()}
 
 
 @dataclass
@@ -324,6 +355,11 @@ def score_trial(p: OpenWorldProtocol, t: Trial, result: dict) -> dict:
                where=rep["where"], n_spurious=sum(n not in cat for n in names),
                residual_location=(rep.get("residual_location") or {}).get("summary"),
                runtime_s=rep.get("runtime_s"))
+    for reread in (False, True):
+        ptr = _pointers(rep.get("residual_location"), reread)
+        row["pointers" + ("_reread" if reread else "")] = ";".join(f"{k}={v}" for k, v in ptr.items() if v)
+        if t.kind == "out_of_catalogue":
+            row["location_ok" + ("_reread" if reread else "")] = location_ok(truths[0], ptr)
     w_exp = expected_where(truths)
     row.update(where_expected=w_exp, where_ok=(rep["where"] == w_exp) if truths else None)
     w_or = (result.get("oracle") or {}).get("where")
@@ -379,6 +415,27 @@ def summarise(p: OpenWorldProtocol, rows: list[dict]) -> list[dict]:
     put("out of catalogue: unexplained or none", kind == "out_of_catalogue", true("ok"), ">= 80 %")
     put("out of catalogue: confident catalogued name", kind == "out_of_catalogue", true("confident_catalogued"),
         "<= 10 %")
+    put("out of catalogue: residual located as expected", kind == "out_of_catalogue", true("location_ok"),
+        "(reported)")
+    put("out of catalogue: located as expected, re-read rule", kind == "out_of_catalogue", true("location_ok_reread"),
+        "(reported)")
+    has_ptr = df["pointers"].fillna("").astype(str) != "" if "pointers" in df else pd.Series(False, index=df.index)
+    put("controls: residual pointed somewhere", kind == "control", has_ptr, "(reported)")
+    has_ptr = df["pointers_reread"].fillna("").astype(str) != "" if "pointers_reread" in df else \
+        pd.Series(False, index=df.index)
+    put("controls: pointed somewhere, re-read rule", kind == "control", has_ptr, "(reported)")
+    # the mdb on renders: each effect of a single or a pair, named or not, by its multiple of the size
+    comp = []
+    for r in rows:
+        for k in (1, 2):
+            if r.get(f"effect{k}") is not None and r.get("kind") in ("single", "pair"):
+                comp.append((r["kind"], float(r[f"multiple{k}"]), bool(r[f"named{k}"])))
+    for lo, hi in MULTIPLE_BANDS:
+        sel = [c for c in comp if lo <= c[1] < hi]
+        h = sum(c[2] for c in sel)
+        out.append({"target": f"effects at {lo:g}-{hi:g}x size named (singles and pairs)", "n": len(sel), "hits": h,
+                    "rate": h / len(sel) if sel else float("nan"),
+                    "goal": "<= 30 % at 0.5x; >= 90 % at >= 2x" if lo in (0.0, 2.0) else "(reported)"})
     has = df["where_ok"].notna() if "where_ok" in df else pd.Series(False, index=df.index)
     put("where = physics expectation", has, true("where_ok"), "(reported)")
     has = df["where_oracle_ok"].notna() if "where_oracle_ok" in df else pd.Series(False, index=df.index)
