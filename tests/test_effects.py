@@ -532,3 +532,5 @@ def test_route_seed_changes_the_street_not_the_rig():
     # independent noise for the other recording, the seed's own noise without a route seed
     assert plain.noise_rng(4, 0).normal() != other.noise_rng(4, 0).normal()
     assert plain.noise_rng(4, 0).normal() == Rendering(p, 7, eff).noise_rng(4, 0).normal()
+    assert Rendering(p, 7, eff, route_seed=0).noise_rng(4, 0).normal() != plain.noise_rng(4, 0).normal()
+    assert not np.array_equal(timestamp_jitter(7, 5, 0.004), timestamp_jitter(7, 5, 0.004, route_seed=8))

@@ -106,19 +106,29 @@ def test_scoring_counts_named_within_tolerance_and_out_of_catalogue_confidence()
     assert row["all_named"] and row["all_at_2x"] and not row["all_within"] and row["ok"]
     assert row["where_expected"] == "ground_truth" and row["where_ok"] and row["where_oracle_ok"]
     ooc = OW.Trial(8, "owy", "out_of_catalogue", 21, 1008, {"moving_cars": 3.0})
-    conf = OW.score_trial(p, ooc, {"report": _report({}, named=[{"name": "image_noise", "explained": 0.7}])})
+    rep = _report({}, named=[{"name": "image_noise", "explained": 1.0}])
+    rep["effects"] = [{"name": "image_noise", "explained": 0.7}]        # its share of the gap
+    conf = OW.score_trial(p, ooc, {"report": rep})
     assert not conf["ok"] and conf["confident_catalogued"] and conf["where_expected"] == "match"
+    # named alone (its share of the joint gain is 1) but explaining 30 % of the gap: not confident
+    rep = _report({}, named=[{"name": "boresight", "explained": 1.0, "value": [0.001, 0, 0]}])
+    rep["effects"] = [{"name": "boresight", "explained": 0.3}]
+    weak = OW.score_trial(p, ooc, {"report": rep})
+    assert not weak["ok"] and not weak["confident_catalogued"]
     fine = OW.score_trial(p, ooc, {"report": _report({}, verdict="unexplained", where="match")})
     assert fine["ok"] and not fine["confident_catalogued"] and fine["where_ok"]
     ctl = OW.score_trial(p, OW.Trial(0, "owz", "control", 21, 1000), {"report": _report({})})
     assert ctl["ok"] and ctl["where_ok"] is None
     rows = [row, conf, fine, ctl, OW.score_trial(p, t, {"error": "RuntimeError: x"})]
+    assert OW.score_trial(p, t, {"report": _report({}, named=[{"name": "boresight", "value": [],
+                                                               "magnitude": 0.004}])})["within1"] is False
     s = {r["target"]: r for r in OW.summarise(p, rows)}
     assert s["controls named nothing"]["hits"] == 1
     assert s["pairs at >= 2x size: both named"]["n"] == 1 and s["pairs at >= 2x size: both named"]["hits"] == 1
     assert s["pairs at >= 2x size: both within 25 %"]["hits"] == 0
     assert s["out of catalogue: unexplained or none"]["n"] == 2 and s["out of catalogue: unexplained or none"]["hits"] == 1
     assert s["out of catalogue: confident catalogued name"]["hits"] == 1
+    assert s["trials failed (not scored)"]["hits"] == 1
 
 
 def test_expected_where_of_a_pair_is_the_earlier_stage():

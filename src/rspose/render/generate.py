@@ -166,9 +166,17 @@ def calibration_axes(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return _unit(crng.normal(size=2)), _unit(crng.normal(size=2))
 
 
-def timestamp_jitter(seed: int, n_frames: int, sigma_s: float) -> np.ndarray:
-    """Per-frame error ``declared - true`` of ``t_first_row_s`` (s): ``sigma_s`` times seeded N(0, 1)."""
-    return sigma_s * _rng(seed, STREAM["timestamp_jitter"]).normal(size=n_frames)
+def timestamp_jitter(seed: int, n_frames: int, sigma_s: float, route_seed: int | None = None) -> np.ndarray:
+    """Per-frame error ``declared - true`` of ``t_first_row_s`` (s): ``sigma_s`` times seeded N(0, 1)
+    (from the route seed too when one is given: :func:`noise_stream`)."""
+    return sigma_s * noise_stream(seed, route_seed, STREAM["timestamp_jitter"]).normal(size=n_frames)
+
+
+def noise_stream(seed: int, route_seed: int | None, *stream: int) -> np.random.Generator:
+    """The generator of a noise stream: from ``seed``, and from the route seed too when one is given
+    (two recordings of one rig get independent noise; the trailing 1 keeps ``route_seed = 0`` apart
+    from no route seed, which SeedSequence's zero padding would not)."""
+    return _rng(seed, *stream) if route_seed is None else _rng(seed, *stream, int(route_seed), 1)
 
 
 def true_camera(c: CameraSpec, f_declared: float, eff: dict[str, float | str], seed: int) -> RollingShutterCamera:
@@ -234,7 +242,8 @@ class Rendering:
         self.frame_ids = np.arange(n)
         self.t_first_row = P.first_frame_s + self.frame_ids / P.frame_rate_hz  # declared (frames.csv)
         # true exposure times: declared = true + e_k (timestamp_jitter)
-        self.jitter = timestamp_jitter(seed, n, float(effects["timestamp_jitter"])) if effects.get("timestamp_jitter") \
+        self.jitter = timestamp_jitter(seed, n, float(effects["timestamp_jitter"]), route_seed) \
+            if effects.get("timestamp_jitter") \
             else None
         self.t_first_row_true = self.t_first_row if self.jitter is None else self.t_first_row - self.jitter
 
@@ -250,10 +259,10 @@ class Rendering:
                                   "use a smaller sigma")
         # INS clock: written = t + offset + drift (t - t_ref), t_ref the sequence's middle
         self.t_ref = 0.5 * (self.t_first_row[0] + self.t_first_row[-1])
-        self.vibration = Vibration.draw(float(eff["mount_vibration"]), _rng(seed, STREAM["mount_vibration"])) \
+        self.vibration = Vibration.draw(float(eff["mount_vibration"]), self.noise_rng(STREAM["mount_vibration"])) \
             if eff.get("mount_vibration") else None
         self.traffic = Traffic.draw(int(eff["moving_cars"]), self.drive, self.t_first_row[0], self.t_first_row[-1],
-                                    _rng(seed, STREAM["moving_cars"])) if eff.get("moving_cars") else None
+                                    self.noise_rng(STREAM["moving_cars"])) if eff.get("moving_cars") else None
         # rig: declared = nominal; true = nominal corrected by the (unknown) errors
         r = P.rig
         self.cam_from_ins_declared = cam_from_ins(r.yaw_deg, r.pitch_deg, r.roll_deg, r.position_in_ins)
@@ -301,9 +310,8 @@ class Rendering:
         return invert_rigid(*self.world_from_cam_true(t))
 
     def noise_rng(self, *stream: int) -> np.random.Generator:
-        """The generator of a noise stream: from ``seed``, and from the route seed too when one is given
-        (two recordings of one rig get independent noise)."""
-        return _rng(self.seed, *stream) if self.route_seed is None else _rng(self.seed, *stream, self.route_seed)
+        """This rendering's :func:`noise_stream`."""
+        return noise_stream(self.seed, self.route_seed, *stream)
 
     # declared INS ---------------------------------------------------------
     def ins_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -9,10 +9,13 @@ frames); :func:`compare` reads the two diagnoses:
   test of the difference: it is the reading a user makes of two reports);
 * a vector effect is compared axis by axis on the axes *both* recordings determine (the axis's mdb at
   most the effect's realistic maximum on both: :func:`.semi_real.determined_axes`), each by
-  ``|a_k - b_k| <= z_0.95 sqrt(s_a,k^2 + s_b,k^2)`` with ``s_k`` the named entry's covariance, or for
-  an effect not named on that recording ``mdb_k / (2 (z_{1-alpha} + z_power))`` (the standard error
-  that Baarda's relation of the held-out test gives its mdb: :mod:`rspose.diagnosis.mdb`); the value
-  is the named one, else the fit over its residual attenuation. An axis neither determines is not
+  ``|a_k - b_k| <= z_0.95 sqrt(s_a,k^2 + s_b,k^2)`` with ``s_k`` from the named entry's covariance,
+  or, for an effect not named on that recording (or named without a covariance),
+  ``mdb_k / (2 (z_{1-alpha} + z_power))``: Baarda's relation of the held-out test
+  (:mod:`rspose.diagnosis.mdb`) read backwards. That standard error is conservative (too large):
+  the reported per-axis mdb is the power-based one, which also carries the test's minimum gain, and
+  ``alpha`` is a t tail, whose normal quantile is below the test's threshold; so this reading errs
+  towards "agree". The value is the named one, else the fit over its residual attenuation. An axis neither determines is not
   tested, and a vector with no axis determined on both gets no verdict (``agree`` empty);
 * an effect named on one recording while the other names an effect that either report lists as
   ambiguous with it (``ambiguous_with``) is an *ambiguous alternative*, no verdict: the data cannot
@@ -90,7 +93,9 @@ def _axis_sd(report: dict, name: str, named: dict | None) -> np.ndarray:
 def _vector_value(report: dict, name: str, named: dict | None) -> np.ndarray:
     from .semi_real import corrected_theta, named_value
 
-    return named_value(named) if named is not None and named.get("value") is not None else corrected_theta(report, name)
+    if named is not None and named.get("value") is not None and len(named["value"]) == CATALOGUE[name].n_params:
+        return named_value(named)
+    return corrected_theta(report, name)
 
 
 def _per_axis(a: dict, b: dict, name: str, na: dict | None, nb: dict | None) -> tuple[bool | None, str, str]:

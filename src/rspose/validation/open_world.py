@@ -128,6 +128,8 @@ def load_protocol(path: str | Path) -> OpenWorldProtocol:
         raise C.ConfigError(f"{path}: out_of_catalogue trials need out_of_catalogue_ranges")
     if not p.route_seeds:
         raise C.ConfigError(f"{path}: route_seeds is empty")
+    if (p.singles or p.pairs) and not p.effects:
+        raise C.ConfigError(f"{path}: singles and pairs need effects")
     return p
 
 
@@ -191,9 +193,9 @@ def drive_sizes(p: OpenWorldProtocol, controls: list[tuple[Trial, dict]]) -> dic
         size, source = {}, {}
         for e in p.effects:
             v = np.array([effect_size(r, e) for r in reps], float)
-            v = v[np.isfinite(v)]
-            if len(v):
-                size[e], source[e] = float(np.median(v)), "mdb"
+            med = float(np.median(np.where(np.isfinite(v), v, np.inf))) if len(v) else np.inf
+            if np.isfinite(med):          # a control without an mdb counts as one that sees nothing
+                size[e], source[e] = med, "mdb"
             elif e in floors:
                 size[e], source[e] = floors[e], "floor"
         corr = {}
@@ -241,6 +243,11 @@ def plan_trials(p: OpenWorldProtocol, sizes: dict[int, dict], start: int) -> tup
         sz = sizes[t.route_seed]["size"]
         vals = {n: draw_effect(p, n, sz.get(n, np.nan), t.seed, rng) for n in names}
         if any(v is None for v in vals.values()):
+            for n in (n for n, v in vals.items() if v is None):
+                skipped.append({"route_seed": t.route_seed, "seed": t.seed, "effect": n, "size": sz.get(n),
+                                "why": "no size (no mdb, no published floor)" if not np.isfinite(sz.get(n, np.nan))
+                                else f"{p.low_multiple} x size above {p.bound_fraction} of the search bound "
+                                     "along this seed's direction"})
             return False
         t.effects = vals
         t.sizes = {n: sz[n] for n in names}
@@ -248,14 +255,6 @@ def plan_trials(p: OpenWorldProtocol, sizes: dict[int, dict], start: int) -> tup
         trials.append(t)
         return True
 
-    for rs in drives:
-        for e in p.effects:
-            sz = sizes[rs]["size"].get(e, np.nan)
-            if not np.isfinite(sz):
-                skipped.append({"route_seed": rs, "effect": e, "why": "no mdb and no published floor"})
-            elif magnitude_range(p, e, sz, 0) is None:
-                skipped.append({"route_seed": rs, "effect": e, "size": sz,
-                                "why": f"{p.low_multiple} x size above {p.bound_fraction} of the search bound"})
     order = list(rng.permutation(p.effects))
     k, tries = 0, 0
     while sum(t.kind == "single" for t in trials) < p.singles and tries < 50 * p.singles:
@@ -276,6 +275,10 @@ def plan_trials(p: OpenWorldProtocol, sizes: dict[int, dict], start: int) -> tup
         a, b = ok[int(rng.integers(len(ok)))]
         if add(new("pair", k), [a, b]):
             k += 1
+    for kind, want in (("single", p.singles), ("pair", p.pairs)):
+        got = sum(t.kind == kind for t in trials)
+        if got < want:
+            print(f"[validate-open-world] only {got} of {want} {kind} trials could be drawn (skipped.csv says why)")
     names = sorted(p.out_of_catalogue_ranges)
     for j in range(p.out_of_catalogue):
         t = new("out_of_catalogue", j)
@@ -368,7 +371,8 @@ def score_trial(p: OpenWorldProtocol, t: Trial, result: dict) -> dict:
         row["ok"] = not names
         return row
     if t.kind == "out_of_catalogue":
-        confident = [x["name"] for x in named if float(x.get("explained") or 0.0) >= p.confident_share]
+        gap_share = {e["name"]: float(e.get("explained") or 0.0) for e in rep["effects"]}
+        confident = [x["name"] for x in named if gap_share.get(x["name"], 0.0) >= p.confident_share]
         row.update(ok=rep["verdict"] in ("none", "unexplained"), confident_catalogued=bool(confident),
                    confident_names=";".join(confident))
         return row
@@ -376,7 +380,9 @@ def score_trial(p: OpenWorldProtocol, t: Trial, result: dict) -> dict:
     for k, n in enumerate(truths):
         x = next((x for x in named if x["name"] == n), None)
         th = truth_theta(n, t.effects[n], t.seed)
-        err = float(np.linalg.norm(named_value(x) - th) / np.linalg.norm(th)) if x is not None else float("nan")
+        v = named_value(x) if x is not None else None
+        err = float(np.linalg.norm(v - th) / np.linalg.norm(th)) if v is not None and v.shape == th.shape \
+            else float("nan")
         at2 = t.multiples[n] >= p.named_at_mdb_multiple
         row.update({f"effect{k + 1}": n, f"multiple{k + 1}": t.multiples[n], f"at_2x{k + 1}": at2,
                     f"named{k + 1}": x is not None, f"rel_error{k + 1}": err,
@@ -401,6 +407,9 @@ def summarise(p: OpenWorldProtocol, rows: list[dict]) -> list[dict]:
         h = int((sel & hit).sum()) if len(df) else 0
         out.append({"target": target, "n": n, "hits": h, "rate": h / n if n else float("nan"), "goal": goal})
 
+    failed = sum(isinstance(r.get("error"), str) for r in rows)
+    out.append({"target": "trials failed (not scored)", "n": len(rows), "hits": failed,
+                "rate": failed / len(rows) if rows else float("nan"), "goal": "0"})
     if not len(df):
         return out
     kind = df["kind"]
@@ -462,7 +471,17 @@ def run_round(protocol_path: Path, work: Path, out: Path, jobs: int = 1, plan_on
     t0 = time.perf_counter()
 
     def run_all(trials: list[Trial], desc: str) -> None:
-        todo = [t for t in trials if not (saved / f"{t.tag}.json").exists()]
+        todo = []
+        for t in trials:
+            f = saved / f"{t.tag}.json"
+            if f.exists():
+                old = json.loads(f.read_text())
+                if {k: str(v) for k, v in old["trial"].items()} != {k: str(v) for k, v in t.to_row().items()}:
+                    raise C.ConfigError(f"{f}: saved for another trial than the protocol's {t.tag}; "
+                                        "use another --out for a changed protocol")
+                if "error" not in old:
+                    continue
+            todo.append(t)
 
         def keep(index: int, res: dict) -> None:
             t = next(x for x in trials if x.index == index)
