@@ -145,7 +145,7 @@ def test_consistency_of_rig_effects_across_two_recordings(tmp_path):
     effect is not a rig effect. ``split_halves`` gives the first half of the frames and the rest."""
     from rspose.validation.consistency import compare, split_halves
 
-    def rep(bore, cov, ins_iv, named, bound=(), roll_mdb=0.047, amb=None):
+    def rep(bore, cov, ins_iv, named, bound=(), roll_mdb=0.047, amb=None, hw=0.0005):
         effects = [{"name": n, "theta": [0.0] * CATALOGUE[n].n_params, "magnitude": 0.0, "interval": [0.0, 0.0],
                     "note": "fit at the search bound" if n in bound else ""} for n in CATALOGUE]
         for e in effects:
@@ -154,7 +154,8 @@ def test_consistency_of_rig_effects_across_two_recordings(tmp_path):
             if e["name"] == "boresight":
                 e.update(theta=list(bore), magnitude=float(np.linalg.norm(bore)),
                          mdb={"per_axis": [0.001, 0.0014, roll_mdb], "alpha": 0.003, "power": 0.8})
-        nm = [{"name": "boresight", "magnitude": float(np.linalg.norm(bore)), "interval": [0.0, 1.0],
+        m = float(np.linalg.norm(bore))
+        nm = [{"name": "boresight", "magnitude": m, "interval": [m - hw, m + hw],
                "value": list(bore), "covariance": (np.eye(3) * cov).tolist()}] if "boresight" in named else []
         nm += [{"name": "angular_velocity", "magnitude": 0.3, "interval": [0.2, 0.4]}] if "angular_velocity" in named else []
         nm += [{"name": "principal_point", "magnitude": 2.0, "interval": [1.0, 3.0], "value": [1.5, -1.3]}] \
@@ -171,6 +172,12 @@ def test_consistency_of_rig_effects_across_two_recordings(tmp_path):
     d = rep([0.003, 0.002, -0.008], 1e-6, (0.001, 0.004), ("boresight",), roll_mdb=0.005)
     t = compare(c, d).set_index("effect")                                       # a determined roll: 16 mrad apart
     assert not bool(t.loc["boresight", "agree"]) and "axis 2" in t.loc["boresight", "reading"]
+    # a joint covariance of 1 urad, but an interval of +-0.4 mrad from the systematic terms: 2 % apart agrees
+    g = rep([0.0004, 0.0031, -0.0028], 1e-12, (0.001, 0.004), ("boresight",), roll_mdb=0.005, hw=0.0004)
+    h = rep([0.0004, 0.00317, -0.00285], 1e-12, (0.001, 0.004), ("boresight",), roll_mdb=0.005, hw=0.0004)
+    assert bool(compare(g, h).set_index("effect").loc["boresight", "agree"])
+    h = rep([0.0004, 0.0041, -0.0028], 1e-12, (0.001, 0.004), ("boresight",), roll_mdb=0.005, hw=0.0004)
+    assert not bool(compare(g, h).set_index("effect").loc["boresight", "agree"])   # 1 mrad apart does not
     b = rep([0.006, 0.002, -0.004], 1e-6, (0.005, 0.009), ("boresight",), bound=("lever_arm",))
     t = compare(a, b).set_index("effect")
     assert not bool(t.loc["boresight", "agree"]) and t.loc["boresight", "reading"].startswith("DISAGREE")

@@ -9,8 +9,10 @@ frames); :func:`compare` reads the two diagnoses:
   test of the difference: it is the reading a user makes of two reports);
 * a vector effect is compared axis by axis on the axes *both* recordings determine (the axis's mdb at
   most the effect's realistic maximum on both: :func:`.semi_real.determined_axes`), each by
-  ``|a_k - b_k| <= z_0.95 sqrt(s_a,k^2 + s_b,k^2)`` with ``s_k`` from the named entry's covariance,
-  or, for an effect not named on that recording (or named without a covariance),
+  ``|a_k - b_k| <= z_0.95 sqrt(s_a,k^2 + s_b,k^2)`` with ``s_k`` from the named entry's covariance
+  plus its interval's systematic terms (the bootstrap correction and ``systematic_rel``, which lie
+  along the value: the variance ``(half-width / z_0.95)^2 - u^T C u`` spread over the axes as
+  ``u_k^2``), or, for an effect not named on that recording (or named without a covariance),
   ``mdb_k / (2 (z_{1-alpha} + z_power))``: Baarda's relation of the held-out test
   (:mod:`rspose.diagnosis.mdb`) read backwards. That standard error is conservative (too large):
   the reported per-axis mdb is the power-based one, which also carries the test's minimum gain, and
@@ -35,6 +37,7 @@ import numpy as np
 import pandas as pd
 import yaml
 
+from ..diagnosis.fitters.base import Z90
 from ..diagnosis.registry import CATALOGUE
 
 RIG_KINDS = ("geometric", "discrete")
@@ -81,7 +84,16 @@ def _axis_sd(report: dict, name: str, named: dict | None) -> np.ndarray:
     n = CATALOGUE[name].n_params
     if named is not None and named.get("covariance") is not None:
         C = np.asarray(named["covariance"], float)
-        return np.sqrt(np.where(np.isfinite(np.diag(C)), np.maximum(np.diag(C), 0.0), np.inf))
+        var = np.where(np.isfinite(np.diag(C)), np.maximum(np.diag(C), 0.0), np.inf)
+        v = np.asarray(named.get("value") or [], float)
+        if len(v) == n and np.linalg.norm(v) > 0 and named.get("interval") is not None:
+            # the named interval's systematic terms (bootstrap correction, systematic_rel) lie along
+            # the value: sd_sys^2 = (half-width / z90)^2 - u^T C u, spread over the axes as u_k^2
+            u = v / np.linalg.norm(v)
+            hw = float(named["interval"][1]) - float(named["magnitude"])
+            sd_dir2 = float(u @ np.where(np.isfinite(C), C, 0.0) @ u)
+            var = var + max((hw / Z90) ** 2 - sd_dir2, 0.0) * u**2
+        return np.sqrt(var)
     m = _entry(report, name).get("mdb") or {}
     per = m.get("per_axis")
     if per is None or m.get("alpha") is None:
