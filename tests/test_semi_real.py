@@ -141,7 +141,7 @@ def test_consistency_of_rig_effects_across_two_recordings(tmp_path):
     """``validation.consistency.compare``: a vector named on both is compared on the axes both
     recordings determine (an undetermined roll is left out); a vector named on one is tested with the
     other's fit and its mdb's standard error; a named effect against the other's ambiguous alternative
-    gets no verdict; a scalar by its intervals; a fit at its bound agrees with nothing; a per-frame
+    is said and its own fit still compared; a scalar by its intervals; a fit at its bound agrees with nothing; a per-frame
     effect is not a rig effect. ``split_halves`` gives the first half of the frames and the rest."""
     from rspose.validation.consistency import compare, split_halves
 
@@ -192,8 +192,11 @@ def test_consistency_of_rig_effects_across_two_recordings(tmp_path):
     f = rep([0.0, 0.0, 0.0], 1e-6, (0.001, 0.004), ("principal_point",),
             amb={"boresight": {"with": "principal_point", "correlation": 0.99}})
     t = compare(a, f).set_index("effect")
-    assert t.loc["boresight", "test"] == "ambiguous alternative" and t.loc["boresight", "agree"] is None
+    assert t.loc["boresight", "test"] == "per axis; ambiguous alternative"
     assert "b names principal_point" in t.loc["boresight", "reading"]
+    assert not bool(t.loc["boresight", "agree"])         # b's own boresight fit (zero) is 3 mrad off
+    f["effects"] = [e if e["name"] != "boresight" else {**e, "theta": [0.0031, 0.0019, 0.0]} for e in f["effects"]]
+    assert bool(compare(a, f).set_index("effect").loc["boresight", "agree"])
     a["named"].append({"name": "ins_time_offset", "magnitude": 0.0025, "interval": [0.001, 0.004]})
     t = compare(a, b).set_index("effect")
     assert not bool(t.loc["ins_time_offset", "agree"])                  # [1, 4] ms against [5, 9] ms

@@ -20,8 +20,9 @@ frames); :func:`compare` reads the two diagnoses:
   towards "agree". The value is the named one, else the fit over its residual attenuation. An axis neither determines is not
   tested, and a vector with no axis determined on both gets no verdict (``agree`` empty);
 * an effect named on one recording while the other names an effect that either report lists as
-  ambiguous with it (``ambiguous_with``) is an *ambiguous alternative*, no verdict: the data cannot
-  tell the two apart, so naming the other is not a disagreement of the rig (the row says which);
+  ambiguous with it (``ambiguous_with``) is an *ambiguous alternative*: the data cannot tell the two
+  apart, so naming the other is not a disagreement of the rig, and the row says so; the other
+  recording's own fit of the effect is still compared as above (``agree``);
 * a fit at its search bound on either recording agrees with nothing: the model does not fit there,
   and the row says so.
 
@@ -162,19 +163,20 @@ def compare(a: dict, b: dict, labels: tuple[str, str] = ("a", "b")) -> pd.DataFr
         if bound:
             row.update(agree=False, test="none", statistic=np.nan,
                        reading=f"fit at its search bound on {', '.join(bound)}: the model does not fit there")
-        elif alt is not None:
-            row.update(agree=None, test="ambiguous alternative", statistic=np.nan,
-                       reading=f"{lab_other} names {alt} instead, which the data cannot tell apart from {name}: "
-                               "an ambiguity, not a disagreement of the rig")
-        elif model.n_params > 1:
-            agree, test, reading = _per_axis(a, b, name, na.get(name), nb.get(name))
-            row.update(agree=agree, test=test, statistic=np.nan, reading=reading)
         else:
-            (la, ha), (lb, hb) = row[f"{labels[0]}_interval"], row[f"{labels[1]}_interval"]
-            overlap = max(la, lb) <= min(ha, hb)
-            row.update(agree=bool(overlap), test="interval overlap", statistic=np.nan,
-                       reading=("agree (the 90 % intervals overlap)" if overlap else
-                                f"DISAGREE: [{la:.3g}, {ha:.3g}] and [{lb:.3g}, {hb:.3g}] {model.unit} do not overlap"))
+            if model.n_params > 1:
+                agree, test, reading = _per_axis(a, b, name, na.get(name), nb.get(name))
+            else:
+                (la, ha), (lb, hb) = row[f"{labels[0]}_interval"], row[f"{labels[1]}_interval"]
+                agree = bool(max(la, lb) <= min(ha, hb))
+                test = "interval overlap"
+                reading = ("agree (the 90 % intervals overlap)" if agree else
+                           f"DISAGREE: [{la:.3g}, {ha:.3g}] and [{lb:.3g}, {hb:.3g}] {model.unit} do not overlap")
+            if alt is not None:       # the other's own fit is still compared, but the names are no verdict
+                test = f"{test}; ambiguous alternative"
+                reading = (f"{lab_other} names {alt} instead, which the data cannot tell apart from {name} (an "
+                           f"ambiguity, not a disagreement of the rig); {lab_other}'s own fit of {name}: {reading}")
+            row.update(agree=agree, test=test, statistic=np.nan, reading=reading)
         rows.append(row)
     return pd.DataFrame(rows, columns=["effect", "unit", "named_on", f"{labels[0]}_magnitude", f"{labels[0]}_interval",
                                        f"{labels[0]}_value", f"{labels[1]}_magnitude", f"{labels[1]}_interval",
