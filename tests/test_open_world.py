@@ -87,6 +87,14 @@ def test_plan_draws_log_uniform_within_range_and_pairs_the_drive_tells_apart():
             assert set(t.effects) != {"lens_distortion", "k2"} and len(t.effects) == 2
     # the lever arm's lower end (0.5 x 0.41 m) is below the cap: drawable; a 1 m size is not
     assert OW.magnitude_range(p, "lever_arm", 1.0, 7) is None
+    # round 2's pairs start at 2x their size; an effect that cannot reach it there (the lever arm's
+    # 0.82 m against its cap) is left out of the pairs and said in the skips
+    p2 = _protocol(pair_low_multiple=2.0)
+    trials2, skipped2 = OW.plan_trials(p2, sizes, start=6)
+    pairs = [t for t in trials2 if t.kind == "pair"]
+    assert len(pairs) == p2.pairs and all(m >= 2.0 - 1e-9 for t in pairs for m in t.multiples.values())
+    assert all("lever_arm" not in t.effects for t in pairs)
+    assert any(r["effect"] == "lever_arm" and r["why"].startswith("2.0 x size") for r in skipped2)
     # the same protocol draws the same plan
     again, _ = OW.plan_trials(p, sizes, start=6)
     assert [t.to_row() for t in again] == [t.to_row() for t in trials]

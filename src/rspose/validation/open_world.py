@@ -16,7 +16,8 @@ A round runs in three phases, each written down before the next starts:
    lower end exceeds the cap is not drawn on that drive. The vector's direction is the renderer's
    (seeded by the trial's seed; :func:`.protocol.true_theta`), the sign of a signed scalar random.
    Trials: ``singles`` (the effects in turn, shuffled), ``pairs`` (two effects whose fits correlate by
-   less than ``pair_correlation_limit`` on every control of the drive: pairs the drive can tell apart),
+   less than ``pair_correlation_limit`` on every control of the drive: pairs the drive can tell apart;
+   their lower end ``pair_low_multiple`` times the size when given),
    and ``out_of_catalogue`` trials (:data:`rspose.render.effects.OUT_OF_CATALOGUE` in turn, uniform in
    ``out_of_catalogue_ranges``), spread over the drives in turn.
 3. **Effect trials**, each under a neutral name (``ow<8 hex>``), then scored (:func:`score_trial`).
@@ -24,7 +25,9 @@ A round runs in three phases, each written down before the next starts:
 Scoring (the issue's targets): controls name nothing; a single effect at ``>= named_at_mdb_multiple``
 times its size is named; a pair has both named, each within ``change_tolerance`` of its truth (the
 norm of the vector difference over the truth's norm); an out-of-catalogue trial is ``unexplained`` or
-``none``, and *confidently* catalogued when a named effect explains ``>= confident_share``.
+``none``, and *confidently* catalogued when a named effect explains ``>= confident_share`` of the gap
+(its ``explained`` in ``report["effects"]``; a named entry's own ``explained`` is its share of the
+joint model's gain, 1 for an effect named alone).
 ``where`` is scored against the written-down physics expectation (:data:`.scoring.EXPECTED_WHERE`,
 :data:`EXPECTED_WHERE_OUT`; a pair expects the earlier of its two stages) and, for catalogue
 effects, against the where oracle (the twin with the true effects).
@@ -105,6 +108,7 @@ class OpenWorldProtocol:
     floors: str = ""
     out_of_catalogue_ranges: dict[str, list[float]] = field(default_factory=dict)
     low_multiple: float = 0.5
+    pair_low_multiple: float | None = None   # a pair's lower end (None: low_multiple, as in round 1)
     high_multiple: float = 4.0
     bound_fraction: float = 0.8
     pair_correlation_limit: float = 0.7
@@ -209,19 +213,22 @@ def drive_sizes(p: OpenWorldProtocol, controls: list[tuple[Trial, dict]]) -> dic
     return out
 
 
-def magnitude_range(p: OpenWorldProtocol, name: str, size: float, seed: int) -> tuple[float, float] | None:
+def magnitude_range(p: OpenWorldProtocol, name: str, size: float, seed: int,
+                    low_multiple: float | None = None) -> tuple[float, float] | None:
     """``(lo, hi)`` of the log-uniform draw of ``name`` at ``size`` for the trial ``seed`` (its vector
-    direction caps ``hi``), or None when ``lo`` exceeds the cap."""
+    direction caps ``hi``; ``low_multiple`` defaults to the protocol's), or None when ``lo`` exceeds
+    the cap."""
     bound = 2.0 * abs(CATALOGUE[name].realistic_range[1])
     u = true_theta(name, 1.0, seed) if CATALOGUE[name].n_params > 1 else np.ones(1)
     cap = p.bound_fraction * bound / float(np.max(np.abs(u)))
-    lo = p.low_multiple * size
+    lo = (p.low_multiple if low_multiple is None else low_multiple) * size
     hi = min(max(p.high_multiple * size, float(p.realistic_max[name])), cap)
     return (lo, hi) if np.isfinite(lo) and 0 < lo < hi else None
 
 
-def draw_effect(p: OpenWorldProtocol, name: str, size: float, seed: int, rng) -> float | None:
-    r = magnitude_range(p, name, size, seed)
+def draw_effect(p: OpenWorldProtocol, name: str, size: float, seed: int, rng,
+                low_multiple: float | None = None) -> float | None:
+    r = magnitude_range(p, name, size, seed, low_multiple)
     if r is None:
         return None
     m = float(np.exp(rng.uniform(np.log(r[0]), np.log(r[1]))))
@@ -241,12 +248,13 @@ def plan_trials(p: OpenWorldProtocol, sizes: dict[int, dict], start: int) -> tup
 
     def add(t: Trial, names: list[str]) -> bool:
         sz = sizes[t.route_seed]["size"]
-        vals = {n: draw_effect(p, n, sz.get(n, np.nan), t.seed, rng) for n in names}
+        low = p.pair_low_multiple if t.kind == "pair" else None
+        vals = {n: draw_effect(p, n, sz.get(n, np.nan), t.seed, rng, low) for n in names}
         if any(v is None for v in vals.values()):
             for n in (n for n, v in vals.items() if v is None):
                 skipped.append({"route_seed": t.route_seed, "seed": t.seed, "effect": n, "size": sz.get(n),
                                 "why": "no size (no mdb, no published floor)" if not np.isfinite(sz.get(n, np.nan))
-                                else f"{p.low_multiple} x size above {p.bound_fraction} of the search bound "
+                                else f"{low or p.low_multiple} x size above {p.bound_fraction} of the search bound "
                                      "along this seed's direction"})
             return False
         t.effects = vals
