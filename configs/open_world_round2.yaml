@@ -9,7 +9,8 @@
 #   skipped.csv;
 # * new streets (route seeds 303-305) and seed 2: fresh drives, controls and noise, so the round tests
 #   the diagnosis and its mdb on data none of round 1's readings were chosen on.
-# The diagnosis and the scoring are what round 1's re-scoring used; no threshold was tuned on round 1.
+# The diagnosis and the scoring are what round 1's re-scoring used; no threshold of the diagnosis was tuned on
+# round 1 (the residual pointer's 1.5x level was chosen on its controls: round 2 is its first test).
 seed: 2
 preset: diag_long
 route_seeds: [303, 304, 305]
