@@ -88,3 +88,28 @@ def test_even_inflation_and_no_excess_point_nowhere():
     assert loc["partitions"]["scanline"]["pointer"] is None
     again = RL.locate({k: v["bins"] for k, v in loc["partitions"].items()}, loc["excess_ratio"], min_relative=1.1)
     assert again["partitions"]["scanline"]["pointer"]["bin"] == "0.5-0.625"
+
+
+def test_a_timing_signature_along_the_image_motion_is_pointed_at():
+    """A band whose residuals lean along the image motion (a timing error's displacement) is pointed at;
+    the same band with its residuals only larger (content) is not."""
+    rng = np.random.default_rng(13)
+    cam = _camera()
+    twins = []
+    for k in range(3):
+        t = _profile(np.random.default_rng([14, k]))
+        t["along"] = t["r"][:, 0].copy()
+        twins.append(t)
+    real = _profile(rng)
+    u = cam.time_of_pixel(np.c_[real["col"], real["row"]]) / cam.readout_time_s
+    band = u >= 0.875
+    real["along"] = real["r"][:, 0].copy()
+    bigger = dict(real, along=np.where(band, 2.0 * real["along"], real["along"]))
+    assert RL.residual_location(bigger, twins, cam)["along_motion"]["pointer"] is None
+    real["along"][band] += 0.15
+    loc = RL.residual_location(real, twins, cam)
+    p = loc["along_motion"]["pointer"]
+    assert p is not None and p["bin"] == "0.875-1" and p["t"] > RL.MIN_T_ALONG
+    assert "along" not in loc["summary"]          # not specific on clean renders yet: kept out of the summary
+    del real["along"]
+    assert "along_motion" not in RL.residual_location(real, twins, cam)

@@ -28,6 +28,14 @@ medians varies by up to 30 % between readout bands and image regions, because SI
 on the image content and the twin's noise model only on the keypoint scale); otherwise the excess is spread evenly and
 the partition points nowhere. Bins with fewer than :data:`MIN_BIN` residuals on either side are
 left out.
+
+Along the image motion (``along_motion``, when the profiles carry ``along``): per readout band the
+mean of the residuals' component along each point's image motion, real minus twin, over its
+standard error; the band of largest ``|t|`` is pointed at when ``|t| >=`` :data:`MIN_T_ALONG`
+(:func:`along_motion`). A timing error changes this statistic and SIFT's content should not. Its
+first test failed, so it stays out of the summary: on the six clean controls of open-world round 1
+the band of largest ``|t|`` reached 6.3-15.0 in five, as large as under a bent line timing (11.8-14.9)
+(docs/diagnosis_validation.md#open-world-round-1-results).
 """
 
 from __future__ import annotations
@@ -38,6 +46,7 @@ N_BANDS = 8
 CONCENTRATION = 1.5
 MIN_Z = 3.0
 MIN_RELATIVE = 1.5
+MIN_T_ALONG = 5.0
 MIN_BIN = 20
 PARTITIONS = ("scanline", "region", "frame")
 _COLS = ("left", "centre", "right")
@@ -104,7 +113,32 @@ def residual_location(real: dict | None, twins: list[dict | None], cam, frame_ti
     twin = {k: np.concatenate([t[k] for t in twins]) for k in ("r", "row", "col", "frame")}
     ratio = float(np.median(np.linalg.norm(real["r"], axis=1)) / np.median(np.linalg.norm(twin["r"], axis=1)))
     parts = {p: _bins(real, twin, cam, p, ratio) for p in PARTITIONS}
-    return locate(parts, ratio, frame_times)
+    out = locate(parts, ratio, frame_times)
+    if "along" in real and all("along" in t for t in twins):
+        twin["along"] = np.concatenate([t["along"] for t in twins])
+        out["along_motion"] = along_motion(real, twin, cam)     # reported, not in the summary: see below
+    return out
+
+
+def along_motion(real: dict, twin: dict, cam) -> dict:
+    """Per readout band, the mean residual along the image motion (``along`` of
+    :func:`.twin_run.residual_profile`), real minus twin, and its t; the pointer is the band of largest
+    ``|t|`` when it reaches :data:`MIN_T_ALONG`. A timing error displaces a point along its motion by
+    the time error times its image speed, with a sign; SIFT's content dependence changes the size of
+    the residuals, not their mean along the motion, and the twin carries the drive's own pattern."""
+    lr, lt = _labels(real, cam, "scanline"), _labels(twin, cam, "scanline")
+    ar, at = np.asarray(real["along"], float), np.asarray(twin["along"], float)
+    bins = []
+    for b in sorted(set(lr), key=lambda x: _order("scanline", x)):
+        a, c = lr == b, lt == b
+        if a.sum() < MIN_BIN or c.sum() < MIN_BIN:
+            continue
+        d = ar[a].mean() - at[c].mean()
+        se = np.sqrt(ar[a].var() / a.sum() + at[c].var() / c.sum())
+        bins.append({"bin": b, "n": int(a.sum()), "mean_real_px": float(ar[a].mean()),
+                     "mean_twin_px": float(at[c].mean()), "t": float(d / se) if se > 0 else 0.0})
+    top = max(bins, key=lambda x: abs(x["t"])) if bins else None
+    return {"bins": bins, "pointer": dict(top) if top is not None and abs(top["t"]) >= MIN_T_ALONG else None}
 
 
 def relative_excess(b: dict, ratio: float) -> float:

@@ -158,21 +158,31 @@ def gt_residual_rms(cam: RollingShutterCamera, motion: FrameMotion, xy: np.ndarr
 
 
 
+MOTION_STEP_S = 1e-3   # the time step of the image motion's direction in residual_profile
+
+
 def residual_profile(cam: RollingShutterCamera, pose: RSPose, xy: np.ndarray, X: np.ndarray,
                      frame_id: int = -1) -> dict:
-    """Residual vectors (px) of a pose on its inliers with their row, column, radius, depth and query
-    frame (``frame_id``, -1 when not given)."""
+    """Residual vectors (px) of a pose on its inliers with their row, column, radius, depth, query
+    frame (``frame_id``, -1 when not given) and ``along``: the residual's component along the point's
+    image motion under the pose (px; 0 where the point does not move), the direction a timing error
+    displaces it."""
     s = cam.time_of_pixel(xy)
     Y = pose.transform(X, s)
-    r = cam.focal_px * (Y[:, :2] / Y[:, 2:3] - cam.undistort(xy))
+    x0 = Y[:, :2] / Y[:, 2:3]
+    r = cam.focal_px * (x0 - cam.undistort(xy))
+    Y1 = pose.transform(X, s + MOTION_STEP_S)
+    v = Y1[:, :2] / Y1[:, 2:3] - x0
+    sp = np.linalg.norm(v, axis=1)
+    along = np.where(sp > 0, np.einsum("ij,ij->i", r, v / np.where(sp > 0, sp, 1.0)[:, None]), 0.0)
     pp = np.array([cam.width / 2.0, cam.height / 2.0])
     return {"r": r, "row": xy[:, 1], "col": xy[:, 0], "radius": np.linalg.norm(xy - pp, axis=1), "depth": Y[:, 2],
-            "frame": np.full(len(xy), int(frame_id))}
+            "frame": np.full(len(xy), int(frame_id)), "along": along}
 
 
 
 def merge_profiles(profiles: list[dict]) -> dict:
-    keys = ("r", "row", "col", "radius", "depth", "frame")
+    keys = ("r", "row", "col", "radius", "depth", "frame", "along")
     if not profiles:
         return {"r": np.zeros((0, 2)), **{k: np.zeros(0) for k in keys[1:]}}
     return {k: np.concatenate([p[k] for p in profiles]) for k in keys}
