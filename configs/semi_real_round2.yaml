@@ -8,6 +8,9 @@
 # * INS offsets at 0.5x-2.5x the original's mdb (round 1 measured 36 ms at trim 1, so 2.5x is
 #   ~90 ms, inside the offset's 100 ms search bound), and the pairs' offsets at 2x at most;
 # * seed 2: new neutral names.
+# Checked before any copy ran (`--only` with no index: the original diagnosed in 113 s and the plan
+# written): the 2-frame-trimmed original's INS offset mdb is 39.5 ms (boresight 0.99 / 1.45 / 51 mrad
+# per axis), so 2.5x is 98.7 ms, just inside the bound, and all 40 copies are datasets.
 # Not changed: the diagnosis. The INS offset at 2x its mdb was named image noise in round 1 (a noise
 # verdict is taken whenever it explains most of the gap, even beside a confirmed geometric fit); that
 # is not fixed, so this round measures whether it recurs. The cross-talk is now also read from the
