@@ -24,32 +24,17 @@ N_BANDS = 8
 
 
 def band_t(run) -> list[float]:
-    """Per readout band, the t statistic of the mean of the rs_refined residuals along the image motion."""
+    """Per readout band, the t statistic of the mean of the rs_refined residuals along the image motion
+    (``along`` of the diagnosis's residual profile)."""
+    from rspose.diagnosis.diagnose import real_residual_profile
+
     cam = run.dataset.camera
-    T = cam.readout_time_s
-    acc: list[list[np.ndarray]] = [[] for _ in range(N_BANDS)]
-    for f in run.query_ids:
-        q = run.queries[f]
-        p, m = q.poses.get("rs_refined"), q.inliers.get("rs_refined")
-        if p is None or m is None or not m.any():
-            continue
-        xy, X = q.xy[m], run.xyz[q.point[m]]
-        s = cam.time_of_pixel(xy)
-        Y = p.transform(X, s)
-        x0 = Y[:, :2] / Y[:, 2:3]
-        r = cam.focal_px * (x0 - cam.undistort(xy))
-        h = 1e-3
-        Y1 = p.transform(X, s + h)
-        v = (Y1[:, :2] / Y1[:, 2:3] - x0) / h
-        sp = np.linalg.norm(v, axis=1)
-        ok = sp > 0
-        along = np.einsum("ij,ij->i", r[ok], v[ok] / sp[ok, None])
-        band = np.clip((s[ok] / T * N_BANDS).astype(int), 0, N_BANDS - 1)
-        for b in range(N_BANDS):
-            acc[b].append(along[band == b])
+    prof = real_residual_profile(run)
+    s = cam.time_of_pixel(np.c_[prof["col"], prof["row"]])
+    band = np.clip((s / cam.readout_time_s * N_BANDS).astype(int), 0, N_BANDS - 1)
     out = []
     for b in range(N_BANDS):
-        a = np.concatenate(acc[b]) if acc[b] else np.zeros(0)
+        a = prof["along"][band == b]
         out.append(float(a.mean() / (a.std() / np.sqrt(len(a)))) if len(a) > 20 else float("nan"))
     return out
 

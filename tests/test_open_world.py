@@ -159,3 +159,18 @@ def test_location_expectations_of_the_out_of_catalogue_effects():
          "concentration": 2.0, "bias_px": [0, 0], "bias_z": 0.0}]}}}
     assert OW._pointers(loc, reread=False) == {"scanline": None}
     assert OW._pointers(loc, reread=True) == {"scanline": "0.5-1"}
+
+
+def test_a_trial_is_rendered_with_its_route_seed_and_every_effect(tmp_path, monkeypatch):
+    """``render_trial`` goes through ``trials.render_dataset``: the trial's seed, its street and both
+    effects of a pair reach the renderer, under the neutral tag."""
+    import subprocess
+
+    calls = []
+    monkeypatch.setattr(subprocess, "run", lambda cmd, **kw: calls.append(cmd))
+    t = OW.Trial(19, "owtest", "pair", 301, 1019, {"ins_time_offset": 0.029, "lever_arm": 0.198})
+    ds = OW.render_trial(_protocol(), t, tmp_path)
+    assert ds == tmp_path / "datasets" / "owtest"
+    cmd = calls[0]
+    assert cmd[cmd.index("--seed") + 1] == "1019" and cmd[cmd.index("--route-seed") + 1] == "301"
+    assert [cmd[i + 1] for i, c in enumerate(cmd) if c == "--effect"] == ["ins_time_offset=0.029", "lever_arm=0.198"]

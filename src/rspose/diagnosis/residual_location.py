@@ -77,8 +77,13 @@ def _order(partition: str, label: str):
     return float(label.split("-")[0]) if partition == "scanline" else int(label)
 
 
-def _bins(real: dict, twin: dict, cam, partition: str, rho: float) -> list[dict]:
-    lr, lt = _labels(real, cam, partition), _labels(twin, cam, partition)
+def _mean_difference(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``mean(x) - mean(y)`` over the first axis and its standard error."""
+    return x.mean(axis=0) - y.mean(axis=0), np.sqrt(x.var(axis=0) / len(x) + y.var(axis=0) / len(y))
+
+
+def _bins(real: dict, twin: dict, labels: tuple[np.ndarray, np.ndarray], partition: str, rho: float) -> list[dict]:
+    lr, lt = labels
     rr, rt = np.asarray(real["r"], float), np.asarray(twin["r"], float)
     nr, nt = np.linalg.norm(rr, axis=1), np.linalg.norm(rt, axis=1)
     order = sorted(set(lr), key=lambda x: _order(partition, x))
@@ -87,8 +92,7 @@ def _bins(real: dict, twin: dict, cam, partition: str, rho: float) -> list[dict]
         a, c = lr == b, lt == b
         if a.sum() < MIN_BIN or c.sum() < MIN_BIN:
             continue
-        d = rr[a].mean(axis=0) - rt[c].mean(axis=0)
-        se = np.sqrt(rr[a].var(axis=0) / a.sum() + rt[c].var(axis=0) / c.sum())
+        d, se = _mean_difference(rr[a], rt[c])
         m, mt = float(np.median(nr[a])), float(np.median(nt[c]))
         out.append({"bin": b, "n": int(a.sum()), "median_real_px": m, "median_twin_px": mt,
                     "z": float(np.log(m / (rho * mt)) / np.sqrt(1.0 / a.sum() + 1.0 / c.sum())) if m > 0 and mt > 0
@@ -112,29 +116,29 @@ def residual_location(real: dict | None, twins: list[dict | None], cam, frame_ti
         return {"excess_ratio": None, "partitions": {}, "summary": "no residuals to locate"}
     twin = {k: np.concatenate([t[k] for t in twins]) for k in ("r", "row", "col", "frame")}
     ratio = float(np.median(np.linalg.norm(real["r"], axis=1)) / np.median(np.linalg.norm(twin["r"], axis=1)))
-    parts = {p: _bins(real, twin, cam, p, ratio) for p in PARTITIONS}
-    out = locate(parts, ratio, frame_times)
+    labels = {p: (_labels(real, cam, p), _labels(twin, cam, p)) for p in PARTITIONS}
+    out = locate({p: _bins(real, twin, labels[p], p, ratio) for p in PARTITIONS}, ratio, frame_times)
     if "along" in real and all("along" in t for t in twins):
         twin["along"] = np.concatenate([t["along"] for t in twins])
-        out["along_motion"] = along_motion(real, twin, cam)     # reported, not in the summary: see below
+        out["along_motion"] = along_motion(real, twin, labels["scanline"])  # reported, not in the summary
     return out
 
 
-def along_motion(real: dict, twin: dict, cam) -> dict:
+def along_motion(real: dict, twin: dict, labels: tuple[np.ndarray, np.ndarray]) -> dict:
     """Per readout band, the mean residual along the image motion (``along`` of
     :func:`.twin_run.residual_profile`), real minus twin, and its t; the pointer is the band of largest
     ``|t|`` when it reaches :data:`MIN_T_ALONG`. A timing error displaces a point along its motion by
     the time error times its image speed, with a sign; SIFT's content dependence changes the size of
-    the residuals, not their mean along the motion, and the twin carries the drive's own pattern."""
-    lr, lt = _labels(real, cam, "scanline"), _labels(twin, cam, "scanline")
+    the residuals, not their mean along the motion, and the twin carries the drive's own pattern.
+    ``labels``: the scanline bands of the real and twin residuals (:func:`_labels`)."""
+    lr, lt = labels
     ar, at = np.asarray(real["along"], float), np.asarray(twin["along"], float)
     bins = []
     for b in sorted(set(lr), key=lambda x: _order("scanline", x)):
         a, c = lr == b, lt == b
         if a.sum() < MIN_BIN or c.sum() < MIN_BIN:
             continue
-        d = ar[a].mean() - at[c].mean()
-        se = np.sqrt(ar[a].var() / a.sum() + at[c].var() / c.sum())
+        d, se = _mean_difference(ar[a], at[c])
         bins.append({"bin": b, "n": int(a.sum()), "mean_real_px": float(ar[a].mean()),
                      "mean_twin_px": float(at[c].mean()), "t": float(d / se) if se > 0 else 0.0})
     top = max(bins, key=lambda x: abs(x["t"])) if bins else None

@@ -18,9 +18,10 @@ rendering without them keeps the truth file it always had.
 Seeds: every random stream is ``SeedSequence([seed, stream, ...])`` so the
 same seed gives the same bytes, whatever the number of workers. An optional
 ``route_seed`` takes the city and the drive (the route) from its own streams,
-the effects' axes and every noise from ``seed``: two renders with one ``seed``
-and two route seeds are two recordings of one rig (the same injected
-calibration error) on two streets. Without it the route comes from ``seed``,
+the effects' axes from ``seed`` and every noise stream from both
+(:func:`noise_stream`): two renders with one ``seed`` and two route seeds are
+two recordings of one rig (the same injected calibration error, independent
+noise) on two streets. Without it the route comes from ``seed``,
 so a rendering without it keeps the bytes it always had.
 
 Resume: images are written atomically; ``<out>.render-state.json`` next to

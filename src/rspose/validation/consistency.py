@@ -43,7 +43,6 @@ from ..diagnosis.registry import CATALOGUE
 
 RIG_KINDS = ("geometric", "discrete")
 """The effect kinds that are properties of the rig (declared fields), not of one recording."""
-LEVEL = 0.9
 
 
 def split_halves(source: Path, work: Path) -> tuple[Path, Path]:
@@ -112,21 +111,19 @@ def _vector_value(report: dict, name: str, named: dict | None) -> np.ndarray:
 
 
 def _per_axis(a: dict, b: dict, name: str, na: dict | None, nb: dict | None) -> tuple[bool | None, str, str]:
-    """(agree or None, test, reading) of a vector effect axis by axis on the axes both determine."""
-    from scipy.stats import norm
-
+    """(agree or None, test, reading) of a vector effect axis by axis on the axes both determine, each
+    difference against Z90 (two-sided 90 %) times its standard error."""
     from .semi_real import determined_axes
 
     both = determined_axes(a, name) & determined_axes(b, name)
     va, vb = _vector_value(a, name, na), _vector_value(b, name, nb)
     sa, sb = _axis_sd(a, name, na), _axis_sd(b, name, nb)
-    z = float(norm.ppf(0.5 + LEVEL / 2))
     unit = CATALOGUE[name].unit
     if not both.any():
         return None, "per axis", "no axis determined on both recordings: no test"
     parts, ok = [], True
     for k in np.flatnonzero(both):
-        lim = z * float(np.hypot(sa[k], sb[k]))
+        lim = Z90 * float(np.hypot(sa[k], sb[k]))
         d = float(va[k] - vb[k])
         good = abs(d) <= lim
         ok &= good
@@ -157,7 +154,7 @@ def compare(a: dict, b: dict, labels: tuple[str, str] = ("a", "b")) -> pd.DataFr
             row[f"{lab}_value"] = list(x["value"]) if x and x.get("value") is not None else None
         alt = None
         if (name in na) != (name in nb):
-            here, other = (na, nb) if name in na else (nb, na)
+            other = nb if name in na else na
             lab_other = labels[1] if name in na else labels[0]
             alt = next((m for m in other if frozenset((name, m)) in amb), None)
         if bound:

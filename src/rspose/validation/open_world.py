@@ -302,21 +302,9 @@ def plan_trials(p: OpenWorldProtocol, sizes: dict[int, dict], start: int) -> tup
 # ------------------------------------------------------------------ phase 3: running and scoring
 def render_trial(p: OpenWorldProtocol, t: Trial, work: Path) -> Path:
     """Render ``work/datasets/<tag>`` (resumable; the preset renamed to the neutral tag)."""
-    import subprocess
-    import sys
+    from .trials import render_dataset
 
-    from .trials import yaml_with_name
-
-    ds = work / "datasets" / t.tag
-    ds.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [sys.executable, str(REPO_ROOT / "scripts" / "make_dataset.py"), "--preset",
-           str(yaml_with_name(p.preset, t.tag, work / "datasets")), "--out", str(ds), "--seed", str(t.seed),
-           "--route-seed", str(t.route_seed), "--no-progress"]
-    for n, v in t.effects.items():
-        cmd += ["--effect", f"{n}={int(v) if n == 'moving_cars' else v}"]
-    subprocess.run(cmd, check=True, cwd=REPO_ROOT, stdout=subprocess.DEVNULL)
-    (work / "datasets" / f"{t.tag}.yaml").unlink(missing_ok=True)
-    return ds
+    return render_dataset(p.preset, t.tag, t.seed, work / "datasets", effects=t.effects, route_seed=t.route_seed)
 
 
 def truth_theta(name: str, value: float, seed: int) -> np.ndarray:
@@ -407,7 +395,7 @@ def summarise(p: OpenWorldProtocol, rows: list[dict]) -> list[dict]:
     """The targets' counts: ``[{target, n, hits, rate, goal}]``."""
     import pandas as pd
 
-    df = pd.DataFrame([r for r in rows if "error" not in r or not isinstance(r.get("error"), str)])
+    df = pd.DataFrame([r for r in rows if not isinstance(r.get("error"), str)])
     out = []
 
     def put(target, sel, hit, goal):

@@ -67,15 +67,20 @@ def trial_oracle(run, map_cfg, cfg: dict, name: str | None, theta, twin_samples=
     return where_oracle(run, name, theta, cfg, map_cfg=map_cfg, twin_samples=twin_samples)
 
 
-def render_dataset(preset: str, tag: str, seed: int, work: Path, name: str | None = None, value=None) -> Path:
+def render_dataset(preset: str, tag: str, seed: int, work: Path, name: str | None = None, value=None,
+                   effects: dict | None = None, route_seed: int | None = None) -> Path:
     """Render ``work/tag`` from ``preset`` with ``seed`` and, with ``name``, that effect at ``value``
-    (a vector effect at its norm); returns the dataset folder."""
+    (a vector effect at its norm), plus every effect of ``effects`` ``{name: value}``, on the street of
+    ``route_seed`` when given; returns the dataset folder."""
     ds_dir = work / tag
+    work.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, str(REPO_ROOT / "scripts" / "make_dataset.py"), "--preset", str(yaml_with_name(preset, tag, work)),
            "--out", str(ds_dir), "--seed", str(seed), "--no-progress"]
-    if name:
-        v = value if not isinstance(value, list) else float(np.linalg.norm(value))
-        cmd += ["--effect", f"{name}={v}"]
+    if route_seed is not None:
+        cmd += ["--route-seed", str(route_seed)]
+    given = {**({name: value} if name else {}), **(effects or {})}
+    for n, v in given.items():
+        cmd += ["--effect", f"{n}={v if not isinstance(v, list) else float(np.linalg.norm(v))}"]
     subprocess.run(cmd, check=True, cwd=REPO_ROOT, stdout=subprocess.DEVNULL)
     return ds_dir
 
