@@ -12,6 +12,10 @@
    pose instead (the diagnosis variant), at ``image_pose_s`` after the first
    row. Points with a reprojection error > ``max_reproj_px`` (1 px, paper) in
    any observation are discarded.
+4. Points that at least as many map frames between their first and last observer missed (they lie
+   in the frame's view, and no keypoint with their descriptor is where they project) as the point
+   has observers minus one are discarded (``map.phantoms``, :mod:`rspose.sfm.visibility`: the
+   phantoms of a texture repeating along the street).
 
 Output ``<out_dir>/`` (formats in :mod:`rspose.stages.artifacts`): ``map.npz`` (points and
 observations), ``retrieval.npz`` (visual words and VLAD vectors of the map frames,
@@ -26,11 +30,12 @@ from pathlib import Path
 import numpy as np
 
 from rspose.sfm.colmap_export import write_colmap_model
-from rspose.sfm.matching import match_descriptors
+from rspose.sfm.matching import match_descriptors, normalise
 from rspose.sfm.pairs import select_pairs
 from rspose.sfm.retrieval import build_vocabulary, vlad_vectors
 from rspose.sfm.tracks import build_tracks
 from rspose.sfm.triangulation import triangulate_filtered
+from rspose.sfm.visibility import phantoms, unseen_views, without_points
 from rspose.sfm.verification import fundamental_inliers, known_pose_inliers
 from rspose.stages import artifacts as art
 from rspose.stages import context
@@ -82,6 +87,24 @@ def _observation_poses(ds, fid: int, s: np.ndarray, tcfg: TriangulationConfig) -
     raise ValueError(f"map.triangulation.pose must be 'scanline' or 'image', got {mode!r}")
 
 
+def _projector(ds, fids: list[int], tcfg: TriangulationConfig):
+    """``project(k, X) -> (raw px, depth)`` in map image ``k``, at the pose of the scanline each point is
+    exposed at (three fixed-point passes from the middle scanline; the triangulation's pose mode)."""
+    cam = ds.camera
+    T = cam.readout_time_s
+
+    def project(k: int, X: np.ndarray):
+        s = np.full(len(X), 0.5 * T)
+        for _ in range(3):
+            R, t = _observation_poses(ds, fids[k], s, tcfg)
+            Xc = np.einsum("nij,nj->ni", R, X) + t
+            uv = cam.img_from_cam(Xc)
+            s = np.clip(cam.time_of_pixel(np.nan_to_num(uv)), 0.0, T)
+        return uv, Xc[:, 2]
+
+    return project
+
+
 def main(cfg: PipelineConfig, dataset: str | Path, features_dir: str | Path, out_dir: str | Path,
          overwrite: bool = False, executor=None) -> Path:
     """Build the map of ``dataset`` from ``features_dir`` into ``out_dir`` (cached); returns ``out_dir``."""
@@ -122,11 +145,11 @@ def main(cfg: PipelineConfig, dataset: str | Path, features_dir: str | Path, out
         desc = np.zeros((len(track), 128), np.uint8)
         R = np.zeros((len(track), 3, 3))
         t = np.zeros((len(track), 3))
-        kps = {}
+        kps, descs = {}, {}
         for i, fid in enumerate(fids):
             sel = np.nonzero(img == i)[0]
             k, d = art.load_features(features_dir, fid)
-            kps[fid] = k
+            kps[fid], descs[fid] = k, d
             if len(sel) == 0:
                 continue
             xy[sel] = k[kp[sel], :2]
@@ -135,6 +158,18 @@ def main(cfg: PipelineConfig, dataset: str | Path, features_dir: str | Path, out
         xn = cam.undistort(xy) if len(xy) else np.zeros((0, 2))
         tri = triangulate_filtered(track, xn, xy, R, t, cam, tcfg.max_reproj_px, tcfg.min_angle_deg,
                                    tcfg.min_track_length)
+        ph = mcfg.phantoms
+        kept = tri.obs_keep
+        first = np.unique(tri.obs_point[kept], return_index=True)[1]
+        unseen = unseen_views(tri.obs_point[kept], img[kept], tri.xyz, _projector(ds, fids, tcfg), len(fids),
+                              cam.width, cam.height, ph.margin_frac * min(cam.width, cam.height),
+                              keypoints=[(kps[f][:, :2], descs[f]) for f in fids],
+                              point_desc=normalise(desc[kept][first]), radius_px=ph.radius_px,
+                              max_desc_dist=ph.max_desc_dist)
+        n_obs = np.bincount(tri.obs_point[kept], minlength=len(tri.xyz))
+        phantom = phantoms(unseen, n_obs)
+        if ph.enabled:
+            tri = without_points(tri, phantom)
         keep = tri.obs_keep
         obs_frame = np.asarray(fids)[img[keep]] if len(img) else np.zeros(0, int)
         art.write_map(tmp, frame_ids=np.asarray(fids), xyz=tri.xyz, error_px=tri.error_px,
@@ -152,6 +187,8 @@ def main(cfg: PipelineConfig, dataset: str | Path, features_dir: str | Path, out
         return {"n_map_frames": len(fids), "n_cameras": int(len(used)), "n_points3D": int(len(tri.xyz)),
                 "n_observations": int(keep.sum()), "n_pairs": len(pairs),
                 "n_tracks_triangulated": int(tri.n_tracks_in),
+                "n_points_unseen_between": int((unseen > 0).sum()), "n_phantoms": int(phantom.sum()),
+                "phantoms_dropped": bool(ph.enabled),
                 "mean_track_length": float(keep.sum() / max(len(tri.xyz), 1)),
                 "mean_reproj_px": float(np.mean(tri.error_px)) if len(tri.xyz) else float("nan"),
                 "triangulation_pose": tcfg.pose}

@@ -63,7 +63,7 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "evaluate": ("localize",),
     "report": ("map", "match", "localize", "evaluate"),
 }
-SCHEMA = {"features": 2, "map": 2, "match": 2, "localize": 5, "evaluate": 4, "report": 7}
+SCHEMA = {"features": 2, "map": 3, "match": 2, "localize": 5, "evaluate": 4, "report": 7}
 """Version of each stage's output as a whole (enters the cache key); see :data:`FILE_SCHEMA`."""
 SUMMARY_JSON = "summary.json"
 
@@ -378,7 +378,7 @@ def read_tum(path: Path) -> np.ndarray:
 # ------------------------------------------------------------------ schema versions
 FILE_SCHEMA: dict[str, dict[str, int]] = {
     "features": {FEATURES_CSV: 1, "frames/*.npz": 1, SUMMARY_JSON: 1},
-    "map": {MAP_NPZ: 1, RETRIEVAL_NPZ: 1, PAIRS_CSV: 1, f"{COLMAP_DIR}/*": 1, SUMMARY_JSON: 1},
+    "map": {MAP_NPZ: 1, RETRIEVAL_NPZ: 1, PAIRS_CSV: 1, f"{COLMAP_DIR}/*": 1, SUMMARY_JSON: 2},
     "match": {MATCHES_CSV: 1, "frames/*.npz": 1, SUMMARY_JSON: 1},
     "localize": {RESULTS_CSV: 2, f"{INLIERS_DIR}/*.npz": 1, SUMMARY_JSON: 1},
     "evaluate": {ERRORS_CSV: 2, MOTION_CSV: 1, SUMMARY_JSON: 1},

@@ -76,6 +76,26 @@ class TriangulationConfig:
 
 
 @dataclass(frozen=True)
+class PhantomConfig:
+    """Phantom map points (rspose.sfm.visibility): a texture repeating along the street matches between
+    frames that share no view of it and triangulates behind the facade, where the frames between them
+    see the facade instead. A point is a phantom when the map frames between its first and last
+    observer that missed it (in front, inside the image, no keypoint with its descriptor where it
+    projects) number at least its observers minus one: a two-view point with one such frame, a
+    three-view point with two. ``enabled`` drops them. A miss within ``margin_frac`` x the image width
+    or height of the border is not counted (a feature that close to the border is often not detected)."""
+
+    enabled: bool = True
+    margin_frac: float = 0.02
+    # A view with a keypoint this close to the projection (raw px) and a descriptor this close to the
+    # point's (unit SIFT vectors) saw the point and only its match failed: not counted. 0.5 is above the
+    # 99th percentile of the distance between a map track's two first observations (0.36-0.40 on the
+    # side90_cols and default renders).
+    radius_px: float = 4.0
+    max_desc_dist: float = 0.5
+
+
+@dataclass(frozen=True)
 class RetrievalConfig:
     """VLAD vocabulary of the map frames (appearance retrieval in the match stage)."""
 
@@ -89,6 +109,7 @@ class MapConfig:
     matching: MatchingConfig = field(default_factory=MatchingConfig)
     verification: VerificationConfig = field(default_factory=VerificationConfig)
     triangulation: TriangulationConfig = field(default_factory=TriangulationConfig)
+    phantoms: PhantomConfig = field(default_factory=PhantomConfig)
     retrieval: RetrievalConfig = field(default_factory=RetrievalConfig)
 
 
