@@ -45,7 +45,8 @@ def test_side_tiny_end_to_end(tmp_path):
     vehicle-motion constraint (the default for a car) every query frame is localised, rs_refined within
     2 mrad, 1.5 cm and 0.5 km/h; with ``localize.vehicle_motion=false`` (the paper's free velocity) no
     "ok" frame is off by more than 2 mrad / 2 cm or above the speed bound, an rs_refined frame is either
-    within 5x its per-frame bound or not "ok", and some frames are flagged. Both runs list every query frame once per method, with a status."""
+    within 5x its per-frame bound or not "ok", and some frames are flagged. Both runs list every query frame once per method, with a status.
+    The map without its phantom filter has exactly the points the filter dropped more."""
     from pipeline.run import run_pipeline
     from rspose.dataset import load_dataset
     from rspose.stages.config import load_config
@@ -90,3 +91,17 @@ def test_side_tiny_end_to_end(tmp_path):
     within = (okr.dtheta_rad <= 5 * okr.crb_dtheta_rad) & (okr.dt_m <= 5 * okr.crb_dt_m)
     assert within.all(), okr[~within]
     assert (frames.status != "ok").any()          # the free velocity is not determined on some facade frames
+    # The map's phantom filter (on by default): the same map without it has exactly the dropped points
+    # more, and the points it keeps are the ones the filter's own count spares.
+    import json
+
+    from pipeline import map as map_stage
+    from rspose.stages import artifacts as art
+
+    on_dir = dirs["map"]
+    off_dir = map_stage.main(load_config(None, ("map.phantoms.enabled=false",)), data, dirs["features"],
+                             tmp_path / "map_off")
+    on, off = (json.loads((d / "summary.json").read_text()) for d in (on_dir, off_dir))
+    assert on["phantoms_dropped"] and not off["phantoms_dropped"] and on["n_phantoms"] == off["n_phantoms"]
+    assert off["n_points3D"] - on["n_points3D"] == on["n_phantoms"] > 0     # 245 of 3200 on this drive
+    assert len(art.load_map(on_dir)["xyz"]) == on["n_points3D"]
