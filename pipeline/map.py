@@ -89,18 +89,21 @@ def _observation_poses(ds, fid: int, s: np.ndarray, tcfg: TriangulationConfig) -
 
 def _projector(ds, fids: list[int], tcfg: TriangulationConfig):
     """``project(k, X) -> (raw px, depth)`` in map image ``k``, at the pose of the scanline each point is
-    exposed at (three fixed-point passes from the middle scanline; the triangulation's pose mode)."""
+    exposed at (the triangulation's pose mode): a fixed point from the middle scanline, four passes
+    (each shrinks the scanline's error by the image motion during the readout over the image size)."""
     cam = ds.camera
     T = cam.readout_time_s
 
     def project(k: int, X: np.ndarray):
         s = np.full(len(X), 0.5 * T)
-        for _ in range(3):
+        for _ in range(4):
             R, t = _observation_poses(ds, fids[k], s, tcfg)
             Xc = np.einsum("nij,nj->ni", R, X) + t
             uv = cam.img_from_cam(Xc)
             s = np.clip(cam.time_of_pixel(np.nan_to_num(uv)), 0.0, T)
-        return uv, Xc[:, 2]
+        R, t = _observation_poses(ds, fids[k], s, tcfg)
+        Xc = np.einsum("nij,nj->ni", R, X) + t
+        return cam.img_from_cam(Xc), Xc[:, 2]
 
     return project
 
@@ -160,12 +163,22 @@ def main(cfg: PipelineConfig, dataset: str | Path, features_dir: str | Path, out
                                    tcfg.min_track_length)
         ph = mcfg.phantoms
         kept = tri.obs_keep
-        first = np.unique(tri.obs_point[kept], return_index=True)[1]
-        unseen = unseen_views(tri.obs_point[kept], img[kept], tri.xyz, _projector(ds, fids, tcfg), len(fids),
-                              cam.width, cam.height, ph.margin_frac * min(cam.width, cam.height),
-                              keypoints=[(kps[f][:, :2], descs[f]) for f in fids],
-                              point_desc=normalise(desc[kept][first]), radius_px=ph.radius_px,
-                              max_desc_dist=ph.max_desc_dist)
+        # Images by time; the observations the triangulation rejected still matched their point.
+        by_time = np.argsort([ds.t_first_row(f) for f in fids], kind="stable")
+        rank = np.empty(len(fids), np.int64)
+        rank[by_time] = np.arange(len(fids))
+        fids_by_time = [fids[i] for i in by_time]
+        point_of_track = np.full(int(track.max()) + 1 if len(track) else 0, -1, np.int64)
+        point_of_track[track[kept]] = tri.obs_point[kept]
+        rejected = ~kept & (point_of_track[track] >= 0) if len(track) else np.zeros(0, bool)
+        ids, first = np.unique(tri.obs_point[kept], return_index=True)
+        point_desc = np.zeros((len(tri.xyz), 128), np.float32)
+        point_desc[ids] = normalise(desc[kept][first])      # each point's first observation's descriptor
+        unseen = unseen_views(tri.obs_point[kept], rank[img[kept]], tri.xyz, _projector(ds, fids_by_time, tcfg),
+                              len(fids), cam.width, cam.height, ph.margin_frac * min(cam.width, cam.height),
+                              keypoints=[(kps[f][:, :2], descs[f]) for f in fids_by_time], point_desc=point_desc,
+                              radius_px=ph.radius_px, max_desc_dist=ph.max_desc_dist,
+                              matched=(point_of_track[track[rejected]], rank[img[rejected]]))
         n_obs = np.bincount(tri.obs_point[kept], minlength=len(tri.xyz))
         phantom = phantoms(unseen, n_obs)
         if ph.enabled:

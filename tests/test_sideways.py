@@ -46,7 +46,8 @@ def test_side_tiny_end_to_end(tmp_path):
     2 mrad, 1.5 cm and 0.5 km/h; with ``localize.vehicle_motion=false`` (the paper's free velocity) no
     "ok" frame is off by more than 2 mrad / 2 cm or above the speed bound, an rs_refined frame is either
     within 5x its per-frame bound or not "ok", and some frames are flagged. Both runs list every query frame once per method, with a status.
-    The map without its phantom filter has exactly the points the filter dropped more."""
+    The map without its phantom filter has exactly the points the filter dropped more, and every point
+    of the filtered map."""
     from pipeline.run import run_pipeline
     from rspose.dataset import load_dataset
     from rspose.stages.config import load_config
@@ -104,4 +105,8 @@ def test_side_tiny_end_to_end(tmp_path):
     on, off = (json.loads((d / "summary.json").read_text()) for d in (on_dir, off_dir))
     assert on["phantoms_dropped"] and not off["phantoms_dropped"] and on["n_phantoms"] == off["n_phantoms"]
     assert off["n_points3D"] - on["n_points3D"] == on["n_phantoms"] > 0     # 245 of 3200 on this drive
-    assert len(art.load_map(on_dir)["xyz"]) == on["n_points3D"]
+    xyz_on, xyz_off = art.load_map(on_dir)["xyz"], art.load_map(off_dir)["xyz"]
+    assert len(xyz_on) == on["n_points3D"]
+    # Every point kept is a point of the unfiltered map (the filter only removes).
+    kept = {tuple(np.round(x, 9)) for x in xyz_on}
+    assert kept <= {tuple(np.round(x, 9)) for x in xyz_off}

@@ -7,6 +7,7 @@ from rspose.sfm.triangulation import Triangulated
 from rspose.sfm.visibility import phantoms, unseen_views, without_points
 
 F, W, H = 500.0, 640, 480
+RULE = {"radius_px": 4.0, "max_desc_dist": 0.5}
 
 
 def _projector(Rs, ts):
@@ -35,7 +36,7 @@ def _observe(project, n, X):
 
 def test_phantom_behind_a_facade_is_unseen_by_the_frames_between():
     # Facade 6.5 m away (the view is 8.3 m wide); map frames 4 m apart; a texture repeating every 12 m
-    # matches frames 0 and 3, whose only shared view lies >= 9.6 m deep: the phantom is at 15 m.
+    # matches frames 0 and 3, whose only shared view lies >= 12 m / 1.28 = 9.4 m deep: the phantom is at 15 m.
     rng = np.random.default_rng(0)
     for R in (np.eye(3), Rotation.from_rotvec([0.3, 1.2, -0.4]).as_matrix()):
         Rs, ts = _street(R, 5, 4.0)
@@ -50,7 +51,7 @@ def test_phantom_behind_a_facade_is_unseen_by_the_frames_between():
         ph = len(facade) + np.arange(len(phantom))
         op = np.r_[op, ph, ph]
         oi = np.r_[oi, np.zeros(len(ph), int), np.full(len(ph), 3)]
-        u = unseen_views(op, oi, X, project, 5, W, H, margin_px=10.0)
+        u = unseen_views(op, oi, X, project, 5, W, H, margin_px=10.0, **RULE)
         assert np.all(u[ph] == 2)                    # frames 1 and 2 have it in view
         assert np.all(u[: len(facade)] == 0)         # every facade point is seen by every frame in between
         n_obs = np.bincount(op, minlength=len(X))
@@ -66,8 +67,8 @@ def test_missed_detection_border_margin_and_a_keypoint_like_the_point():
     project = _projector(Rs, ts)
     X = np.array([[1.0, 0.5, 20.0], [-316.0 / 500.0 * 24.0, 0.0, 26.0]])   # the second: 4 px from frame 1's border
     op, oi = np.array([0, 0, 1, 1]), np.array([0, 2, 0, 2])
-    assert list(unseen_views(op, oi, X, project, 3, W, H, margin_px=10.0)) == [1, 0]
-    assert list(unseen_views(op, oi, X, project, 3, W, H, margin_px=0.0)) == [1, 1]
+    assert list(unseen_views(op, oi, X, project, 3, W, H, margin_px=10.0, **RULE)) == [1, 0]
+    assert list(unseen_views(op, oi, X, project, 3, W, H, margin_px=0.0, **RULE)) == [1, 1]
     uv1 = project(1, X[:1])[0][0]
     rng = np.random.default_rng(3)
     d_point = rng.uniform(0, 1, 128)
@@ -94,3 +95,33 @@ def test_without_points_renumbers_the_rest():
     assert out.obs_point.tolist() == [0, -1, -1, 1, 2, -1]
     assert out.obs_keep.tolist() == [True, False, False, True, True, False]
     assert out.n_tracks_in == 5
+
+
+def test_empty_maps_points_behind_and_beyond_the_last_observer():
+    # No point, or no observation: nothing to count; a map whose every point is dropped keeps no observation.
+    Rs = np.repeat(np.eye(3)[None], 3, axis=0)
+    ts = -np.array([[0, 0, 2.0 * k] for k in range(3)])
+    project = _projector(Rs, ts)
+    assert len(unseen_views(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), project, 3, W, H, 0.0, **RULE)) == 0
+    tri = Triangulated(np.zeros((0, 3)), np.zeros(0), np.zeros(4, bool), np.full(4, -1), 2)
+    out = without_points(tri, np.zeros(0, bool))
+    assert len(out.xyz) == 0 and not out.obs_keep.any() and (out.obs_point == -1).all()
+    tri = Triangulated(np.ones((2, 3)), np.ones(2), np.ones(4, bool), np.array([0, 0, 1, 1]), 2)
+    out = without_points(tri, np.ones(2, bool))
+    assert len(out.xyz) == 0 and not out.obs_keep.any()
+    # A point behind frame 1 (between its observers 0 and 2) is not missed there; frames after the last
+    # observer never count.
+    X = np.array([[0.0, 0.0, 1.5], [1.0, 0.5, 20.0]])
+    op, oi = np.array([0, 0, 1, 1]), np.array([0, 2, 0, 1])
+    assert list(unseen_views(op, oi, X, project, 3, W, H, 10.0, **RULE)) == [0, 0]
+
+
+def test_a_matched_but_rejected_observation_is_not_a_miss():
+    # Frame 1 matched the point, but the triangulation rejected that observation: not a miss.
+    Rs = np.repeat(np.eye(3)[None], 3, axis=0)
+    ts = -np.array([[0, 0, 2.0 * k] for k in range(3)])
+    project = _projector(Rs, ts)
+    X = np.array([[1.0, 0.5, 20.0]])
+    op, oi = np.array([0, 0]), np.array([0, 2])
+    assert list(unseen_views(op, oi, X, project, 3, W, H, 10.0, **RULE)) == [1]
+    assert list(unseen_views(op, oi, X, project, 3, W, H, 10.0, **RULE, matched=([0], [1]))) == [0]

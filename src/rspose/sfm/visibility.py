@@ -5,7 +5,7 @@ see the same part of the scene. With the GPS/INS poses such a match still satisf
 constraint (for a camera looking sideways the epipolar lines run along the street, and so does the
 repetition), and it triangulates to a *phantom* point behind the facade, in the only region both
 frusta share. A query frame can then localise against a layer of phantoms at a wrong place with
-a consistent set of inliers (docs/sideways.md#periodic-texture-phantoms).
+a consistent set of inliers (docs/sideways.md, section 5).
 
 A phantom seen from frames ``i`` and ``j`` lies inside the view of the frames between them, which
 see the facade in front of it and so never match it. A real point there would be matched by them
@@ -25,7 +25,9 @@ of images ``k`` with ``min(observers) < k < max(observers)`` that do not observe
 in front of them and projects inside the image at least ``margin_px`` from its border. With
 ``keypoints`` (per image: raw pixels (n,2), descriptors (n,128), normalised here) and ``point_desc`` (P,128, unit),
 an image with a keypoint within ``radius_px`` of the projection whose descriptor is within
-``max_desc_dist`` (Euclidean, unit vectors) of the point's is not counted.
+``max_desc_dist`` (Euclidean, unit vectors) of the point's is not counted; nor is an image of
+``matched`` (point indices, image indices): images that matched the point in its track although the
+triangulation rejected that observation.
 :func:`phantoms` marks the points missed by at least their observers minus one such images (a
 real point seen by four frames whose middle frame did not detect it is kept; a two-view point with
 one frame between them that has it in view and no keypoint like it there is not).
@@ -43,8 +45,8 @@ from .triangulation import Triangulated
 
 
 def unseen_views(obs_point: np.ndarray, obs_image: np.ndarray, X: np.ndarray, project, n_images: int,
-                 width: int, height: int, margin_px: float, keypoints=None, point_desc: np.ndarray | None = None,
-                 radius_px: float = 4.0, max_desc_dist: float = 0.5) -> np.ndarray:
+                 width: int, height: int, margin_px: float, *, radius_px: float, max_desc_dist: float,
+                 keypoints=None, point_desc: np.ndarray | None = None, matched=None) -> np.ndarray:
     """Per point, the images between its first and last observer that should see it and do not."""
     obs_point = np.asarray(obs_point, np.int64)
     obs_image = np.asarray(obs_image, np.int64)
@@ -56,32 +58,33 @@ def unseen_views(obs_point: np.ndarray, obs_image: np.ndarray, X: np.ndarray, pr
     hi = np.full(P, -1, np.int64)
     np.minimum.at(lo, obs_point, obs_image)
     np.maximum.at(hi, obs_point, obs_image)
-    observed = set((obs_point * M + obs_image).tolist())
+    observed = obs_point * M + obs_image
+    if matched is not None:      # (point, image) pairs that matched the point without observing it
+        observed = np.r_[observed, np.asarray(matched[0], np.int64) * M + np.asarray(matched[1], np.int64)]
+    observed = np.unique(observed)
     cand_p, cand_k = [], []
     for d in range(1, int(np.max(hi - lo, initial=0))):
         p = np.nonzero(hi - lo > d)[0]
         k = lo[p] + d
-        miss = np.array([int(a) * M + int(b) not in observed for a, b in zip(p, k)], bool)
+        miss = ~np.isin(p * M + k, observed)
         cand_p.append(p[miss])
         cand_k.append(k[miss])
     if not cand_p:
         return out
     cand_p, cand_k = np.concatenate(cand_p), np.concatenate(cand_k)
-    trees = {}
     for k in np.unique(cand_k):
-        sel = np.nonzero(cand_k == k)[0]
-        p = cand_p[sel]
+        p = cand_p[cand_k == k]
         uv, depth = project(int(k), X[p])
-        inside = ((depth > 0) & np.isfinite(uv).all(axis=1) & (uv[:, 0] >= margin_px)
-                  & (uv[:, 0] < width - margin_px) & (uv[:, 1] >= margin_px) & (uv[:, 1] < height - margin_px))
-        if keypoints is not None and inside.any():
+        with np.errstate(invalid="ignore"):
+            inside = ((depth > 0) & np.isfinite(uv).all(axis=1) & (uv[:, 0] >= margin_px)
+                      & (uv[:, 0] < width - margin_px) & (uv[:, 1] >= margin_px) & (uv[:, 1] < height - margin_px))
+        if keypoints is not None and inside.any() and len(keypoints[int(k)][0]):
             xy, desc = keypoints[int(k)]
-            if len(xy):
-                tree = trees.setdefault(int(k), cKDTree(xy))
-                for i in np.nonzero(inside)[0]:
-                    near = tree.query_ball_point(uv[i], radius_px)
-                    if near and np.min(np.linalg.norm(normalise(desc[near]) - point_desc[p[i]], axis=1)) <= max_desc_dist:
-                        inside[i] = False
+            tree = cKDTree(xy)
+            for i in np.nonzero(inside)[0]:
+                near = tree.query_ball_point(uv[i], radius_px)
+                if near and np.min(np.linalg.norm(normalise(desc[near]) - point_desc[p[i]], axis=1)) <= max_desc_dist:
+                    inside[i] = False
         np.add.at(out, p[inside], 1)
     return out
 
@@ -99,7 +102,8 @@ def without_points(tri: Triangulated, drop: np.ndarray) -> Triangulated:
     keep_pt = ~drop
     new_id = np.full(len(drop), -1, np.int64)
     new_id[keep_pt] = np.arange(int(keep_pt.sum()))
+    obs_point = np.full(len(tri.obs_point), -1, np.int64)
     valid = tri.obs_point >= 0
-    obs_point = np.where(valid, new_id[np.where(valid, tri.obs_point, 0)], -1)
+    obs_point[valid] = new_id[tri.obs_point[valid]]
     return Triangulated(tri.xyz[keep_pt], tri.error_px[keep_pt], tri.obs_keep & (obs_point >= 0), obs_point,
                         tri.n_tracks_in)

@@ -82,8 +82,8 @@ class PhantomConfig:
     see the facade instead. A point is a phantom when the map frames between its first and last
     observer that missed it (in front, inside the image, no keypoint with its descriptor where it
     projects) number at least its observers minus one: a two-view point with one such frame, a
-    three-view point with two. ``enabled`` drops them. A miss within ``margin_frac`` x the image width
-    or height of the border is not counted (a feature that close to the border is often not detected)."""
+    three-view point with two. ``enabled`` drops them. A miss within ``margin_frac`` x the smaller
+    image side of the border is not counted (a feature that close to the border is often not detected)."""
 
     enabled: bool = True
     margin_frac: float = 0.02
