@@ -3,6 +3,7 @@
 ``frac_within_5mrad`` counts rotation only; ``frac_within_5mrad_10cm`` also needs the centre within 10 cm;
 ``ok_gross`` counts the ``ok`` frames more than 0.1 rad or 1 m off (a wrong answer reported as right)."""
 import sys, pandas as pd, numpy as np
+from rspose.stages.artifacts import ESTIMATED
 pd.set_option("display.width", 250)
 root = sys.argv[1]
 import glob, os
@@ -13,7 +14,7 @@ for d in sorted(glob.glob(f"{root}/*/frames.csv")):
     f["speed_err_kmh"] = (f.speed_est_kmh - f.speed_gt_kmh).abs()
     for m, g in f.groupby("method", sort=False):
         ok = g[g.status == "ok"]
-        est = g[g.status.isin(["ok", "ill_conditioned", "implausible"])]
+        est = g[g.status.isin(ESTIMATED)]
         within5 = (ok.dtheta_rad <= 5 * ok.crb_dtheta_rad) & (ok.dt_m <= 5 * ok.crb_dt_m)
         rows.append(dict(preset=name, method=m, n=len(g), ok=len(ok), ill=int((g.status == "ill_conditioned").sum()),
                          impl=int((g.status == "implausible").sum()), fail=len(g) - len(est),
