@@ -163,22 +163,19 @@ def main(cfg: PipelineConfig, dataset: str | Path, features_dir: str | Path, out
                                    tcfg.min_track_length)
         ph = mcfg.phantoms
         kept = tri.obs_keep
-        # Images by time; the observations the triangulation rejected still matched their point.
+        # Images by time. An observation the triangulation rejected is a miss like any other: a phantom's
+        # track often links the frames between its observers to the facade point they see instead.
         by_time = np.argsort([ds.t_first_row(f) for f in fids], kind="stable")
         rank = np.empty(len(fids), np.int64)
         rank[by_time] = np.arange(len(fids))
         fids_by_time = [fids[i] for i in by_time]
-        point_of_track = np.full(int(track.max()) + 1 if len(track) else 0, -1, np.int64)
-        point_of_track[track[kept]] = tri.obs_point[kept]
-        rejected = ~kept & (point_of_track[track] >= 0) if len(track) else np.zeros(0, bool)
         ids, first = np.unique(tri.obs_point[kept], return_index=True)
         point_desc = np.zeros((len(tri.xyz), 128), np.float32)
         point_desc[ids] = normalise(desc[kept][first])      # each point's first observation's descriptor
         unseen = unseen_views(tri.obs_point[kept], rank[img[kept]], tri.xyz, _projector(ds, fids_by_time, tcfg),
                               len(fids), cam.width, cam.height, ph.margin_frac * min(cam.width, cam.height),
                               keypoints=[(kps[f][:, :2], descs[f]) for f in fids_by_time], point_desc=point_desc,
-                              radius_px=ph.radius_px, max_desc_dist=ph.max_desc_dist,
-                              matched=(point_of_track[track[rejected]], rank[img[rejected]]))
+                              radius_px=ph.radius_px, max_desc_dist=ph.max_desc_dist)
         n_obs = np.bincount(tri.obs_point[kept], minlength=len(tri.xyz))
         phantom = phantoms(unseen, n_obs)
         if ph.enabled:

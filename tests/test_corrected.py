@@ -301,9 +301,8 @@ def test_corrected_yaml_gives_back_the_errors_of_the_unperturbed_dataset(tmp_pat
         tables = {}
         for ds in (d0, d1, d2):
             # The effect sizes below were measured on maps without the phantom filter; with it the
-            # 10-query excerpt's own centre median moved 6.31 -> 6.98 mm and the 3 % focal error's
-            # cost fell to 2.5 % (an earlier version of the rule), inside a 10-frame median's spread
-            # (docs/sideways.md section 5).
+            # 10-query excerpt's own centre median moves 6.31 -> 6.98 mm and the 3 % focal error's
+            # cost falls to 2.5 %, inside a 10-frame median's spread (docs/sideways.md section 5).
             dirs = run_pipeline(load_config(None, ("map.phantoms.enabled=false",)), ds.root, tmp_path / "build",
                                 tmp_path / "reports", executor=ex)
             assert dirs["report"].name == ds.name

@@ -115,13 +115,3 @@ def test_empty_maps_points_behind_and_beyond_the_last_observer():
     op, oi = np.array([0, 0, 1, 1]), np.array([0, 2, 0, 1])
     assert list(unseen_views(op, oi, X, project, 3, W, H, 10.0, **RULE)) == [0, 0]
 
-
-def test_a_matched_but_rejected_observation_is_not_a_miss():
-    # Frame 1 matched the point, but the triangulation rejected that observation: not a miss.
-    Rs = np.repeat(np.eye(3)[None], 3, axis=0)
-    ts = -np.array([[0, 0, 2.0 * k] for k in range(3)])
-    project = _projector(Rs, ts)
-    X = np.array([[1.0, 0.5, 20.0]])
-    op, oi = np.array([0, 0]), np.array([0, 2])
-    assert list(unseen_views(op, oi, X, project, 3, W, H, 10.0, **RULE)) == [1]
-    assert list(unseen_views(op, oi, X, project, 3, W, H, 10.0, **RULE, matched=([0], [1]))) == [0]

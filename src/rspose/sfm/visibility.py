@@ -25,9 +25,9 @@ of images ``k`` with ``min(observers) < k < max(observers)`` that do not observe
 in front of them and projects inside the image at least ``margin_px`` from its border. With
 ``keypoints`` (per image: raw pixels (n,2), descriptors (n,128), normalised here) and ``point_desc`` (P,128, unit),
 an image with a keypoint within ``radius_px`` of the projection whose descriptor is within
-``max_desc_dist`` (Euclidean, unit vectors) of the point's is not counted; nor is an image of
-``matched`` (point indices, image indices): images that matched the point in its track although the
-triangulation rejected that observation.
+``max_desc_dist`` (Euclidean, unit vectors) of the point's is not counted. An observation the
+triangulation rejected is not passed: for a phantom it is the frame's match to the facade point it
+sees instead, so that frame counts as a miss.
 :func:`phantoms` marks the points missed by at least their observers minus one such images (a
 real point seen by four frames whose middle frame did not detect it is kept; a two-view point with
 one frame between them that has it in view and no keypoint like it there is not).
@@ -46,7 +46,7 @@ from .triangulation import Triangulated
 
 def unseen_views(obs_point: np.ndarray, obs_image: np.ndarray, X: np.ndarray, project, n_images: int,
                  width: int, height: int, margin_px: float, *, radius_px: float, max_desc_dist: float,
-                 keypoints=None, point_desc: np.ndarray | None = None, matched=None) -> np.ndarray:
+                 keypoints=None, point_desc: np.ndarray | None = None) -> np.ndarray:
     """Per point, the images between its first and last observer that should see it and do not."""
     obs_point = np.asarray(obs_point, np.int64)
     obs_image = np.asarray(obs_image, np.int64)
@@ -58,10 +58,7 @@ def unseen_views(obs_point: np.ndarray, obs_image: np.ndarray, X: np.ndarray, pr
     hi = np.full(P, -1, np.int64)
     np.minimum.at(lo, obs_point, obs_image)
     np.maximum.at(hi, obs_point, obs_image)
-    observed = obs_point * M + obs_image
-    if matched is not None:      # (point, image) pairs that matched the point without observing it
-        observed = np.r_[observed, np.asarray(matched[0], np.int64) * M + np.asarray(matched[1], np.int64)]
-    observed = np.unique(observed)
+    observed = np.unique(obs_point * M + obs_image)
     cand_p, cand_k = [], []
     for d in range(1, int(np.max(hi - lo, initial=0))):
         p = np.nonzero(hi - lo > d)[0]
