@@ -190,7 +190,7 @@ def main(cfg: PipelineConfig, dataset: str | Path, features_dir: str | Path, out
                            img[keep] + 1, kp[keep], tri.error_px)
         # Appearance retrieval index of the map frames (bag of visual words over all their keypoints).
         rcfg = mcfg.retrieval
-        all_desc = [art.load_features(features_dir, f)[1] for f in fids]
+        all_desc = [descs[f] for f in fids]
         words = build_vocabulary(all_desc, rcfg.n_words, rcfg.max_samples, seed)
         art.write_retrieval(tmp, words, vlad_vectors(words, all_desc), np.asarray(fids))
         used = np.unique(obs_frame)
