@@ -14,7 +14,9 @@ estimate and the per-frame bound ``crb_*`` are kept for all of them). With a glo
 camera (``readout_time_s: 0``) the rolling-shutter methods reduce to the
 global-shutter model (``gs_model`` true; the report says so). A dataset that declares
 ``platform: car`` gets the vehicle-motion constraint in every method (``localize.vehicle_motion``,
-:mod:`rspose.vehicle`; column ``vehicle_motion``, ``summary.json`` gives its direction).
+:mod:`rspose.vehicle`; column ``vehicle_motion``, ``summary.json`` gives its direction), and, with
+an up axis, the attitude check (``localize.vehicle_max_tilt_rad``, :mod:`rspose.attitude`; column
+``tilt_rad``, ``summary.json`` gives the axes).
 
 Output ``<out_dir>/`` (formats in :mod:`rspose.stages.artifacts`): ``results.csv`` (every query
 frame and method; the pose ``cam_from_world`` of the first scanline and ``v``, ``w``, see
@@ -28,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rspose.attitude import Attitude
 from rspose.localize import P3P_METHODS, localize_frame
 from rspose.vehicle import VehicleMotion
 from rspose.stages import artifacts as art
@@ -49,6 +52,19 @@ def vehicle_motion(ds, lcfg: LocalizeConfig) -> VehicleMotion | None:
     return VehicleMotion.from_cam_from_ins(R_ci, t_ci, ds.platform.forward_in_ins, lcfg.vehicle_slip_sigma_mps)
 
 
+def vehicle_attitude(ds, lcfg: LocalizeConfig) -> Attitude | None:
+    """The attitude check of a dataset that declares ``platform: car`` with an up axis: the car's up
+    axis in the camera frame (declared ``cam_from_ins``) against the mean of its up axis in the world
+    over the map frames' GPS/INS poses (never a query's). None without such a platform or with
+    ``localize.vehicle_max_tilt_rad: inf``."""
+    if not np.isfinite(lcfg.vehicle_max_tilt_rad):
+        return None
+    up_cam = ds.car_up_in_cam()
+    if up_cam is None or len(ds.map_frame_ids) == 0:
+        return None
+    return Attitude(ds.car_up_in_world(ds.map_frame_ids), up_cam, min(lcfg.vehicle_max_tilt_rad, np.pi))
+
+
 def _localize_one(item) -> list[dict]:
     root, match_dir, fid, lcfg, seed = item
     lcfg: LocalizeConfig
@@ -58,6 +74,7 @@ def _localize_one(item) -> list[dict]:
     min_matches = lcfg.min_matches
     loc_cfg = lcfg.options()
     vehicle = vehicle_motion(ds, lcfg)
+    attitude = vehicle_attitude(ds, lcfg)
     out = []
     shared = {}  # one 5-point RANSAC for rs, rs_refined, rs_reselect; one P3P for gs_refined, gs_reselect
     refined = {}  # and one first refinement of each (the paper's; the re-selecting method goes on from it)
@@ -71,7 +88,8 @@ def _localize_one(item) -> list[dict]:
         family = "gs" if method in P3P_METHODS else "rs"
         res = localize_frame(method, m["x_norm"], m["X"], m["s"], ds.camera, cfg=loc_cfg,
                              seed=int(seed) * 1_000_003 + int(fid) * 101 + (2 if family == "gs" else 0),
-                             ransac=shared.get(family), vehicle=vehicle, refinement=refined.get(family))
+                             ransac=shared.get(family), vehicle=vehicle, refinement=refined.get(family),
+                             attitude=attitude)
         if res.ransac is not None:
             shared.setdefault(family, res.ransac)
         if res.refinement is not None:
@@ -79,7 +97,8 @@ def _localize_one(item) -> list[dict]:
         row.update(status=res.status, n_inliers=int(res.n_inliers), runtime_s=float(res.runtime_s),
                    gs_model=bool(res.gs_model), inliers=np.asarray(res.inliers, bool),
                    vehicle_motion=bool(res.info.get("vehicle_motion", False)),
-                   reselect_rounds=res.info.get("reselect_rounds", np.nan))
+                   reselect_rounds=res.info.get("reselect_rounds", np.nan),
+                   tilt_rad=res.info.get("tilt_rad", np.nan))
         if res.pose is not None and res.status in art.ESTIMATED:
             row.update(art.pose_to_row(res.pose))
             b = res.bound
@@ -117,10 +136,14 @@ def main(cfg: PipelineConfig, dataset: str | Path, match_dir: str | Path, out_di
         df = art.write_results(tmp, rows)
         ok = df[df.status == "ok"]
         vm = vehicle_motion(ds, lcfg)
+        att = vehicle_attitude(ds, lcfg)
         return {"n_queries": int(mt.shape[0]), "methods": methods,
                 "vehicle_motion": None if vm is None else {"direction_in_cam": vm.direction.tolist(),
                                                            "ins_origin_in_cam": vm.ins_origin_in_cam.tolist(),
                                                            "slip_sigma_mps": vm.slip_sigma_mps},
+                "attitude": None if att is None else {"up_in_world": att.up_in_world.tolist(),
+                                                      "up_in_cam": att.up_in_cam.tolist(),
+                                                      "max_tilt_rad": att.max_tilt_rad},
                 "n_localized": {m: int((ok.method == m).sum()) for m in methods},
                 "n_ill_conditioned": {m: int(((df.method == m) & (df.status == "ill_conditioned")).sum()) for m in methods},
                 "n_implausible": {m: int(((df.method == m) & (df.status == "implausible")).sum()) for m in methods},

@@ -447,7 +447,8 @@ def test_cli_check_prints_the_platform(synthetic, tmp_path):
     assert res.returncode == 0, res.stderr
     lines = [ln for ln in res.stdout.splitlines() if ln.startswith("platform")]
     a = 0.05
-    assert lines == [f"platform     car, forward_in_ins [1.0000, 0.0000, 0.0000]; in the camera frame "
+    assert lines == [f"platform     car, forward_in_ins [1.0000, 0.0000, 0.0000], up_in_ins [0.0000, 0.0000, 1.0000]; "
+                     f"forward in the camera frame "
                      f"[{np.cos(a):.4f}, 0.0000, {-np.sin(a):.4f}]"], res.stdout
 
 

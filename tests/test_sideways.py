@@ -110,3 +110,14 @@ def test_side_tiny_end_to_end(tmp_path):
     # Every point kept is a point of the unfiltered map (the filter only removes).
     kept = {tuple(np.round(x, 9)) for x in xyz_on}
     assert kept <= {tuple(np.round(x, 9)) for x in xyz_off}
+    # The true matches (rspose.match_truth): every frame localised right has at least its inliers'
+    # worth of matches the truth explains (the inliers of a right pose are true matches, up to the
+    # threshold's edge), never more than its matches.
+    from rspose.match_truth import true_match_counts
+
+    opts = load_config(None).localize.options()
+    tm = true_match_counts(ds, dirs["match"], opts.threshold_px, opts.min_inliers).set_index("frame_id")
+    assert sorted(tm.index) == q and (tm.n_true <= tm.n_matches).all()
+    good = rr[(rr.status == "ok") & (rr.dtheta_rad < 2e-3) & (rr.dt_m < 0.015)].set_index("frame_id")
+    assert len(good) > 0 and tm.loc[good.index, "localisable"].all()
+    assert (tm.loc[good.index, "n_true"] >= 0.9 * good.n_inliers).all(), (tm.loc[good.index], good.n_inliers)

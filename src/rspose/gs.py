@@ -31,6 +31,7 @@ import numpy as np
 from numba import njit
 
 from .model import RSPose
+from .attitude import Attitude, attitude_array
 from .ransac import REFIT_TYPE, SOLVER_TYPE, RansacResult, lo_ransac
 from .solvers.p3p import MAX_SOLUTIONS, WORK_SIZE, p3p_solve
 from .solvers.refit_gs import gauss_newton_gs
@@ -55,13 +56,13 @@ MIN_REFIT = 4
 
 
 @njit(cache=True, error_model="numpy")
-def _ransac_p3p(x, X, thr, max_iter, confidence, seed, lo_rounds, bestR, bestt, sprt):
+def _ransac_p3p(x, X, thr, max_iter, confidence, seed, lo_rounds, bestR, bestt, sprt, att):
     """:func:`rspose.ransac.lo_ransac` with the P3P parts bound (3 points, up to 4 models, refit from 4,
-    ``s = 0``, ``v = 0`` (no speed check), no minimum iteration count)."""
+    ``s = 0``, ``v = 0`` (no speed check), no minimum iteration count; ``att`` the attitude check)."""
     bestv = np.zeros(3)
     return lo_ransac(x, X, np.zeros(x.shape[0]), thr, max_iter, 0, confidence, seed, lo_rounds, bestR, bestt,
                      bestv, sprt, SAMPLE_SIZE, MAX_SOLUTIONS, MIN_REFIT, np.empty(WORK_SIZE), _p3p_solve,
-                     _p3p_refit, np.inf)
+                     _p3p_refit, np.inf, att)
 
 
 @njit(cache=True, error_model="numpy")
@@ -139,6 +140,7 @@ def ransac_gs(
     min_inliers: int = 6,
     backend: str = "numba",
     sprt: bool = True,
+    attitude: Attitude | None = None,
 ) -> RansacResult:
     """Robust global-shutter pose from normalised ``x`` (n,2) and world ``X`` (n,3).
 
@@ -147,9 +149,12 @@ def ransac_gs(
     or no model reaches ``min_inliers``. ``backend`` is ``"numba"`` (default) or
     ``"pycolmap"`` (see the module docstring). ``sprt`` (numba backend): early
     rejection by Wald's SPRT with the matching stopping rule; ``False`` restores
-    the previous scoring exactly.
+    the previous scoring exactly. ``attitude`` (numba backend; :class:`rspose.attitude.Attitude`):
+    candidate models that tilt the car beyond its bound are discarded before scoring.
     """
     if backend == "pycolmap":
+        if attitude is not None:
+            raise ValueError("the pycolmap backend has no attitude check")
         return _ransac_gs_pycolmap(x, X, threshold_px=threshold_px, focal_px=focal_px, confidence=confidence,
                                    max_iterations=max_iterations, seed=seed, min_inliers=min_inliers)
     if backend != "numba":
@@ -173,6 +178,7 @@ def ransac_gs(
     t = np.zeros(3)
     count, iters, n_hyp, mask_f = _ransac_p3p(
         xf, Xf, threshold_px / focal_px, int(max_iterations), float(confidence), seed31, 3, R, t, bool(sprt),
+        attitude_array(attitude),
     )
     if count < min_inliers:
         return RansacResult(None, mask, int(iters), time.perf_counter() - t0, int(n_hyp))

@@ -19,7 +19,8 @@ A frame with fewer than ``min_matches`` correspondences is not attempted
 (status ``too_few_matches``, the paper's rule).
 
 Statuses of a frame with an estimate (``pose`` set): ``ok``; ``implausible``
-(after refinement ``|v| > max_speed_mps`` or ``|w| > max_angular_rate_rad_s``);
+(after refinement ``|v| > max_speed_mps`` or ``|w| > max_angular_rate_rad_s``, or with an
+``attitude`` check a car tilted beyond its bound, :mod:`rspose.attitude`);
 ``ill_conditioned`` (the per-frame bound, :func:`rspose.bound.frame_bound`, says
 the pose is not determined: a numerically singular information matrix, or a
 bound above ``max_crb_dtheta_rad``, ``max_crb_dt_m`` or ``max_crb_speed_kmh``).
@@ -29,8 +30,9 @@ implausible, not_converged, ill_conditioned. Without an estimate: ``too_few_matc
 ``ransac_failed``, ``refinement_failed``, ``too_few_inliers``. The bound of a
 frame with an estimate is in ``result.bound`` (computed at the estimate from
 its inliers; not counted in ``runtime_s``). The RS RANSAC discards candidate
-models with ``|v| > ransac_max_speed_mps`` before scoring (:mod:`rspose.ransac`);
-cheirality is tested at each observation's own scanline time.
+models with ``|v| > ransac_max_speed_mps`` before scoring (:mod:`rspose.ransac`), and both
+RANSACs those that fail the ``attitude`` check; cheirality is tested at each observation's own
+scanline time.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from . import config as _config
+from .attitude import Attitude
 from .bound import FrameBound, frame_bound
 from .camera import RollingShutterCamera
 from .gs import ransac_gs
@@ -133,6 +136,7 @@ def localize_frame(
     ransac: RansacResult | None = None,
     vehicle: VehicleMotion | None = None,
     refinement: RefineResult | None = None,
+    attitude: Attitude | None = None,
 ) -> LocalizationResult:
     """Localise one image: ``x`` (n,2) normalised undistorted, ``X`` (n,3) world, ``s`` (n,) seconds.
 
@@ -150,6 +154,9 @@ def localize_frame(
     ``v = lam d + w x o`` in the RANSAC (the known-direction solver, with the model check at
     ``min(ransac_max_speed_mps, max_speed_mps)``), the refinement and the bound; ignored for a
     global-shutter camera. ``result.info["vehicle_motion"]`` says whether it was used.
+    ``attitude`` (:class:`rspose.attitude.Attitude`): the RANSACs discard candidate models that tilt
+    the car beyond its bound, and a refined estimate beyond it is ``implausible``
+    (``result.info["tilt_rad"]``); used with a global shutter too.
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
@@ -185,11 +192,13 @@ def localize_frame(
         t0 -= rr.runtime_s
     elif use_p3p:
         rr: RansacResult = ransac_gs(x, X, threshold_px=thr, focal_px=focal, confidence=c.confidence,
-                                     max_iterations=c.max_iterations, seed=seed, min_inliers=c.min_inliers)
+                                     max_iterations=c.max_iterations, seed=seed, min_inliers=c.min_inliers,
+                                     attitude=attitude)
     else:
         rr = ransac_rs(x, X, s, threshold_px=thr, focal_px=focal, confidence=c.confidence,
                        max_iterations=c.max_iterations, seed=seed, lo_rounds=c.lo_rounds,
-                       min_inliers=c.min_inliers, max_speed_mps=model_check, velocity_direction=vdir)
+                       min_inliers=c.min_inliers, max_speed_mps=model_check, velocity_direction=vdir,
+                       attitude=attitude)
     if rr.pose is None:
         res = fail("ransac_failed", ransac_iterations=rr.n_iterations)
         res.ransac = rr
@@ -229,15 +238,20 @@ def localize_frame(
     scan_s = camera.scanline_times() if not gs_model else np.zeros(1)
     bound = frame_bound(pose, x[inliers], X[inliers], s[inliers], focal, scan_s, motion=motion,
                         n_draws=c.bound_draws, seed=seed, singular_rcond=c.singular_rcond, vehicle=vehicle)
-    status = frame_status(pose, bound, c, gs_model)
+    if attitude is not None:
+        info["tilt_rad"] = attitude.tilt_rad(pose.R)
+    status = frame_status(pose, bound, c, gs_model, attitude)
     if not converged and status != STATUS_IMPLAUSIBLE:
         status = STATUS_NOT_CONVERGED
     return LocalizationResult(method, status, pose, inliers, runtime, gs_model, n, info, rr, bound, first)
 
 
-def frame_status(pose: RSPose, bound: FrameBound, c: LocalizerOptions, gs_model: bool = False) -> str:
+def frame_status(pose: RSPose, bound: FrameBound, c: LocalizerOptions, gs_model: bool = False,
+                 attitude: Attitude | None = None) -> str:
     """``implausible``, ``ill_conditioned`` or ``ok`` for an estimate (module docstring)."""
     if not gs_model and (np.linalg.norm(pose.v) > c.max_speed_mps or np.linalg.norm(pose.w) > c.max_angular_rate_rad_s):
+        return STATUS_IMPLAUSIBLE
+    if attitude is not None and not attitude.plausible(pose.R):
         return STATUS_IMPLAUSIBLE
     if bound.singular or bound.dtheta_rad > c.max_crb_dtheta_rad or bound.dt_m > c.max_crb_dt_m \
             or (np.isfinite(bound.speed_kmh) and bound.speed_kmh > c.max_crb_speed_kmh) \

@@ -18,8 +18,10 @@ one with the most inliers is kept, ties broken by the truncated squared error
 (MSAC). Sampling is seeded.
 
 Model check. A model whose velocity exceeds ``max_speed`` (``|v| > max_speed``, world units per
-second; ``inf`` = no check) is discarded before it is scored, and a local-optimisation refit that
-exceeds it is not kept: physically implausible models cannot win. Cheirality is part of the
+second; ``inf`` = no check), or whose rotation fails the attitude check ``att`` (a car tilted
+beyond its bound, :mod:`rspose.attitude`; :data:`rspose.attitude.NO_ATTITUDE` = no check), is
+discarded before it is scored, and a local-optimisation refit that fails either is not kept:
+physically implausible models cannot win. Cheirality is part of the
 inlier test at each observation's own scanline time (``Y3 > 0`` with ``Y`` at ``s_i``).
 
 Local optimisation. Whenever a better model is found and it has at least
@@ -61,6 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, types
 
+from .attitude import Attitude, attitude_array
 from .model import RSPose
 from .solvers import _rs_kernel as K
 from .solvers.refit_rs import gauss_newton_rs
@@ -269,12 +272,21 @@ def _required_iterations(w, m, confidence, max_iter):
 
 
 @njit(inline="always", error_model="numpy")
+def _upright(R, att):
+    """The attitude check (:mod:`rspose.attitude`): ``(R u_w) . u_c >= cos(max_tilt)``, ``att = (u_w, u_c, cos)``."""
+    c = 0.0
+    for i in range(3):
+        c += (R[i, 0] * att[0] + R[i, 1] * att[1] + R[i, 2] * att[2]) * att[3 + i]
+    return c >= att[6]
+
+
+@njit(inline="always", error_model="numpy")
 def _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_cost, iters, bail_count, rel_gain,
-             max_speed2, work):
+             max_speed2, work, att):
     """One local-optimisation step: ``refit`` on the best model's inliers, kept if it scores better.
 
     Better: more inliers, or as many with a cost below ``best_cost - rel_gain |best_cost|``; a refit
-    with ``|v|^2 > max_speed2`` is not kept.
+    with ``|v|^2 > max_speed2`` or failing the attitude check ``att`` is not kept.
     Returns (accepted, best_count, best_cost); the best model is updated in place when accepted.
     """
     _inlier_mask(x, X, s, bestR, bestt, bestv, thr2, mask)
@@ -282,7 +294,7 @@ def _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_c
     tl = bestt.copy()
     vl = bestv.copy()
     refit(x, X, s, mask, Rl, tl, vl, iters, work)
-    if vl[0] * vl[0] + vl[1] * vl[1] + vl[2] * vl[2] > max_speed2:
+    if vl[0] * vl[0] + vl[1] * vl[1] + vl[2] * vl[2] > max_speed2 or not _upright(Rl, att):
         return False, best_count, best_cost
     c, cost = _score(x, X, s, Rl, tl, vl, thr2, bail_count)
     if c > best_count or (c == best_count and cost < best_cost - rel_gain * abs(best_cost)):
@@ -295,13 +307,13 @@ def _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count, best_c
 
 @njit(inline="always", error_model="numpy")
 def lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
-              sample_size, max_solutions, min_refit, work, solve, refit, max_speed):
+              sample_size, max_solutions, min_refit, work, solve, refit, max_speed, att):
     """The driver (module docstring). Returns ``(best_count, iterations, hypotheses, inlier mask)``;
     the best model is written into ``bestR, bestt, bestv``. The points must be in random order.
 
     ``solve`` (``SOLVER_TYPE``) and ``refit`` (``REFIT_TYPE``) are njit functions; the driver is inlined
-    into each estimator's binding, which calls them directly and is cached on its own. ``max_speed``:
-    the model check (module docstring; ``inf`` = none)."""
+    into each estimator's binding, which calls them directly and is cached on its own. ``max_speed``
+    and ``att``: the model check (module docstring; ``inf`` and ``NO_ATTITUDE`` = none)."""
     np.random.seed(seed)
     n = x.shape[0]
     thr2 = thr * thr
@@ -354,7 +366,8 @@ def lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bes
             k_plain += 1
         for q in range(nsol):
             n_hyp += 1
-            if vs[q, 0] * vs[q, 0] + vs[q, 1] * vs[q, 1] + vs[q, 2] * vs[q, 2] > max_speed2:
+            if vs[q, 0] * vs[q, 0] + vs[q, 1] * vs[q, 1] + vs[q, 2] * vs[q, 2] > max_speed2 \
+                    or not _upright(Rs[q], att):
                 continue
             if sprt:
                 c, cost, n_sc, c_sc = _score_sprt(x, X, s, Rs[q], ts[q], vs[q], thr2, best_count, use,
@@ -376,7 +389,7 @@ def lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bes
         if improved and lo_rounds > 0 and best_count >= min_refit:
             for _ in range(lo_rounds):
                 ok, best_count, best_cost = _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count,
-                                                     best_cost, 3, best_count, 0.0, max_speed2, work)
+                                                     best_cost, 3, best_count, 0.0, max_speed2, work, att)
                 if not ok:
                     break
         if improved:
@@ -385,7 +398,7 @@ def lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bes
         # Final polish: iterate inlier set <-> refit until the score stops improving.
         for _ in range(10):
             ok, best_count, best_cost = _lo_step(refit, x, X, s, thr2, mask, bestR, bestt, bestv, best_count,
-                                                 best_cost, 5, 0, 1e-12, max_speed2, work)
+                                                 best_cost, 5, 0, 1e-12, max_speed2, work, att)
             if not ok:
                 break
     if best_count > 0:
@@ -413,10 +426,10 @@ MIN_REFIT = 6
 
 @njit(cache=True, error_model="numpy")
 def _ransac_rs(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
-               max_speed):
+               max_speed, att):
     """:func:`lo_ransac` with the rolling-shutter parts bound (5 points, up to 8 models, refit from 6)."""
     return lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
-                     SAMPLE_SIZE, K.MAX_SOLUTIONS, MIN_REFIT, np.empty(1), _rs_solve, _rs_refit, max_speed)
+                     SAMPLE_SIZE, K.MAX_SOLUTIONS, MIN_REFIT, np.empty(1), _rs_solve, _rs_refit, max_speed, att)
 
 
 # --- the known-direction estimator: 5-point solver of (R, t, lam) (rspose.solvers.rs_vdir), v = lam d ---
@@ -438,13 +451,14 @@ VDIR_MIN_REFIT = 6
 
 @njit(cache=True, error_model="numpy")
 def _ransac_vdir(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
-                 max_speed, d):
+                 max_speed, att, d):
     """:func:`lo_ransac` with the known-direction parts bound (5 points, up to 4 models, refit from 6;
     the direction ``d`` travels in the solver's buffer)."""
     work = np.empty(3)
     work[:] = d
     return lo_ransac(x, X, s, thr, max_iter, min_iter, confidence, seed, lo_rounds, bestR, bestt, bestv, sprt,
-                     VDIR_SAMPLE_SIZE, VDIR_MAX_SOLUTIONS, VDIR_MIN_REFIT, work, _vdir_solve, _vdir_refit, max_speed)
+                     VDIR_SAMPLE_SIZE, VDIR_MAX_SOLUTIONS, VDIR_MIN_REFIT, work, _vdir_solve, _vdir_refit, max_speed,
+                     att)
 
 
 def ransac_rs(
@@ -463,6 +477,7 @@ def ransac_rs(
     sprt: bool = True,
     max_speed_mps: float = np.inf,
     velocity_direction: np.ndarray | None = None,
+    attitude: Attitude | None = None,
 ) -> RansacResult:
     """Robust (R, t, v) from correspondences: normalised ``x`` (n,2), world ``X`` (n,3), times ``s`` (n,).
 
@@ -473,6 +488,8 @@ def ransac_rs(
     models with ``|v|`` above it are discarded before scoring (the model check; ``inf`` = none).
     ``velocity_direction``: ``d`` (3,) in the camera frame: the model is ``v = lam d``, estimated with
     the known-direction solver (:mod:`rspose.solvers.rs_vdir`) and its refit; None: ``v`` free.
+    ``attitude`` (:class:`rspose.attitude.Attitude`): candidate models that tilt the car beyond its
+    bound are discarded before scoring too; None: no attitude check.
     """
     t0 = time.perf_counter()
     x = np.ascontiguousarray(np.asarray(x, dtype=float).reshape(-1, 2))
@@ -496,7 +513,8 @@ def ransac_rs(
     t = np.zeros(3)
     v = np.zeros(3)
     args = (x[idx], X[idx], s[idx], threshold_px / focal_px, int(max_iterations), int(min_iterations),
-            float(confidence), int(seed) % (2**31), int(lo_rounds), R, t, v, bool(sprt), float(max_speed_mps))
+            float(confidence), int(seed) % (2**31), int(lo_rounds), R, t, v, bool(sprt), float(max_speed_mps),
+            attitude_array(attitude))
     if velocity_direction is None:
         count, iters, n_hyp, mask_f = _ransac_rs(*args)
     else:

@@ -20,7 +20,7 @@ import sys
 import numpy as np
 
 from . import DatasetError, load_dataset
-from .platform import PLATFORM_TYPES, Platform
+from .platform import DEFAULT_FORWARD_IN_INS, PLATFORM_TYPES, Platform
 
 
 def summary(ds) -> str:
@@ -45,7 +45,7 @@ def summary(ds) -> str:
         lines.insert(-1, f"ins clock    t_ins = t_camera + {ds.ins_time_offset_s * 1e3:.3f} ms (ins.time_offset_s)")
     if ds.platform is not None:
         fc = ds.car_forward_in_cam()
-        in_cam = "" if fc is None else f"; in the camera frame [{', '.join(f'{x:.4f}' for x in fc)}]"
+        in_cam = "" if fc is None else f"; forward in the camera frame [{', '.join(f'{x:.4f}' for x in fc)}]"
         lines.insert(-1, f"platform     {ds.platform.describe()}{in_cam}")
     return "\n".join(lines)
 
@@ -104,30 +104,43 @@ def _platform_options(p: argparse.ArgumentParser, axis_hint: str) -> None:
     p.add_argument("--forward-in-ins", default=None, metavar="X,Y,Z",
                    help=f"the vehicle's forward axis in the INS body frame (default 1,0,0; {axis_hint}; "
                         "a leading minus needs the = form: --forward-in-ins=-1,0,0)")
+    p.add_argument("--up-in-ins", default=None, metavar="X,Y,Z",
+                   help="the vehicle's up axis in the INS body frame, at right angles to the forward one "
+                        "(default 0,0,1 when that is at right angles to it, else undeclared)")
 
 
-def platform_from_args(kind: str | None, forward: str | None) -> Platform | None:
-    """The ``--platform`` / ``--forward-in-ins`` options as a :class:`Platform` (None: not given);
-    a bad value is a one-line :class:`DatasetError` naming the option."""
-    if kind is None:
-        if forward is not None:
-            raise DatasetError("--forward-in-ins: needs --platform")
-        return None
-    if forward is None:
-        return Platform(kind)
+def _axis_option(name: str, text: str) -> list[float]:
     try:
-        axis = [float(x) for x in forward.split(",")]
-        return Platform(kind, axis)
+        return [float(x) for x in text.split(",")]
+    except ValueError:
+        raise DatasetError(f"--{name}: must be three numbers X,Y,Z, got {text!r}") from None
+
+
+def platform_from_args(kind: str | None, forward: str | None, up: str | None = None) -> Platform | None:
+    """The ``--platform`` / ``--forward-in-ins`` / ``--up-in-ins`` options as a :class:`Platform`
+    (None: not given); a bad value is a one-line :class:`DatasetError` naming the option."""
+    if kind is None:
+        for name, val in (("forward-in-ins", forward), ("up-in-ins", up)):
+            if val is not None:
+                raise DatasetError(f"--{name}: needs --platform")
+        return None
+    f = _axis_option("forward-in-ins", forward) if forward is not None else None
+    u = _axis_option("up-in-ins", up) if up is not None else None
+    try:
+        Platform(kind, f if f is not None else DEFAULT_FORWARD_IN_INS)
     except ValueError as e:
-        msg = str(e) if str(e).startswith("must") else f"must be three numbers X,Y,Z, got {forward!r}"
-        raise DatasetError(f"--forward-in-ins: {msg}") from None
+        raise DatasetError(f"--forward-in-ins: {e}") from None
+    try:
+        return Platform(kind, f if f is not None else DEFAULT_FORWARD_IN_INS, u)
+    except ValueError as e:
+        raise DatasetError(f"--{str(e).replace('up_in_ins: ', 'up-in-ins: ', 1)}") from None
 
 
 def _import(args) -> int:
     from .importers import import_image_folder, import_kitti_odometry
 
     try:
-        platform = platform_from_args(args.platform, args.forward_in_ins)
+        platform = platform_from_args(args.platform, args.forward_in_ins, args.up_in_ins)
         if args.layout == "kitti":
             ds = import_kitti_odometry(args.sequence, args.out, args.name, args.poses, args.camera, args.link,
                                        platform=platform)

@@ -3,12 +3,17 @@
 A dataset may declare the vehicle that carries the GPS/INS and the camera. Two spellings::
 
     platform: car
-    platform: {type: car, forward_in_ins: [x, y, z]}
+    platform: {type: car, forward_in_ins: [x, y, z], up_in_ins: [x, y, z]}
 
 ``forward_in_ins`` is the car's forward axis in the INS body frame, default
 :data:`DEFAULT_FORWARD_IN_INS` (ISO 8855 body axes: x forward, y left, z up); any
-three finite numbers with a nonzero norm, normalised on load. Absent: no platform,
-so no vehicle-motion prior.
+three finite numbers with a nonzero norm, normalised on load. ``up_in_ins`` is the
+car's up axis (the normal of the road under its wheels) in the same frame: when given,
+three finite numbers of nonzero norm at right angles to ``forward_in_ins`` (within
+:data:`UP_ORTHOGONAL_TOL` in cosine), normalised on load; when absent it is
+:data:`DEFAULT_UP_IN_INS` if that is at right angles to the forward axis, else
+undeclared (``Platform.up_in_ins`` None: nothing assumes an up axis). Absent
+platform: no vehicle-motion prior.
 
 Contract of the prior it declares: a car without side slip moves its INS origin
 along the forward axis, ``dp/dt = R_world_from_ins (speed * forward_in_ins)``.
@@ -28,8 +33,10 @@ import numpy as np
 
 PLATFORM_KEY = "platform"
 PLATFORM_TYPES = ("car",)
-PLATFORM_FIELDS = ("type", "forward_in_ins")
+PLATFORM_FIELDS = ("type", "forward_in_ins", "up_in_ins")
 DEFAULT_FORWARD_IN_INS = (1.0, 0.0, 0.0)
+DEFAULT_UP_IN_INS = (0.0, 0.0, 1.0)
+UP_ORTHOGONAL_TOL = 1e-6     # |cos| between a declared up axis and the forward axis
 
 
 def _is_number(x: Any) -> bool:
@@ -37,46 +44,88 @@ def _is_number(x: Any) -> bool:
         and math.isfinite(float(x))
 
 
+def _unit(v: Any) -> np.ndarray:
+    """``v`` as a read-only unit (3,) array; ``ValueError`` ("must ...") unless 3 finite numbers of
+    finite nonzero norm."""
+    items = list(v) if isinstance(v, (list, tuple, np.ndarray)) else None
+    if items is None or len(items) != 3 or not all(_is_number(x) for x in items):
+        raise ValueError(f"must be a list of 3 finite numbers, got {_show(v)}")
+    a = np.array([float(x) for x in items])
+    n = float(np.linalg.norm(a))
+    if not (n > 0.0 and math.isfinite(n)):
+        raise ValueError(f"must have a finite nonzero norm, got {_show(v)}")
+    a = a / n
+    a.setflags(write=False)
+    return a
+
+
+def _up_axis(up: Any, forward: np.ndarray) -> np.ndarray | None:
+    """The up axis of a platform: ``up`` checked (unit, at right angles to ``forward``), or for
+    ``None`` the default when it is at right angles to ``forward`` (else None, undeclared)."""
+    if up is None:
+        a = np.array(DEFAULT_UP_IN_INS)
+        if abs(float(a @ forward)) > UP_ORTHOGONAL_TOL:
+            return None
+        a.setflags(write=False)
+        return a
+    a = _unit(up)
+    if abs(float(a @ forward)) > UP_ORTHOGONAL_TOL:
+        raise ValueError(f"must be at right angles to forward_in_ins (cosine {float(a @ forward):.3g}), "
+                         f"got {_show(up)}")
+    return a
+
+
 @dataclass(frozen=True, eq=False)
 class Platform:
-    """A declared vehicle: ``type`` (one of :data:`PLATFORM_TYPES`) and its forward axis in the INS
-    body frame, ``forward_in_ins`` (unit (3,), read-only; normalised here). Raises ``ValueError``
-    (one line) on an unknown type or an axis that is not 3 finite numbers of nonzero norm."""
+    """A declared vehicle: ``type`` (one of :data:`PLATFORM_TYPES`), its forward axis in the INS
+    body frame, ``forward_in_ins`` (unit (3,), read-only; normalised here), and its up axis
+    ``up_in_ins`` (unit (3,), or None when undeclared; module docstring). Raises ``ValueError``
+    (one line) on an unknown type, an axis that is not 3 finite numbers of nonzero norm, or an up
+    axis not at right angles to the forward one (its message starts with ``up_in_ins:``)."""
 
     type: str
     forward_in_ins: np.ndarray = DEFAULT_FORWARD_IN_INS  # type: ignore[assignment]
+    up_in_ins: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.type not in PLATFORM_TYPES:
             raise ValueError(f"unknown platform type {self.type!r}; expected one of {', '.join(PLATFORM_TYPES)}")
-        v = self.forward_in_ins
-        items = list(v) if isinstance(v, (list, tuple, np.ndarray)) else None
-        if items is None or len(items) != 3 or not all(_is_number(x) for x in items):
-            raise ValueError(f"must be a list of 3 finite numbers, got {_show(v)}")
-        a = np.array([float(x) for x in items])
-        n = float(np.linalg.norm(a))
-        if not (n > 0.0 and math.isfinite(n)):
-            raise ValueError(f"must have a finite nonzero norm, got {_show(v)}")
-        a = a / n
-        a.setflags(write=False)
-        object.__setattr__(self, "forward_in_ins", a)
+        f = _unit(self.forward_in_ins)
+        object.__setattr__(self, "forward_in_ins", f)
+        declared = self.up_in_ins is not None
+        try:
+            up = _up_axis(self.up_in_ins, f)
+        except ValueError as e:
+            raise ValueError(f"up_in_ins: {e}") from None
+        object.__setattr__(self, "up_in_ins", up)
+        object.__setattr__(self, "_up_declared", declared)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Platform):
             return NotImplemented
-        return self.type == other.type and bool(np.array_equal(self.forward_in_ins, other.forward_in_ins))
+        same_up = (self.up_in_ins is None and other.up_in_ins is None) or (
+            self.up_in_ins is not None and other.up_in_ins is not None
+            and bool(np.array_equal(self.up_in_ins, other.up_in_ins)))
+        return self.type == other.type and bool(np.array_equal(self.forward_in_ins, other.forward_in_ins)) \
+            and same_up
 
     def __hash__(self) -> int:
-        return hash((self.type, tuple(self.forward_in_ins.tolist())))
+        up = None if self.up_in_ins is None else tuple(self.up_in_ins.tolist())
+        return hash((self.type, tuple(self.forward_in_ins.tolist()), up))
 
     def to_yaml(self) -> dict[str, Any]:
-        """The ``platform`` value written to ``dataset.yaml`` (the mapping spelling, 12 significant digits)."""
-        return {"type": self.type, "forward_in_ins": [float(f"{x:.12g}") for x in self.forward_in_ins]}
+        """The ``platform`` value written to ``dataset.yaml`` (the mapping spelling, 12 significant
+        digits; ``up_in_ins`` only when it was declared)."""
+        out: dict[str, Any] = {"type": self.type, "forward_in_ins": [float(f"{x:.12g}") for x in self.forward_in_ins]}
+        if getattr(self, "_up_declared", False):
+            out["up_in_ins"] = [float(f"{x:.12g}") for x in self.up_in_ins]
+        return out
 
     def describe(self) -> str:
-        """One line for a summary: the type and the forward axis in the INS frame."""
+        """One line for a summary: the type and the forward and up axes in the INS frame."""
         f = ", ".join(f"{x:.4f}" for x in self.forward_in_ins)
-        return f"{self.type}, forward_in_ins [{f}]"
+        u = "undeclared" if self.up_in_ins is None else "[" + ", ".join(f"{x:.4f}" for x in self.up_in_ins) + "]"
+        return f"{self.type}, forward_in_ins [{f}], up_in_ins {u}"
 
 
 def _show(v: Any) -> str:
@@ -104,11 +153,19 @@ def parse_platform(value: Any) -> tuple[Platform | None, list[tuple[str, str]]]:
     elif value["type"] not in PLATFORM_TYPES:
         problems.append((f"{K}.type", f"unknown platform type {_show(value['type'])}; expected one of "
                                       f"{', '.join(PLATFORM_TYPES)}"))
-    if "forward_in_ins" in value:
+    forward = None
+    try:
+        forward = _unit(value.get("forward_in_ins", DEFAULT_FORWARD_IN_INS))
+    except ValueError as e:
+        problems.append((f"{K}.forward_in_ins", str(e)))
+    if "up_in_ins" in value:
         try:
-            Platform(PLATFORM_TYPES[0], value["forward_in_ins"])
+            if forward is None:
+                _unit(value["up_in_ins"])
+            else:
+                _up_axis(value["up_in_ins"], forward)
         except ValueError as e:
-            problems.append((f"{K}.forward_in_ins", str(e)))
+            problems.append((f"{K}.up_in_ins", str(e)))
     if problems:
         return None, problems
-    return Platform(value["type"], value.get("forward_in_ins", DEFAULT_FORWARD_IN_INS)), []
+    return Platform(value["type"], value.get("forward_in_ins", DEFAULT_FORWARD_IN_INS), value.get("up_in_ins")), []

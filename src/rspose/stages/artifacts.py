@@ -63,7 +63,7 @@ INPUTS: dict[str, tuple[str, ...]] = {
     "evaluate": ("localize",),
     "report": ("map", "match", "localize", "evaluate"),
 }
-SCHEMA = {"features": 2, "map": 3, "match": 2, "localize": 5, "evaluate": 4, "report": 7}
+SCHEMA = {"features": 2, "map": 3, "match": 2, "localize": 6, "evaluate": 4, "report": 7}
 """Version of each stage's output as a whole (enters the cache key); see :data:`FILE_SCHEMA`."""
 SUMMARY_JSON = "summary.json"
 
@@ -199,9 +199,11 @@ CRB_COLS = ["crb_dtheta_rad", "crb_dt_m", "crb_speed_kmh"]
 """Per-frame Cramer-Rao bound at the estimate (:func:`rspose.bound.frame_bound`): Eq. 10/11 and speed
 medians; NaN where not localised (speed also with a global-shutter model), inf when singular."""
 RESULT_COLS = (["frame_id", "method", "status", "n_matches", "n_inliers", "runtime_s", "gs_model", "vehicle_motion"]
-               + POSE_COLS + CRB_COLS + ["crb_sigma_px", "reselect_rounds"])
+               + POSE_COLS + CRB_COLS + ["crb_sigma_px", "reselect_rounds", "tilt_rad"])
 """``vehicle_motion``: the estimate used the vehicle-motion constraint (:mod:`rspose.vehicle`);
-``reselect_rounds``: refinements run by a re-selecting method (:mod:`rspose.reselect`), NaN for the others."""
+``reselect_rounds``: refinements run by a re-selecting method (:mod:`rspose.reselect`), NaN for the others;
+``tilt_rad``: the car's tilt from the vertical at the estimate (:mod:`rspose.attitude`), NaN without
+an attitude check or an estimate."""
 ESTIMATED = _localize.ESTIMATED
 """Statuses whose row holds an estimate (:mod:`rspose.localize`); every other status has none."""
 
@@ -221,7 +223,7 @@ def pose_from_row(row) -> RSPose | None:
 
 def write_results(stage_dir: Path, rows: list[dict]) -> pd.DataFrame:
     df = pd.DataFrame(rows)
-    for c in POSE_COLS + CRB_COLS + ["crb_sigma_px", "reselect_rounds"]:
+    for c in POSE_COLS + CRB_COLS + ["crb_sigma_px", "reselect_rounds", "tilt_rad"]:
         if c not in df:
             df[c] = np.nan
     df["vehicle_motion"] = df["vehicle_motion"].fillna(False).astype(bool) if "vehicle_motion" in df else False
@@ -380,7 +382,7 @@ FILE_SCHEMA: dict[str, dict[str, int]] = {
     "features": {FEATURES_CSV: 1, "frames/*.npz": 1, SUMMARY_JSON: 1},
     "map": {MAP_NPZ: 1, RETRIEVAL_NPZ: 1, PAIRS_CSV: 1, f"{COLMAP_DIR}/*": 1, SUMMARY_JSON: 2},
     "match": {MATCHES_CSV: 1, "frames/*.npz": 1, SUMMARY_JSON: 1},
-    "localize": {RESULTS_CSV: 2, f"{INLIERS_DIR}/*.npz": 1, SUMMARY_JSON: 1},
+    "localize": {RESULTS_CSV: 3, f"{INLIERS_DIR}/*.npz": 1, SUMMARY_JSON: 1},
     "evaluate": {ERRORS_CSV: 2, MOTION_CSV: 1, SUMMARY_JSON: 1},
     "report": {FRAMES_CSV: 2, TABLE_CSV: 2, NOTES_TXT: 1, REPORT_PDF: 2, "trajectory_*.txt": 1, SUMMARY_JSON: 1,
                **{png: 1 for png in REPORT_PNGS}},

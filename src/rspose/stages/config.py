@@ -155,6 +155,12 @@ class LocalizeConfig:
     # rendered cars' INS origin leaves its forward axis by 0.05 m/s median, 0.18 m/s at most (body
     # pitch and bounce on the suspension, presets a and side90_rows); a real car also slips in turns.
     vehicle_slip_sigma_mps: float = 0.1
+    # The attitude check (rspose.attitude) when the dataset declares `platform: car` with an up axis:
+    # the RANSACs discard, and the status marks implausible, a pose that tilts the car more than this
+    # from the map frames' mean vertical. 0.35 rad = 20 deg: the steepest public streets are about
+    # 35 % (19 deg); body roll and pitch add a few degrees. It is not part of the vehicle-motion
+    # constraint (vehicle_motion: false keeps it); inf switches it off.
+    vehicle_max_tilt_rad: float = 0.35
 
     def options(self) -> LocalizerOptions:
         """The options passed to :func:`rspose.localize.localize_frame`."""
