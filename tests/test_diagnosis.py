@@ -804,6 +804,11 @@ def test_residual_gap_component(residual_z):
     r = decide(json.loads(json.dumps(cons)), {**CFG, "min_magnitude": {}, "residual_component": "always"})
     assert r["gap"]["residuals_real"] == (residual_z >= 3.0)
     if residual_z >= 3.0:
+        # the noise verdict stays first; the confirmed fit beside it (held-out gain 0.2 >=
+        # joint_under_noise_min_gain) is named after it, or only ambiguous without that rule
+        assert r["verdict"] == "image_noise" and [x["name"] for x in r["named"]] == ["image_noise", "lens_distortion"]
+        r = decide(json.loads(json.dumps(cons)), {**CFG, "min_magnitude": {}, "residual_component": "always",
+                                                  "joint_under_noise_min_gain": float("inf")})
         assert r["verdict"] == "image_noise" and "lens_distortion" in r["ambiguous"]
     with pytest.raises(ValueError, match="residual_component"):
         decide(json.loads(json.dumps(report)), {**CFG, "residual_component": "sometimes"})
@@ -854,8 +859,14 @@ def test_ambiguous_geometric_fits_are_told_apart_by_held_out_consistency():
     for e in noisy["effects"][1:]:
         e["residual_after"] = 0.03
     noisy["effects"][0].update(explained_errors=0.95, gap_before=0.47, gap_after=0.02)
-    r = decide(noisy, {**CFG, "min_magnitude": {}})
+    r = decide(json.loads(json.dumps(noisy)), {**CFG, "min_magnitude": {}, "joint_under_noise_min_gain": float("inf")})
     assert r["verdict"] == "image_noise" and "lever_arm" in r["ambiguous"]
+    # with a joint model allowed under a noise verdict, the confirmed fit of largest held-out gain
+    # (here above joint_under_noise_min_gain) is named after the noise verdict, which stays first
+    r = decide(noisy, {**CFG, "min_magnitude": {}})
+    best = max((e for e in r["effects"] if e.get("confirmed") and e["kind"] == "geometric"), key=lambda e: e["held_gain"])
+    assert best["held_gain"] >= 0.1
+    assert r["verdict"] == "image_noise" and [x["name"] for x in r["named"]] == ["image_noise", best["name"]]
     with pytest.raises(ValueError, match="ambiguity_tie_break"):
         decide(json.loads(json.dumps(report)), {**CFG, "ambiguity_tie_break": "coin"})
 

@@ -172,3 +172,39 @@ def test_cross_group_ambiguity_and_order_follow_the_single_verdict():
     # Two cross-fitted effects in the single decision's ambiguous set: the joint correlation decides.
     named, amb, _ = name_effects(report, effects, effects, "focal_error", ["focal_error", "readout_time_error"], c)
     assert amb == ["lens_distortion"]
+
+
+def test_joint_model_under_a_noise_verdict_needs_a_large_held_out_gain():
+    """Under a noise verdict a joint model starts from the confirmed cross-fitted candidate with the
+    largest held-out gain, only at >= joint_under_noise_min_gain; its members are named after the
+    noise verdict, which stays first. Below the gain (the size GPS/INS noise alone lets geometric
+    fits confirm at) the noise is named alone, as before."""
+    from rspose.diagnosis.config import as_config
+    from rspose.diagnosis.named import joint_start
+
+    def eff(name, kind, explained, gain=None, confirmed=False):
+        return {"name": name, "kind": kind, "explained": explained, "magnitude": 0.01, "interval": [0.005, 0.015],
+                "theta": [0.01], "attenuation": 1.0, "residual_attenuation": 1.0, "held_gain": gain,
+                "held_z": None if gain is None else 5.0, "confirmed": confirmed}
+    c = as_config({})
+    assert c.joint_under_noise_min_gain == 0.1
+    big = [eff("mount_vibration", "noise", 0.9), eff("boresight", "geometric", 0.67, 0.27, True),
+           eff("ins_clock_drift", "geometric", 0.66, 0.46, True), eff("focal_error", "geometric", 0.2, 0.08)]
+    assert joint_start(big, big, "mount_vibration", [], c) == "ins_clock_drift"     # the largest gain
+    small = [eff("ins_noise", "noise", 0.73), eff("tangential", "geometric", 0.32, 0.022, True),
+             eff("aspect", "geometric", 0.18, 0.012, True)]
+    assert joint_start(small, small, "ins_noise", [], c) is None
+    assert joint_start(small, small, "ins_noise", [], as_config({"joint_under_noise_min_gain": 0.02})) == "tangential"
+    unconfirmed = [eff("ins_noise", "noise", 0.73), eff("focal_error", "geometric", 0.5, 0.3, False)]
+    assert joint_start(unconfirmed, unconfirmed, "ins_noise", [], c) is None
+    # named: the noise verdict, then the accepted joint model (here two steps, both passing)
+    model = {"effects": ["ins_clock_drift", "boresight"], "theta": {"ins_clock_drift": [0.01], "boresight": [0.01]},
+             "slices": {"ins_clock_drift": [0, 1], "boresight": [1, 2]}, "cov": [[1e-8, 0], [0, 1e-8]],
+             "held_gain": 0.6, "drop_gain": {"ins_clock_drift": 0.27, "boresight": 0.46}, "correlations": {}}
+    step = {"held_gain": 0.2, "held_z": 6.0, "added": "boresight", "at_bound": False}
+    report = {"fit_correlations": {}, "joint": {"start": "ins_clock_drift", "steps": [step, {"added": None}],
+                                                "models": [dict(model, effects=["ins_clock_drift"]), model]}}
+    named, amb, _ = name_effects(report, big, big, "mount_vibration", ["mount_vibration", "ins_noise"], c)
+    assert [x["name"] for x in named] == ["mount_vibration", "ins_clock_drift", "boresight"]
+    assert named[0]["share_of"] == "gap" and named[1]["share_of"] == "joint held-out gain"
+    assert amb == ["ins_noise"]

@@ -64,6 +64,11 @@ class DiagnosisConfig:
     # when the other effect is fitted beside it, i.e. the data hold under a fifth of the information
     # that would tell the two apart from the one alone.
     named_ambiguity_correlation: float = 0.9
+    # A joint model starts under a noise or per-frame verdict from the confirmed cross-fitted fit
+    # with the largest held-out gain when that gain is >= this (diagnosis.named.joint_start). Chosen
+    # on open-world rounds 1-2: GPS/INS noise alone let geometric fits confirm at <= 2.2 % gain, the
+    # two pairs misread as noise had 27 % and 37 %.
+    joint_under_noise_min_gain: float = 0.1
     z_consistency: float = 3.0                   # a fit is confirmed when its held-out t >= this ...
     min_consistency_gain: float = 0.01           # ... and its held-out gain >= this
     residual_gap_factor: float = 3.0

@@ -21,12 +21,16 @@ most of the gap, ambiguous sets broken by held-out gain; ``single_verdict``), th
   same units) and ``mdb`` (null here; :func:`.decision.decide` fills every entry's ``mdb`` from :mod:`.mdb`).
 * per-frame and noise effects keep their own tests (candidate: identifiable, significant, above
   its reporting floor, confirmed by its held-out test when it has one). Such an effect is named
-  when it is ``V0``, and then alone (``share_of: gap``, its share of the gap): its test cannot be
-  made conditional on other effects, and any geometric error raises the pose errors and residuals
-  it explains (in a synthetic run with a lens distortion alone, three noise effects, motion blur
-  and image noise among them, passed their own tests and explained over half the gap). Likewise no joint model
-  starts under such a verdict: a geometric fit confirmed there may be the noise absorbed along
-  its direction.
+  only when it is ``V0`` (``share_of: gap``, its share of the gap): its test cannot be made
+  conditional on other effects, and any geometric error raises the pose errors and residuals it
+  explains (in a synthetic run with a lens distortion alone, three noise effects, motion blur and
+  image noise among them, passed their own tests and explained over half the gap). Under such a
+  verdict a geometric fit confirmed by the held-out test may be the noise absorbed along its
+  direction (GPS/INS noise alone let fits confirm at up to 2.2 % held-out gain), or a real effect
+  that the noise fit absorbed (two large geometric effects read as mount vibration). So a joint
+  model starts there only from the confirmed cross-fitted candidate with the largest held-out gain,
+  and only when that gain is at least ``joint_under_noise_min_gain``; its accepted members are
+  named after ``V0``, which stays the verdict.
 * ``verdict`` is the first named effect, or ``none`` / ``unexplained`` as the single-effect
   decision says (``named`` is then empty).
 * ``ambiguous``: every cross-fitted candidate outside the joint model whose fit correlation with
@@ -60,11 +64,19 @@ def step_passes(step: dict, c: DiagnosisConfig) -> bool:
 
 def joint_start(effects: list[dict], candidates: list[dict], verdict0: str, ambiguous0: list[str],
                 c: DiagnosisConfig) -> str | None:
-    """The joint model's first effect: ``V0`` when it is a cross-fitted effect, else None (none,
-    unexplained, or a per-frame or noise verdict)."""
-    if verdict0 in ("none", "unexplained") or CATALOGUE[verdict0].kind not in CROSS_FITTED:
+    """The joint model's first effect: ``V0`` when it is a cross-fitted effect; under a per-frame or
+    noise verdict the confirmed cross-fitted candidate with the largest held-out gain when that gain
+    is >= ``joint_under_noise_min_gain``; else None (none, unexplained, or no such candidate)."""
+    if verdict0 in ("none", "unexplained"):
         return None
-    return verdict0
+    if CATALOGUE[verdict0].kind in CROSS_FITTED:
+        return verdict0
+    gains = [(float(e["held_gain"]), e["name"]) for e in candidates
+             if e["kind"] in CROSS_FITTED and e.get("confirmed") and e.get("held_gain") is not None]
+    if not gains:
+        return None
+    gain, name = max(gains)
+    return name if gain >= c.joint_under_noise_min_gain else None
 
 
 def _accepted_model(joint: dict | None, start: str, c: DiagnosisConfig) -> dict | None:
@@ -150,7 +162,12 @@ def name_effects(report: dict, effects: list[dict], candidates: list[dict], verd
             correlations = model.get("correlations") or {}
         joint_group.sort(key=lambda x: -x["explained"])
     joint_names = {x["name"] for x in joint_group}
-    named = joint_group if start is not None else [_single_entry(by[verdict0], "gap", by[verdict0]["explained"])]
+    if start is None:
+        named = [_single_entry(by[verdict0], "gap", by[verdict0]["explained"])]
+    elif start != verdict0:     # a joint model under a per-frame or noise verdict: V0 first
+        named = [_single_entry(by[verdict0], "gap", by[verdict0]["explained"])] + joint_group
+    else:
+        named = joint_group
     named_names = {x["name"] for x in named}
     ambiguous, ambiguous_with = [], {}
     for e in candidates:
@@ -165,7 +182,8 @@ def name_effects(report: dict, effects: list[dict], candidates: list[dict], verd
                 ambiguous.append(n)
                 ambiguous_with[n] = {"with": m, "correlation": float(rho)}
     for n in ambiguous0:
-        both_cross = start is not None and CATALOGUE[n].kind in CROSS_FITTED   # the joint information decides
+        # the joint information decides between two cross-fitted effects
+        both_cross = start is not None and CATALOGUE[n].kind in CROSS_FITTED and CATALOGUE[verdict0].kind in CROSS_FITTED
         if n not in named_names and n not in ambiguous and not both_cross:
             ambiguous.append(n)
             ambiguous_with[n] = {"with": verdict0, "correlation": None}
@@ -241,7 +259,9 @@ def reasons(report: dict, candidates: set[str], c: DiagnosisConfig) -> dict[str,
             out[n] = (f"not named: explains {100 * e['explained']:.0f} % of the gap, the single-effect verdict "
                       f"{v0} more; " + ("a per-frame or noise effect is named only as that verdict"
                                         if e["kind"] not in CROSS_FITTED else
-                                        "no joint model is fitted under a per-frame or noise verdict"))
+                                        "under a per-frame or noise verdict a joint model starts only from "
+                                        f"a confirmed fit with held-out gain >= "
+                                        f"{100 * c.joint_under_noise_min_gain:g} %"))
         elif n in candidates:
             out[n] = f"rejected: explains {100 * e['explained']:.1f} % of the gap (< {100 * c.min_explained:.0f} %)"
         else:
