@@ -98,19 +98,45 @@ def test_refined_estimate_beyond_the_tilt_bound_is_implausible():
 
 
 def test_platform_up_axis():
+    import dataclasses
+    import pickle
+
     p = Platform("car")
-    np.testing.assert_array_equal(p.up_in_ins, [0.0, 0.0, 1.0])
+    assert p.up_in_ins is None
+    np.testing.assert_array_equal(p.up_axis, [0.0, 0.0, 1.0])
     assert p.to_yaml() == {"type": "car", "forward_in_ins": [1.0, 0.0, 0.0]}     # written only when declared
-    # KITTI's INS frame is the camera: forward z; the default up (z) is then undeclared
+    assert dataclasses.replace(p).to_yaml() == p.to_yaml() and pickle.loads(pickle.dumps(p)) == p
+    # KITTI's INS frame is the camera: forward z; the default up (z) is then not used
     k = Platform("car", [0.0, 0.0, 1.0])
-    assert k.up_in_ins is None and "undeclared" in k.describe()
+    assert k.up_axis is None and "undeclared" in k.describe()
     k = Platform("car", [0.0, 0.0, 1.0], [0.0, -2.0, 0.0])
     np.testing.assert_array_equal(k.up_in_ins, [0.0, -1.0, 0.0])
     assert k.to_yaml()["up_in_ins"] == [0.0, -1.0, 0.0]
     assert parse_platform(k.to_yaml()) == (k, [])
+    # a slightly pitched forward axis keeps the default up, made orthogonal to it
+    pitched = Platform("car", [1.0, 0.0, 0.05])
+    assert abs(pitched.up_axis @ pitched.forward_in_ins) < 1e-15 and pitched.up_axis[2] > 0.99
+    # a hand-typed up axis 0.3 deg off a right angle is accepted and made orthogonal; 5 deg is not
+    near = Platform("car", [1.0, 0.0, 0.0], [0.005, 0.0, 1.0])
+    assert abs(near.up_axis[0]) < 1e-15
     with pytest.raises(ValueError, match="up_in_ins: must be at right angles"):
-        Platform("car", [1.0, 0.0, 0.0], [1.0, 0.0, 1.0])
+        Platform("car", [1.0, 0.0, 0.0], [0.09, 0.0, 1.0])
     got, problems = parse_platform({"type": "car", "up_in_ins": [1.0, 0.0, 0.0]})
     assert got is None and problems[0][0] == "platform.up_in_ins" and "right angles" in problems[0][1]
     got, problems = parse_platform({"type": "car", "up_in_ins": "up"})
     assert got is None and problems == [("platform.up_in_ins", "must be a list of 3 finite numbers, got 'up'")]
+    got, problems = parse_platform({"type": "car", "up_in_ins": None})
+    assert got is None and problems[0][0] == "platform.up_in_ins"
+
+
+def test_attitude_arrays_and_bounds():
+    """Read-only axes, a fresh array for the compiled check, a bound of pi passes every rotation."""
+    att = Attitude(UP, UP, 0.3)
+    with pytest.raises(ValueError):
+        att.up_in_cam[0] = 1.0
+    a, b = attitude_array(None), attitude_array(None)
+    assert a is not b and a.flags.writeable and a.flags.c_contiguous
+    a[6] = 5.0
+    assert attitude_array(None)[6] == -2.0
+    half = Attitude(UP, UP, np.pi)
+    assert half.as_array()[6] == -2.0 and half.plausible(HALF_TURN)

@@ -524,3 +524,26 @@ def test_writer_time_offset_adds_one_line_and_the_format(synthetic, tmp_path):
 def test_hash_follows_the_time_offset(synthetic, tmp_path):
     h = [load_dataset(write_synthetic(tmp_path / n, time_offset=o)).hash() for n, o in (("a", 0.01), ("b", 0.02), ("c", 0.01))]
     assert h[0] != h[1] and h[0] == h[2] and load_dataset(synthetic).hash() not in h
+
+
+def test_car_up_axes_and_the_attitude_of_every_true_pose(tmp_path):
+    """The car's up axis in the camera frame is R_cam_from_ins z (ISO default), in the world the mean
+    over the given frames of R_world_from_ins z; the synthetic car only yaws about the world's z, so
+    every true pose has tilt 0 (a transposed rotation would not: R_cam_from_ins is a turn of -pi/2
+    and 0.05 rad). The pipeline's check uses the map frames only."""
+    from pipeline.localize import vehicle_attitude
+    from rspose.stages.config import LocalizeConfig
+
+    ds = load_dataset(write_synthetic(tmp_path / "car", platform=Platform("car")))
+    np.testing.assert_allclose(ds.car_up_in_cam(), CAM_FROM_INS[0] @ [0.0, 0.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(ds.car_up_in_world(ds.map_frame_ids), [0.0, 0.0, 1.0], atol=1e-12)
+    att = vehicle_attitude(ds, LocalizeConfig())
+    np.testing.assert_allclose(att.up_in_world, ds.car_up_in_world(ds.map_frame_ids), atol=1e-15)
+    assert att.max_tilt_rad == LocalizeConfig().vehicle_max_tilt_rad
+    for f in ds.frame_ids:
+        assert att.tilt_rad(ds.gt_rspose(int(f)).R) < 1e-9
+    assert vehicle_attitude(ds, LocalizeConfig(vehicle_max_tilt_rad=float("inf"))) is None
+    # no platform, or a platform without an up axis: no check
+    assert load_dataset(write_synthetic(tmp_path / "none")).car_up_in_cam() is None
+    kitti_like = load_dataset(write_synthetic(tmp_path / "fwdz", platform=Platform("car", [0.0, 0.0, 1.0])))
+    assert kitti_like.car_up_in_cam() is None and vehicle_attitude(kitti_like, LocalizeConfig()) is None

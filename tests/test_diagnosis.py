@@ -1071,3 +1071,34 @@ def test_diagnosis_scripts_import_no_private_names():
     for name in measurements:
         src = (REPO_ROOT / "scripts" / f"{name}.py").read_text()
         assert re.findall(r"^def (\w+)", src, re.M) == ["main"], name
+
+
+def test_twin_localises_with_the_real_runs_constraints(base, monkeypatch):
+    """The localize stage's vehicle-motion constraint and attitude check (its summary.json) reach
+    RunData, and the twin localises every frame with them, as the real run did."""
+    import dataclasses
+
+    from rspose.attitude import Attitude
+    from rspose.diagnosis import twin_run
+    from rspose.diagnosis.rundata import run_constraints
+
+    assert run_constraints({}) == (None, None)
+    assert run_constraints({"vehicle_motion": None, "attitude": None}) == (None, None)
+    vehicle, attitude = run_constraints({
+        "vehicle_motion": {"direction_in_cam": [0.0, 0.0, 2.0], "ins_origin_in_cam": [0.1, 1.2, -0.4],
+                           "slip_sigma_mps": 0.1},
+        "attitude": {"up_in_world": [0.0, 0.0, 1.0], "up_in_cam": [0.0, -1.0, 0.0], "max_tilt_rad": 0.5}})
+    np.testing.assert_allclose(vehicle.direction, [0.0, 0.0, 1.0])
+    assert vehicle.slip_sigma_mps == 0.1 and isinstance(attitude, Attitude) and attitude.max_tilt_rad == 0.5
+    seen = []
+    real = twin_run.localize_frame
+
+    def spy(*args, **kwargs):
+        seen.append((kwargs.get("vehicle"), kwargs.get("attitude")))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(twin_run, "localize_frame", spy)
+    run = dataclasses.replace(base, vehicle=vehicle, attitude=Attitude([0.0, 0.0, 1.0], [0.0, -1.0, 0.0], np.pi))
+    twin = synthesize_run(run, ins_world(run.dataset, NOISE), seed=3)
+    assert len(seen) >= len(run.query_ids) and all(v is vehicle and a is run.attitude for v, a in seen)
+    assert twin.vehicle is vehicle and twin.attitude is run.attitude

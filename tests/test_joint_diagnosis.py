@@ -194,7 +194,11 @@ def test_joint_model_under_a_noise_verdict_needs_a_large_held_out_gain():
     small = [eff("ins_noise", "noise", 0.73), eff("tangential", "geometric", 0.32, 0.022, True),
              eff("aspect", "geometric", 0.18, 0.012, True)]
     assert joint_start(small, small, "ins_noise", [], c) is None
-    assert joint_start(small, small, "ins_noise", [], as_config({"joint_under_noise_min_gain": 0.02})) == "tangential"
+    # a lower level alone does not start it: the fit must also explain >= min_explained alone
+    low = as_config({"joint_under_noise_min_gain": 0.02})
+    assert joint_start(small, small, "ins_noise", [], low) is None
+    small[1]["explained"] = 0.6
+    assert joint_start(small, small, "ins_noise", [], low) == "tangential"
     unconfirmed = [eff("ins_noise", "noise", 0.73), eff("focal_error", "geometric", 0.5, 0.3, False)]
     assert joint_start(unconfirmed, unconfirmed, "ins_noise", [], c) is None
     # named: the noise verdict, then the accepted joint model (here two steps, both passing)
@@ -208,3 +212,13 @@ def test_joint_model_under_a_noise_verdict_needs_a_large_held_out_gain():
     assert [x["name"] for x in named] == ["mount_vibration", "ins_clock_drift", "boresight"]
     assert named[0]["share_of"] == "gap" and named[1]["share_of"] == "joint held-out gain"
     assert amb == ["ins_noise"]
+    # a later member at 5 % gain: accepted under a cross-fitted verdict, cut under the noise verdict
+    step["held_gain"] = 0.05
+    named, _, _ = name_effects(report, big, big, "mount_vibration", [], c)
+    assert [x["name"] for x in named] == ["mount_vibration", "ins_clock_drift"]
+    named, _, _ = name_effects(report, big[1:], big[1:], "ins_clock_drift", [], c)
+    assert {x["name"] for x in named} == {"ins_clock_drift", "boresight"}
+    # a report without a joint section names the start's single fit, as its share of the gap
+    named, _, _ = name_effects({"fit_correlations": {}}, big, big, "mount_vibration", [], c)
+    assert [x["name"] for x in named] == ["mount_vibration", "ins_clock_drift"]
+    assert named[1]["share_of"] == "gap" and named[1]["explained"] == 0.66

@@ -30,10 +30,10 @@ import numpy as np
 NO_ATTITUDE = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 1.0, -2.0])   # cos >= -2 always holds
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Attitude:
-    """``up_in_world`` ``u_w`` and ``up_in_cam`` ``u_c`` (unit, normalised here) and the bound
-    ``max_tilt_rad`` in (0, pi] of the check (module docstring)."""
+    """``up_in_world`` ``u_w`` and ``up_in_cam`` ``u_c`` (unit, normalised here, read-only) and the
+    bound ``max_tilt_rad`` in (0, pi] of the check (module docstring; at pi every rotation passes)."""
 
     up_in_world: np.ndarray
     up_in_cam: np.ndarray
@@ -45,7 +45,9 @@ class Attitude:
             n = np.linalg.norm(a)
             if not (np.isfinite(n) and n > 0):
                 raise ValueError(f"{name} must be a finite nonzero 3-vector")
-            object.__setattr__(self, name, a / n)
+            a = a / n
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
         if not (0 < self.max_tilt_rad <= np.pi):
             raise ValueError(f"max_tilt_rad must be in (0, pi], got {self.max_tilt_rad}")
         object.__setattr__(self, "max_tilt_rad", float(self.max_tilt_rad))
@@ -59,10 +61,13 @@ class Attitude:
         return self.tilt_rad(R_cam_from_world) <= self.max_tilt_rad
 
     def as_array(self) -> np.ndarray:
-        """``(u_w, u_c, cos(max_tilt_rad))`` (7,), the compiled RANSAC's form of the check."""
-        return np.concatenate([self.up_in_world, self.up_in_cam, [np.cos(self.max_tilt_rad)]])
+        """``(u_w, u_c, cos(max_tilt_rad))`` (7,), the compiled RANSAC's form of the check; a bound
+        of pi is :data:`NO_ATTITUDE`'s -2 (every rotation passes, whatever the rounding)."""
+        c = -2.0 if self.max_tilt_rad >= np.pi else float(np.cos(self.max_tilt_rad))
+        return np.concatenate([self.up_in_world, self.up_in_cam, [c]])
 
 
 def attitude_array(attitude: Attitude | None) -> np.ndarray:
-    """:meth:`Attitude.as_array`, or :data:`NO_ATTITUDE` for None (contiguous float64)."""
-    return np.ascontiguousarray(NO_ATTITUDE if attitude is None else attitude.as_array(), dtype=float)
+    """:meth:`Attitude.as_array`, or a copy of :data:`NO_ATTITUDE` for None (contiguous, writable
+    float64: one compiled signature)."""
+    return np.array(NO_ATTITUDE if attitude is None else attitude.as_array(), dtype=float, order="C")

@@ -66,7 +66,8 @@ def main(argv: list[str] | None = None) -> int:
                                                   "it as dataset/poses/NN.txt)")
     k.add_argument("--camera", type=int, default=0, help="camera index: image_<k>/ and P<k> of calib.txt")
     k.add_argument("--link", action="store_true", help="symlink the images instead of copying them")
-    _platform_options(k, "for KITTI the INS frame is the camera itself: a car's forward axis is 0,0,1")
+    _platform_options(k, "for KITTI the INS frame is the camera itself: a car's forward axis is 0,0,1 "
+                         "and its up axis 0,-1,0 (--up-in-ins=0,-1,0)")
     f = isub.add_parser("folder", help="images + frames CSV (image,t_first_row_s) + GPS/INS CSV + camera YAML")
     f.add_argument("images", help="the folder of images")
     f.add_argument("out", help="the new dataset folder (must not exist)")
@@ -106,7 +107,8 @@ def _platform_options(p: argparse.ArgumentParser, axis_hint: str) -> None:
                         "a leading minus needs the = form: --forward-in-ins=-1,0,0)")
     p.add_argument("--up-in-ins", default=None, metavar="X,Y,Z",
                    help="the vehicle's up axis in the INS body frame, at right angles to the forward one "
-                        "(default 0,0,1 when that is at right angles to it, else undeclared)")
+                        "(default 0,0,1 when that is within 5.7 degrees of a right angle to it, else none; "
+                        "a leading minus needs the = form)")
 
 
 def _axis_option(name: str, text: str) -> list[float]:

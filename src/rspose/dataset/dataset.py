@@ -91,24 +91,24 @@ class Dataset:
         return d / np.linalg.norm(d)
 
     def car_up_in_cam(self) -> np.ndarray | None:
-        """The car's up axis in the camera frame, ``R_cam_from_ins @ up_in_ins`` (unit (3,)), or None
+        """The car's up axis in the camera frame, ``R_cam_from_ins @ Platform.up_axis`` (unit (3,)), or None
         when no car is declared or its up axis is undeclared."""
-        if self.platform is None or self.platform.type != "car" or self.platform.up_in_ins is None:
+        if self.platform is None or self.platform.type != "car" or self.platform.up_axis is None:
             return None
-        u = self.cam_from_ins[0] @ self.platform.up_in_ins
+        u = self.cam_from_ins[0] @ self.platform.up_axis
         return u / np.linalg.norm(u)
 
     def car_up_in_world(self, frame_ids) -> np.ndarray | None:
         """The mean of the car's up axis in the world over ``frame_ids`` (at each frame's first row,
         from ``ins.csv``; unit (3,)), or None without a declared up axis. For the localiser pass the
         map frames only: a query frame's GPS/INS is its ground truth."""
-        if self.platform is None or self.platform.type != "car" or self.platform.up_in_ins is None:
+        if self.platform is None or self.platform.type != "car" or self.platform.up_axis is None:
             return None
         ids = np.asarray(frame_ids, dtype=int).reshape(-1)
         if ids.size == 0:
             raise ValueError("car_up_in_world needs at least one frame")
         R, _ = self.world_from_ins(np.array([self.t_first_row(int(f)) for f in ids]), clamp=True)
-        u = (np.asarray(R).reshape(-1, 3, 3) @ self.platform.up_in_ins).sum(0)
+        u = (np.asarray(R).reshape(-1, 3, 3) @ self.platform.up_axis).sum(0)
         return u / np.linalg.norm(u)
 
     # ----------------------------------------------------------------- frames

@@ -65,9 +65,9 @@ class DiagnosisConfig:
     # that would tell the two apart from the one alone.
     named_ambiguity_correlation: float = 0.9
     # A joint model starts under a noise or per-frame verdict from the confirmed cross-fitted fit
-    # with the largest held-out gain when that gain is >= this (diagnosis.named.joint_start). Chosen
-    # on open-world rounds 1-2: GPS/INS noise alone let geometric fits confirm at <= 2.2 % gain, the
-    # two pairs misread as noise had 27 % and 37 %.
+    # that explains >= min_explained alone with the largest held-out gain, when that gain is >= this;
+    # every later member needs it too (diagnosis.named.joint_start, step_gain). Chosen on open-world
+    # rounds 1-2: GPS/INS noise alone let geometric fits confirm at <= 2.2 % gain (explaining <= 32 %).
     joint_under_noise_min_gain: float = 0.1
     z_consistency: float = 3.0                   # a fit is confirmed when its held-out t >= this ...
     min_consistency_gain: float = 0.01           # ... and its held-out gain >= this

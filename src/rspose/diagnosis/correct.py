@@ -65,7 +65,8 @@ def rerun(run: RunData, world: TwinWorld, frames: list[int], map_cfg: dict | Non
         R_gt, t_gt = motion.cam_from_world(s_eval)
         speed_gt = speed_of(motion, 0.5 * cam.readout_time_s)
         for m in METHODS:
-            r = localize_frame(m, cam.undistort(qxy), X, cam.time_of_pixel(qxy), cam, run.localize_cfg, seed=f)
+            r = localize_frame(m, cam.undistort(qxy), X, cam.time_of_pixel(qxy), cam, run.localize_cfg, seed=f,
+                               vehicle=run.vehicle, attitude=run.attitude)
             rows.append({"frame_id": f, "method": m, "status": r.status, "n_inliers": r.n_inliers,
                          **pose_errors(r.pose, cam, R_gt, t_gt, s_eval, speed_gt)})
     return pd.DataFrame(rows)

@@ -229,12 +229,13 @@ def mdb_reference(report: dict, c: DiagnosisConfig) -> dict | None:
     """The model the MDBs are measured about: the accepted joint model of a decided report (its
     fold-A fit; :mod:`.joint`), else the named cross-fitted single fits, or None (the declared
     model) when nothing cross-fitted is named."""
-    from .named import _accepted_model
+    from .named import _accepted_model, step_gain
 
     start = report.get("joint_start")
     named = [x["name"] for x in report.get("named", []) if CATALOGUE.get(x["name"]) is not None
              and CATALOGUE[x["name"]].kind in ("geometric", "discrete")]
-    model = _accepted_model(report.get("joint"), start, c) if start else None
+    v0 = report.get("single_verdict", report.get("verdict", "none"))
+    model = _accepted_model(report.get("joint"), start, c, step_gain(v0, c)) if start else None
     if model is not None and set(named) & set(model["effects"]):
         return {"effects": list(model["effects"]), "theta": model["theta"], "codes": model.get("codes") or {}}
     if not named:

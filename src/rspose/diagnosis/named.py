@@ -28,9 +28,12 @@ most of the gap, ambiguous sets broken by held-out gain; ``single_verdict``), th
   verdict a geometric fit confirmed by the held-out test may be the noise absorbed along its
   direction (GPS/INS noise alone let fits confirm at up to 2.2 % held-out gain), or a real effect
   that the noise fit absorbed (two large geometric effects read as mount vibration). So a joint
-  model starts there only from the confirmed cross-fitted candidate with the largest held-out gain,
-  and only when that gain is at least ``joint_under_noise_min_gain``; its accepted members are
-  named after ``V0``, which stays the verdict.
+  model starts there only from a confirmed cross-fitted candidate that explains at least
+  ``min_explained`` of the gap alone (it would be the verdict without the noise), the one of
+  largest held-out gain, and only when that gain is at least ``joint_under_noise_min_gain``; every
+  later member needs that gain too (:func:`step_gain`). The accepted members are named after
+  ``V0``, which stays the verdict. A report without a joint section names the start's single fit
+  (``share_of: gap``).
 * ``verdict`` is the first named effect, or ``none`` / ``unexplained`` as the single-effect
   decision says (``named`` is then empty).
 * ``ambiguous``: every cross-fitted candidate outside the joint model whose fit correlation with
@@ -54,37 +57,50 @@ CROSS_FITTED = ("geometric", "discrete")
 VECTOR_FRAME = "camera"
 
 
-def step_passes(step: dict, c: DiagnosisConfig) -> bool:
-    """A selection step is accepted: conditional held-out gain and t at the single-effect test's
-    thresholds, and no parameter at its search bound."""
+def step_passes(step: dict, c: DiagnosisConfig, min_gain: float | None = None) -> bool:
+    """A selection step is accepted: conditional held-out gain at least ``min_gain`` (default the
+    single-effect test's ``min_consistency_gain``) and t at least ``z_consistency``, and no parameter
+    at its search bound."""
     g, z = step.get("held_gain"), step.get("held_z")
-    return bool(g is not None and z is not None and g >= c.min_consistency_gain and z >= c.z_consistency
+    gain = c.min_consistency_gain if min_gain is None else min_gain
+    return bool(g is not None and z is not None and g >= gain and z >= c.z_consistency
                 and not step.get("at_bound"))
+
+
+def step_gain(verdict0: str, c: DiagnosisConfig) -> float:
+    """The held-out gain a joint model's added effect needs: ``min_consistency_gain`` under a
+    cross-fitted verdict, ``joint_under_noise_min_gain`` under a per-frame or noise one (module
+    docstring)."""
+    cross = verdict0 in CATALOGUE and CATALOGUE[verdict0].kind in CROSS_FITTED
+    return c.min_consistency_gain if cross else max(c.min_consistency_gain, c.joint_under_noise_min_gain)
 
 
 def joint_start(effects: list[dict], candidates: list[dict], verdict0: str, ambiguous0: list[str],
                 c: DiagnosisConfig) -> str | None:
     """The joint model's first effect: ``V0`` when it is a cross-fitted effect; under a per-frame or
-    noise verdict the confirmed cross-fitted candidate with the largest held-out gain when that gain
-    is >= ``joint_under_noise_min_gain``; else None (none, unexplained, or no such candidate)."""
+    noise verdict, of the confirmed cross-fitted candidates that explain at least ``min_explained``
+    of the gap alone (each would be a verdict without the noise), the one with the largest held-out
+    gain, when that gain is >= ``joint_under_noise_min_gain``; else None (none, unexplained, or no
+    such candidate)."""
     if verdict0 in ("none", "unexplained"):
         return None
     if CATALOGUE[verdict0].kind in CROSS_FITTED:
         return verdict0
     gains = [(float(e["held_gain"]), e["name"]) for e in candidates
-             if e["kind"] in CROSS_FITTED and e.get("confirmed") and e.get("held_gain") is not None]
+             if e["kind"] in CROSS_FITTED and e.get("confirmed") and e.get("held_gain") is not None
+             and e["explained"] >= c.min_explained]
     if not gains:
         return None
     gain, name = max(gains)
-    return name if gain >= c.joint_under_noise_min_gain else None
+    return name if gain >= step_gain(verdict0, c) else None
 
 
-def _accepted_model(joint: dict | None, start: str, c: DiagnosisConfig) -> dict | None:
+def _accepted_model(joint: dict | None, start: str, c: DiagnosisConfig, min_gain: float | None = None) -> dict | None:
     if not joint or joint.get("start") != start or not joint.get("models"):
         return None
     k = 0
     for step in joint.get("steps", []):
-        if step.get("added") is None or k + 1 >= len(joint["models"]) or not step_passes(step, c):
+        if step.get("added") is None or k + 1 >= len(joint["models"]) or not step_passes(step, c, min_gain):
             break
         k += 1
     return joint["models"][k]
@@ -148,8 +164,11 @@ def name_effects(report: dict, effects: list[dict], candidates: list[dict], verd
     start = joint_start(effects, candidates, verdict0, ambiguous0, c)
     joint_group, correlations = [], {}
     if start is not None:
-        model = _accepted_model(report.get("joint"), start, c)
-        if model is None:   # no joint section for this start: the single fit alone
+        model = _accepted_model(report.get("joint"), start, c, step_gain(verdict0, c))
+        if model is None and start != verdict0:   # no joint section (a report saved before the rule)
+            joint_group = [_single_entry(by[start], "gap", by[start]["explained"])]
+            correlations = {start: dict(report.get("fit_correlations", {}).get(start, {}))}
+        elif model is None:   # no joint section for this start: the single fit alone
             joint_group = [_single_entry(by[start], "joint held-out gain", 1.0)]
             correlations = {start: dict(report.get("fit_correlations", {}).get(start, {}))}
         else:

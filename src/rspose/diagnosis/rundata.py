@@ -22,10 +22,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..attitude import Attitude
 from ..dataset import Dataset
 from ..localize import LocalizerOptions
 from ..model import RSPose
 from ..stages import artifacts as art
+from ..stages.runtime import read_summary
+from ..vehicle import VehicleMotion
 
 METHODS = ("rs", "rs_refined", "gs_refined")
 
@@ -59,6 +62,10 @@ class RunData:
     errors: pd.DataFrame
     localize_cfg: dict
     obs_scale: np.ndarray | None = None   # (N,) SIFT scale of each map observation's keypoint (None: unknown)
+    # The localiser's vehicle-motion constraint and attitude check as the run used them (None: not used):
+    # the twin and the corrected runs localise with the same ones (localize summary.json).
+    vehicle: VehicleMotion | None = None
+    attitude: Attitude | None = None
 
     @property
     def query_ids(self) -> list[int]:
@@ -102,6 +109,19 @@ def load_run(ds: Dataset, stage_dirs: dict[str, Path], localize_cfg: LocalizerOp
             q.poses[meth] = art.pose_from_row(rows.iloc[0]) if len(rows) else None
         queries[f] = q
     errors = art.read_errors(stage_dirs["evaluate"])
+    vehicle, attitude = run_constraints(read_summary(stage_dirs["localize"]))
     return RunData(ds, np.asarray(m["xyz"], float), np.asarray(m["error_px"], float),
                    np.asarray(obs_point, int), np.asarray(obs_frame, int), obs_xy, queries, errors,
-                   dict(localize_cfg or {}), obs_scale)
+                   dict(localize_cfg or {}), obs_scale, vehicle, attitude)
+
+
+def run_constraints(summary: dict) -> tuple[VehicleMotion | None, Attitude | None]:
+    """The vehicle-motion constraint and the attitude check a localize stage ran with, from its
+    ``summary.json`` (``vehicle_motion``, ``attitude``; absent or null: not used)."""
+    vm, att = summary.get("vehicle_motion"), summary.get("attitude")
+    vehicle = None if not vm else VehicleMotion(np.asarray(vm["direction_in_cam"], float),
+                                                np.asarray(vm["ins_origin_in_cam"], float),
+                                                float(vm.get("slip_sigma_mps", 0.0)))
+    attitude = None if not att else Attitude(np.asarray(att["up_in_world"], float),
+                                             np.asarray(att["up_in_cam"], float), float(att["max_tilt_rad"]))
+    return vehicle, attitude

@@ -122,7 +122,7 @@ def localize_twin_frame(run: RunData, world: TwinWorld, f: int, X_map: np.ndarra
     qd = QueryData(f, xy, new_id[q.point[keep]], scale=None if q.scale is None else q.scale[keep]) \
         if synth is not None else None
     for m in METHODS:
-        r = localize_frame(m, x_n, X, s, cam, cfg, seed=seed)
+        r = localize_frame(m, x_n, X, s, cam, cfg, seed=seed, vehicle=run.vehicle, attitude=run.attitude)
         if qd is not None:
             qd.inliers[m] = r.inliers
             qd.poses[m] = r.pose
@@ -250,4 +250,4 @@ def synthesize_run(run: RunData, world: TwinWorld, seed: int, map_cfg: dict | No
                                     synth=synth, shared=shared, unstable=unstable)
     return RunData(run.dataset, tri.xyz, tri.error_px, tri.obs_point[kept], run.obs_frame[idx[kept]],
                    xy[idx[kept]], synth, pd.DataFrame(rows), dict(run.localize_cfg),
-                   None if run.obs_scale is None else run.obs_scale[idx[kept]])
+                   None if run.obs_scale is None else run.obs_scale[idx[kept]], run.vehicle, run.attitude)

@@ -157,10 +157,17 @@ class LocalizeConfig:
     vehicle_slip_sigma_mps: float = 0.1
     # The attitude check (rspose.attitude) when the dataset declares `platform: car` with an up axis:
     # the RANSACs discard, and the status marks implausible, a pose that tilts the car more than this
-    # from the map frames' mean vertical. 0.35 rad = 20 deg: the steepest public streets are about
-    # 35 % (19 deg); body roll and pitch add a few degrees. It is not part of the vehicle-motion
-    # constraint (vehicle_motion: false keeps it); inf switches it off.
-    vehicle_max_tilt_rad: float = 0.35
+    # from the map frames' mean vertical. 0.5 rad = 29 deg: the steepest public streets are about
+    # 35 % (19 deg), body roll and pitch add a few degrees and the mean vertical of a hilly route is
+    # off some more; the estimates it exists for are upside down (near pi) or tipped (0.9 rad and
+    # more on the sideways renders). It is not part of the vehicle-motion constraint
+    # (vehicle_motion: false keeps it); inf switches it off.
+    vehicle_max_tilt_rad: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not self.vehicle_max_tilt_rad > 0:
+            raise ConfigError(f"localize.vehicle_max_tilt_rad: must be > 0 rad (inf switches the check off), "
+                              f"got {self.vehicle_max_tilt_rad}")
 
     def options(self) -> LocalizerOptions:
         """The options passed to :func:`rspose.localize.localize_frame`."""
