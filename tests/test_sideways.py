@@ -121,3 +121,18 @@ def test_side_tiny_end_to_end(tmp_path):
     good = rr[(rr.status == "ok") & (rr.dtheta_rad < 2e-3) & (rr.dt_m < 0.015)].set_index("frame_id")
     assert len(good) > 0 and tm.loc[good.index, "localisable"].all()
     assert (tm.loc[good.index, "n_true"] >= 0.9 * good.n_inliers).all(), (tm.loc[good.index], good.n_inliers)
+    # The attitude check ran (the renderer's car has ISO axes): its axes in the localize summary (of
+    # the last run, the free one), a tilt for every estimate, never above the bound for an "ok"
+    # frame, and the true poses' few mrad for the right ones.
+    import json as _json
+
+    loc = _json.loads((dirs["localize"] / "summary.json").read_text())
+    att = loc["attitude"]
+    assert att is not None and att["max_tilt_rad"] == load_config(None).localize.vehicle_max_tilt_rad
+    np.testing.assert_allclose(att["up_in_world"], ds.car_up_in_world(ds.map_frame_ids), atol=1e-12)
+    res = art.read_results(dirs["localize"])
+    est = res.status.isin(art.ESTIMATED)
+    assert res.tilt_rad[est].notna().all() and res.tilt_rad[~est].isna().all()
+    assert (res.tilt_rad[res.status == "ok"] <= att["max_tilt_rad"]).all()
+    right = res[(res.method == "rs_refined") & (res.status == "ok")]     # the free run's: within 2 mrad
+    assert len(right) > 0 and (right.tilt_rad < 0.03).all(), right.tilt_rad
