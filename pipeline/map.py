@@ -89,21 +89,16 @@ def _observation_poses(ds, fid: int, s: np.ndarray, tcfg: TriangulationConfig) -
 
 def _projector(ds, fids: list[int], tcfg: TriangulationConfig):
     """``project(k, X) -> (raw px, depth)`` in map image ``k``, at the pose of the scanline each point is
-    exposed at (the triangulation's pose mode): a fixed point from the middle scanline, four passes
-    (each shrinks the scanline's error by the image motion during the readout over the image size)."""
+    exposed at (the triangulation's pose mode): the camera's fixed point from the middle scanline
+    (:meth:`rspose.camera.RollingShutterCamera.project_trajectory`), five projections with the time
+    kept within the readout (each pass shrinks the scanline's error by the image motion during the
+    readout over the image size)."""
     cam = ds.camera
-    T = cam.readout_time_s
 
     def project(k: int, X: np.ndarray):
-        s = np.full(len(X), 0.5 * T)
-        for _ in range(4):
-            R, t = _observation_poses(ds, fids[k], s, tcfg)
-            Xc = np.einsum("nij,nj->ni", R, X) + t
-            uv = cam.img_from_cam(Xc)
-            s = np.clip(cam.time_of_pixel(np.nan_to_num(uv)), 0.0, T)
-        R, t = _observation_poses(ds, fids[k], s, tcfg)
-        Xc = np.einsum("nij,nj->ni", R, X) + t
-        return cam.img_from_cam(Xc), Xc[:, 2]
+        xy, _, depth = cam.project_trajectory(lambda s: _observation_poses(ds, fids[k], s, tcfg), X,
+                                              max_iter=5, tol_px=None, clip_time=True)
+        return xy, depth
 
     return project
 

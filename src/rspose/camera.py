@@ -201,6 +201,41 @@ class RollingShutterCamera:
         s = np.where(converged, s, np.nan)
         return xy, s
 
+    def project_trajectory(self, cam_from_world_fn, X: np.ndarray, max_iter: int = 30, tol_px: float | None = 1e-9,
+                           clip_time: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rolling-shutter projection of world points ``X`` (n,3) for any trajectory
+        ``cam_from_world_fn(s) -> (R (n,3,3), t (n,3))``: the fixed point of
+        ``xy = img_from_cam(R(s) X + t(s))``, ``s = time_of_pixel(xy)`` from the middle scanline.
+
+        Up to ``max_iter`` projections with an update of ``s`` after each; with ``tol_px`` it stops
+        once every finite projection moved less than that (None: all ``max_iter``). ``clip_time``
+        keeps ``s`` within the readout ``[0, T]`` (points projecting outside the image are then
+        posed at the first or last scanline rather than extrapolated). A non-finite projection keeps
+        its ``s``. Returns the last projection: raw pixels (n,2), the times ``s`` (n,) it was made at,
+        and the depths (n,) in the camera frame at those times. No NaN is added for points behind
+        the camera or not converged: the caller decides."""
+        X = np.asarray(X, dtype=float).reshape(-1, 3)
+        T = self.readout_time_s
+        s = np.full(len(X), 0.5 * T)
+        xy = np.full((len(X), 2), np.nan)
+        depth = np.full(len(X), np.nan)
+        s_used = s
+        for _ in range(max_iter):
+            R, t = cam_from_world_fn(s)
+            Y = np.einsum("nij,nj->ni", R, X) + t
+            new = self.img_from_cam(Y)
+            with np.errstate(invalid="ignore"):
+                delta = np.abs(new - xy).max(axis=1)
+            xy, depth, s_used = new, Y[:, 2], s
+            ok = np.isfinite(xy).all(axis=1)
+            s_new = self.time_of_pixel(np.where(ok[:, None], xy, 0.0))
+            if clip_time:
+                s_new = np.clip(s_new, 0.0, T)
+            s = np.where(ok, s_new, s)
+            if tol_px is not None and np.all(~ok | (delta < tol_px)):
+                break
+        return xy, s_used, depth
+
     def in_image(self, xy: np.ndarray, margin: float = 0.0) -> np.ndarray:
         """True where raw pixels lie inside the image (with ``margin`` px)."""
         xy = np.asarray(xy, dtype=float)

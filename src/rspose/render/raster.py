@@ -196,23 +196,8 @@ def cast_points(scene: Scene, camera: RollingShutterCamera, pose_fn: PoseFn, xy:
 
 
 def project_rs(camera: RollingShutterCamera, cam_from_world_fn: PoseFn, X: np.ndarray, iters: int = 30):
-    """Exact rolling-shutter projection of world points ``X`` (n,3) for any trajectory.
-
-    Solves ``xy = img_from_cam(R(s) X + t(s))`` with ``s = time_of_pixel(xy)`` by
-    fixed-point iteration; ``cam_from_world_fn(s)`` gives ``(R (n,3,3), t (n,3))``.
-    Returns raw pixels (n,2), NaN where behind the camera or not converged.
-    """
-    X = np.asarray(X, dtype=float).reshape(-1, 3)
-    s = np.full(len(X), 0.5 * camera.readout_time_s)
-    xy = np.full((len(X), 2), np.nan)
-    for _ in range(iters):
-        R, t = cam_from_world_fn(s)
-        new = camera.img_from_cam(np.einsum("nij,nj->ni", R, X) + t)
-        with np.errstate(invalid="ignore"):
-            delta = np.abs(new - xy).max(axis=1)
-        xy = new
-        ok = np.isfinite(xy).all(axis=1)
-        s = np.where(ok, camera.time_of_pixel(np.where(ok[:, None], xy, 0.0)), s)
-        if np.all(~ok | (delta < 1e-9)):
-            break
-    return xy
+    """Exact rolling-shutter projection of world points ``X`` (n,3) for any trajectory
+    (:meth:`rspose.camera.RollingShutterCamera.project_trajectory`, iterated to 1e-9 px);
+    ``cam_from_world_fn(s)`` gives ``(R (n,3,3), t (n,3))``. Returns raw pixels (n,2), NaN where
+    the camera model gives none (behind the camera)."""
+    return camera.project_trajectory(cam_from_world_fn, X, max_iter=iters, tol_px=1e-9)[0]
