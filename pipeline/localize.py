@@ -66,15 +66,13 @@ def vehicle_attitude(ds, lcfg: LocalizeConfig) -> Attitude | None:
 
 
 def _localize_one(item) -> list[dict]:
-    root, match_dir, fid, lcfg, seed = item
+    root, match_dir, fid, lcfg, seed, vehicle, attitude = item
     lcfg: LocalizeConfig
     ds = context.dataset(root)
     m = art.load_matches(Path(match_dir), fid)
     n = len(m["kp"])
     min_matches = lcfg.min_matches
     loc_cfg = lcfg.options()
-    vehicle = vehicle_motion(ds, lcfg)
-    attitude = vehicle_attitude(ds, lcfg)
     out = []
     shared = {}  # one 5-point RANSAC for rs, rs_refined, rs_reselect; one P3P for gs_refined, gs_reselect
     refined = {}  # and one first refinement of each (the paper's; the re-selecting method goes on from it)
@@ -121,7 +119,8 @@ def main(cfg: PipelineConfig, dataset: str | Path, match_dir: str | Path, out_di
         (tmp / art.INLIERS_DIR).mkdir()
         mt = art.read_matches_table(match_dir)
         todo = [int(f) for f, st in zip(mt.frame_id, mt.status) if st == "ok"]
-        items = [(str(ds.root), str(match_dir), f, lcfg, cfg.seed) for f in todo]
+        vm, att = vehicle_motion(ds, lcfg), vehicle_attitude(ds, lcfg)
+        items = [(str(ds.root), str(match_dir), f, lcfg, cfg.seed, vm, att) for f in todo]
         results = dict(zip(todo, ex.map(_localize_one, items, desc="localize")))
         rows = []
         for f, st, nm in zip(mt.frame_id.astype(int), mt.status, mt.n_matches):
@@ -135,15 +134,9 @@ def main(cfg: PipelineConfig, dataset: str | Path, match_dir: str | Path, out_di
                       "runtime_s": np.nan, "gs_model": ds.camera.is_global_shutter} for mth in methods]
         df = art.write_results(tmp, rows)
         ok = df[df.status == "ok"]
-        vm = vehicle_motion(ds, lcfg)
-        att = vehicle_attitude(ds, lcfg)
         return {"n_queries": int(mt.shape[0]), "methods": methods,
-                "vehicle_motion": None if vm is None else {"direction_in_cam": vm.direction.tolist(),
-                                                           "ins_origin_in_cam": vm.ins_origin_in_cam.tolist(),
-                                                           "slip_sigma_mps": vm.slip_sigma_mps},
-                "attitude": None if att is None else {"up_in_world": att.up_in_world.tolist(),
-                                                      "up_in_cam": att.up_in_cam.tolist(),
-                                                      "max_tilt_rad": att.max_tilt_rad},
+                "vehicle_motion": None if vm is None else vm.to_dict(),
+                "attitude": None if att is None else att.to_dict(),
                 "n_localized": {m: int((ok.method == m).sum()) for m in methods},
                 "n_ill_conditioned": {m: int(((df.method == m) & (df.status == "ill_conditioned")).sum()) for m in methods},
                 "n_implausible": {m: int(((df.method == m) & (df.status == "implausible")).sum()) for m in methods},

@@ -140,3 +140,17 @@ def test_attitude_arrays_and_bounds():
     assert attitude_array(None)[6] == -2.0
     half = Attitude(UP, UP, np.pi)
     assert half.as_array()[6] == -2.0 and half.plausible(HALF_TURN)
+
+
+def test_summary_form_round_trips():
+    """The localize summary's form of the attitude check and of the vehicle-motion constraint."""
+    from rspose.vehicle import VehicleMotion
+
+    att = Attitude(UP, [0.0, -0.6, 0.8], 0.5)
+    back = Attitude.from_dict(att.to_dict())
+    np.testing.assert_array_equal(back.up_in_cam, att.up_in_cam)
+    assert back.max_tilt_rad == 0.5 and Attitude.from_dict(None) is None
+    vm = VehicleMotion([0.0, 0.0, 1.0], [0.1, 1.2, -0.4], 0.1)
+    vb = VehicleMotion.from_dict(vm.to_dict())
+    np.testing.assert_array_equal(vb.ins_origin_in_cam, vm.ins_origin_in_cam)
+    assert vb.slip_sigma_mps == 0.1 and VehicleMotion.from_dict({}) is None

@@ -60,6 +60,16 @@ class Attitude:
     def plausible(self, R_cam_from_world: np.ndarray) -> bool:
         return self.tilt_rad(R_cam_from_world) <= self.max_tilt_rad
 
+    def to_dict(self) -> dict:
+        """The plain form written to the localize stage's ``summary.json`` (:meth:`from_dict` reads it)."""
+        return {"up_in_world": self.up_in_world.tolist(), "up_in_cam": self.up_in_cam.tolist(),
+                "max_tilt_rad": self.max_tilt_rad}
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "Attitude | None":
+        """The check of :meth:`to_dict`'s form; None for None or an empty mapping."""
+        return cls(d["up_in_world"], d["up_in_cam"], float(d["max_tilt_rad"])) if d else None
+
     def as_array(self) -> np.ndarray:
         """``(u_w, u_c, cos(max_tilt_rad))`` (7,), the compiled RANSAC's form of the check; a bound
         of pi is :data:`NO_ATTITUDE`'s -2 (every rotation passes, whatever the rounding)."""

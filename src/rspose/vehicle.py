@@ -70,6 +70,16 @@ class VehicleMotion:
         return cls(R @ np.asarray(forward_in_ins, dtype=float).reshape(3), np.asarray(t_cam_from_ins, dtype=float),
                    slip_sigma_mps)
 
+    def to_dict(self) -> dict:
+        """The plain form written to the localize stage's ``summary.json`` (:meth:`from_dict` reads it)."""
+        return {"direction_in_cam": self.direction.tolist(), "ins_origin_in_cam": self.ins_origin_in_cam.tolist(),
+                "slip_sigma_mps": self.slip_sigma_mps}
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "VehicleMotion | None":
+        """The constraint of :meth:`to_dict`'s form; None for None or an empty mapping."""
+        return cls(d["direction_in_cam"], d["ins_origin_in_cam"], float(d.get("slip_sigma_mps", 0.0))) if d else None
+
     @property
     def soft(self) -> bool:
         """True when the constraint is a prior (``slip_sigma_mps > 0``)."""

@@ -85,18 +85,19 @@ class Dataset:
         velocity ``v = R_cam_from_world dC/dt`` of :mod:`rspose.model`,
         ``v = speed R_cam_from_ins f + R_cam_from_ins (omega_ins x c_ins)``, with ``omega_ins`` the
         body-frame angular velocity and ``c_ins`` the camera centre in the INS frame."""
-        if self.platform is None or self.platform.type != "car":
+        return self._car_axis_in_cam(None if self.platform is None else self.platform.forward_in_ins)
+
+    def _car_axis_in_cam(self, axis_in_ins) -> np.ndarray | None:
+        """``R_cam_from_ins @ axis`` (unit) for a declared car, else None (also for ``axis`` None)."""
+        if self.platform is None or self.platform.type != "car" or axis_in_ins is None:
             return None
-        d = self.cam_from_ins[0] @ self.platform.forward_in_ins
+        d = self.cam_from_ins[0] @ axis_in_ins
         return d / np.linalg.norm(d)
 
     def car_up_in_cam(self) -> np.ndarray | None:
         """The car's up axis in the camera frame, ``R_cam_from_ins @ Platform.up_axis`` (unit (3,)), or None
         when no car is declared or its up axis is undeclared."""
-        if self.platform is None or self.platform.type != "car" or self.platform.up_axis is None:
-            return None
-        u = self.cam_from_ins[0] @ self.platform.up_axis
-        return u / np.linalg.norm(u)
+        return self._car_axis_in_cam(None if self.platform is None else self.platform.up_axis)
 
     def car_up_in_world(self, frame_ids) -> np.ndarray | None:
         """The mean of the car's up axis in the world over ``frame_ids`` (at each frame's first row,

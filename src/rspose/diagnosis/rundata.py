@@ -118,10 +118,4 @@ def load_run(ds: Dataset, stage_dirs: dict[str, Path], localize_cfg: LocalizerOp
 def run_constraints(summary: dict) -> tuple[VehicleMotion | None, Attitude | None]:
     """The vehicle-motion constraint and the attitude check a localize stage ran with, from its
     ``summary.json`` (``vehicle_motion``, ``attitude``; absent or null: not used)."""
-    vm, att = summary.get("vehicle_motion"), summary.get("attitude")
-    vehicle = None if not vm else VehicleMotion(np.asarray(vm["direction_in_cam"], float),
-                                                np.asarray(vm["ins_origin_in_cam"], float),
-                                                float(vm.get("slip_sigma_mps", 0.0)))
-    attitude = None if not att else Attitude(np.asarray(att["up_in_world"], float),
-                                             np.asarray(att["up_in_cam"], float), float(att["max_tilt_rad"]))
-    return vehicle, attitude
+    return VehicleMotion.from_dict(summary.get("vehicle_motion")), Attitude.from_dict(summary.get("attitude"))

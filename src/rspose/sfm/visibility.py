@@ -77,10 +77,10 @@ def unseen_views(obs_point: np.ndarray, obs_image: np.ndarray, X: np.ndarray, pr
                       & (uv[:, 0] < width - margin_px) & (uv[:, 1] >= margin_px) & (uv[:, 1] < height - margin_px))
         if keypoints is not None and inside.any() and len(keypoints[int(k)][0]):
             xy, desc = keypoints[int(k)]
-            tree = cKDTree(xy)
+            tree, unit = cKDTree(xy), normalise(desc)
             for i in np.nonzero(inside)[0]:
                 near = tree.query_ball_point(uv[i], radius_px)
-                if near and np.min(np.linalg.norm(normalise(desc[near]) - point_desc[p[i]], axis=1)) <= max_desc_dist:
+                if near and np.min(np.linalg.norm(unit[near] - point_desc[p[i]], axis=1)) <= max_desc_dist:
                     inside[i] = False
         np.add.at(out, p[inside], 1)
     return out
